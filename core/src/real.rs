@@ -1,0 +1,56 @@
+//! The scalar abstraction: one code path for `f32` and `f64`.
+
+use nalgebra::RealField;
+
+/// A real scalar the core computes in: `f32` or `f64`.
+///
+/// It is nalgebra's [`RealField`] (whose math functions come from `libm` in
+/// `no_std` builds) plus `Copy` and a lossy conversion from `f64` constants.
+pub trait Real: RealField + Copy {
+    /// Converts an `f64` constant to this scalar (rounding for `f32`).
+    fn c(value: f64) -> Self;
+    /// Converts this scalar to `f64` (exact for both `f32` and `f64`).
+    fn to_f64(self) -> f64;
+    /// Machine epsilon of this scalar.
+    fn eps() -> Self;
+    /// `true` when the value is neither NaN nor infinite.
+    fn finite(self) -> bool;
+}
+
+impl Real for f64 {
+    #[inline]
+    fn c(value: f64) -> Self {
+        value
+    }
+    #[inline]
+    fn to_f64(self) -> f64 {
+        self
+    }
+    #[inline]
+    fn eps() -> Self {
+        f64::EPSILON
+    }
+    #[inline]
+    fn finite(self) -> bool {
+        self.is_finite()
+    }
+}
+
+impl Real for f32 {
+    #[inline]
+    fn c(value: f64) -> Self {
+        value as f32
+    }
+    #[inline]
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+    #[inline]
+    fn eps() -> Self {
+        f32::EPSILON
+    }
+    #[inline]
+    fn finite(self) -> bool {
+        self.is_finite()
+    }
+}
