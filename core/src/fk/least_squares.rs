@@ -46,6 +46,7 @@ pub fn least_squares<T: Real>(
     let mut theta = start.to_vector();
     let (mut cost, mut resid, mut jt) = evaluate(geometry, lengths, &theta);
     let mut mu = T::c(1e-3);
+    let scale = lengths.0.iter().fold(T::zero(), |m, l| m.max(*l));
     let mut converged = false;
     let mut iterations = 0u8;
     while iterations < opts.max_iterations {
@@ -53,8 +54,8 @@ pub fn least_squares<T: Real>(
         let jtj: Matrix3<T> = jt.transpose() * jt;
         let grad: Vector3<T> = jt.transpose() * resid;
         let mut accepted = false;
-        // Up to 8 damping increases per iteration.
-        for _ in 0..8 {
+        // Up to 16 damping increases per iteration (mu grows by 1e12 at most).
+        for _ in 0..16 {
             let mut a = jtj;
             for k in 0..3 {
                 a[(k, k)] += mu * jtj[(k, k)].max(T::eps());
@@ -73,7 +74,7 @@ pub fn least_squares<T: Real>(
             let trial = theta + delta;
             let (c_new, r_new, j_new) = evaluate(geometry, lengths, &trial);
             let step = delta.amax();
-            if c_new.finite() && c_new <= cost {
+            if c_new.finite() && c_new < cost {
                 theta = trial;
                 cost = c_new;
                 resid = r_new;
@@ -85,13 +86,17 @@ pub fn least_squares<T: Real>(
                 }
                 break;
             }
-            if step <= opts.step_tolerance {
-                // No descent possible at the resolution of the scalar:
-                // theta is the optimum to working precision.
+            // No descent possible at the resolution of the scalar (the step
+            // is below tolerance, or the cost change is rounding noise):
+            // theta is the optimum to working precision.
+            // Rounding of the cost: each residual carries about eps * l of
+            // error, so the cost about eps * |r| * l.
+            let noise = T::eps() * T::c(16.0) * (cost + (cost * T::c(2.0)).sqrt() * scale);
+            if step <= opts.step_tolerance || (c_new.finite() && c_new - cost <= noise) {
                 converged = true;
                 break;
             }
-            mu *= T::c(4.0);
+            mu *= T::c(6.0);
         }
         if converged {
             break;

@@ -1,0 +1,214 @@
+//! `host kin ik|fk|jacobian`.
+//!
+//! JSON schemas (one object per call, angles in rad, lengths in m):
+//! * `ik`: `{"theta": [tx, ty, tz], "lengths": [l1, l2, l3, l4], "in_workspace": bool}`
+//! * `fk`: `{"lengths": [..4], "method": "closed-form"|"least-squares",
+//!   "theta": [tx, ty, tz], "residuals": [..4], "rms_residual": m,
+//!   "status": "ok"|"outside_workspace"|"near_singular"|"inconsistent"|
+//!   "not_converged"|"invalid_input", "iterations": n, "condition": c}`
+//! * `jacobian`: `{"theta": [..3], "j": [[..3] x4], "j_theta": [[..3] x4],
+//!   "condition": c, "condition_theta": c}` (rows are legs 1..4).
+
+use super::write_out;
+use crate::error::{HostError, Result};
+use crate::params::Params;
+use clap::{Subcommand, ValueEnum};
+use serde_json::json;
+use shoulder_core::{fk, kinematics, LegLengths, Pose};
+use std::fmt::Write as _;
+
+/// Kinematics commands.
+#[derive(Debug, Subcommand)]
+pub enum KinCommand {
+    /// Inverse kinematics: the four leg lengths of an orientation.
+    Ik {
+        /// Angles tx,ty,tz (rad, or degrees with --deg).
+        #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
+        theta: String,
+        /// The angles are in degrees.
+        #[arg(long)]
+        deg: bool,
+    },
+    /// Forward kinematics: the orientation of four leg lengths.
+    Fk {
+        /// Leg lengths l1,l2,l3,l4 (m).
+        #[arg(long, value_name = "L1,L2,L3,L4", allow_hyphen_values = true)]
+        lengths: String,
+        /// Solver.
+        #[arg(long, value_enum, default_value_t = FkMethod::ClosedForm)]
+        method: FkMethod,
+    },
+    /// The Jacobians J (l_dot = J omega) and J_theta (l_dot = J_theta theta_dot).
+    Jacobian {
+        /// Angles tx,ty,tz (rad, or degrees with --deg).
+        #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
+        theta: String,
+        /// The angles are in degrees.
+        #[arg(long)]
+        deg: bool,
+    },
+}
+
+/// Forward-kinematics solver choice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FkMethod {
+    /// The exact closed form.
+    ClosedForm,
+    /// Damped Gauss-Newton on all four legs, seeded by the closed form.
+    LeastSquares,
+}
+
+impl FkMethod {
+    fn name(self) -> &'static str {
+        match self {
+            FkMethod::ClosedForm => "closed-form",
+            FkMethod::LeastSquares => "least-squares",
+        }
+    }
+}
+
+/// Parses `N` comma-separated finite numbers.
+pub fn parse_list<const N: usize>(arg: &'static str, text: &str) -> Result<[f64; N]> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    if parts.len() != N {
+        return Err(HostError::arg(
+            arg,
+            format!("expected {N} comma-separated numbers, got {}", parts.len()),
+        ));
+    }
+    let mut v = [0.0; N];
+    for (slot, p) in v.iter_mut().zip(parts) {
+        let x: f64 = p
+            .parse()
+            .map_err(|_| HostError::arg(arg, format!("`{p}` is not a number")))?;
+        if !x.is_finite() {
+            return Err(HostError::arg(arg, format!("`{p}` is not finite")));
+        }
+        *slot = x;
+    }
+    Ok(v)
+}
+
+fn parse_theta(text: &str, deg: bool) -> Result<Pose<f64>> {
+    let mut t = parse_list::<3>("--theta", text)?;
+    if deg {
+        for a in &mut t {
+            *a = a.to_radians();
+        }
+    }
+    Ok(Pose::new(t[0], t[1], t[2]))
+}
+
+/// Runs one kinematics command.
+pub fn run(
+    cmd: &KinCommand,
+    params: &Params,
+    json: bool,
+    out: &mut dyn std::io::Write,
+) -> Result<()> {
+    let g = params.geometry::<f64>()?;
+    let text = match cmd {
+        KinCommand::Ik { theta, deg } => {
+            let pose = parse_theta(theta, *deg)?;
+            let l = kinematics::inverse_kinematics(&g, &pose);
+            let inside = kinematics::in_workspace(&g, &pose);
+            if json {
+                json!({"theta": pose.to_array(), "lengths": l.0, "in_workspace": inside})
+                    .to_string()
+                    + "\n"
+            } else {
+                let mut s = String::new();
+                for (i, li) in l.0.iter().enumerate() {
+                    let _ = writeln!(s, "l{} = {:.9} m", i + 1, li);
+                }
+                if !inside {
+                    s.push_str("warning: the pose is outside the workspace\n");
+                }
+                s
+            }
+        }
+        KinCommand::Fk { lengths, method } => {
+            let l = LegLengths(parse_list::<4>("--lengths", lengths)?);
+            let opts = params.fk_options::<f64>();
+            let sol = match method {
+                FkMethod::ClosedForm => fk::closed_form(&g, &l, &opts),
+                FkMethod::LeastSquares => fk::least_squares(&g, &l, None, &opts),
+            };
+            if json {
+                json!({
+                    "lengths": l.0,
+                    "method": method.name(),
+                    "theta": sol.pose.to_array(),
+                    "residuals": sol.residuals,
+                    "rms_residual": sol.rms_residual(),
+                    "status": sol.status.as_str(),
+                    "iterations": sol.iterations,
+                    "condition": sol.condition,
+                })
+                .to_string()
+                    + "\n"
+            } else {
+                let p = sol.pose;
+                let mut s = String::new();
+                let _ = writeln!(s, "method    {}", method.name());
+                let _ = writeln!(
+                    s,
+                    "theta     {:.9} {:.9} {:.9} rad ({:.5} {:.5} {:.5} deg)",
+                    p.theta_x,
+                    p.theta_y,
+                    p.theta_z,
+                    p.theta_x.to_degrees(),
+                    p.theta_y.to_degrees(),
+                    p.theta_z.to_degrees()
+                );
+                let r = sol.residuals;
+                let _ = writeln!(
+                    s,
+                    "residuals {:.3e} {:.3e} {:.3e} {:.3e} m",
+                    r[0], r[1], r[2], r[3]
+                );
+                let _ = writeln!(s, "status    {}", sol.status.as_str());
+                let _ = writeln!(
+                    s,
+                    "iterations {}  condition {:.3}",
+                    sol.iterations, sol.condition
+                );
+                s
+            }
+        }
+        KinCommand::Jacobian { theta, deg } => {
+            let pose = parse_theta(theta, *deg)?;
+            let j = kinematics::jacobian(&g, &pose);
+            let jt = kinematics::jacobian_theta(&g, &pose);
+            let cond = kinematics::condition_number(&j);
+            let cond_t = kinematics::condition_number(&jt);
+            let rows = |m: &nalgebra::Matrix4x3<f64>| -> Vec<[f64; 3]> {
+                (0..4).map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)]]).collect()
+            };
+            if json {
+                json!({
+                    "theta": pose.to_array(),
+                    "j": rows(&j),
+                    "j_theta": rows(&jt),
+                    "condition": cond,
+                    "condition_theta": cond_t,
+                })
+                .to_string()
+                    + "\n"
+            } else {
+                let mut s = String::from("J (l_dot = J omega, omega in the base frame), m/rad:\n");
+                for r in rows(&j) {
+                    let _ = writeln!(s, "  {:>12.6} {:>12.6} {:>12.6}", r[0], r[1], r[2]);
+                }
+                s.push_str("J_theta (l_dot = J_theta theta_dot), m/rad:\n");
+                for r in rows(&jt) {
+                    let _ = writeln!(s, "  {:>12.6} {:>12.6} {:>12.6}", r[0], r[1], r[2]);
+                }
+                let _ = writeln!(s, "condition number of J: {cond:.4}");
+                let _ = writeln!(s, "condition number of J_theta: {cond_t:.4}");
+                s
+            }
+        }
+    };
+    write_out(out, &text)
+}
