@@ -1,0 +1,563 @@
+//! The drive node: NMT state machine, heartbeat producer, master-heartbeat
+//! consumer, SDO server over its object dictionary, setpoint RPDO consumer
+//! and synchronous feedback TPDO producer.
+//!
+//! Sans-I/O: the application calls [`DriveNode::poll`] regularly (at least
+//! every millisecond) and [`DriveNode::on_frame`] for every received frame,
+//! sends the frames they return, and applies [`DriveNode::command`] to its
+//! force loop.
+//!
+//! States (CiA 301 §7.3.2.2): *Initialising* (sends the boot-up message on
+//! the first poll) → *Pre-operational* (SDO, no PDO) ↔ *Operational* (SDO and
+//! PDO) ↔ *Stopped* (NMT and heartbeat only). Reset node / reset
+//! communication go back through *Initialising* at once.
+//!
+//! The drive follows a force setpoint only while Operational, with the
+//! master's heartbeat alive and a setpoint received within the last
+//! [`DriveConfig::setpoint_timeout_syncs`] SYNCs; otherwise it commands
+//! [`DriveCommand::Hold`] (the valve holds the leg where it is). A lost master
+//! heartbeat sends EMCY `0x8130` and puts the drive into Pre-operational
+//! (the CiA 301 default of object `0x1029`).
+
+use super::cob_id::{CobId, MASTER_NODE_ID};
+use super::emcy::{code, register, Emcy};
+use super::heartbeat::{Heartbeat, HeartbeatConsumer, HeartbeatProducer, Liveness};
+use super::nmt::{Nmt, NmtCommand, NmtState};
+use super::pdo::{self, status, Feedback, ForceSetpoints};
+use super::sdo::{abort, ObjectAddress, SdoData, SdoRequest, SdoResponse};
+use super::sync::Sync;
+use super::{standard_id, DecodeError, NodeId};
+use crate::Real;
+
+/// Frames a call hands back to send (at most four).
+pub type Outbox<F> = heapless::Vec<F, 4>;
+
+/// The identity object `0x1018`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Identity {
+    /// Vendor id (`0x1018:01`).
+    pub vendor: u32,
+    /// Product code (`0x1018:02`).
+    pub product: u32,
+    /// Revision (`0x1018:03`).
+    pub revision: u32,
+    /// Serial number (`0x1018:04`).
+    pub serial: u32,
+}
+
+/// CiA 301 device type of the drives (`0x1000`): profile 408 (fluid power).
+pub const DEVICE_TYPE: u32 = 408;
+
+/// Vendor id of the simulated drives (a private value, not a CiA assignment).
+pub const SIM_VENDOR_ID: u32 = 0x0053_484C;
+
+/// Product code of the simulated drives.
+pub const SIM_PRODUCT_CODE: u32 = 0x0000_0408;
+
+/// Configuration of one drive (its power-on values).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DriveConfig {
+    /// The node id (1..=4 for the actuators).
+    pub node: NodeId,
+    /// Identity.
+    pub identity: Identity,
+    /// Heartbeat period at power-on (ms, `0x1017`).
+    pub heartbeat_ms: u16,
+    /// The master whose heartbeat is watched (`0x1016:01`).
+    pub master: NodeId,
+    /// Master heartbeat consumer time at power-on (ms, 0 = not watched).
+    pub master_timeout_ms: u16,
+    /// Force limit at power-on (0.1 N per bit, `0x2000`).
+    pub force_limit_raw: u16,
+    /// Hold when this many SYNCs pass without a setpoint.
+    pub setpoint_timeout_syncs: u8,
+}
+
+impl DriveConfig {
+    /// The defaults of this project for drive `node`: heartbeat 100 ms,
+    /// master watched with 150 ms, force limit 1200 N, setpoint timeout 3.
+    pub fn new(node: NodeId) -> Self {
+        DriveConfig {
+            node,
+            identity: Identity {
+                vendor: SIM_VENDOR_ID,
+                product: SIM_PRODUCT_CODE,
+                revision: 0x0001_0000,
+                serial: 1000 + node.get() as u32,
+            },
+            heartbeat_ms: 100,
+            master: MASTER_NODE_ID,
+            master_timeout_ms: 150,
+            force_limit_raw: 12_000,
+            setpoint_timeout_syncs: 3,
+        }
+    }
+}
+
+/// The state of a drive node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DriveState {
+    /// Powered, boot-up message not sent yet.
+    Initialising,
+    /// SDO allowed, PDOs not.
+    PreOperational,
+    /// Cyclic exchange.
+    Operational,
+    /// Only NMT and heartbeat.
+    Stopped,
+}
+
+impl DriveState {
+    /// The state a heartbeat reports.
+    pub fn nmt(self) -> NmtState {
+        match self {
+            DriveState::Initialising => NmtState::BootUp,
+            DriveState::PreOperational => NmtState::PreOperational,
+            DriveState::Operational => NmtState::Operational,
+            DriveState::Stopped => NmtState::Stopped,
+        }
+    }
+}
+
+/// What the drive's force loop must do now.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DriveCommand<T> {
+    /// Follow this force (N), already within the force limit.
+    Force(T),
+    /// Hold the leg where it is (no setpoint, no master, not Operational).
+    Hold,
+}
+
+/// The drive's sensors at the moment of a call.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveSample<T> {
+    /// Leg length (m, LVDT).
+    pub position_m: T,
+    /// Force (N, load cell).
+    pub force_n: T,
+}
+
+/// What [`DriveNode::on_frame`] did.
+#[derive(Debug, Clone)]
+pub struct Reaction<F> {
+    /// Frames to send.
+    pub frames: Outbox<F>,
+    /// A frame for this node that did not decode (it was ignored).
+    pub error: Option<DecodeError>,
+}
+
+impl<F> Default for Reaction<F> {
+    fn default() -> Self {
+        Reaction {
+            frames: Outbox::new(),
+            error: None,
+        }
+    }
+}
+
+/// One drive node.
+#[derive(Debug, Clone)]
+pub struct DriveNode {
+    config: DriveConfig,
+    state: DriveState,
+    producer: HeartbeatProducer,
+    consumer: HeartbeatConsumer,
+    consumer_timeout_ms: u16,
+    force_limit_raw: u16,
+    setpoint_raw: Option<i16>,
+    syncs_without_setpoint: u8,
+    limited: bool,
+    error_register: u8,
+    emcy_pending: Option<(u16, u8)>,
+    last_sync: Option<u8>,
+}
+
+fn push<F>(out: &mut Outbox<F>, frame: Option<F>) {
+    if let Some(f) = frame {
+        // Capacity 4 is never exceeded: each path pushes at most 3 frames.
+        let _ = out.push(f);
+    }
+}
+
+impl DriveNode {
+    /// A drive in [`DriveState::Initialising`].
+    pub fn new(config: DriveConfig) -> Self {
+        DriveNode {
+            config,
+            state: DriveState::Initialising,
+            producer: HeartbeatProducer::new(config.heartbeat_ms, 0),
+            consumer: HeartbeatConsumer::new(config.master, config.master_timeout_ms),
+            consumer_timeout_ms: config.master_timeout_ms,
+            force_limit_raw: config.force_limit_raw.min(pdo::FORCE_RAW_MAX as u16),
+            setpoint_raw: None,
+            syncs_without_setpoint: 0,
+            limited: false,
+            error_register: 0,
+            emcy_pending: None,
+            last_sync: None,
+        }
+    }
+
+    /// The node id.
+    pub fn node(&self) -> NodeId {
+        self.config.node
+    }
+
+    /// The NMT state.
+    pub fn state(&self) -> DriveState {
+        self.state
+    }
+
+    /// The force limit in N (`0x2000`).
+    pub fn force_limit<T: Real>(&self) -> T {
+        pdo::force_from_raw(self.force_limit_raw as i16)
+    }
+
+    /// The heartbeat period in ms (`0x1017`).
+    pub fn heartbeat_ms(&self) -> u16 {
+        self.producer.period_ms()
+    }
+
+    /// The error register (`0x1001`).
+    pub fn error_register(&self) -> u8 {
+        self.error_register
+    }
+
+    /// The last SYNC counter seen.
+    pub fn last_sync(&self) -> Option<u8> {
+        self.last_sync
+    }
+
+    /// What the force loop must do now.
+    pub fn command<T: Real>(&self) -> DriveCommand<T> {
+        match (self.state, self.setpoint_raw) {
+            (DriveState::Operational, Some(raw)) if self.master_ok() => {
+                DriveCommand::Force(pdo::force_from_raw(raw))
+            }
+            _ => DriveCommand::Hold,
+        }
+    }
+
+    fn master_ok(&self) -> bool {
+        !matches!(self.consumer.liveness(), Liveness::Lost)
+    }
+
+    fn status_flags(&self) -> u8 {
+        let mut s = match self.command::<f64>() {
+            DriveCommand::Force(_) => status::ENABLED,
+            DriveCommand::Hold => status::HOLD,
+        };
+        if self.limited {
+            s |= status::LIMITED;
+        }
+        if self.error_register != 0 {
+            s |= status::FAULT;
+        }
+        s
+    }
+
+    fn heartbeat<F: embedded_can::Frame>(&self) -> Option<F> {
+        Heartbeat {
+            node: self.config.node,
+            state: self.state.nmt(),
+        }
+        .encode()
+        .ok()
+    }
+
+    fn emcy<F: embedded_can::Frame>(&self, code: u16) -> Option<F> {
+        Emcy {
+            node: self.config.node,
+            code,
+            register: self.error_register,
+            detail: [0; 5],
+        }
+        .encode()
+        .ok()
+    }
+
+    fn enter(&mut self, state: DriveState) {
+        if state != DriveState::Operational {
+            self.setpoint_raw = None;
+            self.limited = false;
+        }
+        self.syncs_without_setpoint = 0;
+        self.state = state;
+    }
+
+    /// Boots (first call), produces heartbeats, watches the master.
+    pub fn poll<F: embedded_can::Frame>(&mut self, now_us: u64) -> Outbox<F> {
+        let mut out = Outbox::new();
+        if self.state == DriveState::Initialising {
+            push(&mut out, self.heartbeat());
+            self.enter(DriveState::PreOperational);
+            self.producer = HeartbeatProducer::new(self.producer.period_ms(), now_us);
+            self.producer.due(now_us);
+        }
+        if self.consumer.check(now_us) {
+            self.error_register |= register::GENERIC | register::COMMUNICATION;
+            push(&mut out, self.emcy(code::HEARTBEAT));
+            if self.state == DriveState::Operational {
+                self.enter(DriveState::PreOperational);
+                push(&mut out, self.heartbeat());
+            }
+        }
+        if let Some((c, reg)) = self.emcy_pending.take() {
+            self.error_register |= reg;
+            push(&mut out, self.emcy(c));
+        }
+        if self.producer.due(now_us) {
+            push(&mut out, self.heartbeat());
+        }
+        out
+    }
+
+    /// Handles one received frame. Frames this node does not consume are
+    /// ignored without decoding.
+    pub fn on_frame<F: embedded_can::Frame, T: Real>(
+        &mut self,
+        frame: &F,
+        now_us: u64,
+        sample: &DriveSample<T>,
+    ) -> Reaction<F> {
+        let mut r = Reaction::default();
+        if self.state == DriveState::Initialising {
+            return r;
+        }
+        let Ok(id) = standard_id(frame) else {
+            return r;
+        };
+        let Ok(cob) = CobId::classify(id) else {
+            return r;
+        };
+        let me = self.config.node;
+        let result = match cob {
+            CobId::Nmt => Nmt::decode(frame).map(|nmt| self.on_nmt(nmt, now_us, &mut r.frames)),
+            CobId::Heartbeat(n) if n == self.config.master => Heartbeat::decode(n, frame)
+                .map(|hb| self.on_master_heartbeat(&hb, now_us, &mut r.frames)),
+            CobId::Sync if self.state == DriveState::Operational => {
+                Sync::decode(frame).map(|s| self.on_sync(s.counter, sample, &mut r.frames))
+            }
+            CobId::Setpoints if self.state == DriveState::Operational => {
+                match ForceSetpoints::decode(frame) {
+                    Ok(sp) => {
+                        self.on_setpoints(&sp);
+                        Ok(())
+                    }
+                    Err(e) => {
+                        if e.is_malformed() {
+                            self.emcy_pending = Some((code::PDO_LENGTH, register::GENERIC));
+                        }
+                        Err(e)
+                    }
+                }
+            }
+            CobId::SdoRequest(n) if n == me && self.state != DriveState::Stopped => {
+                match SdoRequest::decode(frame) {
+                    Ok(req) => {
+                        if let Some(resp) = self.on_sdo(req, now_us) {
+                            push(&mut r.frames, resp.encode(me).ok());
+                        }
+                        Ok(())
+                    }
+                    Err(e) => {
+                        // Tell the client at once instead of letting it time out.
+                        let d = frame.data();
+                        let addr = if d.len() >= 4 {
+                            ObjectAddress::new(u16::from_le_bytes([d[1], d[2]]), d[3])
+                        } else {
+                            ObjectAddress::new(0, 0)
+                        };
+                        push(
+                            &mut r.frames,
+                            SdoResponse::Abort(addr, abort::BAD_COMMAND).encode(me).ok(),
+                        );
+                        Err(e)
+                    }
+                }
+            }
+            _ => Ok(()),
+        };
+        r.error = result.err();
+        r
+    }
+
+    fn on_nmt<F: embedded_can::Frame>(&mut self, nmt: Nmt, now_us: u64, out: &mut Outbox<F>) {
+        if !nmt.addresses(self.config.node) {
+            return;
+        }
+        let before = self.state;
+        match nmt.command {
+            NmtCommand::Start => self.enter(DriveState::Operational),
+            NmtCommand::Stop => self.enter(DriveState::Stopped),
+            NmtCommand::EnterPreOperational => self.enter(DriveState::PreOperational),
+            NmtCommand::ResetNode | NmtCommand::ResetCommunication => {
+                let app = nmt.command == NmtCommand::ResetNode;
+                if app {
+                    self.force_limit_raw =
+                        self.config.force_limit_raw.min(pdo::FORCE_RAW_MAX as u16);
+                    self.error_register = 0;
+                }
+                self.producer = HeartbeatProducer::new(self.config.heartbeat_ms, now_us);
+                self.consumer =
+                    HeartbeatConsumer::new(self.config.master, self.config.master_timeout_ms);
+                self.consumer_timeout_ms = self.config.master_timeout_ms;
+                self.error_register &= !register::COMMUNICATION;
+                self.last_sync = None;
+                self.state = DriveState::Initialising;
+                // Boot-up at once, then Pre-operational.
+                out.extend(self.poll::<F>(now_us));
+                return;
+            }
+        }
+        if self.state != before {
+            // Report the new state at once (the master waits for it).
+            push(out, self.heartbeat());
+        }
+    }
+
+    fn on_master_heartbeat<F: embedded_can::Frame>(
+        &mut self,
+        hb: &Heartbeat,
+        now_us: u64,
+        out: &mut Outbox<F>,
+    ) {
+        let was_lost = self.consumer.liveness() == Liveness::Lost;
+        self.consumer.on_heartbeat(hb, now_us);
+        if was_lost && self.error_register & register::COMMUNICATION != 0 {
+            self.error_register &= !register::COMMUNICATION;
+            if self.error_register == register::GENERIC {
+                self.error_register = 0;
+            }
+            push(out, self.emcy(code::NO_ERROR));
+        }
+    }
+
+    fn on_sync<F: embedded_can::Frame, T: Real>(
+        &mut self,
+        counter: u8,
+        sample: &DriveSample<T>,
+        out: &mut Outbox<F>,
+    ) {
+        self.last_sync = Some(counter);
+        if self.setpoint_raw.is_some() {
+            self.syncs_without_setpoint = self.syncs_without_setpoint.saturating_add(1);
+            if self.syncs_without_setpoint > self.config.setpoint_timeout_syncs {
+                self.setpoint_raw = None;
+            }
+        }
+        let fb = Feedback::saturating(
+            self.config.node,
+            counter,
+            sample.position_m,
+            sample.force_n,
+            self.status_flags(),
+        );
+        match fb {
+            Ok(fb) => push(out, fb.encode().ok()),
+            Err(_) => {
+                // A sensor reads NaN: report a hardware fault, send nothing
+                // that could be mistaken for a measurement.
+                self.error_register |= register::GENERIC;
+                push(out, self.emcy(code::HARDWARE));
+            }
+        }
+    }
+
+    fn on_setpoints(&mut self, sp: &ForceSetpoints) {
+        let i = self.config.node.get() as usize;
+        if !(1..=super::cob_id::DRIVES).contains(&i) {
+            return;
+        }
+        let raw = sp.raw()[i - 1];
+        let lim = self.force_limit_raw as i16;
+        let clamped = raw.clamp(-lim, lim);
+        self.limited = clamped != raw;
+        self.setpoint_raw = Some(clamped);
+        self.syncs_without_setpoint = 0;
+    }
+
+    fn read(&self, a: ObjectAddress) -> Result<SdoData, u32> {
+        let id = &self.config.identity;
+        Ok(match (a.index, a.sub) {
+            (0x1000, 0) => SdoData::u32(DEVICE_TYPE),
+            (0x1001, 0) => SdoData::u8(self.error_register),
+            (0x1016, 0) => SdoData::u8(1),
+            (0x1016, 1) => {
+                SdoData::u32(((self.consumer.node.get() as u32) << 16) | self.consumer_ms() as u32)
+            }
+            (0x1017, 0) => SdoData::u16(self.producer.period_ms()),
+            (0x1018, 0) => SdoData::u8(4),
+            (0x1018, 1) => SdoData::u32(id.vendor),
+            (0x1018, 2) => SdoData::u32(id.product),
+            (0x1018, 3) => SdoData::u32(id.revision),
+            (0x1018, 4) => SdoData::u32(id.serial),
+            (0x2000, 0) => SdoData::u16(self.force_limit_raw),
+            (0x2001, 0) => SdoData::u8(2),
+            (0x2001, 1) => SdoData::u32((pdo::FORCE_FACTOR_N * 1000.0) as u32),
+            (0x2001, 2) => SdoData::u32((pdo::POSITION_FACTOR_M * 1e9) as u32),
+            (0x1000 | 0x1001 | 0x1017 | 0x2000, _) | (0x1016 | 0x1018 | 0x2001, _) => {
+                return Err(abort::NO_SUBINDEX)
+            }
+            _ => return Err(abort::NO_OBJECT),
+        })
+    }
+
+    fn consumer_ms(&self) -> u16 {
+        self.consumer_timeout_ms
+    }
+
+    fn write(&mut self, a: ObjectAddress, d: SdoData, now_us: u64) -> Result<(), u32> {
+        let need = |n: usize| {
+            if d.len() == n {
+                Ok(())
+            } else {
+                Err(abort::LENGTH_MISMATCH)
+            }
+        };
+        match (a.index, a.sub) {
+            (0x1017, 0) => {
+                need(2)?;
+                self.producer.set_period(d.as_u32() as u16, now_us);
+            }
+            (0x1016, 1) => {
+                need(4)?;
+                let v = d.as_u32();
+                let node = NodeId::new(((v >> 16) & 0xFF) as u8).ok_or(abort::VALUE_RANGE)?;
+                if v >> 24 != 0 {
+                    return Err(abort::VALUE_RANGE);
+                }
+                self.consumer_timeout_ms = (v & 0xFFFF) as u16;
+                self.consumer = HeartbeatConsumer::new(node, self.consumer_timeout_ms);
+            }
+            (0x2000, 0) => {
+                need(2)?;
+                let v = d.as_u32() as u16;
+                if v > pdo::FORCE_RAW_MAX as u16 {
+                    return Err(abort::VALUE_RANGE);
+                }
+                self.force_limit_raw = v;
+            }
+            _ => {
+                self.read(a)?;
+                return Err(abort::READ_ONLY);
+            }
+        }
+        Ok(())
+    }
+
+    fn on_sdo(&mut self, req: SdoRequest, now_us: u64) -> Option<SdoResponse> {
+        Some(match req {
+            SdoRequest::Upload(a) => match self.read(a) {
+                Ok(d) => SdoResponse::Upload(a, d),
+                Err(c) => SdoResponse::Abort(a, c),
+            },
+            SdoRequest::Download(a, d) => match self.write(a, d, now_us) {
+                Ok(()) => SdoResponse::Download(a),
+                Err(c) => SdoResponse::Abort(a, c),
+            },
+            // Nothing is in progress between two expedited frames.
+            SdoRequest::Abort(..) => return None,
+        })
+    }
+}

@@ -1,0 +1,342 @@
+//! Master and four drives in lockstep over an ideal in-memory bus.
+
+use super::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample, DriveState};
+use super::master::{Master, MasterConfig, MasterFault, Phase};
+use super::message::Message;
+use super::nmt::NmtState;
+use super::pdo::status;
+use super::sdo::{abort, object, SdoData, SdoRequest, SdoResponse};
+use super::{CanFrame, NodeId};
+use std::vec::Vec;
+
+fn n(i: u8) -> NodeId {
+    NodeId::new(i).unwrap()
+}
+
+struct Bus {
+    master: Master,
+    drives: Vec<DriveNode>,
+    log: Vec<CanFrame>,
+    now: u64,
+    /// Drives that are cut off the bus (their frames are lost both ways).
+    cut: Vec<usize>,
+    master_silent: bool,
+}
+
+impl Bus {
+    fn new() -> Self {
+        Bus {
+            master: Master::new(MasterConfig::default()),
+            drives: (1..=4)
+                .map(|i| DriveNode::new(DriveConfig::new(n(i))))
+                .collect(),
+            log: Vec::new(),
+            now: 0,
+            cut: Vec::new(),
+            master_silent: false,
+        }
+    }
+
+    fn sample(i: usize) -> DriveSample<f64> {
+        DriveSample {
+            position_m: 0.28 + 0.001 * i as f64,
+            force_n: 10.0 * i as f64,
+        }
+    }
+
+    /// Delivers `frames` from `src` (None = master) to everybody else,
+    /// recursively, until the bus is quiet.
+    fn deliver(&mut self, mut queue: Vec<(Option<usize>, CanFrame)>) {
+        while !queue.is_empty() {
+            let (src, f) = queue.remove(0);
+            if src.is_some_and(|s| self.cut.contains(&s)) || (src.is_none() && self.master_silent) {
+                continue;
+            }
+            self.log.push(f);
+            if src.is_some() {
+                self.master.on_frame(&f, self.now);
+            }
+            for i in 0..4 {
+                if Some(i) == src || self.cut.contains(&i) {
+                    continue;
+                }
+                let r = self.drives[i].on_frame(&f, self.now, &Self::sample(i));
+                assert_eq!(r.error, None, "drive {} on {f:?}", i + 1);
+                queue.extend(r.frames.into_iter().map(|g| (Some(i), g)));
+            }
+        }
+    }
+
+    fn step_us(&mut self, dt: u64) {
+        self.now += dt;
+        let mut q = Vec::new();
+        for i in 0..4 {
+            q.extend(
+                self.drives[i]
+                    .poll::<CanFrame>(self.now)
+                    .into_iter()
+                    .map(|g| (Some(i), g)),
+            );
+        }
+        let (out, _) = self.master.poll::<CanFrame>(self.now);
+        q.extend(out.into_iter().map(|g| (None, g)));
+        self.deliver(q);
+    }
+
+    fn run_until(&mut self, limit_us: u64, mut done: impl FnMut(&Bus) -> bool) {
+        let end = self.now + limit_us;
+        while self.now < end && !done(self) {
+            self.step_us(100);
+        }
+    }
+
+    fn bring_up(&mut self) {
+        self.step_us(0);
+        self.master.begin(self.now);
+        self.run_until(1_000_000, |b| {
+            matches!(b.master.phase(), Phase::Operational | Phase::Fault(_))
+        });
+        assert_eq!(self.master.phase(), Phase::Operational);
+    }
+
+    fn cycle(&mut self, forces: [f64; 4]) {
+        let sync: CanFrame = self.master.sync().unwrap();
+        self.deliver(std::vec![(None, sync)]);
+        assert!(self.master.cycle_complete());
+        let (sp, _) = self.master.setpoints::<CanFrame, f64>(&forces).unwrap();
+        self.deliver(std::vec![(None, sp)]);
+        self.step_us(1000);
+    }
+}
+
+#[test]
+fn bring_up_configures_every_drive_and_goes_operational() {
+    let mut bus = Bus::new();
+    bus.bring_up();
+    for (i, d) in bus.drives.iter().enumerate() {
+        assert_eq!(d.state(), DriveState::Operational);
+        assert_eq!(d.heartbeat_ms(), 100);
+        assert_eq!(bus.master.identities()[i].serial, 1001 + i as u32);
+    }
+    // Every frame on the bus decodes; the sequence starts with reset
+    // communication, then four boot-ups, then SDO.
+    let msgs: Vec<Message> = bus
+        .log
+        .iter()
+        .map(|f| Message::decode(f).unwrap())
+        .collect();
+    let boot_ups = msgs
+        .iter()
+        .filter(|m| matches!(m, Message::Heartbeat(h) if h.state == NmtState::BootUp))
+        .count();
+    assert_eq!(
+        boot_ups, 8,
+        "power-on boot-up and the one after reset communication"
+    );
+    let sdo = msgs
+        .iter()
+        .filter(|m| matches!(m, Message::SdoRequest(..)))
+        .count();
+    assert_eq!(sdo, 32);
+}
+
+#[test]
+fn setpoints_reach_each_drive_and_feedback_echoes_the_counter() {
+    let mut bus = Bus::new();
+    bus.bring_up();
+    for k in 0..300 {
+        let f = k as f64;
+        bus.cycle([f, -f, 2.0 * f, 5000.0]);
+        let c = bus.master.current_counter().unwrap();
+        assert_eq!(c as usize, (k % 240) + 1);
+        for (i, fb) in bus.master.feedback().iter().enumerate() {
+            let fb = fb.unwrap();
+            assert_eq!(fb.counter, c);
+            assert!((fb.position::<f64>() - Bus::sample(i).position_m).abs() < 1e-6);
+        }
+        let want = [f, -f, 2.0 * f, 1200.0];
+        for (d, w) in bus.drives.iter().zip(want) {
+            match d.command::<f64>() {
+                DriveCommand::Force(x) => assert!((x - w).abs() < 0.051, "{x} vs {w}"),
+                DriveCommand::Hold => panic!("drive holds"),
+            }
+        }
+    }
+    let s = bus.master.stats();
+    assert_eq!(
+        (s.syncs, s.complete_cycles, s.late_feedback, s.malformed),
+        (300, 300, 0, 0)
+    );
+    // Drive 4's status reports the saturation from the second cycle on.
+    let fb4 = bus.master.feedback()[3].unwrap();
+    assert_eq!(fb4.status & status::LIMITED, 0, "master saturates first");
+    assert_ne!(fb4.status & status::ENABLED, 0);
+}
+
+#[test]
+fn missing_setpoints_make_the_drive_hold() {
+    let mut bus = Bus::new();
+    bus.bring_up();
+    bus.cycle([1.0; 4]);
+    for _ in 0..3 {
+        let sync: CanFrame = bus.master.sync().unwrap();
+        bus.deliver(std::vec![(None, sync)]);
+    }
+    assert!(matches!(
+        bus.drives[0].command::<f64>(),
+        DriveCommand::Force(_)
+    ));
+    let sync: CanFrame = bus.master.sync().unwrap();
+    bus.deliver(std::vec![(None, sync)]);
+    assert_eq!(bus.drives[0].command::<f64>(), DriveCommand::Hold);
+    let sync: CanFrame = bus.master.sync().unwrap();
+    bus.deliver(std::vec![(None, sync)]);
+    assert_ne!(bus.master.feedback()[0].unwrap().status & status::HOLD, 0);
+}
+
+#[test]
+fn master_heartbeat_lost_sends_emcy_and_holds() {
+    let mut bus = Bus::new();
+    bus.bring_up();
+    bus.cycle([1.0; 4]);
+    bus.master_silent = true;
+    let before = bus.log.len();
+    bus.run_until(200_000, |b| {
+        b.drives
+            .iter()
+            .all(|d| d.state() != DriveState::Operational)
+    });
+    for d in &bus.drives {
+        assert_eq!(d.state(), DriveState::PreOperational);
+        assert_eq!(d.command::<f64>(), DriveCommand::Hold);
+    }
+    let emcys = bus.log[before..]
+        .iter()
+        .filter(|f| matches!(Message::decode(*f), Ok(Message::Emcy(e)) if e.code == 0x8130))
+        .count();
+    assert_eq!(emcys, 4);
+    // The master sees them leave Operational.
+    assert!(matches!(bus.master.phase(), Phase::Fault(_)));
+}
+
+#[test]
+fn a_silent_drive_is_a_master_fault() {
+    let mut bus = Bus::new();
+    bus.bring_up();
+    bus.cut.push(2);
+    bus.run_until(500_000, |b| matches!(b.master.phase(), Phase::Fault(_)));
+    assert_eq!(
+        bus.master.phase(),
+        Phase::Fault(MasterFault::HeartbeatLost { node: n(3) })
+    );
+}
+
+#[test]
+fn shutdown_stops_all_drives() {
+    let mut bus = Bus::new();
+    bus.bring_up();
+    bus.cycle([3.0; 4]);
+    bus.master.shutdown(bus.now);
+    bus.run_until(100_000, |b| b.master.phase() == Phase::Stopped);
+    assert_eq!(bus.master.phase(), Phase::Stopped);
+    assert!(!bus.master.stop_timed_out());
+    for d in &bus.drives {
+        assert_eq!(d.state(), DriveState::Stopped);
+        assert_eq!(d.command::<f64>(), DriveCommand::Hold);
+    }
+}
+
+#[test]
+fn boot_timeout_names_the_missing_drive() {
+    let mut bus = Bus::new();
+    bus.cut.push(1);
+    bus.step_us(0);
+    bus.master.begin(0);
+    bus.run_until(3_000_000, |b| matches!(b.master.phase(), Phase::Fault(_)));
+    assert_eq!(
+        bus.master.phase(),
+        Phase::Fault(MasterFault::BootTimeout { missing: 0b0010 })
+    );
+}
+
+fn sdo(d: &mut DriveNode, req: SdoRequest) -> SdoResponse {
+    let f: CanFrame = req.encode(d.node()).unwrap();
+    let r = d.on_frame(&f, 0, &Bus::sample(0));
+    assert_eq!(r.frames.len(), 1);
+    SdoResponse::decode(&r.frames[0]).unwrap()
+}
+
+#[test]
+fn sdo_server_reads_writes_and_aborts() {
+    let mut d = DriveNode::new(DriveConfig::new(n(2)));
+    let _ = d.poll::<CanFrame>(0);
+    let a = object::FORCE_LIMIT;
+    assert_eq!(
+        sdo(&mut d, SdoRequest::Upload(a)),
+        SdoResponse::Upload(a, SdoData::u16(12000))
+    );
+    assert_eq!(
+        sdo(&mut d, SdoRequest::Download(a, SdoData::u16(8000))),
+        SdoResponse::Download(a)
+    );
+    assert_eq!(d.force_limit::<f64>(), 800.0);
+    assert_eq!(
+        sdo(&mut d, SdoRequest::Download(a, SdoData::u16(20001))),
+        SdoResponse::Abort(a, abort::VALUE_RANGE)
+    );
+    assert_eq!(
+        sdo(&mut d, SdoRequest::Download(a, SdoData::u32(100))),
+        SdoResponse::Abort(a, abort::LENGTH_MISMATCH)
+    );
+    let v = object::VENDOR_ID;
+    assert_eq!(
+        sdo(&mut d, SdoRequest::Download(v, SdoData::u32(1))),
+        SdoResponse::Abort(v, abort::READ_ONLY)
+    );
+    let x = super::sdo::ObjectAddress::new(0x6000, 0);
+    assert_eq!(
+        sdo(&mut d, SdoRequest::Upload(x)),
+        SdoResponse::Abort(x, abort::NO_OBJECT)
+    );
+    let y = super::sdo::ObjectAddress::new(0x1018, 9);
+    assert_eq!(
+        sdo(&mut d, SdoRequest::Upload(y)),
+        SdoResponse::Abort(y, abort::NO_SUBINDEX)
+    );
+    // Reset node restores the power-on force limit and sends a boot-up.
+    let reset: CanFrame = super::nmt::Nmt {
+        command: super::nmt::NmtCommand::ResetNode,
+        target: Some(n(2)),
+    }
+    .encode()
+    .unwrap();
+    let r = d.on_frame(&reset, 0, &Bus::sample(0));
+    assert!(r.frames.iter().any(
+        |f| matches!(Message::decode(f), Ok(Message::Heartbeat(h)) if h.state == NmtState::BootUp)
+    ));
+    assert_eq!(d.force_limit::<f64>(), 1200.0);
+    assert_eq!(d.state(), DriveState::PreOperational);
+}
+
+#[test]
+fn pdos_are_ignored_outside_operational_and_malformed_setpoints_flagged() {
+    let mut d = DriveNode::new(DriveConfig::new(n(1)));
+    let _ = d.poll::<CanFrame>(0);
+    let sync = CanFrame::standard(0x80, &[1]).unwrap();
+    assert!(d.on_frame(&sync, 0, &Bus::sample(0)).frames.is_empty());
+    let start = CanFrame::standard(0, &[1, 1]).unwrap();
+    let _ = d.on_frame(&start, 0, &Bus::sample(0));
+    assert_eq!(d.state(), DriveState::Operational);
+    let bad = CanFrame::standard(0x200, &[0; 7]).unwrap();
+    let r = d.on_frame(&bad, 0, &Bus::sample(0));
+    assert!(r.error.unwrap().is_malformed());
+    assert_eq!(d.command::<f64>(), DriveCommand::Hold);
+    let out = d.poll::<CanFrame>(10);
+    assert!(out
+        .iter()
+        .any(|f| matches!(Message::decode(f), Ok(Message::Emcy(e)) if e.code == 0x8210)));
+    // Another node's NMT does not concern drive 1.
+    let stop2 = CanFrame::standard(0, &[2, 2]).unwrap();
+    let _ = d.on_frame(&stop2, 0, &Bus::sample(0));
+    assert_eq!(d.state(), DriveState::Operational);
+}
