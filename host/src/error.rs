@@ -38,6 +38,9 @@ pub enum HostError {
         /// What is wrong.
         message: String,
     },
+    /// A CAN transport error.
+    #[error(transparent)]
+    Bus(#[from] crate::can::BusError),
     /// Anything else, already formatted.
     #[error("{0}")]
     Other(String),

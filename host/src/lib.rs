@@ -3,6 +3,7 @@
 //! The binary `host` is a thin shell over these modules; each command group
 //! lives in its own module under [`cli`].
 
+pub mod can;
 pub mod cli;
 pub mod error;
 pub mod params;

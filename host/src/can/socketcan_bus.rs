@@ -1,0 +1,205 @@
+//! SocketCAN (Linux) through the `socketcan` crate: classic frames, error
+//! frames enabled, read timeouts, kernel acceptance filters, bus-off
+//! visible (as a received [`BusCondition::BusOff`] and as
+//! [`BusError::BusOff`] on send until the controller restarts).
+//!
+//! A kernel without CAN support (no `AF_CAN`, as on this project's build
+//! machine and CI) fails at [`SocketCanBus::open`] with a clear error.
+
+use super::{BusCondition, BusError, Filter, Received, TimedFrame, Transport};
+use shoulder_core::protocol::CanFrame;
+use socketcan::errors::ControllerProblem;
+use socketcan::{CanError, CanFilter, CanSocket, Socket, SocketOptions};
+use std::io::ErrorKind;
+use std::time::{Duration, Instant, UNIX_EPOCH};
+
+/// An open SocketCAN raw socket.
+pub struct SocketCanBus {
+    socket: CanSocket,
+    iface: String,
+    timeout: Option<Duration>,
+    bus_off: bool,
+}
+
+/// `errno` of "address family not supported".
+const EAFNOSUPPORT: i32 = 97;
+/// `errno` of "no buffer space available" (TX queue full).
+const ENOBUFS: i32 = 105;
+/// `errno` of "network is down" (interface down or bus-off).
+const ENETDOWN: i32 = 100;
+
+fn open_error(iface: &str, e: &std::io::Error) -> BusError {
+    let reason = match e.raw_os_error() {
+        Some(EAFNOSUPPORT) => "this kernel has no SocketCAN (AF_CAN not supported); load the \
+                              can, can_raw and vcan modules, or run inside the project's VM \
+                              (docs/can.md), or use --iface virtual"
+            .to_string(),
+        Some(19) => format!("no such interface ({e}); create it with `ip link add dev {iface} type vcan && ip link set up {iface}`"),
+        _ => e.to_string(),
+    };
+    BusError::Open {
+        iface: iface.to_string(),
+        reason,
+    }
+}
+
+impl SocketCanBus {
+    /// Opens `iface` with error frames enabled and a 100 ms write timeout.
+    pub fn open(iface: &str) -> Result<Self, BusError> {
+        let socket = CanSocket::open(iface).map_err(|e| open_error(iface, &e))?;
+        let io = |source| BusError::Io {
+            iface: iface.to_string(),
+            source,
+        };
+        socket.set_error_filter_accept_all().map_err(io)?;
+        socket
+            .set_write_timeout(Duration::from_millis(100))
+            .map_err(io)?;
+        Ok(SocketCanBus {
+            socket,
+            iface: iface.to_string(),
+            timeout: None,
+            bus_off: false,
+        })
+    }
+
+    fn io(&self, source: std::io::Error) -> BusError {
+        BusError::Io {
+            iface: self.iface.clone(),
+            source,
+        }
+    }
+}
+
+/// The condition an error frame reports.
+fn condition(err: CanError, bits: u32) -> BusCondition {
+    match err {
+        CanError::BusOff => BusCondition::BusOff,
+        CanError::Restarted => BusCondition::Restarted,
+        CanError::ControllerProblem(p) => {
+            match p {
+                ControllerProblem::ReceiveErrorPassive
+                | ControllerProblem::TransmitErrorPassive => BusCondition::Passive,
+                ControllerProblem::ReceiveErrorWarning
+                | ControllerProblem::TransmitErrorWarning => BusCondition::Warning,
+                ControllerProblem::Active => BusCondition::Active,
+                _ => BusCondition::Other(bits),
+            }
+        }
+        _ => BusCondition::Other(bits),
+    }
+}
+
+impl Transport for SocketCanBus {
+    fn send(&mut self, frame: &CanFrame) -> Result<(), BusError> {
+        if self.bus_off {
+            return Err(BusError::BusOff {
+                iface: self.iface.clone(),
+            });
+        }
+        let Some(f) = frame.to_frame::<socketcan::CanFrame>() else {
+            return Err(self.io(std::io::Error::new(
+                ErrorKind::InvalidInput,
+                "frame not representable",
+            )));
+        };
+        // A full TX queue answers ENOBUFS at once: retry for up to 10 ms.
+        let start = Instant::now();
+        loop {
+            match self.socket.write_frame(&f) {
+                Ok(()) => return Ok(()),
+                Err(e)
+                    if e.raw_os_error() == Some(ENOBUFS)
+                        && start.elapsed() < Duration::from_millis(10) =>
+                {
+                    std::thread::sleep(Duration::from_micros(100));
+                }
+                Err(e) if e.raw_os_error() == Some(ENETDOWN) => {
+                    return Err(BusError::BusOff {
+                        iface: self.iface.clone(),
+                    })
+                }
+                Err(e) => return Err(self.io(e)),
+            }
+        }
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<Received>, BusError> {
+        let timeout = timeout.max(Duration::from_micros(1));
+        if self.timeout != Some(timeout) {
+            self.socket
+                .set_read_timeout(timeout)
+                .map_err(|e| self.io(e))?;
+            self.timeout = Some(timeout);
+        }
+        let (frame, t) = match self.socket.read_frame_with_timestamp() {
+            Ok(x) => x,
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+                return Ok(None)
+            }
+            Err(e) => return Err(self.io(e)),
+        };
+        let time = t.duration_since(UNIX_EPOCH).unwrap_or_default();
+        Ok(Some(match frame {
+            socketcan::CanFrame::Error(ef) => {
+                let bits = ef.error_bits();
+                let c = condition(ef.into_error(), bits);
+                match c {
+                    BusCondition::BusOff => self.bus_off = true,
+                    BusCondition::Restarted | BusCondition::Active => self.bus_off = false,
+                    _ => {}
+                }
+                Received::Error(time, c)
+            }
+            other => Received::Frame(TimedFrame {
+                time,
+                frame: CanFrame::from_frame(&other),
+            }),
+        }))
+    }
+
+    fn set_filters(&mut self, filters: &[Filter]) -> Result<(), BusError> {
+        let r = if filters.is_empty() {
+            self.socket.set_filter_accept_all()
+        } else {
+            let f: Vec<CanFilter> = filters
+                .iter()
+                .map(|f| CanFilter::new(f.id, f.mask))
+                .collect();
+            self.socket.set_filters(&f)
+        };
+        r.map_err(|e| self.io(e))
+    }
+
+    fn set_receive_own(&mut self, on: bool) -> Result<(), BusError> {
+        self.socket.set_recv_own_msgs(on).map_err(|e| self.io(e))
+    }
+
+    fn name(&self) -> &str {
+        &self.iface
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// On a kernel without AF_CAN (this machine, CI) opening fails with a
+    /// message that says so; with CAN (the VM) a missing interface is named.
+    #[test]
+    fn open_fails_clearly_without_can() {
+        match SocketCanBus::open("shoulder-none0") {
+            Ok(_) => panic!("interface shoulder-none0 should not exist"),
+            Err(e) => {
+                let msg = e.to_string();
+                assert!(msg.contains("shoulder-none0"), "{msg}");
+                assert!(
+                    msg.contains("AF_CAN")
+                        || msg.contains("no such interface")
+                        || msg.contains("No such device"),
+                    "{msg}"
+                );
+            }
+        }
+    }
+}
