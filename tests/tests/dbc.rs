@@ -250,9 +250,9 @@ fn random_values_round_trip_codec_to_dbc_and_back() {
             let forces: [f64; 4] = std::array::from_fn(|_| r.gen_range(-1300.0..1300.0));
             let (sp, _) = ForceSetpoints::saturating(&forces, 1200.0).unwrap();
             let f: CanFrame = sp.encode().unwrap();
-            for i in 0..4 {
+            for (i, force) in forces.iter().enumerate() {
                 let v = unpack(signal(sp_msg, &format!("Force{}", i + 1)), f.data());
-                let want = forces[i].clamp(-1200.0, 1200.0);
+                let want = force.clamp(-1200.0, 1200.0);
                 assert!((v - want).abs() <= 0.05 + 1e-9, "{v} vs {want}");
                 assert_eq!(v, sp.newtons::<f64>()[i]);
             }
