@@ -31,6 +31,8 @@
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
+// `!(x > y)` is deliberate throughout: it is true for NaN, which is the point.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod fk;
 pub mod geometry;

@@ -74,7 +74,11 @@ pub fn least_squares<T: Real>(
             let trial = theta + delta;
             let (c_new, r_new, j_new) = evaluate(geometry, lengths, &trial);
             let step = delta.amax();
-            if c_new.finite() && c_new < cost {
+            // Rounding of the cost: each residual carries about eps * l of
+            // error, so the cost about eps * |r| * l. A step whose cost change
+            // is below that is accepted: the cost cannot tell, the step can.
+            let noise = T::eps() * T::c(16.0) * (cost + (cost * T::c(2.0)).sqrt() * scale);
+            if c_new.finite() && c_new <= cost + noise {
                 theta = trial;
                 cost = c_new;
                 resid = r_new;
@@ -84,16 +88,6 @@ pub fn least_squares<T: Real>(
                 if step <= opts.step_tolerance {
                     converged = true;
                 }
-                break;
-            }
-            // No descent possible at the resolution of the scalar (the step
-            // is below tolerance, or the cost change is rounding noise):
-            // theta is the optimum to working precision.
-            // Rounding of the cost: each residual carries about eps * l of
-            // error, so the cost about eps * |r| * l.
-            let noise = T::eps() * T::c(16.0) * (cost + (cost * T::c(2.0)).sqrt() * scale);
-            if step <= opts.step_tolerance || (c_new.finite() && c_new - cost <= noise) {
-                converged = true;
                 break;
             }
             mu *= T::c(6.0);
