@@ -174,22 +174,35 @@ fn euler_rate_matrix_matches_rotation_derivative() {
 fn condition_number_stays_in_design_range() {
     let g = Geometry::<f64>::default();
     let mut rng = rng(6);
-    let (mut cmin, mut cmax) = (f64::MAX, 0.0f64);
-    for _ in 0..5000 {
-        let p = random_pose(&mut rng, &g, 1.0);
-        let j = kinematics::jacobian(&g, &p);
-        let c = kinematics::condition_number(&j);
-        // Independent: SVD from nalgebra.
-        let svd = j.svd(false, false);
-        let s = svd.singular_values;
-        let want = s.max() / s.min();
-        assert!((c - want).abs() < 1e-9 * want, "{c} vs {want}");
-        cmin = cmin.min(c);
-        cmax = cmax.max(c);
+    let lim = g.workspace_limit();
+    // Random poses plus the eight corners of the cube, where the extremes are.
+    let mut poses: Vec<Pose<f64>> = (0..5000).map(|_| random_pose(&mut rng, &g, 1.0)).collect();
+    for c in 0..8 {
+        let s = |bit: usize| if c & bit == 0 { -lim } else { lim };
+        poses.push(Pose::new(s(1), s(2), s(4)));
     }
-    // DESIGN.md: between about 7 and 14 over the workspace.
-    assert!(cmin > 6.0 && cmin < 8.5, "cmin {cmin}");
-    assert!(cmax > 12.0 && cmax < 15.0, "cmax {cmax}");
+    let mut range_j = (f64::MAX, 0.0f64);
+    let mut range_jt = (f64::MAX, 0.0f64);
+    for p in &poses {
+        for (j, range) in [
+            (kinematics::jacobian(&g, p), &mut range_j),
+            (kinematics::jacobian_theta(&g, p), &mut range_jt),
+        ] {
+            let c = kinematics::condition_number(&j);
+            // Independent: SVD from nalgebra.
+            let s = j.svd(false, false).singular_values;
+            let want = s.max() / s.min();
+            assert!((c - want).abs() < 1e-9 * want, "{c} vs {want}");
+            range.0 = range.0.min(c);
+            range.1 = range.1.max(c);
+        }
+    }
+    // DESIGN.md: "between about 7 and 14" over the workspace; that is the
+    // figure of J_theta (angle rates). J (angular velocity) spans 6.8 to 9.7.
+    assert!(range_jt.0 > 6.0 && range_jt.0 < 7.5, "J_theta min {}", range_jt.0);
+    assert!(range_jt.1 > 13.0 && range_jt.1 < 14.5, "J_theta max {}", range_jt.1);
+    assert!(range_j.0 > 6.0 && range_j.0 < 7.5, "J min {}", range_j.0);
+    assert!(range_j.1 > 9.0 && range_j.1 < 10.5, "J max {}", range_j.1);
 }
 
 #[test]

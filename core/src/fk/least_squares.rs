@@ -1,7 +1,7 @@
 //! Damped Gauss-Newton (Levenberg-Marquardt) least-squares forward
 //! kinematics on all four legs.
 
-use super::{assess, closed_form, invalid, lengths_valid, FkOptions, FkSolution, FkStatus};
+use super::{assess, closed_form, invalid, lengths_valid, FkOptions, FkSolution};
 use crate::geometry::Geometry;
 use crate::kinematics::{self, LegLengths, Pose};
 use crate::real::Real;
@@ -101,11 +101,7 @@ pub fn least_squares<T: Real>(
     }
     let pose = Pose::from_vector(&theta);
     let r = kinematics::rotation(&pose);
-    let mut sol = assess(geometry, lengths, pose, &r, iterations, converged, opts);
-    if sol.status == FkStatus::Inconsistent && !pose.is_finite() {
-        sol.pose = start;
-    }
-    sol
+    assess(geometry, lengths, pose, &r, iterations, converged, opts)
 }
 
 /// Cost `0.5 |r|^2`, residual `r = l(theta) - m` and `J_theta` at `theta`.

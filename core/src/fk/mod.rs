@@ -76,7 +76,7 @@ pub struct FkOptions<T> {
     /// Default 0.5 mm: far above LVDT noise (1 um), far below a sensor fault.
     pub max_residual: T,
     /// Largest Jacobian condition number for a pose that is not near-singular.
-    /// Default 50 (the workspace spans about 7 to 14).
+    /// Default 50 (over the workspace `J` spans 6.8 to 9.7).
     pub max_condition: T,
     /// Least squares: iteration limit. Default 20.
     pub max_iterations: u8,
