@@ -199,8 +199,16 @@ fn condition_number_stays_in_design_range() {
     }
     // DESIGN.md: "between about 7 and 14" over the workspace; that is the
     // figure of J_theta (angle rates). J (angular velocity) spans 6.8 to 9.7.
-    assert!(range_jt.0 > 6.0 && range_jt.0 < 7.5, "J_theta min {}", range_jt.0);
-    assert!(range_jt.1 > 13.0 && range_jt.1 < 14.5, "J_theta max {}", range_jt.1);
+    assert!(
+        range_jt.0 > 6.0 && range_jt.0 < 7.5,
+        "J_theta min {}",
+        range_jt.0
+    );
+    assert!(
+        range_jt.1 > 13.0 && range_jt.1 < 14.5,
+        "J_theta max {}",
+        range_jt.1
+    );
     assert!(range_j.0 > 6.0 && range_j.0 < 7.5, "J min {}", range_j.0);
     assert!(range_j.1 > 9.0 && range_j.1 < 10.5, "J max {}", range_j.1);
 }
