@@ -12,7 +12,7 @@ use shoulder_core::protocol::cob_id::{self, CobId};
 use shoulder_core::protocol::emcy::Emcy;
 use shoulder_core::protocol::heartbeat::Heartbeat;
 use shoulder_core::protocol::nmt::{Nmt, NmtCommand, NmtState};
-use shoulder_core::protocol::pdo::{self, Feedback, ForceSetpoints};
+use shoulder_core::protocol::pdo::{self, Feedback, RawSetpoints};
 use shoulder_core::protocol::sdo::{ObjectAddress, SdoData, SdoRequest, SdoResponse};
 use shoulder_core::protocol::sync::Sync;
 use shoulder_core::protocol::{CanFrame, DecodeError, Malformed, Message, NodeId, MASTER_NODE_ID};
@@ -248,7 +248,7 @@ fn random_values_round_trip_codec_to_dbc_and_back() {
         for _ in 0..2000 {
             // Setpoints: codec encodes, the DBC decodes.
             let forces: [f64; 4] = std::array::from_fn(|_| r.gen_range(-1300.0..1300.0));
-            let (sp, _) = ForceSetpoints::saturating(&forces, 1200.0).unwrap();
+            let (sp, _) = RawSetpoints::saturating(&forces, 1200.0).unwrap();
             let f: CanFrame = sp.encode().unwrap();
             for (i, force) in forces.iter().enumerate() {
                 let v = unpack(signal(sp_msg, &format!("Force{}", i + 1)), f.data());
@@ -262,7 +262,7 @@ fn random_values_round_trip_codec_to_dbc_and_back() {
                 .collect();
             let refs: Vec<(&str, f64)> = vals.iter().map(|(n, v)| (n.as_str(), *v)).collect();
             let g = CanFrame::standard(cob_id::RPDO_SETPOINTS, &pack(sp_msg, &refs)).unwrap();
-            assert_eq!(ForceSetpoints::decode(&g).unwrap(), sp);
+            assert_eq!(RawSetpoints::decode(&g).unwrap(), sp);
 
             // Feedback of a random drive.
             let i: u8 = r.gen_range(1..=4);

@@ -23,7 +23,7 @@ use super::cob_id::{CobId, MASTER_NODE_ID};
 use super::emcy::{code, register, Emcy};
 use super::heartbeat::{Heartbeat, HeartbeatConsumer, HeartbeatProducer, Liveness};
 use super::nmt::{Nmt, NmtCommand, NmtState};
-use super::pdo::{self, status, Feedback, ForceSetpoints};
+use super::pdo::{self, status, Feedback, RawSetpoints};
 use super::sdo::{abort, ObjectAddress, SdoData, SdoRequest, SdoResponse};
 use super::sync::Sync;
 use super::{standard_id, DecodeError, NodeId};
@@ -339,7 +339,7 @@ impl DriveNode {
                 Sync::decode(frame).map(|s| self.on_sync(s.counter, sample, &mut r.frames))
             }
             CobId::Setpoints if self.state == DriveState::Operational => {
-                match ForceSetpoints::decode(frame) {
+                match RawSetpoints::decode(frame) {
                     Ok(sp) => {
                         self.on_setpoints(&sp);
                         Ok(())
@@ -464,7 +464,7 @@ impl DriveNode {
         }
     }
 
-    fn on_setpoints(&mut self, sp: &ForceSetpoints) {
+    fn on_setpoints(&mut self, sp: &RawSetpoints) {
         let i = self.config.node.get() as usize;
         if !(1..=super::cob_id::DRIVES).contains(&i) {
             return;

@@ -30,7 +30,7 @@ use super::drive::{Identity, Outbox};
 use super::emcy::Emcy;
 use super::heartbeat::{Heartbeat, HeartbeatConsumer, HeartbeatProducer};
 use super::nmt::{Nmt, NmtCommand, NmtState};
-use super::pdo::{self, Feedback, ForceSetpoints};
+use super::pdo::{self, Feedback, RawSetpoints};
 use super::sdo::{object, ObjectAddress, SdoData, SdoRequest, SdoResponse};
 use super::sync::{Sync, SyncCounter};
 use super::{standard_id, DecodeError, EncodeError, NodeId};
@@ -656,7 +656,7 @@ impl Master {
         if self.phase != Phase::Operational {
             return Err(EncodeError::FrameRejected);
         }
-        let (sp, saturated) = ForceSetpoints::saturating(forces, self.force_limit::<T>())?;
+        let (sp, saturated) = RawSetpoints::saturating(forces, self.force_limit::<T>())?;
         Ok((sp.encode()?, saturated))
     }
 }

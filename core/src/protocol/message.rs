@@ -4,7 +4,7 @@ use super::cob_id::CobId;
 use super::emcy::Emcy;
 use super::heartbeat::Heartbeat;
 use super::nmt::Nmt;
-use super::pdo::{Feedback, ForceSetpoints};
+use super::pdo::{Feedback, RawSetpoints};
 use super::sdo::{SdoRequest, SdoResponse};
 use super::sync::Sync;
 use super::{standard_id, DecodeError, EncodeError, NodeId};
@@ -21,7 +21,7 @@ pub enum Message {
     /// Drive feedback TPDO.
     Feedback(Feedback),
     /// Broadcast setpoint RPDO.
-    Setpoints(ForceSetpoints),
+    Setpoints(RawSetpoints),
     /// SDO request to a node.
     SdoRequest(NodeId, SdoRequest),
     /// SDO response from a node.
@@ -39,7 +39,7 @@ impl Message {
             CobId::Sync => Message::Sync(Sync::decode(frame)?),
             CobId::Emcy(n) => Message::Emcy(Emcy::decode(n, frame)?),
             CobId::Feedback(n) => Message::Feedback(Feedback::decode(n, frame)?),
-            CobId::Setpoints => Message::Setpoints(ForceSetpoints::decode(frame)?),
+            CobId::Setpoints => Message::Setpoints(RawSetpoints::decode(frame)?),
             CobId::SdoRequest(n) => Message::SdoRequest(n, SdoRequest::decode(frame)?),
             CobId::SdoResponse(n) => Message::SdoResponse(n, SdoResponse::decode(frame)?),
             CobId::Heartbeat(n) => Message::Heartbeat(Heartbeat::decode(n, frame)?),

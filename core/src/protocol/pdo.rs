@@ -92,20 +92,20 @@ fn check_force(raw: i16, signal: Signal) -> Result<i16, DecodeError> {
 
 /// The four force setpoints (raw, 0.1 N per bit), index `i` for drive `i+1`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct ForceSetpoints {
+pub struct RawSetpoints {
     /// Raw forces, each within ±[`FORCE_RAW_MAX`].
     raw: [i16; DRIVES],
 }
 
-impl ForceSetpoints {
+impl RawSetpoints {
     /// Zero force on every drive.
-    pub const ZERO: ForceSetpoints = ForceSetpoints { raw: [0; DRIVES] };
+    pub const ZERO: RawSetpoints = RawSetpoints { raw: [0; DRIVES] };
 
     /// From raw values; `None` if one is beyond ±[`FORCE_RAW_MAX`].
     pub fn from_raw(raw: [i16; DRIVES]) -> Option<Self> {
         raw.iter()
             .all(|r| r.unsigned_abs() <= FORCE_RAW_MAX as u16)
-            .then_some(ForceSetpoints { raw })
+            .then_some(RawSetpoints { raw })
     }
 
     /// From forces in N, each saturated to `±limit` (itself clamped to
@@ -135,7 +135,7 @@ impl ForceSetpoints {
             let lim_raw = libm::floor(limit / FORCE_FACTOR_N + 1e-9);
             *r = to_raw(c, FORCE_FACTOR_N, -lim_raw, lim_raw) as i16;
         }
-        Ok((ForceSetpoints { raw }, saturated))
+        Ok((RawSetpoints { raw }, saturated))
     }
 
     /// From forces in N; any force beyond ±[`FORCE_RANGE_N`] or not finite
@@ -191,7 +191,7 @@ impl ForceSetpoints {
                 Signal::ForceSetpoint(i as u8),
             )?;
         }
-        Ok(ForceSetpoints { raw })
+        Ok(RawSetpoints { raw })
     }
 }
 
@@ -302,13 +302,13 @@ mod tests {
     #[test]
     fn setpoints_bytes_are_little_endian_tenths_of_newton() {
         let (sp, sat) =
-            ForceSetpoints::saturating(&[100.0f64, -0.1, 1199.94, -1200.0], 1200.0).unwrap();
+            RawSetpoints::saturating(&[100.0f64, -0.1, 1199.94, -1200.0], 1200.0).unwrap();
         assert!(!sat);
         assert_eq!(sp.raw(), [1000, -1, 11999, -12000]);
         let f: CanFrame = sp.encode().unwrap();
         assert_eq!(f.raw_id(), 0x200);
         assert_eq!(f.data(), &[0xE8, 0x03, 0xFF, 0xFF, 0xDF, 0x2E, 0x20, 0xD1]);
-        assert_eq!(ForceSetpoints::decode(&f), Ok(sp));
+        assert_eq!(RawSetpoints::decode(&f), Ok(sp));
         assert_eq!(sp.force_of::<f64>(n(1)), Some(100.0));
         assert_eq!(sp.force_of::<f64>(n(5)), None);
     }
@@ -316,22 +316,22 @@ mod tests {
     #[test]
     fn setpoints_saturate_at_the_limit_and_refuse_nan() {
         let (sp, sat) =
-            ForceSetpoints::saturating(&[5000.0f32, -5000.0, 0.0, 1200.04], 1200.0).unwrap();
+            RawSetpoints::saturating(&[5000.0f32, -5000.0, 0.0, 1200.04], 1200.0).unwrap();
         assert!(sat);
         assert_eq!(sp.raw(), [12000, -12000, 0, 12000]);
         for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
             assert_eq!(
-                ForceSetpoints::saturating(&[0.0, 0.0, bad, 0.0], 1200.0),
+                RawSetpoints::saturating(&[0.0, 0.0, bad, 0.0], 1200.0),
                 Err(EncodeError::NotFinite {
                     signal: Signal::ForceSetpoint(2)
                 })
             );
         }
         // A NaN limit means no force at all.
-        let (sp, _) = ForceSetpoints::saturating(&[10.0f64; 4], f64::NAN).unwrap();
-        assert_eq!(sp, ForceSetpoints::ZERO);
+        let (sp, _) = RawSetpoints::saturating(&[10.0f64; 4], f64::NAN).unwrap();
+        assert_eq!(sp, RawSetpoints::ZERO);
         assert_eq!(
-            ForceSetpoints::try_from_newtons(&[0.0f64, 2000.1, 0.0, 0.0]),
+            RawSetpoints::try_from_newtons(&[0.0f64, 2000.1, 0.0, 0.0]),
             Err(EncodeError::OutOfRange {
                 signal: Signal::ForceSetpoint(1)
             })
@@ -343,11 +343,11 @@ mod tests {
         let raw = 20_001i16.to_le_bytes();
         let f = CanFrame::standard(0x200, &[0, 0, 0, 0, 0, 0, raw[0], raw[1]]).unwrap();
         assert_eq!(
-            ForceSetpoints::decode(&f),
+            RawSetpoints::decode(&f),
             Err(DecodeError::out_of_range(Signal::ForceSetpoint(3), 20_001))
         );
         let f = CanFrame::standard(0x200, &[0; 6]).unwrap();
-        assert!(ForceSetpoints::decode(&f).unwrap_err().is_malformed());
+        assert!(RawSetpoints::decode(&f).unwrap_err().is_malformed());
     }
 
     #[test]
