@@ -25,6 +25,73 @@ pub const fn frame_bits_unstuffed(bytes: u8) -> u32 {
     34 + 8 * s + 13
 }
 
+/// The exact length in bits of a standard-id data or remote frame on the
+/// wire: the CRC-15 is computed and stuff bits are inserted after every five
+/// equal bits from SOF to the end of the CRC; CRC delimiter, ACK, EOF and the
+/// 3-bit interframe space add 13 bits. Used to measure the load of a
+/// capture. `data` longer than 8 bytes is cut to 8.
+pub fn frame_bits_exact(id: u16, data: &[u8], remote: bool, dlc: u8) -> u32 {
+    let data = &data[..data.len().min(8)];
+    let dlc = if remote { dlc.min(8) } else { data.len() as u8 };
+    // Up to 19 + 64 + 15 = 98 bits; a u128 holds them MSB first.
+    let mut bits: u128 = 0;
+    let mut n = 0u32;
+    let mut put = |v: u32, width: u32| {
+        for k in (0..width).rev() {
+            bits = (bits << 1) | ((v >> k) & 1) as u128;
+            n += 1;
+        }
+    };
+    put(0, 1); // SOF
+    put((id & 0x7FF) as u32, 11);
+    put(remote as u32, 1); // RTR
+    put(0, 1); // IDE
+    put(0, 1); // r0
+    put(dlc as u32, 4);
+    if !remote {
+        for &b in data {
+            put(b as u32, 8);
+        }
+    }
+    let crc = crc15(bits, n);
+    let total = n + 15;
+    let stream = (bits << 15) | crc as u128;
+    let mut stuff = 0u32;
+    let mut run = 0u32;
+    let mut last = 2u32;
+    for k in (0..total).rev() {
+        let bit = ((stream >> k) & 1) as u32;
+        if bit == last {
+            run += 1;
+        } else {
+            last = bit;
+            run = 1;
+        }
+        if run == 5 {
+            stuff += 1;
+            // The stuff bit is the complement and starts a new run.
+            last ^= 1;
+            run = 1;
+        }
+    }
+    total + stuff + 13
+}
+
+/// CRC-15/CAN (polynomial `0x4599`, initial value 0) of the `n` low bits of
+/// `bits`, most significant first.
+fn crc15(bits: u128, n: u32) -> u32 {
+    let mut crc: u32 = 0;
+    for k in (0..n).rev() {
+        let bit = ((bits >> k) & 1) as u32;
+        let top = (crc >> 14) & 1;
+        crc = (crc << 1) & 0x7FFF;
+        if bit ^ top == 1 {
+            crc ^= 0x4599;
+        }
+    }
+    crc
+}
+
 /// A frame sent periodically.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PeriodicFrame {
@@ -120,6 +187,34 @@ mod tests {
         // Davis et al. 2007: 135 bits for 8 bytes with 11-bit ids.
         assert_eq!(frame_bits_worst(8), 135);
         assert_eq!(frame_bits_unstuffed(8), 111);
+    }
+
+    #[test]
+    fn exact_length_by_hand_and_within_the_bounds() {
+        // All-zero frame: 34 zero bits (CRC of zeros is 0), a stuff bit after
+        // every 5 equal bits, the stuff bit starting the next run: 6 stuff
+        // bits; 34 + 6 + 13 = 53.
+        assert_eq!(frame_bits_exact(0, &[], false, 0), 53);
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        for _ in 0..20_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let len = (x % 9) as usize;
+            let bytes = x.to_le_bytes();
+            let id = ((x >> 40) & 0x7FF) as u16;
+            let b = frame_bits_exact(id, &bytes[..len], false, 0);
+            assert!(b >= frame_bits_unstuffed(len as u8), "{b}");
+            assert!(b <= frame_bits_worst(len as u8), "{b}");
+        }
+    }
+
+    #[test]
+    fn crc15_of_a_known_frame() {
+        // Independent bitwise CRC-15/CAN check value: the CRC of the ASCII
+        // string "123456789" is 0x059E (the catalogue check of CRC-15/CAN).
+        let bits = b"123456789".iter().fold(0u128, |a, &b| (a << 8) | b as u128);
+        assert_eq!(crc15(bits, 72), 0x059E);
     }
 
     #[test]

@@ -7,6 +7,7 @@
 pub mod candump;
 pub mod describe;
 pub mod socketcan_bus;
+pub mod stats;
 pub mod virtual_bus;
 
 use shoulder_core::protocol::CanFrame;

@@ -29,8 +29,9 @@ const ENOBUFS: i32 = 105;
 const ENETDOWN: i32 = 100;
 
 fn open_error(iface: &str, e: &std::io::Error) -> BusError {
+    let no_can = !std::path::Path::new("/proc/net/can").exists();
     let reason = match e.raw_os_error() {
-        Some(EAFNOSUPPORT) => "this kernel has no SocketCAN (AF_CAN not supported); load the \
+        Some(EAFNOSUPPORT) | Some(19) if no_can => "this kernel has no SocketCAN (AF_CAN not supported); load the \
                               can, can_raw and vcan modules, or run inside the project's VM \
                               (docs/can.md), or use --iface virtual"
             .to_string(),

@@ -1,6 +1,7 @@
 //! The `host` command line. Each command group has its own module; this one
 //! only holds the top-level parser and the dispatch.
 
+pub mod can;
 pub mod kin;
 
 use crate::error::Result;
@@ -18,6 +19,10 @@ pub struct Cli {
     /// Machine-readable JSON output instead of text.
     #[arg(long, global = true)]
     pub json: bool,
+    /// CAN interface: a SocketCAN interface (vcan0, can0) or `virtual`
+    /// (the in-process bus; `run` then starts the simulated shoulder on it).
+    #[arg(long, global = true, value_name = "IFACE", default_value = "vcan0")]
+    pub iface: String,
     /// The command.
     #[command(subcommand)]
     pub command: Command,
@@ -31,6 +36,18 @@ pub enum Command {
     Kin(kin::KinCommand),
     /// Print the default parameter file (or the one given with --params).
     Params,
+    /// CAN: live traffic decoded, per-node rates, bus load.
+    Monitor(can::MonitorArgs),
+    /// CAN: record traffic as a candump -L log.
+    Dump(can::DumpArgs),
+    /// CAN: send a candump -L log with its original timing.
+    Replay(can::ReplayArgs),
+    /// CAN: send one frame (cansend syntax, 123#DEADBEEF).
+    Send(can::SendArgs),
+    /// CAN: the nodes present (heartbeat, SDO identity).
+    Scan(can::ScanArgs),
+    /// Decode a candump -L log offline and check it (no interface needed).
+    Decode(can::DecodeArgs),
 }
 
 /// Runs a parsed command line, writing its output to `out`.
@@ -38,6 +55,16 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
     let params = Params::load_or_default(cli.params.as_deref())?;
     match &cli.command {
         Command::Kin(cmd) => kin::run(cmd, &params, cli.json, out),
+        Command::Monitor(a) => can::monitor(crate::can::open(&cli.iface)?.as_mut(), a, out),
+        Command::Dump(a) => can::dump(crate::can::open(&cli.iface)?.as_mut(), a, out),
+        Command::Replay(a) => can::replay(crate::can::open(&cli.iface)?.as_mut(), a, out),
+        Command::Send(a) => {
+            let frame = can::parse_send(a)?;
+            crate::can::open(&cli.iface)?.send(&frame)?;
+            Ok(())
+        }
+        Command::Scan(a) => can::scan(crate::can::open(&cli.iface)?.as_mut(), a, cli.json, out),
+        Command::Decode(a) => can::decode(a, cli.json, out),
         Command::Params => {
             let text = if cli.json {
                 serde_json::to_string_pretty(&params).unwrap_or_default() + "\n"

@@ -1,0 +1,394 @@
+//! `host --iface IFACE monitor|dump|replay|send|scan` and `host decode`.
+//!
+//! Each command is a function over a [`Transport`], so that the tests run
+//! them on the in-process virtual bus exactly as the binary runs them on
+//! SocketCAN.
+//!
+//! JSON (`--json`): `scan` prints
+//! `{"nodes": [{"node": n, "state": "operational"|..., "vendor": u32|null,
+//! "product": .., "revision": .., "serial": ..}]}`; `decode --summary`
+//! prints `{"frames", "seconds", "load", "malformed", "sync_gaps",
+//! "stale_feedback", "syncs", "per_node": {"1": count, ...}}`.
+
+use super::write_out;
+use crate::can::candump::{format_line, parse_frame, parse_log};
+use crate::can::describe::describe;
+use crate::can::stats::TrafficStats;
+use crate::can::{now, BusCondition, Filter, Received, TimedFrame, Transport};
+use crate::error::{HostError, Result};
+use clap::Args;
+use serde_json::json;
+use shoulder_core::protocol::cob_id::{CobId, HEARTBEAT_BASE, SDO_TX_BASE};
+use shoulder_core::protocol::heartbeat::Heartbeat;
+use shoulder_core::protocol::nmt::NmtState;
+use shoulder_core::protocol::sdo::{object, ObjectAddress, SdoRequest, SdoResponse};
+use shoulder_core::protocol::{CanFrame, Message, NodeId};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// `monitor` options.
+#[derive(Debug, Clone, Args)]
+pub struct MonitorArgs {
+    /// Stop after this many seconds (default: run until interrupted).
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Print only the once-per-second summaries, not every frame.
+    #[arg(long)]
+    pub stats_only: bool,
+    /// Bit rate for the bus load (bit/s).
+    #[arg(long, default_value_t = 1_000_000.0)]
+    pub bitrate: f64,
+}
+
+/// `dump` options.
+#[derive(Debug, Clone, Args)]
+pub struct DumpArgs {
+    /// Log file to write (default: standard output).
+    #[arg(long, short, value_name = "FILE")]
+    pub output: Option<PathBuf>,
+    /// Stop after this many seconds.
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Stop after this many frames.
+    #[arg(long, value_name = "N")]
+    pub count: Option<u64>,
+}
+
+/// `replay` options.
+#[derive(Debug, Clone, Args)]
+pub struct ReplayArgs {
+    /// A candump -L log file.
+    pub file: PathBuf,
+    /// Time scale: 2 replays twice as fast; 0 sends as fast as possible.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+}
+
+/// `send` options.
+#[derive(Debug, Clone, Args)]
+pub struct SendArgs {
+    /// The frame in cansend syntax: 123#DEADBEEF, 123#R, 1F334455#11.22.
+    pub frame: String,
+}
+
+/// `scan` options.
+#[derive(Debug, Clone, Args)]
+pub struct ScanArgs {
+    /// How long to listen for heartbeats (ms).
+    #[arg(long, default_value_t = 350)]
+    pub listen_ms: u64,
+    /// SDO response timeout (ms).
+    #[arg(long, default_value_t = 100)]
+    pub sdo_timeout_ms: u64,
+}
+
+/// `decode` options.
+#[derive(Debug, Clone, Args)]
+pub struct DecodeArgs {
+    /// A candump -L log file.
+    pub file: PathBuf,
+    /// Print only the summary and the checks, not every frame.
+    #[arg(long)]
+    pub summary: bool,
+    /// Bit rate for the bus load (bit/s).
+    #[arg(long, default_value_t = 1_000_000.0)]
+    pub bitrate: f64,
+    /// Exit with an error when a frame is unknown or malformed, a SYNC
+    /// counter skips, or a feedback frame echoes another SYNC.
+    #[arg(long)]
+    pub strict: bool,
+}
+
+fn seconds_arg(arg: &'static str, v: Option<f64>) -> Result<Option<Duration>> {
+    match v {
+        None => Ok(None),
+        Some(s) if s.is_finite() && s >= 0.0 && s < 1e9 => Ok(Some(Duration::from_secs_f64(s))),
+        Some(_) => Err(HostError::arg(arg, "must be a non-negative number of seconds")),
+    }
+}
+
+fn condition_line(t: Duration, c: BusCondition) -> String {
+    format!("({}.{:06}) error frame: {c}", t.as_secs(), t.subsec_micros())
+}
+
+/// Live traffic, decoded, with a summary every second.
+pub fn monitor(bus: &mut dyn Transport, args: &MonitorArgs, out: &mut dyn Write) -> Result<()> {
+    let limit = seconds_arg("--duration", args.duration)?;
+    if !(args.bitrate.is_finite() && args.bitrate > 0.0) {
+        return Err(HostError::arg("--bitrate", "must be a positive number"));
+    }
+    let start = Instant::now();
+    let mut window = TrafficStats::default();
+    let mut window_start = Instant::now();
+    let t0 = now();
+    loop {
+        if limit.is_some_and(|l| start.elapsed() >= l) {
+            break;
+        }
+        match bus.recv(Duration::from_millis(50))? {
+            Some(Received::Frame(f)) => {
+                window.add(&f);
+                if !args.stats_only {
+                    let t = f.time.saturating_sub(t0).as_secs_f64();
+                    write_out(out, &format!("{t:10.6}  {}\n", describe(&f.frame)))?;
+                }
+            }
+            Some(Received::Error(t, c)) => write_out(out, &(condition_line(t, c) + "\n"))?,
+            None => {}
+        }
+        let el = window_start.elapsed();
+        if el >= Duration::from_secs(1) {
+            write_out(out, &format!("-- {}\n", window.summary(args.bitrate, el.as_secs_f64())))?;
+            window = TrafficStats::default();
+            window_start = Instant::now();
+        }
+    }
+    let el = window_start.elapsed().as_secs_f64();
+    if window.frames > 0 {
+        write_out(out, &format!("-- {}\n", window.summary(args.bitrate, el)))?;
+    }
+    Ok(())
+}
+
+/// Records traffic as a candump -L log.
+pub fn dump(bus: &mut dyn Transport, args: &DumpArgs, out: &mut dyn Write) -> Result<()> {
+    let limit = seconds_arg("--duration", args.duration)?;
+    let mut file = match &args.output {
+        Some(p) => Some((
+            std::io::BufWriter::new(std::fs::File::create(p).map_err(|source| HostError::Io {
+                path: p.clone(),
+                source,
+            })?),
+            p.clone(),
+        )),
+        None => None,
+    };
+    let iface = bus.name().to_string();
+    let start = Instant::now();
+    let mut n = 0u64;
+    while args.count.map_or(true, |c| n < c) && !limit.is_some_and(|l| start.elapsed() >= l) {
+        match bus.recv(Duration::from_millis(50))? {
+            Some(Received::Frame(f)) => {
+                n += 1;
+                let line = format_line(&f, &iface) + "\n";
+                match &mut file {
+                    Some((w, p)) => w.write_all(line.as_bytes()).map_err(|source| HostError::Io {
+                        path: p.clone(),
+                        source,
+                    })?,
+                    None => write_out(out, &line)?,
+                }
+            }
+            Some(Received::Error(t, c)) => {
+                // candump logs error frames as frames; keep the log clean and
+                // report them on stderr.
+                eprintln!("{}", condition_line(t, c));
+            }
+            None => {}
+        }
+    }
+    if let Some((mut w, p)) = file {
+        w.flush().map_err(|source| HostError::Io { path: p, source })?;
+    }
+    Ok(())
+}
+
+/// Sends a log's frames with their original spacing.
+pub fn replay(bus: &mut dyn Transport, args: &ReplayArgs, out: &mut dyn Write) -> Result<()> {
+    if !(args.speed.is_finite() && args.speed >= 0.0) {
+        return Err(HostError::arg("--speed", "must be a non-negative number"));
+    }
+    let text = std::fs::read_to_string(&args.file).map_err(|source| HostError::Io {
+        path: args.file.clone(),
+        source,
+    })?;
+    let log = parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", args.file.display())))?;
+    let Some(first) = log.first() else {
+        return write_out(out, "replayed 0 frames\n");
+    };
+    let t0 = first.frame.time;
+    let start = Instant::now();
+    for e in &log {
+        if args.speed > 0.0 {
+            let due = e.frame.time.saturating_sub(t0).div_f64(args.speed);
+            let el = start.elapsed();
+            if due > el {
+                std::thread::sleep(due - el);
+            }
+        }
+        bus.send(&e.frame.frame)?;
+    }
+    write_out(
+        out,
+        &format!("replayed {} frames in {:.3} s\n", log.len(), start.elapsed().as_secs_f64()),
+    )
+}
+
+/// The frame of `send` (checked before any interface is opened).
+pub fn parse_send(args: &SendArgs) -> Result<CanFrame> {
+    parse_frame(&args.frame).map_err(|e| HostError::arg("FRAME", e.to_string()))
+}
+
+/// Sends one frame.
+pub fn send(bus: &mut dyn Transport, args: &SendArgs) -> Result<()> {
+    bus.send(&parse_send(args)?)?;
+    Ok(())
+}
+
+/// A node found by [`scan`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ScannedNode {
+    /// The node.
+    pub node: NodeId,
+    /// Its last heartbeat state.
+    pub state: NmtState,
+    /// `0x1018:01..04` (None where the node did not answer).
+    pub identity: [Option<u32>; 4],
+}
+
+fn sdo_read(bus: &mut dyn Transport, node: NodeId, a: ObjectAddress, timeout: Duration) -> Result<Option<u32>> {
+    let req: CanFrame = SdoRequest::Upload(a)
+        .encode(node)
+        .map_err(|e| HostError::Other(e.to_string()))?;
+    bus.send(&req)?;
+    let end = Instant::now() + timeout;
+    while let Some(left) = end.checked_duration_since(Instant::now()) {
+        if let Some(Received::Frame(f)) = bus.recv(left)? {
+            if f.frame.raw_id() == (SDO_TX_BASE + node.get() as u16) as u32 {
+                match SdoResponse::decode(&f.frame) {
+                    Ok(SdoResponse::Upload(b, d)) if b == a => return Ok(Some(d.as_u32())),
+                    Ok(SdoResponse::Abort(b, _)) if b == a => return Ok(None),
+                    _ => {}
+                }
+            }
+        }
+    }
+    Ok(None)
+}
+
+/// Listens for heartbeats, then reads each node's identity by SDO.
+pub fn scan_nodes(bus: &mut dyn Transport, args: &ScanArgs) -> Result<Vec<ScannedNode>> {
+    bus.set_filters(&[
+        Filter {
+            id: HEARTBEAT_BASE as u32,
+            mask: 0x780,
+        },
+        Filter {
+            id: SDO_TX_BASE as u32,
+            mask: 0x780,
+        },
+    ])?;
+    let mut seen: BTreeMap<NodeId, NmtState> = BTreeMap::new();
+    let end = Instant::now() + Duration::from_millis(args.listen_ms);
+    while let Some(left) = end.checked_duration_since(Instant::now()) {
+        if let Some(Received::Frame(f)) = bus.recv(left)? {
+            if let Ok(Message::Heartbeat(Heartbeat { node, state })) = Message::decode(&f.frame) {
+                seen.insert(node, state);
+            }
+        }
+    }
+    let timeout = Duration::from_millis(args.sdo_timeout_ms);
+    let mut nodes = Vec::new();
+    for (node, state) in seen {
+        let mut identity = [None; 4];
+        if state != NmtState::Stopped && CobId::classify(SDO_TX_BASE + node.get() as u16).is_ok() {
+            for (slot, a) in identity.iter_mut().zip([
+                object::VENDOR_ID,
+                object::PRODUCT_CODE,
+                object::REVISION,
+                object::SERIAL,
+            ]) {
+                *slot = sdo_read(bus, node, a, timeout)?;
+            }
+        }
+        nodes.push(ScannedNode { node, state, identity });
+    }
+    bus.set_filters(&[])?;
+    Ok(nodes)
+}
+
+/// `scan`: prints the nodes found.
+pub fn scan(bus: &mut dyn Transport, args: &ScanArgs, json: bool, out: &mut dyn Write) -> Result<()> {
+    let nodes = scan_nodes(bus, args)?;
+    if json {
+        let v: Vec<_> = nodes
+            .iter()
+            .map(|n| {
+                json!({"node": n.node.get(), "state": n.state.name(), "vendor": n.identity[0],
+                       "product": n.identity[1], "revision": n.identity[2], "serial": n.identity[3]})
+            })
+            .collect();
+        return write_out(out, &(json!({ "nodes": v }).to_string() + "\n"));
+    }
+    let hex = |v: Option<u32>| v.map_or("-".to_string(), |v| format!("0x{v:08X}"));
+    let mut t = format!("{} node(s)\nnode  state            vendor      product     revision    serial\n", nodes.len());
+    for n in &nodes {
+        t += &format!(
+            "{:<5} {:<16} {:<11} {:<11} {:<11} {}\n",
+            n.node.get(),
+            n.state.name(),
+            hex(n.identity[0]),
+            hex(n.identity[1]),
+            hex(n.identity[2]),
+            n.identity[3].map_or("-".to_string(), |v| v.to_string())
+        );
+    }
+    write_out(out, &t)
+}
+
+/// Decodes a candump log offline: every frame (unless `--summary`), then
+/// the summary and the continuity checks.
+pub fn decode(args: &DecodeArgs, json: bool, out: &mut dyn Write) -> Result<()> {
+    let text = std::fs::read_to_string(&args.file).map_err(|source| HostError::Io {
+        path: args.file.clone(),
+        source,
+    })?;
+    let log = parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", args.file.display())))?;
+    let mut stats = TrafficStats::default();
+    let t0 = log.first().map(|e| e.frame.time).unwrap_or_default();
+    let mut body = String::new();
+    for e in &log {
+        stats.add(&e.frame);
+        if !args.summary && !json {
+            let t = e.frame.time.saturating_sub(t0).as_secs_f64();
+            body += &format!("{t:10.6}  {}\n", describe(&e.frame.frame));
+        }
+    }
+    let secs = stats.seconds();
+    if json {
+        let per: BTreeMap<String, u64> = stats.per_node.iter().map(|(k, v)| (k.to_string(), *v)).collect();
+        let v = json!({"frames": stats.frames, "seconds": secs, "load": stats.load(args.bitrate, secs),
+            "malformed": stats.malformed, "sync_gaps": stats.sync_gaps,
+            "stale_feedback": stats.stale_feedback, "syncs": stats.syncs, "per_node": per});
+        write_out(out, &(v.to_string() + "\n"))?;
+    } else {
+        body += &format!("{}\n", stats.summary(args.bitrate, secs));
+        body += &format!(
+            "checks: {} malformed, {} SYNC counter gaps, {} stale feedback\n",
+            stats.malformed, stats.sync_gaps, stats.stale_feedback
+        );
+        write_out(out, &body)?;
+    }
+    if args.strict && stats.malformed + stats.sync_gaps + stats.stale_feedback > 0 {
+        return Err(HostError::Other(format!(
+            "{}: {} malformed frames, {} SYNC counter gaps, {} stale feedback frames",
+            args.file.display(),
+            stats.malformed,
+            stats.sync_gaps,
+            stats.stale_feedback
+        )));
+    }
+    Ok(())
+}
+
+/// The frames of a log as timed frames (for tests and tools).
+pub fn load_log(path: &std::path::Path) -> Result<Vec<TimedFrame>> {
+    let text = std::fs::read_to_string(path).map_err(|source| HostError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let log = parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", path.display())))?;
+    Ok(log.into_iter().map(|e| e.frame).collect())
+}
