@@ -6,7 +6,9 @@
 pub mod can;
 pub mod cli;
 pub mod error;
+pub mod master_loop;
 pub mod params;
+pub mod sim_drives;
 
 pub use error::HostError;
 pub use params::Params;

@@ -213,7 +213,9 @@ mod tests {
     fn crc15_of_a_known_frame() {
         // Independent bitwise CRC-15/CAN check value: the CRC of the ASCII
         // string "123456789" is 0x059E (the catalogue check of CRC-15/CAN).
-        let bits = b"123456789".iter().fold(0u128, |a, &b| (a << 8) | b as u128);
+        let bits = b"123456789"
+            .iter()
+            .fold(0u128, |a, &b| (a << 8) | b as u128);
         assert_eq!(crc15(bits, 72), 0x059E);
     }
 

@@ -38,7 +38,11 @@ impl TrafficStats {
     pub fn add(&mut self, f: &TimedFrame) {
         self.frames += 1;
         let fr = &f.frame;
-        let id = if fr.is_extended() { 0 } else { fr.raw_id() as u16 };
+        let id = if fr.is_extended() {
+            0
+        } else {
+            fr.raw_id() as u16
+        };
         self.bits += frame_bits_exact(id, fr.data(), fr.is_remote_frame(), fr.dlc() as u8) as u64
             + if fr.is_extended() { 20 } else { 0 };
         self.span = Some(match self.span {
@@ -60,10 +64,8 @@ impl TrafficStats {
                         }
                         self.last_sync = Some(s.counter);
                     }
-                    Message::Feedback(fb) => {
-                        if Some(fb.counter) != self.last_sync {
-                            self.stale_feedback += 1;
-                        }
+                    Message::Feedback(fb) if Some(fb.counter) != self.last_sync => {
+                        self.stale_feedback += 1;
                     }
                     _ => {}
                 }
@@ -73,7 +75,8 @@ impl TrafficStats {
 
     /// Seconds between the first and the last frame.
     pub fn seconds(&self) -> f64 {
-        self.span.map_or(0.0, |(a, b)| b.saturating_sub(a).as_secs_f64())
+        self.span
+            .map_or(0.0, |(a, b)| b.saturating_sub(a).as_secs_f64())
     }
 
     /// Load as a fraction of `bitrate` over `seconds`.

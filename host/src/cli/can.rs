@@ -104,13 +104,20 @@ pub struct DecodeArgs {
 fn seconds_arg(arg: &'static str, v: Option<f64>) -> Result<Option<Duration>> {
     match v {
         None => Ok(None),
-        Some(s) if s.is_finite() && s >= 0.0 && s < 1e9 => Ok(Some(Duration::from_secs_f64(s))),
-        Some(_) => Err(HostError::arg(arg, "must be a non-negative number of seconds")),
+        Some(s) if (0.0..1e9).contains(&s) => Ok(Some(Duration::from_secs_f64(s))),
+        Some(_) => Err(HostError::arg(
+            arg,
+            "must be a non-negative number of seconds",
+        )),
     }
 }
 
 fn condition_line(t: Duration, c: BusCondition) -> String {
-    format!("({}.{:06}) error frame: {c}", t.as_secs(), t.subsec_micros())
+    format!(
+        "({}.{:06}) error frame: {c}",
+        t.as_secs(),
+        t.subsec_micros()
+    )
 }
 
 /// Live traffic, decoded, with a summary every second.
@@ -140,7 +147,10 @@ pub fn monitor(bus: &mut dyn Transport, args: &MonitorArgs, out: &mut dyn Write)
         }
         let el = window_start.elapsed();
         if el >= Duration::from_secs(1) {
-            write_out(out, &format!("-- {}\n", window.summary(args.bitrate, el.as_secs_f64())))?;
+            write_out(
+                out,
+                &format!("-- {}\n", window.summary(args.bitrate, el.as_secs_f64())),
+            )?;
             window = TrafficStats::default();
             window_start = Instant::now();
         }
@@ -174,10 +184,13 @@ pub fn dump(bus: &mut dyn Transport, args: &DumpArgs, out: &mut dyn Write) -> Re
                 n += 1;
                 let line = format_line(&f, &iface) + "\n";
                 match &mut file {
-                    Some((w, p)) => w.write_all(line.as_bytes()).map_err(|source| HostError::Io {
-                        path: p.clone(),
-                        source,
-                    })?,
+                    Some((w, p)) => {
+                        w.write_all(line.as_bytes())
+                            .map_err(|source| HostError::Io {
+                                path: p.clone(),
+                                source,
+                            })?
+                    }
                     None => write_out(out, &line)?,
                 }
             }
@@ -190,7 +203,8 @@ pub fn dump(bus: &mut dyn Transport, args: &DumpArgs, out: &mut dyn Write) -> Re
         }
     }
     if let Some((mut w, p)) = file {
-        w.flush().map_err(|source| HostError::Io { path: p, source })?;
+        w.flush()
+            .map_err(|source| HostError::Io { path: p, source })?;
     }
     Ok(())
 }
@@ -204,7 +218,8 @@ pub fn replay(bus: &mut dyn Transport, args: &ReplayArgs, out: &mut dyn Write) -
         path: args.file.clone(),
         source,
     })?;
-    let log = parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", args.file.display())))?;
+    let log =
+        parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", args.file.display())))?;
     let Some(first) = log.first() else {
         return write_out(out, "replayed 0 frames\n");
     };
@@ -222,7 +237,11 @@ pub fn replay(bus: &mut dyn Transport, args: &ReplayArgs, out: &mut dyn Write) -
     }
     write_out(
         out,
-        &format!("replayed {} frames in {:.3} s\n", log.len(), start.elapsed().as_secs_f64()),
+        &format!(
+            "replayed {} frames in {:.3} s\n",
+            log.len(),
+            start.elapsed().as_secs_f64()
+        ),
     )
 }
 
@@ -248,7 +267,12 @@ pub struct ScannedNode {
     pub identity: [Option<u32>; 4],
 }
 
-fn sdo_read(bus: &mut dyn Transport, node: NodeId, a: ObjectAddress, timeout: Duration) -> Result<Option<u32>> {
+fn sdo_read(
+    bus: &mut dyn Transport,
+    node: NodeId,
+    a: ObjectAddress,
+    timeout: Duration,
+) -> Result<Option<u32>> {
     let req: CanFrame = SdoRequest::Upload(a)
         .encode(node)
         .map_err(|e| HostError::Other(e.to_string()))?;
@@ -303,14 +327,23 @@ pub fn scan_nodes(bus: &mut dyn Transport, args: &ScanArgs) -> Result<Vec<Scanne
                 *slot = sdo_read(bus, node, a, timeout)?;
             }
         }
-        nodes.push(ScannedNode { node, state, identity });
+        nodes.push(ScannedNode {
+            node,
+            state,
+            identity,
+        });
     }
     bus.set_filters(&[])?;
     Ok(nodes)
 }
 
 /// `scan`: prints the nodes found.
-pub fn scan(bus: &mut dyn Transport, args: &ScanArgs, json: bool, out: &mut dyn Write) -> Result<()> {
+pub fn scan(
+    bus: &mut dyn Transport,
+    args: &ScanArgs,
+    json: bool,
+    out: &mut dyn Write,
+) -> Result<()> {
     let nodes = scan_nodes(bus, args)?;
     if json {
         let v: Vec<_> = nodes
@@ -323,7 +356,10 @@ pub fn scan(bus: &mut dyn Transport, args: &ScanArgs, json: bool, out: &mut dyn 
         return write_out(out, &(json!({ "nodes": v }).to_string() + "\n"));
     }
     let hex = |v: Option<u32>| v.map_or("-".to_string(), |v| format!("0x{v:08X}"));
-    let mut t = format!("{} node(s)\nnode  state            vendor      product     revision    serial\n", nodes.len());
+    let mut t = format!(
+        "{} node(s)\nnode  state            vendor      product     revision    serial\n",
+        nodes.len()
+    );
     for n in &nodes {
         t += &format!(
             "{:<5} {:<16} {:<11} {:<11} {:<11} {}\n",
@@ -345,7 +381,8 @@ pub fn decode(args: &DecodeArgs, json: bool, out: &mut dyn Write) -> Result<()> 
         path: args.file.clone(),
         source,
     })?;
-    let log = parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", args.file.display())))?;
+    let log =
+        parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", args.file.display())))?;
     let mut stats = TrafficStats::default();
     let t0 = log.first().map(|e| e.frame.time).unwrap_or_default();
     let mut body = String::new();
@@ -358,7 +395,11 @@ pub fn decode(args: &DecodeArgs, json: bool, out: &mut dyn Write) -> Result<()> 
     }
     let secs = stats.seconds();
     if json {
-        let per: BTreeMap<String, u64> = stats.per_node.iter().map(|(k, v)| (k.to_string(), *v)).collect();
+        let per: BTreeMap<String, u64> = stats
+            .per_node
+            .iter()
+            .map(|(k, v)| (k.to_string(), *v))
+            .collect();
         let v = json!({"frames": stats.frames, "seconds": secs, "load": stats.load(args.bitrate, secs),
             "malformed": stats.malformed, "sync_gaps": stats.sync_gaps,
             "stale_feedback": stats.stale_feedback, "syncs": stats.syncs, "per_node": per});
