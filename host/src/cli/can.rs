@@ -433,3 +433,66 @@ pub fn load_log(path: &std::path::Path) -> Result<Vec<TimedFrame>> {
     let log = parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", path.display())))?;
     Ok(log.into_iter().map(|e| e.frame).collect())
 }
+
+/// `busload` options.
+#[derive(Debug, Clone, Args)]
+pub struct BusloadArgs {
+    /// Control rate (Hz).
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate: f64,
+    /// Bit rate (bit/s).
+    #[arg(long, default_value_t = 1_000_000.0)]
+    pub bitrate: f64,
+    /// Heartbeat period of the drives (ms; the master's is half of it).
+    #[arg(long, default_value_t = 100)]
+    pub heartbeat_ms: u16,
+}
+
+/// The computed worst-case bus load of the layout and of the naive one.
+pub fn busload(args: &BusloadArgs, json: bool, out: &mut dyn Write) -> Result<()> {
+    use shoulder_core::protocol::busload::{
+        frame_bits_worst, layout_frames, naive_frames, worst_case_load,
+    };
+    if !(args.rate.is_finite() && args.rate > 0.0) {
+        return Err(HostError::arg("--rate", "must be a positive number (Hz)"));
+    }
+    if !(args.bitrate.is_finite() && args.bitrate > 0.0) {
+        return Err(HostError::arg(
+            "--bitrate",
+            "must be a positive number (bit/s)",
+        ));
+    }
+    let cyclic = worst_case_load(&layout_frames(args.rate, 4, 0), args.bitrate);
+    let hb = if args.heartbeat_ms == 0 {
+        0.0
+    } else {
+        // Four drives at the period, the master at half of it.
+        let bits = frame_bits_worst(1) as f64;
+        (4.0 * bits / (args.heartbeat_ms as f64 / 1000.0)
+            + bits / (args.heartbeat_ms as f64 / 2000.0))
+            / args.bitrate
+    };
+    let naive = worst_case_load(&naive_frames(args.rate, 4), args.bitrate);
+    if json {
+        let v = json!({"rate_hz": args.rate, "bitrate": args.bitrate, "cyclic": cyclic,
+                       "heartbeats": hb, "total": cyclic + hb, "naive": naive,
+                       "bits": {"sync": frame_bits_worst(1), "setpoints": frame_bits_worst(8),
+                                "feedback": frame_bits_worst(6)}});
+        return write_out(out, &(v.to_string() + "\n"));
+    }
+    let t = format!(
+        "worst-case frame lengths (Davis et al. 2007, 11-bit ids): SYNC(1) {} bits, setpoints(8) {} bits, feedback(6) {} bits\n\
+         layout at {} Hz, {} bit/s: cyclic {:.1} %, heartbeats {:.2} %, total {:.1} %\n\
+         naive layout (SYNC without data, 8-byte command and feedback per drive): {:.1} %\n",
+        frame_bits_worst(1),
+        frame_bits_worst(8),
+        frame_bits_worst(6),
+        args.rate,
+        args.bitrate,
+        100.0 * cyclic,
+        100.0 * hb,
+        100.0 * (cyclic + hb),
+        100.0 * naive
+    );
+    write_out(out, &t)
+}

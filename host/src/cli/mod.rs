@@ -48,6 +48,8 @@ pub enum Command {
     Scan(can::ScanArgs),
     /// Decode a candump -L log offline and check it (no interface needed).
     Decode(can::DecodeArgs),
+    /// The computed worst-case CAN bus load of the layout.
+    Busload(can::BusloadArgs),
 }
 
 /// Runs a parsed command line, writing its output to `out`.
@@ -65,6 +67,7 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
         }
         Command::Scan(a) => can::scan(crate::can::open(&cli.iface)?.as_mut(), a, cli.json, out),
         Command::Decode(a) => can::decode(a, cli.json, out),
+        Command::Busload(a) => can::busload(a, cli.json, out),
         Command::Params => {
             let text = if cli.json {
                 serde_json::to_string_pretty(&params).unwrap_or_default() + "\n"

@@ -1,0 +1,245 @@
+//! The CAN commands: as functions over the in-process virtual bus (the
+//! binary runs the same functions over SocketCAN), and the binary's errors
+//! on this machine, whose kernel has no CAN.
+
+use shoulder_core::protocol::CanFrame;
+use shoulder_host::can::candump::{format_frame, parse_log};
+use shoulder_host::can::virtual_bus::VirtualBus;
+use shoulder_host::can::{Received, Transport};
+use shoulder_host::cli::can::{self, DumpArgs, MonitorArgs, ReplayArgs, ScanArgs, SendArgs};
+use shoulder_host::sim_drives::{run_sim, Legs, SimConfig};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+struct Still;
+
+impl Legs for Still {
+    fn advance_to(&mut self, _t: f64, _c: &[f64; 4]) {}
+    fn sensors(&mut self) -> ([f64; 4], [f64; 4]) {
+        ([0.2877; 4], [1.5; 4])
+    }
+}
+
+/// Four simulated drives on `bus` until the returned flag is set.
+fn drives(bus: &VirtualBus) -> (Arc<AtomicBool>, std::thread::JoinHandle<()>) {
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    let mut ep = bus.endpoint();
+    let h = std::thread::spawn(move || {
+        run_sim(&mut ep, &mut Still, &SimConfig::default(), || {
+            s.load(Ordering::Relaxed)
+        })
+        .unwrap();
+    });
+    (stop, h)
+}
+
+fn temp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("shoulder-can-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn send_then_dump_records_candump_lines() {
+    let bus = VirtualBus::new();
+    let mut tx = bus.endpoint();
+    let mut rx = bus.endpoint();
+    for f in ["080#01", "183#11E263542DFB", "123#R", "1F334455#DEADBEEF"] {
+        can::send(&mut tx, &SendArgs { frame: f.into() }).unwrap();
+    }
+    let mut out = Vec::new();
+    let args = DumpArgs {
+        output: None,
+        duration: Some(1.0),
+        count: Some(4),
+    };
+    can::dump(&mut rx, &args, &mut out).unwrap();
+    let text = String::from_utf8(out).unwrap();
+    let log = parse_log(&text).unwrap();
+    let frames: Vec<String> = log.iter().map(|e| format_frame(&e.frame.frame)).collect();
+    assert_eq!(
+        frames,
+        ["080#01", "183#11E263542DFB", "123#R", "1F334455#DEADBEEF"]
+    );
+    assert!(log.iter().all(|e| e.iface == "virtual"));
+    assert!(can::send(
+        &mut tx,
+        &SendArgs {
+            frame: "123#XYZ".into()
+        }
+    )
+    .is_err());
+}
+
+#[test]
+fn replay_keeps_the_original_timing() {
+    let path = temp("replay.log");
+    std::fs::write(
+        &path,
+        "(100.000000) vcan0 080#01\n(100.050000) vcan0 080#02\n(100.150000) vcan0 080#03\n",
+    )
+    .unwrap();
+    let bus = VirtualBus::new();
+    let mut tx = bus.endpoint();
+    let mut rx = bus.endpoint();
+    let mut out = Vec::new();
+    can::replay(
+        &mut tx,
+        &ReplayArgs {
+            file: path.clone(),
+            speed: 1.0,
+        },
+        &mut out,
+    )
+    .unwrap();
+    let mut times = Vec::new();
+    while let Some(Received::Frame(f)) = rx.recv(Duration::from_millis(10)).unwrap() {
+        times.push(f.time);
+    }
+    assert_eq!(times.len(), 3);
+    let d1 = (times[1] - times[0]).as_secs_f64();
+    let d2 = (times[2] - times[1]).as_secs_f64();
+    assert!((d1 - 0.05).abs() < 0.02, "{d1}");
+    assert!((d2 - 0.10).abs() < 0.02, "{d2}");
+    assert!(String::from_utf8(out)
+        .unwrap()
+        .starts_with("replayed 3 frames"));
+
+    std::fs::write(&path, "(1.0) vcan0 080#01\n(1.1) vcan0 080#0\n").unwrap();
+    let e = can::replay(
+        &mut tx,
+        &ReplayArgs {
+            file: path,
+            speed: 0.0,
+        },
+        &mut Vec::new(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("line 2"), "{e}");
+}
+
+#[test]
+fn scan_finds_four_drives_with_their_identity() {
+    let bus = VirtualBus::new();
+    let (stop, h) = drives(&bus);
+    let mut ep = bus.endpoint();
+    let nodes = can::scan_nodes(
+        &mut ep,
+        &ScanArgs {
+            listen_ms: 350,
+            sdo_timeout_ms: 200,
+        },
+    )
+    .unwrap();
+    stop.store(true, Ordering::Relaxed);
+    h.join().unwrap();
+    assert_eq!(nodes.len(), 4, "{nodes:?}");
+    for (i, n) in nodes.iter().enumerate() {
+        assert_eq!(n.node.get() as usize, i + 1);
+        assert_eq!(n.state.name(), "pre-operational");
+        assert_eq!(
+            n.identity[0],
+            Some(shoulder_core::protocol::drive::SIM_VENDOR_ID)
+        );
+        assert_eq!(n.identity[3], Some(1001 + i as u32));
+    }
+}
+
+#[test]
+fn monitor_decodes_live_traffic_and_counts_rates() {
+    let bus = VirtualBus::new();
+    let (stop, h) = drives(&bus);
+    let mut ep = bus.endpoint();
+    // Make the drives operational and feed them SYNCs from a third endpoint.
+    let mut master = bus.endpoint();
+    let feeder = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(50));
+        master
+            .send(&CanFrame::standard(0, &[1, 0]).unwrap())
+            .unwrap();
+        for k in 0..1100u32 {
+            let c = (k % 240 + 1) as u8;
+            master
+                .send(&CanFrame::standard(0x80, &[c]).unwrap())
+                .unwrap();
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    });
+    let mut out = Vec::new();
+    let args = MonitorArgs {
+        duration: Some(1.2),
+        stats_only: false,
+        bitrate: 1e6,
+    };
+    can::monitor(&mut ep, &args, &mut out).unwrap();
+    feeder.join().unwrap();
+    stop.store(true, Ordering::Relaxed);
+    h.join().unwrap();
+    let text = String::from_utf8(out).unwrap();
+    assert!(text.contains("NMT start all nodes"), "{text}");
+    assert!(text.contains("heartbeat node 3 operational"));
+    assert!(text.contains("TPDO node 2 counter"));
+    assert!(text.contains("position 0.287700 m force +1.5 N status hold"));
+    let summary = text
+        .lines()
+        .find(|l| l.starts_with("-- "))
+        .expect("a summary line");
+    assert!(summary.contains("node4"), "{summary}");
+    assert!(summary.contains("load"), "{summary}");
+}
+
+#[test]
+fn the_binary_fails_clearly_without_can_and_decodes_logs_offline() {
+    let exe = env!("CARGO_BIN_EXE_host");
+    let out = Command::new(exe)
+        .args(["--iface", "shoulder-none0", "send", "123#00"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.starts_with("error: cannot open CAN interface shoulder-none0"),
+        "{err}"
+    );
+    assert_eq!(err.lines().count(), 1);
+    let out = Command::new(exe).args(["send", "12#00"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("bad identifier"));
+
+    let path = temp("decode.log");
+    std::fs::write(
+        &path,
+        "(1.000) vcan0 080#01\n(1.0001) vcan0 181#010000000000\n(1.001) vcan0 080#02\n",
+    )
+    .unwrap();
+    let out = Command::new(exe)
+        .args(["decode", "--strict"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("TPDO node 1 counter 1"), "{text}");
+    std::fs::write(
+        &path,
+        "(1.000) vcan0 080#01\n(1.001) vcan0 080#03\n(1.002) vcan0 7FF#00\n",
+    )
+    .unwrap();
+    let out = Command::new(exe)
+        .args(["--json", "decode", "--strict"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        (v["sync_gaps"].as_u64(), v["malformed"].as_u64()),
+        (Some(1), Some(1))
+    );
+}
