@@ -262,18 +262,11 @@ fn cycles(
     let start = Instant::now() + period;
     for k in 0..n {
         let due = start + period * k as u32;
-        // Wait for the cycle: receive meanwhile, sleep coarse, spin fine.
-        loop {
-            let now = Instant::now();
-            if now >= due {
-                break;
-            }
-            let left = due - now;
-            if left > Duration::from_micros(300) {
-                io.pump(left - Duration::from_micros(200))?;
-            } else {
-                std::hint::spin_loop();
-            }
+        // Wait for the cycle, receiving meanwhile. No busy wait: the SYNC
+        // jitters by the timer slack (tens of µs), and the drives sample at
+        // the SYNC they receive, so the controller sees the true time.
+        while let Some(left) = due.checked_duration_since(Instant::now()) {
+            io.pump(left)?;
         }
         io.poll()?;
         if let Some(f) = io.fault() {

@@ -19,13 +19,26 @@ pub trait Legs {
     fn advance_to(&mut self, t: f64, commands: &[f64; 4]);
     /// The sensors now: leg lengths (m) and actuator forces (N).
     fn sensors(&mut self) -> ([f64; 4], [f64; 4]);
+    /// The forces that hold the mechanism still where it is now (gravity
+    /// compensation), if the model knows them; a holding drive then adds its
+    /// hold law to these instead of to the force it had when the hold began.
+    fn hold_forces(&self) -> Option<[f64; 4]> {
+        None
+    }
     /// `false` once the model has diverged or left its valid range.
     fn healthy(&self) -> bool {
         true
     }
 }
 
-/// The hold law of a drive: `F = F0 - k (l - l0) - c l_dot`.
+/// The hold law of a drive: `F = F0 - k (l - l0) - c l_dot`, with `F0` and
+/// `l0` the force and length when the hold began.
+///
+/// The plant's drives follow force commands through a first-order lag
+/// (3 ms by default), so the hold is a force loop behind that lag: its gains
+/// must stay well below the lag's bandwidth (a stiff 2e5 N/m hold behind a
+/// 3 ms lag oscillates). The defaults (1000 N/m, 20 N s/m) keep the legs
+/// where they were, at the latched force, without exciting the platform.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HoldLaw {
     /// Stiffness (N/m).
@@ -37,8 +50,8 @@ pub struct HoldLaw {
 impl Default for HoldLaw {
     fn default() -> Self {
         HoldLaw {
-            stiffness: 2.0e5,
-            damping: 2.0e3,
+            stiffness: 1.0e3,
+            damping: 20.0,
         }
     }
 }
@@ -132,6 +145,7 @@ pub fn run_sim(
         }
         prev_lengths = lengths;
         last_t = t;
+        let hold = legs.hold_forces();
         for (i, d) in drives.iter_mut().enumerate() {
             for f in d.node.poll::<CanFrame>(now_us) {
                 bus.send(&f)?;
@@ -143,7 +157,10 @@ pub fn run_sim(
                     f
                 }
                 DriveCommand::Hold => {
-                    let (l0, f0) = *d.hold_at.get_or_insert((lengths[i], forces[i]));
+                    let (l0, mut f0) = *d.hold_at.get_or_insert((lengths[i], forces[i]));
+                    if let Some(h) = hold {
+                        f0 = h[i];
+                    }
                     report.hold_ticks += 1;
                     (f0 - config.hold.stiffness * (lengths[i] - l0)
                         - config.hold.damping * rates[i])

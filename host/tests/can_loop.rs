@@ -184,3 +184,29 @@ fn a_controller_failure_stops_the_drives_which_then_hold() {
     let sim = sim.join().unwrap();
     assert!(sim.hold_ticks > 0);
 }
+
+#[test]
+fn a_second_run_brings_the_same_stopped_drives_up_again() {
+    let bus = VirtualBus::new();
+    let stop = Arc::new(AtomicBool::new(false));
+    let sim = start_sim(&bus, stop.clone());
+    for _ in 0..2 {
+        let mut master = bus.endpoint();
+        let mut ctl = Tracker {
+            duration: 0.2,
+            max_error: 0.0,
+            fail_at: None,
+            last: None,
+        };
+        let cfg = LoopConfig {
+            rate_hz: 500.0,
+            ..LoopConfig::default()
+        };
+        let report = run_loop(&mut master, &mut ctl, &cfg).unwrap();
+        assert_eq!(report.stopped_early, None);
+        assert!(!report.stop_timed_out);
+        assert_eq!(report.cycles, 100);
+    }
+    stop.store(true, Ordering::Relaxed);
+    sim.join().unwrap();
+}
