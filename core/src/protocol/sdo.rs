@@ -5,7 +5,7 @@
 //! specifier, bytes 1..2 the index (little-endian), byte 3 the sub-index,
 //! bytes 4..7 the data or the abort code. Segmented and block transfers are
 //! not supported: their frames decode as
-//! [`Incomplete::SegmentedSdo`](super::Incomplete::SegmentedSdo).
+//! [`Incomplete::SegmentedSdo`].
 
 use super::cob_id::{SDO_RX_BASE, SDO_TX_BASE};
 use super::{data_frame, exact_data, DecodeError, EncodeError, Incomplete, NodeId, Signal};
