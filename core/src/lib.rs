@@ -31,12 +31,27 @@
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
+// Index loops over the four legs read like the equations they implement.
+#![allow(clippy::needless_range_loop)]
+// `!(x <= limit)` is deliberate throughout: it is true for NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod control;
+pub mod distribution;
+pub mod dynamics;
 pub mod fk;
 pub mod geometry;
 pub mod kinematics;
+pub mod noise;
+pub mod plant;
 pub mod real;
+pub mod robust;
+pub mod trajectory;
 
+pub use control::{ControlLaw, Controller, ControllerParams};
+pub use dynamics::{Dynamics, DynamicsParams, JointState};
 pub use geometry::{Geometry, GeometryError};
 pub use kinematics::{LegLengths, Pose};
+pub use plant::{ForceSetpoints, Plant, PlantParams, SensorReadings};
 pub use real::Real;
+pub use trajectory::{DesiredState, Trajectory};

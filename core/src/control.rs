@@ -1,0 +1,378 @@
+//! The position controller, sans-I/O: measured leg lengths and forces plus
+//! the desired state in, force setpoints and a status out.
+//!
+//! One [`Controller::update`] is one control cycle:
+//!
+//! 1. forward kinematics of the measured lengths (closed form, or least
+//!    squares seeded by the prediction of the previous estimate); a failed
+//!    solve falls back to that prediction and is counted;
+//! 2. the angle rates: backward difference of the FK angles through a
+//!    first-order low-pass (there is no rate sensor);
+//! 3. the control law, with `e = theta_d - theta`:
+//!    * computed torque, seed 001 eq. (18)/(20):
+//!      `tau = M0 (theta_d_dd + Kp e + Kv e_dot) + N0`, `N0 = V0 + G0`, with
+//!      the controller's own (nominal, possibly wrong) [`Dynamics`] model;
+//!    * PD "with the same gains": `tau = M0(0) Kp e + M0(0) Kv e_dot`. The
+//!      computed-torque gains `Kp`, `Kv` (1/s^2, 1/s) act on accelerations;
+//!      by eq. (42) the torque gains are `M0 Kp`, so the PD gets the torque
+//!      gains the computed-torque loop has at home (same linearised loop at
+//!      home, without feed-forward, gravity and Coriolis compensation);
+//! 4. the force distribution `tau -> F` ([`crate::distribution`]).
+//!
+//! The output is never NaN and never beyond the force limit.
+
+use crate::distribution::{self, DistributionOptions};
+use crate::dynamics::{Dynamics, JointState};
+use crate::fk::{self, FkOptions, FkSolution, FkStatus};
+use crate::kinematics::{self, LegLengths, Pose};
+use crate::plant::ForceSetpoints;
+use crate::real::Real;
+use crate::trajectory::DesiredState;
+use nalgebra::{Matrix3, Vector3};
+
+/// The control law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ControlLaw {
+    /// Computed torque with the nominal model (seed 001 eq. (18)).
+    #[default]
+    ComputedTorque,
+    /// PD with the same gains (the paper's comparison).
+    Pd,
+}
+
+impl ControlLaw {
+    /// Short name: `ct` or `pd`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ControlLaw::ComputedTorque => "ct",
+            ControlLaw::Pd => "pd",
+        }
+    }
+}
+
+/// Which forward kinematics runs in the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FkMethod {
+    /// The closed form ([`fk::closed_form`]).
+    #[default]
+    ClosedForm,
+    /// Least squares seeded by the previous estimate ([`fk::least_squares`]).
+    LeastSquares,
+}
+
+impl FkMethod {
+    /// Short name: `closed-form` or `least-squares`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FkMethod::ClosedForm => "closed-form",
+            FkMethod::LeastSquares => "least-squares",
+        }
+    }
+}
+
+/// Controller settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerParams<T> {
+    /// The law.
+    pub law: ControlLaw,
+    /// The FK engine in the loop.
+    pub fk: FkMethod,
+    /// FK tolerances.
+    pub fk_options: FkOptions<T>,
+    /// Position gains `Kp` (diagonal, 1/s^2).
+    pub kp: Vector3<T>,
+    /// Velocity gains `Kv` (diagonal, 1/s).
+    pub kv: Vector3<T>,
+    /// Control period (s).
+    pub period: T,
+    /// Time constant of the rate estimate's low-pass (s); 0 = raw difference.
+    pub velocity_filter: T,
+    /// Force distribution.
+    pub distribution: DistributionOptions<T>,
+    /// Consecutive FK failures tolerated before [`ControlStatus::fault`].
+    pub max_fk_failures: u16,
+}
+
+impl<T: Real> Default for ControllerParams<T> {
+    /// `Kp = 2500 /s^2`, `Kv = 100 /s` (critically damped, 50 rad/s), 1 kHz,
+    /// 1 ms rate filter, minimum 2-norm distribution, 1200 N.
+    fn default() -> Self {
+        ControllerParams {
+            law: ControlLaw::ComputedTorque,
+            fk: FkMethod::ClosedForm,
+            fk_options: FkOptions {
+                check_singularity: false,
+                ..FkOptions::default()
+            },
+            kp: Vector3::repeat(T::c(2500.0)),
+            kv: Vector3::repeat(T::c(100.0)),
+            period: T::c(1e-3),
+            velocity_filter: T::c(1e-3),
+            distribution: DistributionOptions::default(),
+            max_fk_failures: 5,
+        }
+    }
+}
+
+/// Why controller settings were rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ControllerError {
+    /// A gain is negative or not finite.
+    BadGain,
+    /// The period is not positive and finite.
+    BadPeriod,
+    /// The rate filter time constant is negative or not finite.
+    BadFilter,
+    /// The force limit is not positive, or the preload not finite.
+    BadDistribution,
+}
+
+impl core::fmt::Display for ControllerError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            ControllerError::BadGain => "control gains must be finite and non-negative",
+            ControllerError::BadPeriod => "the control period must be positive",
+            ControllerError::BadFilter => "the rate filter time constant must be >= 0",
+            ControllerError::BadDistribution => {
+                "the force limit must be positive and the preload finite"
+            }
+        })
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for ControllerError {}
+
+/// What happened in one cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ControlStatus {
+    /// Status of this cycle's FK solve.
+    pub fk: FkStatus,
+    /// The FK result was not used; the pose is the prediction.
+    pub fk_fallback: bool,
+    /// The distribution moved the preload/optimum to respect the limits.
+    pub limited: bool,
+    /// The torque could not be produced within the limits: forces clipped.
+    pub saturated: bool,
+    /// A measured force is not finite or beyond the limit.
+    pub force_sensor_fault: bool,
+    /// The controller cannot be trusted (too many FK failures, or a
+    /// non-finite torque): setpoints are zero.
+    pub fault: bool,
+}
+
+/// The result of one cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlOutput<T: Real> {
+    /// Force setpoints for the drives (within the limit, finite).
+    pub setpoints: ForceSetpoints<T>,
+    /// The controller's estimate of the state.
+    pub estimate: JointState<T>,
+    /// Tracking error `theta_d - theta_hat` (rad).
+    pub error: Vector3<T>,
+    /// Requested generalised torque (N m).
+    pub tau: Vector3<T>,
+    /// Flags.
+    pub status: ControlStatus,
+}
+
+/// The controller. See the module documentation.
+#[derive(Debug, Clone)]
+pub struct Controller<T: Real> {
+    model: Dynamics<T>,
+    params: ControllerParams<T>,
+    pd_kp: Matrix3<T>,
+    pd_kv: Matrix3<T>,
+    estimate: Option<JointState<T>>,
+    fk_failures: u16,
+    filter_a: T,
+}
+
+impl<T: Real> Controller<T> {
+    /// A controller using `model` as its nominal model `M0, N0`.
+    pub fn new(model: Dynamics<T>, params: ControllerParams<T>) -> Result<Self, ControllerError> {
+        let gains_ok = params
+            .kp
+            .iter()
+            .chain(params.kv.iter())
+            .all(|g| g.finite() && *g >= T::zero());
+        if !gains_ok {
+            return Err(ControllerError::BadGain);
+        }
+        if !(params.period.finite() && params.period > T::zero()) {
+            return Err(ControllerError::BadPeriod);
+        }
+        if !(params.velocity_filter.finite() && params.velocity_filter >= T::zero()) {
+            return Err(ControllerError::BadFilter);
+        }
+        let d = &params.distribution;
+        if !(d.limit.finite() && d.limit > T::zero() && d.preload.finite()) {
+            return Err(ControllerError::BadDistribution);
+        }
+        let m0 = model.mass_matrix(&Vector3::zeros());
+        let pd_kp = m0 * Matrix3::from_diagonal(&params.kp);
+        let pd_kv = m0 * Matrix3::from_diagonal(&params.kv);
+        let filter_a = if params.velocity_filter > T::zero() {
+            (-params.period / params.velocity_filter).exp()
+        } else {
+            T::zero()
+        };
+        Ok(Controller {
+            model,
+            params,
+            pd_kp,
+            pd_kv,
+            estimate: None,
+            fk_failures: 0,
+            filter_a,
+        })
+    }
+
+    /// The settings.
+    pub fn params(&self) -> &ControllerParams<T> {
+        &self.params
+    }
+
+    /// The nominal model.
+    pub fn model(&self) -> &Dynamics<T> {
+        &self.model
+    }
+
+    /// The PD torque gains `M0(0) Kp`, `M0(0) Kv`.
+    pub fn pd_gains(&self) -> (Matrix3<T>, Matrix3<T>) {
+        (self.pd_kp, self.pd_kv)
+    }
+
+    /// Forgets the state estimate (next cycle starts from its FK, at rest).
+    pub fn reset(&mut self) {
+        self.estimate = None;
+        self.fk_failures = 0;
+    }
+
+    fn solve_fk(&self, lengths: &LegLengths<T>, predicted: Option<&Pose<T>>) -> FkSolution<T> {
+        let g = self.model.geometry();
+        match self.params.fk {
+            FkMethod::ClosedForm => fk::closed_form(g, lengths, &self.params.fk_options),
+            FkMethod::LeastSquares => {
+                fk::least_squares(g, lengths, predicted, &self.params.fk_options)
+            }
+        }
+    }
+
+    /// One control cycle from the sensors. `forces` are the measured
+    /// actuator forces (N), used for monitoring.
+    pub fn update(
+        &mut self,
+        lengths: &LegLengths<T>,
+        forces: &[T; 4],
+        desired: &DesiredState<T>,
+    ) -> ControlOutput<T> {
+        let predicted = self
+            .estimate
+            .map(|s| Pose::from_vector(&(s.theta + s.theta_dot * self.params.period)));
+        let sol = self.solve_fk(lengths, predicted.as_ref());
+        let usable = matches!(sol.status, FkStatus::Ok | FkStatus::OutsideWorkspace);
+        let (pose, fallback) = match (usable, predicted) {
+            (true, _) => (Some(sol.pose), false),
+            (false, Some(p)) => (Some(p), true),
+            (false, None) => (None, true),
+        };
+        let mut out = self.update_from_pose(pose, desired, sol.status, fallback);
+        let lim = self.params.distribution.limit;
+        out.status.force_sensor_fault = forces
+            .iter()
+            .any(|f| !f.finite() || f.abs() > lim * T::c(1.05));
+        out
+    }
+
+    /// One control cycle from a pose estimated elsewhere (e.g. a learned FK
+    /// model). `pose = None` means no estimate is available this cycle.
+    pub fn update_from_pose(
+        &mut self,
+        pose: Option<Pose<T>>,
+        desired: &DesiredState<T>,
+        fk_status: FkStatus,
+        fallback: bool,
+    ) -> ControlOutput<T> {
+        let mut status = ControlStatus {
+            fk: fk_status,
+            fk_fallback: fallback,
+            limited: false,
+            saturated: false,
+            force_sensor_fault: false,
+            fault: false,
+        };
+        if fallback {
+            self.fk_failures = self.fk_failures.saturating_add(1);
+        } else {
+            self.fk_failures = 0;
+        }
+        let desired_ok = desired
+            .theta
+            .iter()
+            .chain(desired.theta_dot.iter())
+            .chain(desired.theta_dd.iter())
+            .all(|x| x.finite());
+        let theta = match pose {
+            Some(p) if p.is_finite() && desired_ok => p.to_vector(),
+            _ => return self.faulted(status),
+        };
+        if self.fk_failures > self.params.max_fk_failures {
+            return self.faulted(status);
+        }
+        let estimate = match self.estimate {
+            None => JointState::at_rest(theta),
+            Some(prev) => {
+                let raw = (theta - prev.theta) / self.params.period;
+                let a = self.filter_a;
+                JointState {
+                    theta,
+                    theta_dot: prev.theta_dot * a + raw * (T::one() - a),
+                }
+            }
+        };
+        self.estimate = Some(estimate);
+        let e = desired.theta - estimate.theta;
+        let e_dot = desired.theta_dot - estimate.theta_dot;
+        let (tau, j_theta) = match self.params.law {
+            ControlLaw::ComputedTorque => {
+                let t = self.model.terms(&estimate);
+                let acc = desired.theta_dd
+                    + self.params.kp.component_mul(&e)
+                    + self.params.kv.component_mul(&e_dot);
+                (t.m * acc + t.v + t.g, t.j_theta)
+            }
+            ControlLaw::Pd => (
+                self.pd_kp * e + self.pd_kv * e_dot,
+                kinematics::jacobian_theta(self.model.geometry(), &estimate.pose()),
+            ),
+        };
+        let d = distribution::distribute(&j_theta, &tau, &self.params.distribution);
+        if d.invalid {
+            return self.faulted(status);
+        }
+        status.limited = d.limited;
+        status.saturated = d.infeasible;
+        ControlOutput {
+            setpoints: d.forces,
+            estimate,
+            error: e,
+            tau,
+            status,
+        }
+    }
+
+    fn faulted(&self, mut status: ControlStatus) -> ControlOutput<T> {
+        status.fault = true;
+        let estimate = self
+            .estimate
+            .unwrap_or_else(|| JointState::at_rest(Vector3::zeros()));
+        ControlOutput {
+            setpoints: ForceSetpoints::zero(),
+            estimate,
+            error: Vector3::zeros(),
+            tau: Vector3::zeros(),
+            status,
+        }
+    }
+}

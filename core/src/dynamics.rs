@@ -1,0 +1,640 @@
+//! Lagrangian dynamics with the angles as generalised coordinates
+//! (seed 001 eqs. (9)-(15)):
+//!
+//! `M(theta) theta_dd + V(theta, theta_dot) + G(theta) = tau_theta - tau_e`,
+//! `V = C(theta, theta_dot) theta_dot`, `tau_theta = J_theta^T F`.
+//!
+//! # Model (DESIGN.md §2)
+//!
+//! * Platform: mass `m_p`, centre of mass at `C1 = R (0, 0, lp)`, principal
+//!   inertia about `C1` along the platform axes. It is represented *exactly*
+//!   by six point masses `m_p / 6` at `C1 +- d_k e_k` (platform frame), with
+//!   `d_k^2 = 3 J_kk / m_p` and `J_kk = (I_ii + I_jj - I_kk) / 2` the second
+//!   moments: a rigid body's kinetic and potential energy depend only on its
+//!   mass, centre of mass and inertia tensor, so the six points are the same
+//!   body. (This needs the triangle inequality `I_kk <= I_ii + I_jj`, which
+//!   every physical body satisfies.)
+//! * Each leg: a cylinder pivoting at `a_i` with its centre of mass at
+//!   `a_i + e_c s_i` and a piston rod fixed to `P_i` with its centre of mass
+//!   at `P_i - e_r s_i`, both slender: point masses with no inertia about
+//!   their own centre of mass (the spin of a slender leg about its axis is not
+//!   determined by the platform motion and carries no inertia).
+//!
+//! So the whole model is 14 point masses `m_k` at positions `p_k(theta)`.
+//! With `A_k = dp_k/dtheta` (3x3) and the polarised second derivative
+//! `Q_k(a, b) = sum_jl d2p_k/dtheta_j dtheta_l a_j b_l`:
+//!
+//! * `M = sum_k m_k A_k^T A_k`,
+//! * Christoffel symbols of the first kind: for point masses
+//!   `Gamma_ijl = 1/2 (dM_ij/dl + dM_il/dj - dM_jl/di) = sum_k m_k
+//!   (dp_k/di) . (d2p_k/dj dl)`, so column `j` of `C` is
+//!   `sum_k m_k A_k^T Q_k(e_j, theta_dot)` and `V = C theta_dot =
+//!   sum_k m_k A_k^T Q_k(theta_dot, theta_dot)`,
+//! * `G = dU/dtheta = g sum_k m_k A_k^T e_z`.
+//!
+//! `M_dot - 2 C` is skew-symmetric for this `C` (seed 001 eq. (35)); the
+//! integration tests check it, and `M` against the Hessian of a kinetic
+//! energy computed from rigid-body velocities.
+
+use crate::geometry::Geometry;
+use crate::kinematics::{self, Pose};
+use crate::real::Real;
+use nalgebra::{Matrix3, Matrix4x3, Vector3};
+
+/// Number of point masses of the model (6 platform + 2 per leg).
+const POINTS: usize = 14;
+
+/// Why a set of dynamics parameters was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DynamicsError {
+    /// A parameter is NaN or infinite. Carries the parameter's name.
+    NotFinite(&'static str),
+    /// A parameter that must be positive (platform mass, inertia) is not.
+    NotPositive(&'static str),
+    /// A parameter that must not be negative (leg masses, offsets) is.
+    Negative(&'static str),
+    /// The platform inertia violates the triangle inequality
+    /// `I_kk <= I_ii + I_jj`: no physical body has it.
+    InertiaNotPhysical,
+}
+
+impl core::fmt::Display for DynamicsError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            DynamicsError::NotFinite(n) => write!(f, "dynamics parameter `{n}` is not finite"),
+            DynamicsError::NotPositive(n) => {
+                write!(f, "dynamics parameter `{n}` must be positive")
+            }
+            DynamicsError::Negative(n) => {
+                write!(f, "dynamics parameter `{n}` must not be negative")
+            }
+            DynamicsError::InertiaNotPhysical => {
+                f.write_str("platform inertia violates the triangle inequality I_kk <= I_ii + I_jj")
+            }
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for DynamicsError {}
+
+/// Raw inertial parameters in `f64` (SI units), as read from a parameter
+/// file. Defaults are DESIGN.md §2.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DynamicsParams {
+    /// Platform mass (kg), centre of mass at `C1`. Must be positive.
+    pub platform_mass: f64,
+    /// Platform principal inertia about `C1` along the platform axes
+    /// `(Ixx, Iyy, Izz)` (kg m^2).
+    pub platform_inertia: [f64; 3],
+    /// Mass of each cylinder (kg), may be zero.
+    pub cylinder_mass: f64,
+    /// Distance of the cylinder's centre of mass from `a_i` along the leg (m).
+    pub cylinder_com: f64,
+    /// Mass of each piston rod (kg), may be zero.
+    pub rod_mass: f64,
+    /// Distance of the rod's centre of mass from `P_i` along the leg (m).
+    pub rod_com: f64,
+    /// Gravitational acceleration along `-z0` (m/s^2); zero switches gravity
+    /// off.
+    pub gravity: f64,
+}
+
+impl Default for DynamicsParams {
+    fn default() -> Self {
+        DynamicsParams {
+            platform_mass: 1.0,
+            platform_inertia: [1.0e-3, 1.0e-3, 1.5e-3],
+            cylinder_mass: 0.30,
+            cylinder_com: 0.06,
+            rod_mass: 0.10,
+            rod_com: 0.05,
+            gravity: 9.81,
+        }
+    }
+}
+
+impl DynamicsParams {
+    /// The same machine with every mass and inertia multiplied by
+    /// `1 + factor` (centres of mass and gravity unchanged): the nominal
+    /// model of a controller with a relative inertial error `factor`.
+    pub fn scaled(&self, factor: f64) -> Self {
+        let k = 1.0 + factor;
+        DynamicsParams {
+            platform_mass: self.platform_mass * k,
+            platform_inertia: [
+                self.platform_inertia[0] * k,
+                self.platform_inertia[1] * k,
+                self.platform_inertia[2] * k,
+            ],
+            cylinder_mass: self.cylinder_mass * k,
+            rod_mass: self.rod_mass * k,
+            ..*self
+        }
+    }
+
+    /// The same machine without leg masses (platform only).
+    pub fn platform_only(&self) -> Self {
+        DynamicsParams {
+            cylinder_mass: 0.0,
+            rod_mass: 0.0,
+            ..*self
+        }
+    }
+}
+
+/// Angles, rates and (optionally used) accelerations of the platform.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointState<T: Real> {
+    /// Angles `(tx, ty, tz)` (rad).
+    pub theta: Vector3<T>,
+    /// Angle rates (rad/s).
+    pub theta_dot: Vector3<T>,
+}
+
+impl<T: Real> JointState<T> {
+    /// At rest at `theta`.
+    pub fn at_rest(theta: Vector3<T>) -> Self {
+        JointState {
+            theta,
+            theta_dot: Vector3::zeros(),
+        }
+    }
+    /// The angles as a [`Pose`].
+    pub fn pose(&self) -> Pose<T> {
+        Pose::from_vector(&self.theta)
+    }
+    /// `true` when every entry is finite.
+    pub fn is_finite(&self) -> bool {
+        self.theta
+            .iter()
+            .chain(self.theta_dot.iter())
+            .all(|x| x.finite())
+    }
+}
+
+/// `M`, `V` and `G` at one state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DynamicTerms<T: Real> {
+    /// Inertia matrix `M(theta)` (kg m^2), symmetric positive definite.
+    pub m: Matrix3<T>,
+    /// Coriolis and centrifugal torques `V = C theta_dot` (N m).
+    pub v: Vector3<T>,
+    /// Gravity torques `G = dU/dtheta` (N m).
+    pub g: Vector3<T>,
+    /// `J_theta` at the same angles (`l_dot = J_theta theta_dot`).
+    pub j_theta: Matrix4x3<T>,
+}
+
+/// The dynamic model of the shoulder: geometry plus inertial parameters,
+/// validated. See the module documentation for the model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Dynamics<T: Real> {
+    geometry: Geometry<T>,
+    params: DynamicsParams,
+    /// Platform point offsets from C (platform frame).
+    platform_points: [Vector3<T>; 6],
+    platform_point_mass: T,
+    cylinder_mass: T,
+    cylinder_com: T,
+    rod_mass: T,
+    rod_com: T,
+    gravity: T,
+}
+
+/// Position-dependent quantities shared by all evaluations at one `theta`.
+struct Configuration<T: Real> {
+    /// Columns of `E(theta)`: the rotation axes of the three angles.
+    u: [Vector3<T>; 3],
+    /// Platform points (base frame), relative to C.
+    plat: [Vector3<T>; 6],
+    /// End points P1, P2 (base frame).
+    ends: [Vector3<T>; 2],
+    /// Leg unit vectors `s_i` and lengths `l_i`.
+    s: [Vector3<T>; 4],
+    l: [T; 4],
+}
+
+/// First-order motion of one platform end point and its leg along one
+/// direction `a` of `theta_dot`.
+#[derive(Clone, Copy)]
+struct LegRate<T: Real> {
+    d_dot: Vector3<T>,
+    l_dot: T,
+    s_dot: Vector3<T>,
+}
+
+impl<T: Real> Dynamics<T> {
+    /// Validates the parameters against the geometry and builds the model.
+    pub fn new(geometry: Geometry<T>, p: &DynamicsParams) -> Result<Self, DynamicsError> {
+        let named = [
+            ("platform_mass", p.platform_mass),
+            ("platform_inertia", p.platform_inertia[0]),
+            ("platform_inertia", p.platform_inertia[1]),
+            ("platform_inertia", p.platform_inertia[2]),
+            ("cylinder_mass", p.cylinder_mass),
+            ("cylinder_com", p.cylinder_com),
+            ("rod_mass", p.rod_mass),
+            ("rod_com", p.rod_com),
+            ("gravity", p.gravity),
+        ];
+        for (name, v) in named {
+            if !v.is_finite() {
+                return Err(DynamicsError::NotFinite(name));
+            }
+        }
+        if p.platform_mass <= 0.0 {
+            return Err(DynamicsError::NotPositive("platform_mass"));
+        }
+        if p.platform_inertia.iter().any(|&i| i <= 0.0) {
+            return Err(DynamicsError::NotPositive("platform_inertia"));
+        }
+        for (name, v) in [
+            ("cylinder_mass", p.cylinder_mass),
+            ("cylinder_com", p.cylinder_com),
+            ("rod_mass", p.rod_mass),
+            ("rod_com", p.rod_com),
+            ("gravity", p.gravity),
+        ] {
+            if v < 0.0 {
+                return Err(DynamicsError::Negative(name));
+            }
+        }
+        let [ixx, iyy, izz] = p.platform_inertia;
+        let second = [
+            0.5 * (iyy + izz - ixx),
+            0.5 * (ixx + izz - iyy),
+            0.5 * (ixx + iyy - izz),
+        ];
+        if second.iter().any(|&j| j < 0.0) {
+            return Err(DynamicsError::InertiaNotPhysical);
+        }
+        let gp = geometry.params();
+        let c1 = Vector3::new(T::zero(), T::zero(), T::c(gp.lp));
+        let mut platform_points = [c1; 6];
+        for k in 0..3 {
+            let d = libm::sqrt(3.0 * second[k] / p.platform_mass);
+            let mut e = Vector3::zeros();
+            e[k] = T::c(d);
+            platform_points[2 * k] = c1 + e;
+            platform_points[2 * k + 1] = c1 - e;
+        }
+        Ok(Dynamics {
+            geometry,
+            params: *p,
+            platform_points,
+            platform_point_mass: T::c(p.platform_mass / 6.0),
+            cylinder_mass: T::c(p.cylinder_mass),
+            cylinder_com: T::c(p.cylinder_com),
+            rod_mass: T::c(p.rod_mass),
+            rod_com: T::c(p.rod_com),
+            gravity: T::c(p.gravity),
+        })
+    }
+
+    /// The geometry of this model.
+    pub fn geometry(&self) -> &Geometry<T> {
+        &self.geometry
+    }
+
+    /// The parameters this model was built from.
+    pub fn params(&self) -> &DynamicsParams {
+        &self.params
+    }
+
+    /// The point masses in the model's order (6 platform points, then per
+    /// leg 1..4 the cylinder and the rod).
+    fn masses(&self) -> [T; POINTS] {
+        let mut m = [self.platform_point_mass; POINTS];
+        for i in 0..4 {
+            m[6 + 2 * i] = self.cylinder_mass;
+            m[7 + 2 * i] = self.rod_mass;
+        }
+        m
+    }
+
+    fn configuration(&self, theta: &Vector3<T>) -> Configuration<T> {
+        let pose = Pose::from_vector(theta);
+        let r = kinematics::rotation(&pose);
+        let e = kinematics::euler_rate_matrix(&pose);
+        let u = [
+            e.column(0).into_owned(),
+            e.column(1).into_owned(),
+            e.column(2).into_owned(),
+        ];
+        let mut plat = [Vector3::zeros(); 6];
+        for (dst, src) in plat.iter_mut().zip(self.platform_points.iter()) {
+            *dst = r * src;
+        }
+        let pts = kinematics::platform_points(&self.geometry, &r);
+        let ends = [pts[0], pts[2]];
+        let a = self.geometry.base_points();
+        let mut s = [Vector3::zeros(); 4];
+        let mut l = [T::one(); 4];
+        for i in 0..4 {
+            let d = pts[i] - a[i];
+            let n = d.norm();
+            // P_i lies at height lp - lk > 0 above the base plane for every
+            // orientation with |ty|, |tx| < pi/2, so n > 0; stay safe anyway.
+            let n = n.max(T::eps());
+            l[i] = n;
+            s[i] = d / n;
+        }
+        Configuration {
+            u,
+            plat,
+            ends,
+            s,
+            l,
+        }
+    }
+
+    /// Angular velocity `omega = E a` of a direction `a` of `theta_dot`.
+    fn omega(c: &Configuration<T>, a: &Vector3<T>) -> Vector3<T> {
+        c.u[0] * a.x + c.u[1] * a.y + c.u[2] * a.z
+    }
+
+    /// Polarised bias angular acceleration `W(a, b)`: the part of
+    /// `omega_dot` that does not depend on `theta_dd`, as a symmetric
+    /// bilinear form (`dE/dt theta_dot` for `a = b = theta_dot`).
+    /// Uses `du_x/dty = u_y x u_x`, `du_x/dtz = u_z x u_x`,
+    /// `du_y/dtz = u_z x u_y`, all other derivatives zero.
+    fn omega_bias(c: &Configuration<T>, a: &Vector3<T>, b: &Vector3<T>) -> Vector3<T> {
+        let half = T::c(0.5);
+        let xy = (a.x * b.y + b.x * a.y) * half;
+        let xz = (a.x * b.z + b.x * a.z) * half;
+        let yz = (a.y * b.z + b.y * a.z) * half;
+        c.u[1].cross(&c.u[0]) * xy + c.u[2].cross(&c.u[0]) * xz + c.u[2].cross(&c.u[1]) * yz
+    }
+
+    /// Velocity of a point fixed to the platform at `p` (base frame, from C)
+    /// for the angular velocity `w`.
+    #[inline]
+    fn body_velocity(w: &Vector3<T>, p: &Vector3<T>) -> Vector3<T> {
+        w.cross(p)
+    }
+
+    /// Polarised acceleration of a body-fixed point: `W x p + 1/2 (wa x (wb
+    /// x p) + wb x (wa x p))`.
+    #[inline]
+    fn body_acceleration(
+        wab: &Vector3<T>,
+        wa: &Vector3<T>,
+        wb: &Vector3<T>,
+        p: &Vector3<T>,
+    ) -> Vector3<T> {
+        let half = T::c(0.5);
+        wab.cross(p) + (wa.cross(&wb.cross(p)) + wb.cross(&wa.cross(p))) * half
+    }
+
+    fn leg_rate(c: &Configuration<T>, leg: usize, w: &Vector3<T>) -> LegRate<T> {
+        let p = c.ends[leg / 2];
+        let d_dot = Self::body_velocity(w, &p);
+        let s = c.s[leg];
+        let l_dot = s.dot(&d_dot);
+        let s_dot = (d_dot - s * l_dot) / c.l[leg];
+        LegRate {
+            d_dot,
+            l_dot,
+            s_dot,
+        }
+    }
+
+    /// Velocities of all 14 points along the direction `a` of `theta_dot`.
+    fn velocities(&self, c: &Configuration<T>, a: &Vector3<T>) -> [Vector3<T>; POINTS] {
+        let w = Self::omega(c, a);
+        let mut v = [Vector3::zeros(); POINTS];
+        for k in 0..6 {
+            v[k] = Self::body_velocity(&w, &c.plat[k]);
+        }
+        for i in 0..4 {
+            let r = Self::leg_rate(c, i, &w);
+            v[6 + 2 * i] = r.s_dot * self.cylinder_com;
+            v[7 + 2 * i] = r.d_dot - r.s_dot * self.rod_com;
+        }
+        v
+    }
+
+    /// Polarised accelerations `Q_k(a, b)` of all 14 points (the
+    /// `theta_dd`-free part, symmetric bilinear in `a`, `b`).
+    fn accelerations(
+        &self,
+        c: &Configuration<T>,
+        a: &Vector3<T>,
+        b: &Vector3<T>,
+    ) -> [Vector3<T>; POINTS] {
+        let wa = Self::omega(c, a);
+        let wb = Self::omega(c, b);
+        let wab = Self::omega_bias(c, a, b);
+        let mut q = [Vector3::zeros(); POINTS];
+        for k in 0..6 {
+            q[k] = Self::body_acceleration(&wab, &wa, &wb, &c.plat[k]);
+        }
+        let ends_acc = [
+            Self::body_acceleration(&wab, &wa, &wb, &c.ends[0]),
+            Self::body_acceleration(&wab, &wa, &wb, &c.ends[1]),
+        ];
+        let a_pts = self.geometry.base_points();
+        for i in 0..4 {
+            let ra = Self::leg_rate(c, i, &wa);
+            let rb = Self::leg_rate(c, i, &wb);
+            let s = c.s[i];
+            let l = c.l[i];
+            let d = c.ends[i / 2] - a_pts[i];
+            let d_dd = ends_acc[i / 2];
+            // l l_dd = d_dot.d_dot + d.d_dd - l_dot^2  (from l^2 = d.d)
+            let l_dd = (ra.d_dot.dot(&rb.d_dot) + d.dot(&d_dd) - ra.l_dot * rb.l_dot) / l;
+            // d = l s  =>  d_dd = l_dd s + 2 l_dot s_dot + l s_dd
+            let s_dd = (d_dd - s * l_dd - ra.s_dot * rb.l_dot - rb.s_dot * ra.l_dot) / l;
+            q[6 + 2 * i] = s_dd * self.cylinder_com;
+            q[7 + 2 * i] = d_dd - s_dd * self.rod_com;
+        }
+        q
+    }
+
+    /// Velocity Jacobians `A_k = dp_k/dtheta` of all points, and `J_theta`.
+    fn jacobians(&self, c: &Configuration<T>) -> ([Matrix3<T>; POINTS], Matrix4x3<T>) {
+        let mut jac = [Matrix3::zeros(); POINTS];
+        let mut j_theta = Matrix4x3::zeros();
+        for col in 0..3 {
+            let mut e = Vector3::zeros();
+            e[col] = T::one();
+            let v = self.velocities(c, &e);
+            for k in 0..POINTS {
+                jac[k].set_column(col, &v[k]);
+            }
+            for i in 0..4 {
+                j_theta[(i, col)] = Self::leg_rate(c, i, &c.u[col]).l_dot;
+            }
+        }
+        (jac, j_theta)
+    }
+
+    /// `M`, `V` and `G` (and `J_theta`) at one state: everything the forward
+    /// and the inverse dynamics need, in one pass.
+    pub fn terms(&self, state: &JointState<T>) -> DynamicTerms<T> {
+        let c = self.configuration(&state.theta);
+        let (jac, j_theta) = self.jacobians(&c);
+        let q = self.accelerations(&c, &state.theta_dot, &state.theta_dot);
+        let masses = self.masses();
+        let mut m = Matrix3::zeros();
+        let mut v = Vector3::zeros();
+        let mut g = Vector3::zeros();
+        for k in 0..POINTS {
+            let mk = masses[k];
+            if mk == T::zero() {
+                continue;
+            }
+            let at = jac[k].transpose();
+            m += at * jac[k] * mk;
+            v += at * q[k] * mk;
+            g += at.column(2) * (mk * self.gravity);
+        }
+        // Symmetrise against rounding.
+        let m = (m + m.transpose()) * T::c(0.5);
+        DynamicTerms { m, v, g, j_theta }
+    }
+
+    /// The inertia matrix `M(theta)` (kg m^2).
+    pub fn mass_matrix(&self, theta: &Vector3<T>) -> Matrix3<T> {
+        self.terms(&JointState::at_rest(*theta)).m
+    }
+
+    /// The gravity torques `G(theta) = dU/dtheta` (N m).
+    pub fn gravity_torque(&self, theta: &Vector3<T>) -> Vector3<T> {
+        self.terms(&JointState::at_rest(*theta)).g
+    }
+
+    /// The Coriolis matrix `C(theta, theta_dot)` from the Christoffel
+    /// symbols of the first kind, `C_ij = sum_l Gamma_ijl theta_dot_l`, so
+    /// that `V = C theta_dot` and `M_dot - 2 C` is skew-symmetric.
+    pub fn coriolis_matrix(&self, state: &JointState<T>) -> Matrix3<T> {
+        let c = self.configuration(&state.theta);
+        let (jac, _) = self.jacobians(&c);
+        let masses = self.masses();
+        let mut cm = Matrix3::zeros();
+        for col in 0..3 {
+            let mut e = Vector3::zeros();
+            e[col] = T::one();
+            let q = self.accelerations(&c, &e, &state.theta_dot);
+            let mut column = Vector3::zeros();
+            for k in 0..POINTS {
+                if masses[k] != T::zero() {
+                    column += jac[k].transpose() * q[k] * masses[k];
+                }
+            }
+            cm.set_column(col, &column);
+        }
+        cm
+    }
+
+    /// Kinetic energy `T = 1/2 theta_dot^T M theta_dot` (J).
+    pub fn kinetic_energy(&self, state: &JointState<T>) -> T {
+        let c = self.configuration(&state.theta);
+        let v = self.velocities(&c, &state.theta_dot);
+        let masses = self.masses();
+        let mut t = T::zero();
+        for k in 0..POINTS {
+            t += masses[k] * v[k].norm_squared();
+        }
+        t * T::c(0.5)
+    }
+
+    /// Potential energy `U = g sum m_k z_k` (J), zero with the points in the
+    /// base plane.
+    pub fn potential_energy(&self, theta: &Vector3<T>) -> T {
+        let c = self.configuration(theta);
+        let masses = self.masses();
+        let a = self.geometry.base_points();
+        let mut u = T::zero();
+        for k in 0..6 {
+            u += masses[k] * c.plat[k].z;
+        }
+        for i in 0..4 {
+            let cyl = a[i] + c.s[i] * self.cylinder_com;
+            let rod = c.ends[i / 2] - c.s[i] * self.rod_com;
+            u += self.cylinder_mass * cyl.z + self.rod_mass * rod.z;
+        }
+        u * self.gravity
+    }
+
+    /// Inverse dynamics: the generalised torques `M theta_dd + V + G` that
+    /// produce `theta_dd` at `state` (N m).
+    pub fn inverse_dynamics(&self, state: &JointState<T>, theta_dd: &Vector3<T>) -> Vector3<T> {
+        let t = self.terms(state);
+        t.m * theta_dd + t.v + t.g
+    }
+
+    /// Forward dynamics: `theta_dd = M^-1 (tau - V - G)` for generalised
+    /// torques `tau` (N m, already net of external torques).
+    pub fn forward_dynamics(&self, state: &JointState<T>, tau: &Vector3<T>) -> Vector3<T> {
+        let t = self.terms(state);
+        solve_spd(&t.m, &(tau - t.v - t.g))
+    }
+}
+
+/// Solves `m x = b` for a symmetric positive definite `m` (Cholesky); falls
+/// back to LU, then to zero, so it never returns NaN for finite input.
+pub(crate) fn solve_spd<T: Real>(m: &Matrix3<T>, b: &Vector3<T>) -> Vector3<T> {
+    if let Some(ch) = m.cholesky() {
+        return ch.solve(b);
+    }
+    m.lu().solve(b).unwrap_or_else(Vector3::zeros)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rejects_bad_parameters() {
+        let g = Geometry::<f64>::default();
+        let ok = DynamicsParams::default();
+        let bad = [
+            (
+                DynamicsParams {
+                    platform_mass: 0.0,
+                    ..ok
+                },
+                DynamicsError::NotPositive("platform_mass"),
+            ),
+            (
+                DynamicsParams {
+                    rod_mass: -0.1,
+                    ..ok
+                },
+                DynamicsError::Negative("rod_mass"),
+            ),
+            (
+                DynamicsParams {
+                    gravity: f64::NAN,
+                    ..ok
+                },
+                DynamicsError::NotFinite("gravity"),
+            ),
+            (
+                DynamicsParams {
+                    platform_inertia: [1e-3, 1e-3, 3e-3],
+                    ..ok
+                },
+                DynamicsError::InertiaNotPhysical,
+            ),
+        ];
+        for (p, want) in bad {
+            assert_eq!(Dynamics::new(g, &p), Err(want));
+        }
+        assert!(Dynamics::new(g, &ok.platform_only()).is_ok());
+    }
+
+    #[test]
+    fn platform_inertia_about_c_at_home() {
+        // At home with no legs, M = E^T (I_c1 + m lp^2 diag(1,1,0)) E, E = I.
+        let g = Geometry::<f64>::default();
+        let p = DynamicsParams::default().platform_only();
+        let d = Dynamics::new(g, &p).unwrap();
+        let m = d.mass_matrix(&Vector3::zeros());
+        let lp2 = 0.25 * 0.25;
+        let want = Matrix3::from_diagonal(&Vector3::new(1e-3 + lp2, 1e-3 + lp2, 1.5e-3));
+        assert!((m - want).norm() < 1e-15, "{m}");
+    }
+}
