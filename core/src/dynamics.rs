@@ -195,6 +195,9 @@ pub struct Dynamics<T: Real> {
     /// Platform point offsets from C (platform frame).
     platform_points: [Vector3<T>; 6],
     platform_point_mass: T,
+    platform_mass: T,
+    /// Platform inertia about C in the platform frame.
+    platform_inertia_c: Matrix3<T>,
     cylinder_mass: T,
     cylinder_com: T,
     rod_mass: T,
@@ -284,6 +287,12 @@ impl<T: Real> Dynamics<T> {
             params: *p,
             platform_points,
             platform_point_mass: T::c(p.platform_mass / 6.0),
+            platform_mass: T::c(p.platform_mass),
+            platform_inertia_c: Matrix3::from_diagonal(&Vector3::new(
+                T::c(ixx + p.platform_mass * gp.lp * gp.lp),
+                T::c(iyy + p.platform_mass * gp.lp * gp.lp),
+                T::c(izz),
+            )),
             cylinder_mass: T::c(p.cylinder_mass),
             cylinder_com: T::c(p.cylinder_com),
             rod_mass: T::c(p.rod_mass),
@@ -359,12 +368,12 @@ impl<T: Real> Dynamics<T> {
     /// bilinear form (`dE/dt theta_dot` for `a = b = theta_dot`).
     /// Uses `du_x/dty = u_y x u_x`, `du_x/dtz = u_z x u_x`,
     /// `du_y/dtz = u_z x u_y`, all other derivatives zero.
-    fn omega_bias(c: &Configuration<T>, a: &Vector3<T>, b: &Vector3<T>) -> Vector3<T> {
+    fn omega_bias(u: &[Vector3<T>; 3], a: &Vector3<T>, b: &Vector3<T>) -> Vector3<T> {
         let half = T::c(0.5);
         let xy = (a.x * b.y + b.x * a.y) * half;
         let xz = (a.x * b.z + b.x * a.z) * half;
         let yz = (a.y * b.z + b.y * a.z) * half;
-        c.u[1].cross(&c.u[0]) * xy + c.u[2].cross(&c.u[0]) * xz + c.u[2].cross(&c.u[1]) * yz
+        u[1].cross(&u[0]) * xy + u[2].cross(&u[0]) * xz + u[2].cross(&u[1]) * yz
     }
 
     /// Velocity of a point fixed to the platform at `p` (base frame, from C)
@@ -425,7 +434,7 @@ impl<T: Real> Dynamics<T> {
     ) -> [Vector3<T>; POINTS] {
         let wa = Self::omega(c, a);
         let wb = Self::omega(c, b);
-        let wab = Self::omega_bias(c, a, b);
+        let wab = Self::omega_bias(&c.u, a, b);
         let mut q = [Vector3::zeros(); POINTS];
         for k in 0..6 {
             q[k] = Self::body_acceleration(&wab, &wa, &wb, &c.plat[k]);
@@ -472,27 +481,115 @@ impl<T: Real> Dynamics<T> {
 
     /// `M`, `V` and `G` (and `J_theta`) at one state: everything the forward
     /// and the inverse dynamics need, in one pass.
+    ///
+    /// This is the fast path used by the plant and the controller, written
+    /// per body rather than per point (and so an independent computation of
+    /// the same model; the tests compare it with the point-mass
+    /// [`Dynamics::coriolis_matrix`] and energies):
+    ///
+    /// * platform, a rigid body rotating about C: `M_p = E^T I_C E`,
+    ///   `V_p = E^T (I_C w_bias + omega x I_C omega)` (Euler), with
+    ///   `I_C = R (I_c1 + m lp^2 diag(1, 1, 0)) R^T`;
+    /// * legs, in terms of the end-point velocity `d_dot = P_dot`: with
+    ///   `Pi = I - s s^T`, the cylinder moves at `(e_c/l) Pi d_dot` and the
+    ///   rod at `(I - (e_r/l) Pi) d_dot`, so the legs at one end point add
+    ///   `A_P^T K A_P` to `M`, `K = sum m_r I + (m_c (e_c/l)^2 + m_r ((e_r/l)^2
+    ///   - 2 e_r/l)) Pi`, and `A_P^T B^T m a_bias` to `V`.
     pub fn terms(&self, state: &JointState<T>) -> DynamicTerms<T> {
-        let c = self.configuration(&state.theta);
-        let (jac, j_theta) = self.jacobians(&c);
-        let q = self.accelerations(&c, &state.theta_dot, &state.theta_dot);
-        let masses = self.masses();
-        let mut m = Matrix3::zeros();
-        let mut v = Vector3::zeros();
-        let mut g = Vector3::zeros();
-        for k in 0..POINTS {
-            let mk = masses[k];
-            if mk == T::zero() {
-                continue;
+        let pose = Pose::from_vector(&state.theta);
+        let (r, e) = kinematics::rotation_and_euler_rate(&pose);
+        let u = [
+            e.column(0).into_owned(),
+            e.column(1).into_owned(),
+            e.column(2).into_owned(),
+        ];
+        let td = state.theta_dot;
+        let om = e * td;
+        let wb = Self::omega_bias(&u, &td, &td);
+        let ic = r * self.platform_inertia_c * r.transpose();
+        let mut m = e.transpose() * ic * e;
+        let mut v = e.transpose() * (ic * wb + om.cross(&(ic * om)));
+        let c1 = r.column(2) * self.geometry.lp();
+        let mg = self.platform_mass * self.gravity;
+        let mut g = Vector3::new(
+            u[0].cross(&c1).z * mg,
+            u[1].cross(&c1).z * mg,
+            u[2].cross(&c1).z * mg,
+        );
+        let ends = kinematics::platform_points(&self.geometry, &r);
+        let a = self.geometry.base_points();
+        let (mc, mr) = (self.cylinder_mass, self.rod_mass);
+        let (ec, er) = (self.cylinder_com, self.rod_com);
+        let grav = self.gravity;
+        let two = T::c(2.0);
+        let ez = Vector3::z();
+        let mut j_theta = Matrix4x3::zeros();
+        for end in 0..2 {
+            let p = ends[2 * end];
+            let a_p = Matrix3::from_columns(&[u[0].cross(&p), u[1].cross(&p), u[2].cross(&p)]);
+            let p_dot = om.cross(&p);
+            let p_dd = wb.cross(&p) + om.cross(&p_dot);
+            let mut k = Matrix3::zeros();
+            let mut f = Vector3::zeros();
+            let mut grad = Vector3::zeros();
+            for leg in [2 * end, 2 * end + 1] {
+                let d = p - a[leg];
+                let l = d.norm().max(T::eps());
+                let s = d / l;
+                let js = a_p.transpose() * s;
+                for col in 0..3 {
+                    j_theta[(leg, col)] = js[col];
+                }
+                if mc == T::zero() && mr == T::zero() {
+                    continue;
+                }
+                let pi = Matrix3::identity() - s * s.transpose();
+                let (kc, kr) = (ec / l, er / l);
+                k += pi * (mc * kc * kc + mr * (kr * kr - two * kr));
+                k[(0, 0)] += mr;
+                k[(1, 1)] += mr;
+                k[(2, 2)] += mr;
+                let l_dot = s.dot(&p_dot);
+                let s_dot = (p_dot - s * l_dot) / l;
+                let l_dd = (p_dot.dot(&p_dot) + d.dot(&p_dd) - l_dot * l_dot) / l;
+                let s_dd = (p_dd - s * l_dd - s_dot * (two * l_dot)) / l;
+                let acc_c = s_dd * ec;
+                let acc_r = p_dd - s_dd * er;
+                f += pi * (acc_c * (mc * kc) - acc_r * (mr * kr)) + acc_r * mr;
+                grad += pi.column(2) * (grav * (mc * ec - mr * er) / l) + ez * (mr * grav);
             }
-            let at = jac[k].transpose();
-            m += at * jac[k] * mk;
-            v += at * q[k] * mk;
-            g += at.column(2) * (mk * self.gravity);
+            let at = a_p.transpose();
+            m += at * k * a_p;
+            v += at * f;
+            g += at * grad;
         }
-        // Symmetrise against rounding.
         let m = (m + m.transpose()) * T::c(0.5);
         DynamicTerms { m, v, g, j_theta }
+    }
+
+    /// `M` from the 14 point masses (`sum m_k A_k^T A_k`): the reference the
+    /// fast [`Dynamics::terms`] is tested against.
+    pub fn mass_matrix_points(&self, theta: &Vector3<T>) -> Matrix3<T> {
+        let c = self.configuration(theta);
+        let (jac, _) = self.jacobians(&c);
+        let masses = self.masses();
+        let mut m = Matrix3::zeros();
+        for k in 0..POINTS {
+            m += jac[k].transpose() * jac[k] * masses[k];
+        }
+        m
+    }
+
+    /// `G` from the 14 point masses (`g sum m_k A_k^T e_z`).
+    pub fn gravity_torque_points(&self, theta: &Vector3<T>) -> Vector3<T> {
+        let c = self.configuration(theta);
+        let (jac, _) = self.jacobians(&c);
+        let masses = self.masses();
+        let mut g = Vector3::zeros();
+        for k in 0..POINTS {
+            g += jac[k].transpose().column(2) * (masses[k] * self.gravity);
+        }
+        g
     }
 
     /// The inertia matrix `M(theta)` (kg m^2).
@@ -573,11 +670,31 @@ impl<T: Real> Dynamics<T> {
     }
 }
 
-/// Solves `m x = b` for a symmetric positive definite `m` (Cholesky); falls
-/// back to LU, then to zero, so it never returns NaN for finite input.
+/// Solves `m x = b` for a symmetric positive definite `m` (3x3 Cholesky,
+/// written out); falls back to LU, then to zero, so it never returns NaN
+/// for finite input.
 pub(crate) fn solve_spd<T: Real>(m: &Matrix3<T>, b: &Vector3<T>) -> Vector3<T> {
-    if let Some(ch) = m.cholesky() {
-        return ch.solve(b);
+    let l11 = m[(0, 0)];
+    if l11 > T::zero() {
+        let l11 = l11.sqrt();
+        let l21 = m[(1, 0)] / l11;
+        let l31 = m[(2, 0)] / l11;
+        let d2 = m[(1, 1)] - l21 * l21;
+        if d2 > T::zero() {
+            let l22 = d2.sqrt();
+            let l32 = (m[(2, 1)] - l31 * l21) / l22;
+            let d3 = m[(2, 2)] - l31 * l31 - l32 * l32;
+            if d3 > T::zero() {
+                let l33 = d3.sqrt();
+                let y1 = b.x / l11;
+                let y2 = (b.y - l21 * y1) / l22;
+                let y3 = (b.z - l31 * y1 - l32 * y2) / l33;
+                let x3 = y3 / l33;
+                let x2 = (y2 - l32 * x3) / l22;
+                let x1 = (y1 - l21 * x2 - l31 * x3) / l11;
+                return Vector3::new(x1, x2, x3);
+            }
+        }
     }
     m.lu().solve(b).unwrap_or_else(Vector3::zeros)
 }
@@ -624,6 +741,16 @@ mod tests {
             assert_eq!(Dynamics::new(g, &p), Err(want));
         }
         assert!(Dynamics::new(g, &ok.platform_only()).is_ok());
+    }
+
+    #[test]
+    fn spd_solve_matches_lu() {
+        let m = Matrix3::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0);
+        let b = Vector3::new(1.0, -2.0, 0.5);
+        let want = m.lu().solve(&b).unwrap();
+        assert!((solve_spd(&m, &b) - want).norm() < 1e-14);
+        let singular = Matrix3::zeros();
+        assert_eq!(solve_spd(&singular, &b), Vector3::zeros());
     }
 
     #[test]

@@ -145,6 +145,37 @@ pub fn euler_rate_matrix<T: Real>(pose: &Pose<T>) -> Matrix3<T> {
     )
 }
 
+/// [`rotation`] and [`euler_rate_matrix`] together, sharing the sines and
+/// cosines (for the inner loops of the dynamics).
+pub fn rotation_and_euler_rate<T: Real>(pose: &Pose<T>) -> (Matrix3<T>, Matrix3<T>) {
+    let (sx, cx) = pose.theta_x.sin_cos();
+    let (sy, cy) = pose.theta_y.sin_cos();
+    let (sz, cz) = pose.theta_z.sin_cos();
+    let r = Matrix3::new(
+        cz * cy,
+        cz * sy * sx - sz * cx,
+        cz * sy * cx + sz * sx,
+        sz * cy,
+        sz * sy * sx + cz * cx,
+        sz * sy * cx - cz * sx,
+        -sy,
+        cy * sx,
+        cy * cx,
+    );
+    let e = Matrix3::new(
+        cz * cy,
+        -sz,
+        T::zero(),
+        sz * cy,
+        cz,
+        T::zero(),
+        -sy,
+        T::zero(),
+        T::one(),
+    );
+    (r, e)
+}
+
 /// The Jacobian `J` (4x3): `l_dot = J * omega`, `omega` the platform's angular
 /// velocity in the base frame. Row `i` is `(r_i x s_i)^T` with `s_i` the unit
 /// vector from `a_i` to `P_i` and `r_i = P_i - C`.

@@ -5,9 +5,14 @@
 //! fall back to a default). Sections are added by the modules that own them.
 
 use crate::error::{HostError, Result};
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
+use shoulder_core::control::{ControlLaw, ControllerParams, FkMethod};
+use shoulder_core::distribution::{DistributionMode, DistributionOptions};
+use shoulder_core::dynamics::{Dynamics, DynamicsParams};
 use shoulder_core::fk::FkOptions;
 use shoulder_core::geometry::GeometryParams;
+use shoulder_core::plant::{PlantParams, SensorParams};
 use shoulder_core::Geometry;
 use std::path::{Path, PathBuf};
 
@@ -80,6 +85,161 @@ impl Default for FkSection {
     }
 }
 
+/// `[dynamics]`: inertial parameters (DESIGN.md §2), kg, m, kg m^2, m/s^2.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DynamicsSection {
+    /// Platform mass (kg).
+    pub platform_mass: f64,
+    /// Platform principal inertia about C1, platform axes (kg m^2).
+    pub platform_inertia: [f64; 3],
+    /// Mass of each cylinder (kg); 0 allowed.
+    pub cylinder_mass: f64,
+    /// Cylinder centre of mass from a_i along the leg (m).
+    pub cylinder_com: f64,
+    /// Mass of each piston rod (kg); 0 allowed.
+    pub rod_mass: f64,
+    /// Rod centre of mass from P_i along the leg (m).
+    pub rod_com: f64,
+    /// Gravity along -z0 (m/s^2).
+    pub gravity: f64,
+}
+
+impl Default for DynamicsSection {
+    fn default() -> Self {
+        let p = DynamicsParams::default();
+        DynamicsSection {
+            platform_mass: p.platform_mass,
+            platform_inertia: p.platform_inertia,
+            cylinder_mass: p.cylinder_mass,
+            cylinder_com: p.cylinder_com,
+            rod_mass: p.rod_mass,
+            rod_com: p.rod_com,
+            gravity: p.gravity,
+        }
+    }
+}
+
+impl DynamicsSection {
+    /// The core's parameter struct.
+    pub fn to_core(&self) -> DynamicsParams {
+        DynamicsParams {
+            platform_mass: self.platform_mass,
+            platform_inertia: self.platform_inertia,
+            cylinder_mass: self.cylinder_mass,
+            cylinder_com: self.cylinder_com,
+            rod_mass: self.rod_mass,
+            rod_com: self.rod_com,
+            gravity: self.gravity,
+        }
+    }
+}
+
+/// `[plant]`: the simulated drives and the integrator.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlantSection {
+    /// RK4 step (s).
+    pub dt: f64,
+    /// Force-loop time constant of each drive (s); 0 = ideal drives.
+    pub force_lag: f64,
+    /// Drive force limit (N).
+    pub force_limit: f64,
+    /// Viscous friction of each actuator (N s/m).
+    pub actuator_damping: f64,
+}
+
+impl Default for PlantSection {
+    fn default() -> Self {
+        let p = PlantParams::default();
+        PlantSection {
+            dt: p.dt,
+            force_lag: p.force_lag,
+            force_limit: p.force_limit,
+            actuator_damping: p.actuator_damping,
+        }
+    }
+}
+
+/// `[sensors]`: LVDT and force sensor models.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensorsSection {
+    /// LVDT resolution (m); 0 = no quantisation.
+    pub length_resolution: f64,
+    /// LVDT noise standard deviation (m).
+    pub length_noise: f64,
+    /// Force sensor resolution (N); 0 = no quantisation.
+    pub force_resolution: f64,
+    /// Force sensor noise standard deviation (N).
+    pub force_noise: f64,
+    /// Seed of the noise stream.
+    pub seed: u64,
+}
+
+impl Default for SensorsSection {
+    fn default() -> Self {
+        let s = SensorParams::default();
+        SensorsSection {
+            length_resolution: s.length_resolution,
+            length_noise: s.length_noise,
+            force_resolution: s.force_resolution,
+            force_noise: s.force_noise,
+            seed: s.seed,
+        }
+    }
+}
+
+/// `[control]`: gains, rate and force distribution of the controller.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControlSection {
+    /// Position gains Kp (1/s^2), per angle.
+    pub kp: [f64; 3],
+    /// Velocity gains Kv (1/s), per angle.
+    pub kv: [f64; 3],
+    /// Control rate (Hz).
+    pub rate: f64,
+    /// Time constant of the rate estimate's low-pass (s).
+    pub velocity_filter: f64,
+    /// `min-two-norm` or `min-inf-norm`.
+    pub distribution: DistributionSetting,
+    /// Internal preload along the null space (N), min-two-norm only.
+    pub preload: f64,
+    /// Consecutive FK failures tolerated before the controller faults.
+    pub max_fk_failures: u16,
+    /// Relative error of the controller's model masses and inertias
+    /// (0.2 = the nominal model is 20 % heavier than the machine).
+    pub model_error: f64,
+}
+
+/// The force distribution mode as it appears in the parameter file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum DistributionSetting {
+    /// Minimum 2-norm (pseudo-inverse).
+    #[default]
+    MinTwoNorm,
+    /// Minimum infinity norm.
+    MinInfNorm,
+}
+
+impl Default for ControlSection {
+    fn default() -> Self {
+        let c = ControllerParams::<f64>::default();
+        ControlSection {
+            kp: c.kp.into(),
+            kv: c.kv.into(),
+            rate: 1.0 / c.period,
+            velocity_filter: c.velocity_filter,
+            distribution: DistributionSetting::MinTwoNorm,
+            preload: c.distribution.preload,
+            max_fk_failures: c.max_fk_failures,
+            model_error: 0.0,
+        }
+    }
+}
+
 /// The whole parameter file.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -88,6 +248,14 @@ pub struct Params {
     pub geometry: GeometrySection,
     /// `[fk]`
     pub fk: FkSection,
+    /// `[dynamics]`
+    pub dynamics: DynamicsSection,
+    /// `[plant]`
+    pub plant: PlantSection,
+    /// `[sensors]`
+    pub sensors: SensorsSection,
+    /// `[control]`
+    pub control: ControlSection,
 }
 
 impl Params {
@@ -136,7 +304,82 @@ impl Params {
         if fk.max_iterations == 0 {
             return Err(bad("[fk] max_iterations must be at least 1".into()));
         }
+        let g = Geometry::<f64>::new(&self.geometry.to_core())
+            .map_err(|e| bad(format!("[geometry] {e}")))?;
+        Dynamics::new(g, &self.dynamics.to_core()).map_err(|e| bad(format!("[dynamics] {e}")))?;
+        self.plant_params()
+            .validate()
+            .map_err(|e| bad(format!("[plant]/[sensors] {e}")))?;
+        let c = &self.control;
+        if !(c.rate.is_finite() && c.rate > 0.0 && c.rate <= 100_000.0) {
+            return Err(bad("[control] rate must be in (0, 100000] Hz".into()));
+        }
+        if !(c.model_error.is_finite() && c.model_error > -1.0 && c.model_error < 10.0) {
+            return Err(bad("[control] model_error must be in (-1, 10)".into()));
+        }
+        shoulder_core::Controller::new(
+            Dynamics::new(g, &self.dynamics.to_core())
+                .map_err(|e| bad(format!("[dynamics] {e}")))?,
+            self.controller_params::<f64>(),
+        )
+        .map_err(|e| bad(format!("[control] {e}")))?;
         Ok(())
+    }
+
+    /// The dynamic model of the machine.
+    pub fn dynamics<T: shoulder_core::Real>(&self) -> Result<Dynamics<T>> {
+        let g = self.geometry::<T>()?;
+        Dynamics::new(g, &self.dynamics.to_core()).map_err(|e| HostError::ParamValue {
+            path: PathBuf::from("<params>"),
+            message: format!("[dynamics] {e}"),
+        })
+    }
+
+    /// Plant and sensor parameters.
+    pub fn plant_params(&self) -> PlantParams {
+        let p = &self.plant;
+        let s = &self.sensors;
+        PlantParams {
+            dt: p.dt,
+            force_lag: p.force_lag,
+            force_limit: p.force_limit,
+            actuator_damping: p.actuator_damping,
+            sensors: SensorParams {
+                length_resolution: s.length_resolution,
+                length_noise: s.length_noise,
+                force_resolution: s.force_resolution,
+                force_noise: s.force_noise,
+                seed: s.seed,
+            },
+        }
+    }
+
+    /// Controller settings (law and FK engine default to computed torque and
+    /// closed form; callers set them). The force limit is the plant's.
+    pub fn controller_params<T: shoulder_core::Real>(&self) -> ControllerParams<T> {
+        let c = &self.control;
+        let v = |a: [f64; 3]| Vector3::new(T::c(a[0]), T::c(a[1]), T::c(a[2]));
+        ControllerParams {
+            law: ControlLaw::ComputedTorque,
+            fk: FkMethod::ClosedForm,
+            fk_options: shoulder_core::fk::FkOptions {
+                check_singularity: false,
+                ..self.fk_options()
+            },
+            kp: v(c.kp),
+            kv: v(c.kv),
+            period: T::c(1.0 / c.rate),
+            velocity_filter: T::c(c.velocity_filter),
+            distribution: DistributionOptions {
+                mode: match c.distribution {
+                    DistributionSetting::MinTwoNorm => DistributionMode::MinTwoNorm,
+                    DistributionSetting::MinInfNorm => DistributionMode::MinInfNorm,
+                },
+                preload: T::c(c.preload),
+                limit: T::c(self.plant.force_limit),
+            },
+            max_fk_failures: c.max_fk_failures,
+        }
     }
 
     /// The validated geometry in scalar `T`.

@@ -284,3 +284,33 @@ fn leg_masses_change_the_model_and_zero_legs_match_the_platform() {
         assert!((gt[i] - want).abs() < 1e-8, "G[{i}] {} vs {want}", gt[i]);
     }
 }
+
+#[test]
+fn per_body_terms_match_the_point_mass_model() {
+    // terms() (rigid platform + leg formula) against the 14-point-mass sums.
+    let d = model(&DynamicsParams::default());
+    let g = Geometry::default();
+    let mut r = rng(15);
+    for _ in 0..200 {
+        let s = random_state(&mut r, &g);
+        let t = d.terms(&s);
+        let m = d.mass_matrix_points(&s.theta);
+        assert!((t.m - m).norm() < 1e-13, "{} vs {}", t.m, m);
+        let gp = d.gravity_torque_points(&s.theta);
+        assert!((t.g - gp).norm() < 1e-12, "{:?} vs {gp:?}", t.g);
+        let jt = kinematics::jacobian_theta(&g, &s.pose());
+        assert!((t.j_theta - jt).norm() < 1e-14);
+    }
+}
+
+#[test]
+fn shared_rotation_and_rate_matrix_match_the_separate_ones() {
+    let g = Geometry::default();
+    let mut r = rng(16);
+    for _ in 0..50 {
+        let p = random_pose(&mut r, &g, 1.0);
+        let (rot, e) = kinematics::rotation_and_euler_rate(&p);
+        assert_eq!(rot, kinematics::rotation(&p));
+        assert_eq!(e, kinematics::euler_rate_matrix(&p));
+    }
+}

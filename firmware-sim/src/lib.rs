@@ -1,0 +1,569 @@
+//! firmware-sim: runs the core controller as the firmware would, against the
+//! simulated machine ([`shoulder_core::plant::Plant`]).
+//!
+//! One control cycle reads only the simulated sensors (leg lengths and
+//! forces), runs FK, the control law and the force distribution
+//! ([`shoulder_core::Controller::update`]) in the chosen scalar (`f32` as on
+//! the MCU, or `f64`), and writes the setpoints to the plant, which then
+//! integrates one control period. Two pacings:
+//!
+//! * lockstep: simulated time only, deterministic for a given seed;
+//! * real time: each cycle starts at its wall-clock deadline; the compute
+//!   time of the cycle, the start jitter and the deadline misses are
+//!   measured.
+//!
+//! [`run`] is the loop; [`Summary`] the figures of a run; [`write_csv`] the
+//! time series; [`plots`] the figures.
+
+// pub mod plots;
+
+use serde::Serialize;
+use shoulder_core::control::{ControlLaw, ControllerParams, FkMethod};
+use shoulder_core::distribution::{self, DistributionOptions};
+use shoulder_core::dynamics::{Dynamics, DynamicsParams, JointState};
+use shoulder_core::fk::FkOptions;
+use shoulder_core::geometry::GeometryParams;
+use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams};
+use shoulder_core::trajectory::{DesiredState, Trajectory, ViaPoint, MAX_VIA_POINTS};
+use shoulder_core::{Controller, Geometry, Real};
+use std::time::{Duration, Instant};
+
+/// Errors of a closed-loop run.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// A parameter is wrong (already formatted with its section).
+    #[error("{0}")]
+    Config(String),
+    /// A trajectory file is wrong.
+    #[error("{path}:{line}: {message}")]
+    TrajectoryFile {
+        /// The file.
+        path: String,
+        /// 1-based line.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// An output file could not be written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+}
+
+/// The scalar the controller computes in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// Single precision, as on a Cortex-M4F/M7.
+    F32,
+    /// Double precision.
+    F64,
+}
+
+/// Everything a closed-loop run needs.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    /// Geometry of machine and controller.
+    pub geometry: GeometryParams,
+    /// Inertial parameters of the machine.
+    pub dynamics: DynamicsParams,
+    /// Relative error of the controller's model masses and inertias.
+    pub model_error: f64,
+    /// Drives, integrator and sensors.
+    pub plant: PlantParams,
+    /// Controller settings (`f64`; converted to the run's precision).
+    pub controller: ControllerParams<f64>,
+    /// Scalar of the controller.
+    pub precision: Precision,
+    /// Pace by the wall clock.
+    pub realtime: bool,
+    /// Simulated duration (s).
+    pub duration: f64,
+}
+
+/// One control cycle, as logged.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Time of the cycle (s).
+    pub t: f64,
+    /// Desired angles (rad).
+    pub desired: [f64; 3],
+    /// True angles of the machine (rad).
+    pub actual: [f64; 3],
+    /// The controller's estimate (rad).
+    pub estimate: [f64; 3],
+    /// Measured leg lengths (m).
+    pub lengths: [f64; 4],
+    /// Force setpoints sent (N).
+    pub setpoints: [f64; 4],
+    /// Measured forces (N).
+    pub forces: [f64; 4],
+    /// Compute time of the control cycle (us).
+    pub compute_us: f64,
+    /// The distribution saturated this cycle.
+    pub saturated: bool,
+    /// The FK result was replaced by the prediction this cycle.
+    pub fk_fallback: bool,
+}
+
+impl Sample {
+    /// Tracking error `desired - actual` (rad).
+    pub fn error(&self) -> [f64; 3] {
+        [
+            self.desired[0] - self.actual[0],
+            self.desired[1] - self.actual[1],
+            self.desired[2] - self.actual[2],
+        ]
+    }
+}
+
+/// Statistics of a timing quantity (us).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct TimingStats {
+    /// Mean.
+    pub mean_us: f64,
+    /// 99th percentile.
+    pub p99_us: f64,
+    /// Maximum.
+    pub max_us: f64,
+}
+
+impl TimingStats {
+    fn of(values: &mut [f64]) -> Self {
+        if values.is_empty() {
+            return TimingStats::default();
+        }
+        values.sort_by(|a, b| a.total_cmp(b));
+        let n = values.len();
+        TimingStats {
+            mean_us: values.iter().sum::<f64>() / n as f64,
+            p99_us: values[((n as f64 * 0.99) as usize).min(n - 1)],
+            max_us: values[n - 1],
+        }
+    }
+}
+
+/// The figures of one run (printed and written as `summary.json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// `ct` or `pd`.
+    pub controller: &'static str,
+    /// FK engine.
+    pub fk: &'static str,
+    /// Controller scalar.
+    pub precision: Precision,
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    /// Relative model error of the controller.
+    pub model_error: f64,
+    /// Paced by the wall clock.
+    pub realtime: bool,
+    /// Control cycles run.
+    pub cycles: u64,
+    /// Simulated time (s).
+    pub sim_time_s: f64,
+    /// Wall time of the run (s).
+    pub wall_time_s: f64,
+    /// Simulated time over wall time.
+    pub speed_factor: f64,
+    /// Largest absolute tracking error per angle (rad).
+    pub max_error_rad: [f64; 3],
+    /// RMS tracking error per angle (rad).
+    pub rms_error_rad: [f64; 3],
+    /// Largest absolute force setpoint (N).
+    pub max_setpoint_n: f64,
+    /// Largest absolute force the drives applied (N).
+    pub max_force_n: f64,
+    /// Cycles in which the force distribution saturated (request
+    /// infeasible within the limits, forces clipped).
+    pub saturation_count: u64,
+    /// Cycles in which the FK result was not used.
+    pub fk_fallbacks: u64,
+    /// Cycles in which the controller reported a fault.
+    pub faults: u64,
+    /// The machine left the workspace.
+    pub left_workspace: bool,
+    /// Compute time of the control cycle (FK + model + control +
+    /// distribution).
+    pub compute: TimingStats,
+    /// Real time only: lateness of the cycle start after its deadline.
+    pub jitter: TimingStats,
+    /// Real time only: cycles whose control output was ready after the
+    /// next cycle's deadline.
+    pub deadline_misses: u64,
+}
+
+impl Summary {
+    /// Largest of the three per-angle maximum errors (rad).
+    pub fn max_error(&self) -> f64 {
+        self.max_error_rad.iter().fold(0.0, |m: f64, e| m.max(*e))
+    }
+
+    /// A short human-readable report.
+    pub fn to_text(&self) -> String {
+        let e = self.max_error_rad;
+        let r = self.rms_error_rad;
+        let mut s = format!(
+            "controller {} ({}), fk {}, {:.0} Hz, model error {:+.0} %, {}\n",
+            self.controller,
+            match self.precision {
+                Precision::F32 => "f32",
+                Precision::F64 => "f64",
+            },
+            self.fk,
+            self.rate_hz,
+            self.model_error * 100.0,
+            if self.realtime {
+                "real time"
+            } else {
+                "lockstep"
+            },
+        );
+        s += &format!(
+            "  max |error|  x {:.3e}  y {:.3e}  z {:.3e} rad\n",
+            e[0], e[1], e[2]
+        );
+        s += &format!(
+            "  RMS error    x {:.3e}  y {:.3e}  z {:.3e} rad\n",
+            r[0], r[1], r[2]
+        );
+        s += &format!(
+            "  max force {:.1} N (setpoint {:.1} N), saturations {}, fk fallbacks {}, faults {}{}\n",
+            self.max_force_n,
+            self.max_setpoint_n,
+            self.saturation_count,
+            self.fk_fallbacks,
+            self.faults,
+            if self.left_workspace {
+                ", LEFT THE WORKSPACE"
+            } else {
+                ""
+            }
+        );
+        s += &format!(
+            "  {} cycles, {:.3} s simulated in {:.3} s wall ({:.0}x real time)\n",
+            self.cycles, self.sim_time_s, self.wall_time_s, self.speed_factor
+        );
+        s += &format!(
+            "  cycle compute mean {:.2} us, p99 {:.2} us, max {:.2} us\n",
+            self.compute.mean_us, self.compute.p99_us, self.compute.max_us
+        );
+        if self.realtime {
+            s += &format!(
+                "  start jitter mean {:.1} us, p99 {:.1} us, max {:.1} us; deadline misses {}\n",
+                self.jitter.mean_us, self.jitter.p99_us, self.jitter.max_us, self.deadline_misses
+            );
+        }
+        s
+    }
+}
+
+fn convert_params<T: Real>(p: &ControllerParams<f64>) -> ControllerParams<T> {
+    let v = |x: &nalgebra::Vector3<f64>| nalgebra::Vector3::new(T::c(x.x), T::c(x.y), T::c(x.z));
+    ControllerParams {
+        law: p.law,
+        fk: p.fk,
+        fk_options: FkOptions {
+            max_residual: T::c(p.fk_options.max_residual),
+            max_condition: T::c(p.fk_options.max_condition),
+            max_iterations: p.fk_options.max_iterations,
+            step_tolerance: FkOptions::<T>::default().step_tolerance,
+            check_singularity: p.fk_options.check_singularity,
+        },
+        kp: v(&p.kp),
+        kv: v(&p.kv),
+        period: T::c(p.period),
+        velocity_filter: T::c(p.velocity_filter),
+        distribution: DistributionOptions {
+            mode: p.distribution.mode,
+            preload: T::c(p.distribution.preload),
+            limit: T::c(p.distribution.limit),
+        },
+        max_fk_failures: p.max_fk_failures,
+    }
+}
+
+/// Builds the controller of a setup in scalar `T` (nominal model with the
+/// setup's model error).
+pub fn build_controller<T: Real>(setup: &Setup) -> Result<Controller<T>, SimError> {
+    let g = Geometry::<T>::new(&setup.geometry)
+        .map_err(|e| SimError::Config(format!("[geometry] {e}")))?;
+    let nominal = Dynamics::new(g, &setup.dynamics.scaled(setup.model_error))
+        .map_err(|e| SimError::Config(format!("[dynamics] nominal model: {e}")))?;
+    Controller::new(nominal, convert_params::<T>(&setup.controller))
+        .map_err(|e| SimError::Config(format!("[control] {e}")))
+}
+
+/// Builds the plant of a setup at rest at `theta0`, its drives already
+/// holding the gravity load (minimum 2-norm forces).
+pub fn build_plant(setup: &Setup, theta0: [f64; 3]) -> Result<Plant<f64>, SimError> {
+    let g = Geometry::<f64>::new(&setup.geometry)
+        .map_err(|e| SimError::Config(format!("[geometry] {e}")))?;
+    let d = Dynamics::new(g, &setup.dynamics)
+        .map_err(|e| SimError::Config(format!("[dynamics] {e}")))?;
+    let th = nalgebra::Vector3::from(theta0);
+    let mut plant =
+        Plant::new(d, setup.plant, th).map_err(|e| SimError::Config(format!("[plant] {e}")))?;
+    let t = d.terms(&JointState::at_rest(th));
+    let hold = distribution::distribute(
+        &t.j_theta,
+        &t.g,
+        &DistributionOptions {
+            limit: setup.plant.force_limit,
+            ..DistributionOptions::default()
+        },
+    );
+    plant.set_forces(&hold.forces);
+    Ok(plant)
+}
+
+fn to_t<T: Real>(x: &[f64; 3]) -> nalgebra::Vector3<T> {
+    nalgebra::Vector3::new(T::c(x[0]), T::c(x[1]), T::c(x[2]))
+}
+
+fn desired_t<T: Real>(d: &DesiredState<f64>) -> DesiredState<T> {
+    DesiredState {
+        theta: to_t(&d.theta.into()),
+        theta_dot: to_t(&d.theta_dot.into()),
+        theta_dd: to_t(&d.theta_dd.into()),
+    }
+}
+
+/// Runs the closed loop for `setup.duration` on `trajectory`, calling
+/// `record` once per cycle, and returns the summary.
+pub fn run(
+    setup: &Setup,
+    trajectory: &Trajectory<f64>,
+    record: &mut dyn FnMut(&Sample),
+) -> Result<Summary, SimError> {
+    match setup.precision {
+        Precision::F32 => run_in::<f32>(setup, trajectory, record),
+        Precision::F64 => run_in::<f64>(setup, trajectory, record),
+    }
+}
+
+fn run_in<T: Real>(
+    setup: &Setup,
+    trajectory: &Trajectory<f64>,
+    record: &mut dyn FnMut(&Sample),
+) -> Result<Summary, SimError> {
+    let period = setup.controller.period;
+    let dt = setup.plant.dt;
+    let ratio = period / dt;
+    let substeps = ratio.round();
+    if !(substeps >= 1.0 && (ratio - substeps).abs() < 1e-6) {
+        return Err(SimError::Config(format!(
+            "the control period ({period} s) must be a whole multiple of the plant step ({dt} s)"
+        )));
+    }
+    if !(setup.duration.is_finite() && setup.duration > 0.0 && setup.duration < 1e6) {
+        return Err(SimError::Config("the duration must be positive".into()));
+    }
+    let substeps = substeps as u32;
+    let mut controller = build_controller::<T>(setup)?;
+    let start = trajectory.sample(trajectory.start_time());
+    let mut plant = build_plant(setup, start.theta.into())?;
+    let mut readings = plant.read_sensors();
+    let cycles = (setup.duration / period).round() as u64;
+    let mut max_e = [0.0f64; 3];
+    let mut sum_e2 = [0.0f64; 3];
+    let mut max_sp: f64 = 0.0;
+    let mut max_f: f64 = 0.0;
+    let (mut saturations, mut fallbacks, mut faults, mut misses) = (0u64, 0u64, 0u64, 0u64);
+    let mut compute = Vec::with_capacity(cycles as usize);
+    let mut jitter = Vec::new();
+    let wall0 = Instant::now();
+    let period_d = Duration::from_secs_f64(period);
+    for k in 0..cycles {
+        let t = k as f64 * period;
+        let deadline = wall0 + period_d.mul_f64(k as f64);
+        if setup.realtime {
+            let now = Instant::now();
+            if deadline > now {
+                std::thread::sleep(deadline - now);
+            }
+            jitter.push(
+                Instant::now()
+                    .saturating_duration_since(deadline)
+                    .as_secs_f64()
+                    * 1e6,
+            );
+        }
+        let desired = trajectory.sample(t);
+        let lengths = shoulder_core::LegLengths(readings.lengths.0.map(T::c));
+        let forces = readings.forces.map(T::c);
+        let d_t = desired_t::<T>(&desired);
+        let c0 = Instant::now();
+        let out = controller.update(&lengths, &forces, &d_t);
+        let c_us = c0.elapsed().as_secs_f64() * 1e6;
+        if setup.realtime && Instant::now() > deadline + period_d {
+            misses += 1;
+        }
+        compute.push(c_us);
+        let setpoints = ForceSetpoints(out.setpoints.0.map(|f| f.to_f64()));
+        let truth = plant.state();
+        let actual: [f64; 3] = truth.joint.theta.into();
+        let sample = Sample {
+            t,
+            desired: desired.theta.into(),
+            actual,
+            estimate: out.estimate.theta.map(|x| x.to_f64()).into(),
+            lengths: readings.lengths.0,
+            setpoints: setpoints.0,
+            forces: readings.forces,
+            compute_us: c_us,
+            saturated: out.status.saturated,
+            fk_fallback: out.status.fk_fallback,
+        };
+        let e = sample.error();
+        for i in 0..3 {
+            max_e[i] = max_e[i].max(e[i].abs());
+            sum_e2[i] += e[i] * e[i];
+        }
+        max_sp = max_sp.max(setpoints.max_abs());
+        max_f = truth.forces.iter().fold(max_f, |m, f| m.max(f.abs()));
+        saturations += out.status.saturated as u64;
+        fallbacks += out.status.fk_fallback as u64;
+        faults += out.status.fault as u64;
+        record(&sample);
+        readings = plant.advance(&setpoints, substeps);
+    }
+    let wall = wall0.elapsed().as_secs_f64();
+    let sim = cycles as f64 * period;
+    let n = cycles.max(1) as f64;
+    Ok(Summary {
+        controller: setup.controller.law.as_str(),
+        fk: setup.controller.fk.as_str(),
+        precision: setup.precision,
+        rate_hz: 1.0 / period,
+        model_error: setup.model_error,
+        realtime: setup.realtime,
+        cycles,
+        sim_time_s: sim,
+        wall_time_s: wall,
+        speed_factor: if wall > 0.0 {
+            sim / wall
+        } else {
+            f64::INFINITY
+        },
+        max_error_rad: max_e,
+        rms_error_rad: sum_e2.map(|s| (s / n).sqrt()),
+        max_setpoint_n: max_sp,
+        max_force_n: max_f,
+        saturation_count: saturations,
+        fk_fallbacks: fallbacks,
+        faults,
+        left_workspace: plant.flags().left_workspace,
+        compute: TimingStats::of(&mut compute),
+        jitter: TimingStats::of(&mut jitter),
+        deadline_misses: misses,
+    })
+}
+
+/// Parses a trajectory CSV: one via point per line, `t,theta_x,theta_y,
+/// theta_z` (s, rad); an optional header line (starting with a letter),
+/// blank lines and `#` comments are skipped. The trajectory through the
+/// points is checked against the workspace.
+pub fn parse_trajectory_csv(
+    text: &str,
+    path: &str,
+    geometry: &Geometry<f64>,
+) -> Result<Trajectory<f64>, SimError> {
+    let err = |line: usize, message: String| SimError::TrajectoryFile {
+        path: path.to_string(),
+        line,
+        message,
+    };
+    let mut points = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = raw.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        if points.is_empty() && line.starts_with(|c: char| c.is_ascii_alphabetic()) {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        if fields.len() != 4 {
+            return Err(err(
+                i + 1,
+                format!(
+                    "expected 4 fields t,theta_x,theta_y,theta_z, got {}",
+                    fields.len()
+                ),
+            ));
+        }
+        let mut v = [0.0; 4];
+        for (slot, f) in v.iter_mut().zip(&fields) {
+            *slot = f
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| err(i + 1, format!("`{f}` is not a finite number")))?;
+        }
+        if points.len() == MAX_VIA_POINTS {
+            return Err(err(i + 1, format!("more than {MAX_VIA_POINTS} via points")));
+        }
+        points.push(ViaPoint::new(v[0], v[1], v[2], v[3]));
+    }
+    Trajectory::new(&points, geometry).map_err(|e| err(0, e.to_string()))
+}
+
+/// Writes the time series as CSV (one row per control cycle).
+pub fn write_csv(path: &std::path::Path, samples: &[Sample]) -> Result<(), SimError> {
+    use std::fmt::Write as _;
+    let mut s = String::from(
+        "t,thd_x,thd_y,thd_z,th_x,th_y,th_z,e_x,e_y,e_z,est_x,est_y,est_z,\
+         l1,l2,l3,l4,fcmd1,fcmd2,fcmd3,fcmd4,f1,f2,f3,f4,compute_us,saturated,fk_fallback\n",
+    );
+    for x in samples {
+        let e = x.error();
+        let _ = write!(s, "{:.4}", x.t);
+        for v in x
+            .desired
+            .iter()
+            .chain(&x.actual)
+            .chain(&e)
+            .chain(&x.estimate)
+        {
+            let _ = write!(s, ",{v:.9e}");
+        }
+        for v in &x.lengths {
+            let _ = write!(s, ",{v:.7}");
+        }
+        for v in x.setpoints.iter().chain(&x.forces) {
+            let _ = write!(s, ",{v:.3}");
+        }
+        let _ = writeln!(
+            s,
+            ",{:.3},{},{}",
+            x.compute_us, x.saturated as u8, x.fk_fallback as u8
+        );
+    }
+    std::fs::write(path, s).map_err(|source| SimError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// The computed-torque / PD choice as the command line spells it.
+pub fn law_from_str(s: &str) -> Option<ControlLaw> {
+    match s {
+        "ct" => Some(ControlLaw::ComputedTorque),
+        "pd" => Some(ControlLaw::Pd),
+        _ => None,
+    }
+}
+
+/// The FK engine as the command line spells it.
+pub fn fk_from_str(s: &str) -> Option<FkMethod> {
+    match s {
+        "closed-form" => Some(FkMethod::ClosedForm),
+        "least-squares" => Some(FkMethod::LeastSquares),
+        _ => None,
+    }
+}
