@@ -2,6 +2,7 @@
 //! only holds the top-level parser and the dispatch.
 
 pub mod kin;
+pub mod robust;
 
 use crate::error::Result;
 use crate::params::Params;
@@ -31,6 +32,8 @@ pub enum Command {
     Kin(kin::KinCommand),
     /// Print the default parameter file (or the one given with --params).
     Params,
+    /// Robust-stability check of computed torque (seed 001 §VI, eqs. 43-44).
+    Robust(robust::RobustArgs),
 }
 
 /// Runs a parsed command line, writing its output to `out`.
@@ -38,6 +41,7 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
     let params = Params::load_or_default(cli.params.as_deref())?;
     match &cli.command {
         Command::Kin(cmd) => kin::run(cmd, &params, cli.json, out),
+        Command::Robust(args) => robust::run(args, &params, cli.json, out),
         Command::Params => {
             let text = if cli.json {
                 serde_json::to_string_pretty(&params).unwrap_or_default() + "\n"
