@@ -15,7 +15,7 @@
 //! [`run`] is the loop; [`Summary`] the figures of a run; [`write_csv`] the
 //! time series; [`plots`] the figures.
 
-// pub mod plots;
+pub mod plots;
 
 use serde::Serialize;
 use shoulder_core::control::{ControlLaw, ControllerParams, FkMethod};

@@ -107,6 +107,10 @@ fn io_err(path: &Path, source: std::io::Error) -> SimError {
     }
 }
 
+fn rms_norm(s: &Summary) -> f64 {
+    s.rms_error_rad.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
 fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
     let geometry = Geometry::<f64>::new(&params.geometry.to_core())
         .map_err(|e| SimError::Config(e.to_string()))?;
@@ -170,6 +174,31 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
         let text = serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n";
         std::fs::write(&json, text).map_err(|e| io_err(&json, e))?;
         runs.push((summary, samples));
+    }
+    if !args.no_plots {
+        let titled: Vec<(String, &[Sample])> = runs
+            .iter()
+            .map(|(s, x)| {
+                let name = if s.controller == "ct" {
+                    "computed torque"
+                } else {
+                    "PD"
+                };
+                (
+                    format!("{name} ({:+.0} % model)", s.model_error * 100.0),
+                    x.as_slice(),
+                )
+            })
+            .collect();
+        firmware_sim::plots::write(&args.out, "closed_loop", &titled)?;
+    }
+    if runs.len() == 2 {
+        let (ct, pd) = (&runs[0].0, &runs[1].0);
+        println!(
+            "PD / computed torque: max error {:.0}x, RMS error {:.0}x",
+            pd.max_error() / ct.max_error(),
+            rms_norm(pd) / rms_norm(ct)
+        );
     }
     println!("wrote {}", args.out.display());
     Ok(())
