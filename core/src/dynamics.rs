@@ -196,8 +196,8 @@ pub struct Dynamics<T: Real> {
     platform_points: [Vector3<T>; 6],
     platform_point_mass: T,
     platform_mass: T,
-    /// Platform inertia about C in the platform frame.
-    platform_inertia_c: Matrix3<T>,
+    /// Principal platform inertia about C in the platform frame.
+    platform_inertia_c_diag: Vector3<T>,
     cylinder_mass: T,
     cylinder_com: T,
     rod_mass: T,
@@ -288,11 +288,11 @@ impl<T: Real> Dynamics<T> {
             platform_points,
             platform_point_mass: T::c(p.platform_mass / 6.0),
             platform_mass: T::c(p.platform_mass),
-            platform_inertia_c: Matrix3::from_diagonal(&Vector3::new(
+            platform_inertia_c_diag: Vector3::new(
                 T::c(ixx + p.platform_mass * gp.lp * gp.lp),
                 T::c(iyy + p.platform_mass * gp.lp * gp.lp),
                 T::c(izz),
-            )),
+            ),
             cylinder_mass: T::c(p.cylinder_mass),
             cylinder_com: T::c(p.cylinder_com),
             rod_mass: T::c(p.rod_mass),
@@ -487,81 +487,117 @@ impl<T: Real> Dynamics<T> {
     /// the same model; the tests compare it with the point-mass
     /// [`Dynamics::coriolis_matrix`] and energies):
     ///
-    /// * platform, a rigid body rotating about C: `M_p = E^T I_C E`,
-    ///   `V_p = E^T (I_C w_bias + omega x I_C omega)` (Euler), with
-    ///   `I_C = R (I_c1 + m lp^2 diag(1, 1, 0)) R^T`;
+    /// * platform, a rigid body rotating about C, in its own frame: with
+    ///   `omega_b = W theta_dot`, `W = R^T E`, and the principal inertia
+    ///   about C `D = I_c1 + m lp^2 diag(1, 1, 0)`: `M_p = W^T D W`,
+    ///   `V_p = W^T (D W_dot theta_dot + omega_b x D omega_b)` (Euler),
+    ///   `G_p = m g lp d(R33)/dtheta`;
     /// * legs, in terms of the end-point velocity `d_dot = P_dot`: with
     ///   `Pi = I - s s^T`, the cylinder moves at `(e_c/l) Pi d_dot` and the
     ///   rod at `(I - (e_r/l) Pi) d_dot`, so the legs at one end point add
     ///   `A_P^T K A_P` to `M`, `K = sum m_r I + (m_c (e_c/l)^2 + m_r ((e_r/l)^2
-    ///   - 2 e_r/l)) Pi`, and `A_P^T B^T m a_bias` to `V`.
+    ///   - 2 e_r/l)) Pi`, and `A_P^T B^T m a_bias` to `V`
+    ///   (`A_P = dP/dtheta`, `B` the body's velocity map above).
     pub fn terms(&self, state: &JointState<T>) -> DynamicTerms<T> {
-        let pose = Pose::from_vector(&state.theta);
-        let (r, e) = kinematics::rotation_and_euler_rate(&pose);
-        let u = [
-            e.column(0).into_owned(),
-            e.column(1).into_owned(),
-            e.column(2).into_owned(),
-        ];
+        let th = &state.theta;
         let td = state.theta_dot;
-        let om = e * td;
-        let wb = Self::omega_bias(&u, &td, &td);
-        let ic = r * self.platform_inertia_c * r.transpose();
-        let mut m = e.transpose() * ic * e;
-        let mut v = e.transpose() * (ic * wb + om.cross(&(ic * om)));
-        let c1 = r.column(2) * self.geometry.lp();
-        let mg = self.platform_mass * self.gravity;
-        let mut g = Vector3::new(
-            u[0].cross(&c1).z * mg,
-            u[1].cross(&c1).z * mg,
-            u[2].cross(&c1).z * mg,
+        let (sx, cx) = th.x.sin_cos();
+        let (sy, cy) = th.y.sin_cos();
+        let (sz, cz) = th.z.sin_cos();
+        let zero = T::zero();
+        let one = T::one();
+        // R = Rz Ry Rx and E (omega = E theta_dot), as in `kinematics`.
+        let r = Matrix3::new(
+            cz * cy,
+            cz * sy * sx - sz * cx,
+            cz * sy * cx + sz * sx,
+            sz * cy,
+            sz * sy * sx + cz * cx,
+            sz * sy * cx - cz * sx,
+            -sy,
+            cy * sx,
+            cy * cx,
         );
-        let ends = kinematics::platform_points(&self.geometry, &r);
+        let u = [
+            Vector3::new(cz * cy, sz * cy, -sy),
+            Vector3::new(-sz, cz, zero),
+            Vector3::new(zero, zero, one),
+        ];
+        let om = u[0] * td.x + u[1] * td.y + u[2] * td.z;
+        let wb = Self::omega_bias(&u, &td, &td);
+        // Platform in the body frame: omega_b = W theta_dot, W = R^T E.
+        let w = Matrix3::new(one, zero, -sy, zero, cx, sx * cy, zero, -sx, cx * cy);
+        let w_dot_td = Vector3::new(
+            -cy * td.y * td.z,
+            -sx * td.x * td.y + (cx * cy * td.x - sx * sy * td.y) * td.z,
+            -cx * td.x * td.y - (sx * cy * td.x + cx * sy * td.y) * td.z,
+        );
+        let ob = w * td;
+        let di = self.platform_inertia_c_diag;
+        let d_ob = di.component_mul(&ob);
+        let wt = w.transpose();
+        let mut m = wt * Matrix3::from_diagonal(&di) * w;
+        let mut v = wt * (di.component_mul(&w_dot_td) + ob.cross(&d_ob));
+        let mgl = self.platform_mass * self.gravity * self.geometry.lp();
+        let mut g = Vector3::new(-cy * sx * mgl, -sy * cx * mgl, zero);
+        // Legs, per platform end point.
+        let h = self.geometry.platform_height();
+        let ld = self.geometry.ld();
+        let ry = r.column(1).into_owned();
+        let rz = r.column(2).into_owned();
+        let ends = [rz * h - ry * ld, rz * h + ry * ld];
         let a = self.geometry.base_points();
         let (mc, mr) = (self.cylinder_mass, self.rod_mass);
         let (ec, er) = (self.cylinder_com, self.rod_com);
         let grav = self.gravity;
         let two = T::c(2.0);
-        let ez = Vector3::z();
+        let legs_massless = mc == zero && mr == zero;
         let mut j_theta = Matrix4x3::zeros();
-        for end in 0..2 {
-            let p = ends[2 * end];
-            let a_p = Matrix3::from_columns(&[u[0].cross(&p), u[1].cross(&p), u[2].cross(&p)]);
-            let p_dot = om.cross(&p);
-            let p_dd = wb.cross(&p) + om.cross(&p_dot);
-            let mut k = Matrix3::zeros();
+        for (end, p) in ends.iter().enumerate() {
+            let a_p = Matrix3::from_columns(&[u[0].cross(p), u[1].cross(p), u[2].cross(p)]);
+            let at = a_p.transpose();
+            let p_dot = om.cross(p);
+            let p_dd = wb.cross(p) + om.cross(&p_dot);
+            // M contribution: A_P^T K A_P with K = alpha I + sum beta_i Pi_i
+            // = (alpha + sum beta_i) A_P^T A_P - sum beta_i js_i js_i^T,
+            // js_i = A_P^T s_i (the leg's row of J_theta).
+            let mut total = zero;
+            let mut rank1 = Matrix3::zeros();
             let mut f = Vector3::zeros();
             let mut grad = Vector3::zeros();
             for leg in [2 * end, 2 * end + 1] {
                 let d = p - a[leg];
                 let l = d.norm().max(T::eps());
-                let s = d / l;
-                let js = a_p.transpose() * s;
+                let inv_l = one / l;
+                let s = d * inv_l;
+                let js = at * s;
                 for col in 0..3 {
                     j_theta[(leg, col)] = js[col];
                 }
-                if mc == T::zero() && mr == T::zero() {
+                if legs_massless {
                     continue;
                 }
-                let pi = Matrix3::identity() - s * s.transpose();
-                let (kc, kr) = (ec / l, er / l);
-                k += pi * (mc * kc * kc + mr * (kr * kr - two * kr));
-                k[(0, 0)] += mr;
-                k[(1, 1)] += mr;
-                k[(2, 2)] += mr;
+                let (kc, kr) = (ec * inv_l, er * inv_l);
+                let beta = mc * kc * kc + mr * (kr * kr - two * kr);
+                total += mr + beta;
+                rank1 += js * js.transpose() * beta;
                 let l_dot = s.dot(&p_dot);
-                let s_dot = (p_dot - s * l_dot) / l;
-                let l_dd = (p_dot.dot(&p_dot) + d.dot(&p_dd) - l_dot * l_dot) / l;
-                let s_dd = (p_dd - s * l_dd - s_dot * (two * l_dot)) / l;
-                let acc_c = s_dd * ec;
+                let s_dot = (p_dot - s * l_dot) * inv_l;
+                let l_dd = (p_dot.dot(&p_dot) + d.dot(&p_dd) - l_dot * l_dot) * inv_l;
+                let s_dd = (p_dd - s * l_dd - s_dot * (two * l_dot)) * inv_l;
                 let acc_r = p_dd - s_dd * er;
-                f += pi * (acc_c * (mc * kc) - acc_r * (mr * kr)) + acc_r * mr;
-                grad += pi.column(2) * (grav * (mc * ec - mr * er) / l) + ez * (mr * grav);
+                // Pi x = x - s (s . x)
+                let x = s_dd * (ec * mc * kc) - acc_r * (mr * kr);
+                f += x - s * s.dot(&x) + acc_r * mr;
+                let cg = grav * (mc * ec - mr * er) * inv_l;
+                grad += (Vector3::z() - s * s.z) * cg;
+                grad.z += mr * grav;
             }
-            let at = a_p.transpose();
-            m += at * k * a_p;
-            v += at * f;
-            g += at * grad;
+            if !legs_massless {
+                m += at * a_p * total - rank1;
+                v += at * f;
+                g += at * grad;
+            }
         }
         let m = (m + m.transpose()) * T::c(0.5);
         DynamicTerms { m, v, g, j_theta }

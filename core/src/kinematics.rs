@@ -145,37 +145,6 @@ pub fn euler_rate_matrix<T: Real>(pose: &Pose<T>) -> Matrix3<T> {
     )
 }
 
-/// [`rotation`] and [`euler_rate_matrix`] together, sharing the sines and
-/// cosines (for the inner loops of the dynamics).
-pub fn rotation_and_euler_rate<T: Real>(pose: &Pose<T>) -> (Matrix3<T>, Matrix3<T>) {
-    let (sx, cx) = pose.theta_x.sin_cos();
-    let (sy, cy) = pose.theta_y.sin_cos();
-    let (sz, cz) = pose.theta_z.sin_cos();
-    let r = Matrix3::new(
-        cz * cy,
-        cz * sy * sx - sz * cx,
-        cz * sy * cx + sz * sx,
-        sz * cy,
-        sz * sy * sx + cz * cx,
-        sz * sy * cx - cz * sx,
-        -sy,
-        cy * sx,
-        cy * cx,
-    );
-    let e = Matrix3::new(
-        cz * cy,
-        -sz,
-        T::zero(),
-        sz * cy,
-        cz,
-        T::zero(),
-        -sy,
-        T::zero(),
-        T::one(),
-    );
-    (r, e)
-}
-
 /// The Jacobian `J` (4x3): `l_dot = J * omega`, `omega` the platform's angular
 /// velocity in the base frame. Row `i` is `(r_i x s_i)^T` with `s_i` the unit
 /// vector from `a_i` to `P_i` and `r_i = P_i - C`.
@@ -210,25 +179,42 @@ pub fn jacobian_theta<T: Real>(geometry: &Geometry<T>, pose: &Pose<T>) -> Matrix
 }
 
 /// Singular values of a 4x3 Jacobian, largest first.
+///
+/// The square roots of the eigenvalues of the 3x3 `J^T J`, computed in closed
+/// form (the trigonometric solution of the characteristic cubic), so the cost
+/// is fixed: no iteration. The smallest one is accurate to about
+/// `eps * sigma_max^2 / sigma_min^2` relative, ample for a singularity measure.
 pub fn singular_values<T: Real>(j: &Matrix4x3<T>) -> [T; 3] {
-    let jtj = j.transpose() * j;
-    let eig = jtj.symmetric_eigenvalues();
-    let mut s = [
-        eig[0].max(T::zero()).sqrt(),
-        eig[1].max(T::zero()).sqrt(),
-        eig[2].max(T::zero()).sqrt(),
-    ];
-    // Sort descending (three elements, no allocation).
-    if s[0] < s[1] {
-        s.swap(0, 1);
+    let e = symmetric_eigenvalues_3x3(&(j.transpose() * j));
+    [
+        e[0].max(T::zero()).sqrt(),
+        e[1].max(T::zero()).sqrt(),
+        e[2].max(T::zero()).sqrt(),
+    ]
+}
+
+/// Eigenvalues of a symmetric 3x3 matrix, largest first (Smith, 1961).
+pub fn symmetric_eigenvalues_3x3<T: Real>(a: &Matrix3<T>) -> [T; 3] {
+    let three = T::c(3.0);
+    let p1 = a[(0, 1)] * a[(0, 1)] + a[(0, 2)] * a[(0, 2)] + a[(1, 2)] * a[(1, 2)];
+    let q = (a[(0, 0)] + a[(1, 1)] + a[(2, 2)]) / three;
+    let d0 = a[(0, 0)] - q;
+    let d1 = a[(1, 1)] - q;
+    let d2 = a[(2, 2)] - q;
+    let p2 = d0 * d0 + d1 * d1 + d2 * d2 + T::c(2.0) * p1;
+    if !(p2 > T::zero()) {
+        // A multiple of the identity (or NaN, which propagates).
+        return [q, q, q];
     }
-    if s[1] < s[2] {
-        s.swap(1, 2);
-    }
-    if s[0] < s[1] {
-        s.swap(0, 1);
-    }
-    s
+    let p = (p2 / T::c(6.0)).sqrt();
+    let b = (a - Matrix3::identity() * q) / p;
+    let r = (b.determinant() * T::c(0.5)).max(-T::one()).min(T::one());
+    let phi = r.acos() / three;
+    let two_p = p * T::c(2.0);
+    let l1 = q + two_p * phi.cos();
+    let l3 = q + two_p * (phi + T::two_pi() / three).cos();
+    let l2 = q * three - l1 - l3;
+    [l1, l2, l3]
 }
 
 /// The condition number `sigma_max / sigma_min` of a 4x3 Jacobian: the

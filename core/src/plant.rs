@@ -347,7 +347,7 @@ impl<T: Real> Plant<T> {
         }
         let theta_dd = solve_spd(&t.m, &tau);
         let f_dot = if self.params.force_lag > 0.0 {
-            (cmd - forces) / T::c(self.params.force_lag)
+            (cmd - forces) * T::c(1.0 / self.params.force_lag)
         } else {
             Vector4::zeros()
         };

@@ -170,6 +170,12 @@ pub struct Summary {
     pub wall_time_s: f64,
     /// Simulated time over wall time.
     pub speed_factor: f64,
+    /// CPU time of the loop's thread (s), when the OS reports it (Linux
+    /// `/proc/thread-self/stat`, +-10 ms); unlike the wall time it does not grow
+    /// when other processes share the cores.
+    pub cpu_time_s: Option<f64>,
+    /// Simulated time over CPU time.
+    pub speed_factor_cpu: Option<f64>,
     /// Largest absolute tracking error per angle (rad).
     pub max_error_rad: [f64; 3],
     /// RMS tracking error per angle (rad).
@@ -245,9 +251,13 @@ impl Summary {
             }
         );
         s += &format!(
-            "  {} cycles, {:.3} s simulated in {:.3} s wall ({:.0}x real time)\n",
+            "  {} cycles, {:.3} s simulated in {:.3} s wall ({:.0}x real time)",
             self.cycles, self.sim_time_s, self.wall_time_s, self.speed_factor
         );
+        if let (Some(c), Some(f)) = (self.cpu_time_s, self.speed_factor_cpu) {
+            s += &format!(", {c:.3} s CPU ({f:.0}x)");
+        }
+        s.push('\n');
         s += &format!(
             "  cycle compute mean {:.2} us, p99 {:.2} us, max {:.2} us\n",
             self.compute.mean_us, self.compute.p99_us, self.compute.max_us
@@ -376,6 +386,7 @@ fn run_in<T: Real>(
     let (mut saturations, mut fallbacks, mut faults, mut misses) = (0u64, 0u64, 0u64, 0u64);
     let mut compute = Vec::with_capacity(cycles as usize);
     let mut jitter = Vec::new();
+    let cpu0 = thread_cpu_time();
     let wall0 = Instant::now();
     let period_d = Duration::from_secs_f64(period);
     for k in 0..cycles {
@@ -433,6 +444,10 @@ fn run_in<T: Real>(
         readings = plant.advance(&setpoints, substeps);
     }
     let wall = wall0.elapsed().as_secs_f64();
+    let cpu = match (cpu0, thread_cpu_time()) {
+        (Some(a), Some(b)) if b > a => Some(b - a),
+        _ => None,
+    };
     let sim = cycles as f64 * period;
     let n = cycles.max(1) as f64;
     Ok(Summary {
@@ -450,6 +465,8 @@ fn run_in<T: Real>(
         } else {
             f64::INFINITY
         },
+        cpu_time_s: cpu,
+        speed_factor_cpu: cpu.map(|c| sim / c),
         max_error_rad: max_e,
         rms_error_rad: sum_e2.map(|s| (s / n).sqrt()),
         max_setpoint_n: max_sp,
@@ -462,6 +479,19 @@ fn run_in<T: Real>(
         jitter: TimingStats::of(&mut jitter),
         deadline_misses: misses,
     })
+}
+
+/// CPU time (user + system) of the calling thread (s), from
+/// `/proc/thread-self/stat` (Linux, 100 Hz clock ticks, so +-10 ms);
+/// `None` elsewhere.
+fn thread_cpu_time() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    let rest = &text[text.rfind(')')? + 1..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    // After the command name: state is field 3, utime 14, stime 15.
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
 }
 
 /// Parses a trajectory CSV: one via point per line, `t,theta_x,theta_y,

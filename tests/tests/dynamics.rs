@@ -302,15 +302,3 @@ fn per_body_terms_match_the_point_mass_model() {
         assert!((t.j_theta - jt).norm() < 1e-14);
     }
 }
-
-#[test]
-fn shared_rotation_and_rate_matrix_match_the_separate_ones() {
-    let g = Geometry::default();
-    let mut r = rng(16);
-    for _ in 0..50 {
-        let p = random_pose(&mut r, &g, 1.0);
-        let (rot, e) = kinematics::rotation_and_euler_rate(&p);
-        assert_eq!(rot, kinematics::rotation(&p));
-        assert_eq!(e, kinematics::euler_rate_matrix(&p));
-    }
-}
