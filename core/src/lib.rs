@@ -30,7 +30,7 @@
 //! ```
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![deny(missing_docs)]
-#![forbid(unsafe_code)]
+#![cfg_attr(not(feature = "mcu-cycle"), forbid(unsafe_code))]
 // Index loops over the four legs read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
 // `!(x <= limit)` is deliberate throughout: it is true for NaN.
@@ -42,6 +42,8 @@ pub mod dynamics;
 pub mod fk;
 pub mod geometry;
 pub mod kinematics;
+#[cfg(feature = "mcu-cycle")]
+pub mod mcu_cycle;
 pub mod noise;
 pub mod plant;
 pub mod real;

@@ -126,6 +126,8 @@ impl Sample {
 pub struct TimingStats {
     /// Mean.
     pub mean_us: f64,
+    /// Median.
+    pub p50_us: f64,
     /// 99th percentile.
     pub p99_us: f64,
     /// Maximum.
@@ -141,6 +143,7 @@ impl TimingStats {
         let n = values.len();
         TimingStats {
             mean_us: values.iter().sum::<f64>() / n as f64,
+            p50_us: values[n / 2],
             p99_us: values[((n as f64 * 0.99) as usize).min(n - 1)],
             max_us: values[n - 1],
         }
@@ -259,13 +262,13 @@ impl Summary {
         }
         s.push('\n');
         s += &format!(
-            "  cycle compute mean {:.2} us, p99 {:.2} us, max {:.2} us\n",
-            self.compute.mean_us, self.compute.p99_us, self.compute.max_us
+            "  cycle compute median {:.2} us, mean {:.2} us, p99 {:.2} us, max {:.2} us\n",
+            self.compute.p50_us, self.compute.mean_us, self.compute.p99_us, self.compute.max_us
         );
         if self.realtime {
             s += &format!(
-                "  start jitter mean {:.1} us, p99 {:.1} us, max {:.1} us; deadline misses {}\n",
-                self.jitter.mean_us, self.jitter.p99_us, self.jitter.max_us, self.deadline_misses
+                "  start jitter median {:.1} us, p99 {:.1} us, max {:.1} us; deadline misses {}\n",
+                self.jitter.p50_us, self.jitter.p99_us, self.jitter.max_us, self.deadline_misses
             );
         }
         s
