@@ -33,7 +33,7 @@
 #![cfg_attr(not(feature = "mcu-cycle"), forbid(unsafe_code))]
 // Index loops over the four legs read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
-// `!(x <= limit)` is deliberate throughout: it is true for NaN.
+// `!(x > y)` is deliberate throughout: it is true for NaN, which is the point.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod control;
