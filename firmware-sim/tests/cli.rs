@@ -1,0 +1,109 @@
+//! `firmware-sim run` as a user meets it: outputs written and consistent
+//! with each other, bad input a one-line error.
+
+use std::process::{Command, Output};
+
+fn sim(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
+        .args(args)
+        .output()
+        .expect("the firmware-sim binary runs")
+}
+
+fn clean_error(out: &Output, needle: &str) {
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(err.starts_with("error:") && err.contains(needle), "{err}");
+}
+
+#[test]
+fn short_run_writes_summary_csv_and_plots() {
+    let dir = std::env::temp_dir().join(format!("fsim-cli-{}", std::process::id()));
+    let traj = dir.join("traj.csv");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        &traj,
+        "t,theta_x,theta_y,theta_z\n0,0,0,0\n0.3,0.05,-0.05,0.1\n",
+    )
+    .unwrap();
+    let out_dir = dir.join("out");
+    let out = sim(&[
+        "run",
+        "--controller",
+        "both",
+        "--trajectory",
+        traj.to_str().unwrap(),
+        "--duration",
+        "0.4",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in [
+        "summary_ct.json",
+        "summary_pd.json",
+        "timeseries_ct.csv",
+        "closed_loop.png",
+        "closed_loop.svg",
+    ] {
+        assert!(out_dir.join(f).exists(), "{f}");
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary_ct.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["cycles"], 400);
+    // The CSV's error columns agree with the summary's maximum.
+    let csv = std::fs::read_to_string(out_dir.join("timeseries_ct.csv")).unwrap();
+    let mut max_ex: f64 = 0.0;
+    for line in csv.lines().skip(1) {
+        let cols: Vec<f64> = line.split(',').map(|c| c.parse().unwrap()).collect();
+        max_ex = max_ex.max(cols[7].abs());
+    }
+    let want = summary["max_error_rad"][0].as_f64().unwrap();
+    assert!(
+        (max_ex - want).abs() <= 1e-9 + 1e-6 * want,
+        "{max_ex} vs {want}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_input_is_one_line() {
+    let dir = std::env::temp_dir().join(format!("fsim-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.to_str().unwrap();
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "0,0,0,0\n1,0.1,abc,0\n").unwrap();
+    clean_error(
+        &sim(&["run", "--trajectory", bad.to_str().unwrap(), "--out", out]),
+        ":2:",
+    );
+    let outside = dir.join("outside.csv");
+    std::fs::write(&outside, "0,0,0,0\n1,0.9,0,0\n").unwrap();
+    clean_error(
+        &sim(&[
+            "run",
+            "--trajectory",
+            outside.to_str().unwrap(),
+            "--out",
+            out,
+        ]),
+        "workspace",
+    );
+    clean_error(
+        &sim(&["run", "--trajectory", "/nonexistent.csv", "--out", out]),
+        "nonexistent",
+    );
+    clean_error(&sim(&["run", "--rate", "0", "--out", out]), "rate");
+    clean_error(&sim(&["run", "--rate", "3000", "--out", out]), "multiple");
+    clean_error(
+        &sim(&["run", "--uncertainty", "-1.5", "--out", out]),
+        "uncertainty",
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
