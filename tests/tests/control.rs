@@ -322,3 +322,59 @@ fn golden_closed_loop_run() {
         ct.max_error()
     );
 }
+
+#[test]
+fn controller_output_is_finite_and_within_limits_for_any_input() {
+    use shoulder_core::control::Controller;
+    use shoulder_core::trajectory::DesiredState;
+    use shoulder_core::LegLengths;
+    let g = Geometry::<f64>::default();
+    let model = Dynamics::new(g, &DynamicsParams::default()).unwrap();
+    let params = ControllerParams::<f64> {
+        distribution: DistributionOptions {
+            limit: 100.0,
+            ..DistributionOptions::default()
+        },
+        ..ControllerParams::default()
+    };
+    let mut r = rng(24);
+    for law in [ControlLaw::ComputedTorque, ControlLaw::Pd] {
+        let mut c = Controller::new(model, ControllerParams { law, ..params }).unwrap();
+        // First cycle without a usable FK result and no history: fault, zero forces.
+        let nan = LegLengths([f64::NAN; 4]);
+        let hold = DesiredState::hold(Vector3::zeros());
+        let out = c.update(&nan, &[0.0; 4], &hold);
+        assert!(out.status.fault && out.setpoints == ForceSetpoints::zero());
+        for _ in 0..300 {
+            let pose = random_pose(&mut r, &g, 1.0);
+            let l = kinematics::inverse_kinematics(&g, &pose);
+            // Desired states far away and fast: the torque exceeds the limits.
+            let desired = DesiredState {
+                theta: random_tau(&mut r, 0.5),
+                theta_dot: random_tau(&mut r, 50.0),
+                theta_dd: random_tau(&mut r, 5000.0),
+            };
+            let out = c.update(&l, &[0.0; 4], &desired);
+            assert!(out.setpoints.is_finite() && out.setpoints.max_abs() <= 100.0);
+            assert!(!out.status.fault);
+        }
+        // Garbage lengths: the prediction carries on for a while, then fault.
+        let mut faulted = false;
+        for k in 0..10 {
+            let out = c.update(&nan, &[f64::NAN; 4], &hold);
+            assert!(out.status.fk_fallback && out.status.force_sensor_fault);
+            assert!(out.setpoints.is_finite() && out.setpoints.max_abs() <= 100.0);
+            if out.status.fault {
+                assert!(k >= 5, "faulted after {k} failures");
+                faulted = true;
+            }
+        }
+        assert!(faulted);
+        // A NaN desired state is a fault, never a NaN command.
+        let bad = DesiredState::hold(Vector3::new(f64::NAN, 0.0, 0.0));
+        let l = kinematics::inverse_kinematics(&g, &kinematics::Pose::home());
+        c.reset();
+        let out = c.update(&l, &[0.0; 4], &bad);
+        assert!(out.status.fault && out.setpoints == ForceSetpoints::zero());
+    }
+}
