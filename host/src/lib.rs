@@ -8,6 +8,7 @@ pub mod cli;
 pub mod error;
 pub mod master_loop;
 pub mod params;
+pub mod shoulder_bus;
 pub mod sim_drives;
 
 pub use error::HostError;

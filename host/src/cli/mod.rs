@@ -2,7 +2,9 @@
 //! only holds the top-level parser and the dispatch.
 
 pub mod can;
+pub mod can_shoulder;
 pub mod kin;
+pub mod robust;
 
 use crate::error::Result;
 use crate::params::Params;
@@ -50,6 +52,12 @@ pub enum Command {
     Decode(can::DecodeArgs),
     /// The computed worst-case CAN bus load of the layout.
     Busload(can::BusloadArgs),
+    /// CAN: the simulated hydraulic shoulder (four drives, plant model, real time).
+    Sim(can_shoulder::SimArgs),
+    /// CAN: the controller (bring-up, SYNC, tracking of the sample trajectory, safe stop).
+    Run(can_shoulder::RunArgs),
+    /// Robust-stability check of computed torque (seed 001 §VI, eqs. 43-44).
+    Robust(robust::RobustArgs),
 }
 
 /// Runs a parsed command line, writing its output to `out`.
@@ -68,6 +76,9 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
         Command::Scan(a) => can::scan(crate::can::open(&cli.iface)?.as_mut(), a, cli.json, out),
         Command::Decode(a) => can::decode(a, cli.json, out),
         Command::Busload(a) => can::busload(a, cli.json, out),
+        Command::Sim(a) => can_shoulder::sim(&cli.iface, &params, a, out),
+        Command::Run(a) => can_shoulder::run(&cli.iface, &params, a, cli.json, out),
+        Command::Robust(args) => robust::run(args, &params, cli.json, out),
         Command::Params => {
             let text = if cli.json {
                 serde_json::to_string_pretty(&params).unwrap_or_default() + "\n"

@@ -1,0 +1,369 @@
+//! `host --iface IFACE sim` (the simulated hydraulic shoulder: four drives
+//! around the plant model, real time) and `host --iface IFACE run` (the
+//! controller: NMT bring-up, SYNC at the control rate, tracking of the
+//! sample trajectory, safe stop, summary).
+//!
+//! With `--iface virtual`, `run` starts the simulated shoulder itself on
+//! the in-process bus (nothing else can reach that bus).
+//!
+//! `run --json` prints one object: `{"rate_hz", "law", "fk", "bring_up_s",
+//! "cycles", "missed_cycles", "late_feedback", "late_syncs", "malformed",
+//! "latency_us": {"p50", "p99", "max"}, "max_error_rad", "rms_error_rad",
+//! "max_force_n", "saturated", "fk_fallbacks", "stopped_early",
+//! "stop_confirmed", "bus_errors"}`.
+
+use super::write_out;
+use crate::can::candump::format_line;
+use crate::can::virtual_bus::VirtualBus;
+use crate::can::{Received, Transport, VIRTUAL};
+use crate::error::{HostError, Result};
+use crate::master_loop::{run_loop, LoopConfig, LoopReport};
+use crate::params::Params;
+use crate::shoulder_bus::{PlantLegs, ShoulderModel, Tracking};
+use crate::sim_drives::{run_sim, SimConfig, SimReport};
+use clap::{Args, ValueEnum};
+use serde_json::json;
+use shoulder_core::control::{ControlLaw, FkMethod};
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// `sim` options.
+#[derive(Debug, Clone, Args)]
+pub struct SimArgs {
+    /// Stop after this many seconds (default: run until interrupted).
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Plant update period in real time (µs).
+    #[arg(long, default_value_t = 200)]
+    pub tick_us: u32,
+}
+
+/// Control law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Law {
+    /// Computed torque (seed 001 eq. 18).
+    Ct,
+    /// PD with the same gains.
+    Pd,
+}
+
+/// FK engine in the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Fk {
+    /// Closed form.
+    ClosedForm,
+    /// Least squares seeded by the previous estimate.
+    LeastSquares,
+}
+
+/// `run` options.
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    /// Control rate (Hz).
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate: f64,
+    /// Control law.
+    #[arg(long, value_enum, default_value_t = Law::Ct)]
+    pub law: Law,
+    /// FK engine.
+    #[arg(long, value_enum, default_value_t = Fk::ClosedForm)]
+    pub fk: Fk,
+    /// Hold the trajectory's end this long before stopping (s).
+    #[arg(long, default_value_t = 0.5)]
+    pub settle: f64,
+    /// Run the sample trajectory this many times back to back (8 s each).
+    #[arg(long, default_value_t = 1)]
+    pub repeat: u32,
+    /// Write one CSV row per cycle: t, desired and estimated angles, forces.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// Record every frame of the run as a candump -L log.
+    #[arg(long, value_name = "FILE")]
+    pub capture: Option<PathBuf>,
+}
+
+fn law_name(l: Law) -> &'static str {
+    match l {
+        Law::Ct => "ct",
+        Law::Pd => "pd",
+    }
+}
+
+fn fk_name(f: Fk) -> &'static str {
+    match f {
+        Fk::ClosedForm => "closed-form",
+        Fk::LeastSquares => "least-squares",
+    }
+}
+
+fn model(params: &Params) -> Result<ShoulderModel> {
+    ShoulderModel::from_params(params)
+}
+
+fn sim_config(tick_us: u32) -> Result<SimConfig> {
+    if !(10..=10_000).contains(&tick_us) {
+        return Err(HostError::arg("--tick-us", "must be 10..=10000 µs"));
+    }
+    Ok(SimConfig {
+        tick: tick_us as f64 * 1e-6,
+        ..SimConfig::default()
+    })
+}
+
+fn sim_on(
+    bus: &mut dyn Transport,
+    model: &ShoulderModel,
+    config: &SimConfig,
+    stop: &AtomicBool,
+) -> Result<(SimReport, PlantLegs)> {
+    let start = model
+        .sample_trajectory()
+        .map_err(HostError::Other)?
+        .sample(0.0)
+        .theta;
+    let mut legs = PlantLegs::new(model.dynamics, model.plant, start).map_err(HostError::Other)?;
+    let r = run_sim(bus, &mut legs, config, || stop.load(Ordering::Relaxed))?;
+    Ok((r, legs))
+}
+
+/// `sim`.
+pub fn sim(iface: &str, params: &Params, args: &SimArgs, out: &mut dyn Write) -> Result<()> {
+    if iface == VIRTUAL {
+        return Err(HostError::arg(
+            "--iface",
+            "the virtual bus lives inside one process: `host --iface virtual run` starts the \
+             simulated shoulder itself; for two processes use a vcan interface",
+        ));
+    }
+    let model = model(params)?;
+    let mut config = sim_config(args.tick_us)?;
+    config.force_limit = model.plant.force_limit;
+    config.duration = match args.duration {
+        None => None,
+        Some(d) if d.is_finite() && d > 0.0 => Some(d),
+        Some(_) => {
+            return Err(HostError::arg(
+                "--duration",
+                "must be a positive number of seconds",
+            ))
+        }
+    };
+    let mut bus = crate::can::open(iface)?;
+    write_out(
+        out,
+        &format!("sim: four drives (nodes 1-4) on {iface}, waiting for the master\n"),
+    )?;
+    let stop = AtomicBool::new(false);
+    let (r, legs) = sim_on(bus.as_mut(), &model, &config, &stop)?;
+    let th = legs.theta();
+    write_out(
+        out,
+        &format!(
+            "sim: {:.1} s, {} frames in, {} out, {} decode errors; final angles {:.4} {:.4} {:.4} rad\n",
+            r.seconds, r.frames_in, r.frames_out, r.decode_errors, th[0], th[1], th[2]
+        ),
+    )
+}
+
+fn recorder(
+    mut ep: Box<dyn Transport>,
+    path: PathBuf,
+    stop: Arc<AtomicBool>,
+) -> std::thread::JoinHandle<Result<u64>> {
+    std::thread::spawn(move || {
+        let io = |source| HostError::Io {
+            path: path.clone(),
+            source,
+        };
+        let mut w = std::io::BufWriter::new(std::fs::File::create(&path).map_err(io)?);
+        let iface = ep.name().to_string();
+        let mut n = 0u64;
+        loop {
+            match ep.recv(Duration::from_millis(20))? {
+                Some(Received::Frame(f)) => {
+                    n += 1;
+                    writeln!(w, "{}", format_line(&f, &iface)).map_err(io)?;
+                }
+                Some(Received::Error(..)) => {}
+                None if stop.load(Ordering::Relaxed) => break,
+                None => {}
+            }
+        }
+        w.flush().map_err(io)?;
+        Ok(n)
+    })
+}
+
+/// `run`.
+pub fn run(
+    iface: &str,
+    params: &Params,
+    args: &RunArgs,
+    json: bool,
+    out: &mut dyn Write,
+) -> Result<()> {
+    if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 2000.0) {
+        return Err(HostError::arg("--rate", "must be a number in (0, 2000] Hz"));
+    }
+    if !(args.settle.is_finite() && (0.0..=60.0).contains(&args.settle)) {
+        return Err(HostError::arg("--settle", "must be 0..=60 s"));
+    }
+    let model = model(params)?;
+    let law = match args.law {
+        Law::Ct => ControlLaw::ComputedTorque,
+        Law::Pd => ControlLaw::Pd,
+    };
+    let fk = match args.fk {
+        Fk::ClosedForm => FkMethod::ClosedForm,
+        Fk::LeastSquares => FkMethod::LeastSquares,
+    };
+    let controller = model
+        .controller(law, fk, args.rate)
+        .map_err(HostError::Other)?;
+    let trajectory = model.sample_trajectory().map_err(HostError::Other)?;
+    if !(1..=1000).contains(&args.repeat) {
+        return Err(HostError::arg("--repeat", "must be 1..=1000"));
+    }
+    let mut tracking =
+        Tracking::new(controller, trajectory, args.settle, args.csv.is_some()).repeat(args.repeat);
+    let config = LoopConfig {
+        rate_hz: args.rate,
+        ..LoopConfig::default()
+    };
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let stop_rec = Arc::new(AtomicBool::new(false));
+    let (report, sim_thread, rec) = if iface == VIRTUAL {
+        let bus = VirtualBus::new();
+        let rec = args
+            .capture
+            .clone()
+            .map(|p| recorder(Box::new(bus.endpoint()), p, stop_rec.clone()));
+        let mut sim_ep = bus.endpoint();
+        let s = stop.clone();
+        let m = ShoulderModel::from_params(params)?;
+        let tick = SimConfig {
+            force_limit: model.plant.force_limit,
+            ..SimConfig::default()
+        };
+        let sim = std::thread::spawn(move || sim_on(&mut sim_ep, &m, &tick, &s));
+        let mut ep = bus.endpoint();
+        let report = run_loop(&mut ep, &mut tracking, &config);
+        (report, Some(sim), rec)
+    } else {
+        let mut bus = crate::can::open(iface)?;
+        let rec = match &args.capture {
+            Some(p) => Some(recorder(
+                crate::can::open(iface)?,
+                p.clone(),
+                stop_rec.clone(),
+            )),
+            None => None,
+        };
+        (run_loop(bus.as_mut(), &mut tracking, &config), None, rec)
+    };
+    stop.store(true, Ordering::Relaxed);
+    let sim_result = sim_thread.map(|h| h.join());
+    // Let the recorder see the last frames.
+    std::thread::sleep(Duration::from_millis(50));
+    stop_rec.store(true, Ordering::Relaxed);
+    let captured = match rec.map(|h| h.join()) {
+        Some(Ok(r)) => Some(r?),
+        Some(Err(_)) => return Err(HostError::Other("capture thread panicked".into())),
+        None => None,
+    };
+    let report = report?;
+    match sim_result {
+        Some(Ok(r)) => {
+            r?;
+        }
+        Some(Err(_)) => return Err(HostError::Other("simulation thread panicked".into())),
+        None => {}
+    }
+    if let Some(path) = &args.csv {
+        write_csv(path, &tracking)?;
+    }
+    summary(args, &report, &tracking, captured, json, out)
+}
+
+fn write_csv(path: &PathBuf, t: &Tracking) -> Result<()> {
+    let mut s = String::from("t,tx_d,ty_d,tz_d,tx,ty,tz,f1,f2,f3,f4\n");
+    for (time, d, e, f) in &t.log {
+        s += &format!(
+            "{time:.6},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.3},{:.3},{:.3},{:.3}\n",
+            d[0], d[1], d[2], e[0], e[1], e[2], f[0], f[1], f[2], f[3]
+        );
+    }
+    std::fs::write(path, s).map_err(|source| HostError::Io {
+        path: path.clone(),
+        source,
+    })
+}
+
+fn summary(
+    args: &RunArgs,
+    r: &LoopReport,
+    t: &Tracking,
+    captured: Option<u64>,
+    json: bool,
+    out: &mut dyn Write,
+) -> Result<()> {
+    let p50 = r.latency_quantile(0.5);
+    let p99 = r.latency_quantile(0.99);
+    let max = r.latency_quantile(1.0);
+    let rms = t.rms_error(r.cycles);
+    if json {
+        let v = json!({
+            "rate_hz": args.rate, "law": law_name(args.law), "fk": fk_name(args.fk), "bring_up_s": r.bring_up_s,
+            "cycles": r.cycles, "missed_cycles": r.missed_cycles, "late_feedback": r.late_feedback,
+            "late_syncs": r.late_syncs, "malformed": r.malformed,
+            "latency_us": {"p50": p50, "p99": p99, "max": max},
+            "max_error_rad": t.max_error, "rms_error_rad": rms, "max_force_n": r.max_force,
+            "saturated": r.saturated, "fk_fallbacks": t.fk_fallbacks,
+            "stopped_early": r.stopped_early, "stop_confirmed": !r.stop_timed_out,
+            "bus_errors": r.bus_errors.iter().map(|c| c.to_string()).collect::<Vec<_>>(),
+            "captured_frames": captured,
+        });
+        return write_out(out, &(v.to_string() + "\n"));
+    }
+    let us = |v: Option<u32>| v.map_or("-".to_string(), |v| v.to_string());
+    let mut s = format!(
+        "bring-up {:.3} s; {} cycles at {} Hz ({}, {}); missed {} late feedback {} late SYNCs {} malformed {}\n\
+         SYNC-to-setpoint latency p50 {} us, p99 {} us, max {} us\n\
+         tracking (FK estimate vs desired): max {:.3e} rad, RMS {:.3e} rad; FK fallbacks {}\n\
+         max force {:.1} N, saturated setpoints {}\n",
+        r.bring_up_s,
+        r.cycles,
+        args.rate,
+        law_name(args.law),
+        fk_name(args.fk),
+        r.missed_cycles,
+        r.late_feedback,
+        r.late_syncs,
+        r.malformed,
+        us(p50),
+        us(p99),
+        us(max),
+        t.max_error,
+        rms,
+        t.fk_fallbacks,
+        r.max_force,
+        r.saturated
+    );
+    match &r.stopped_early {
+        Some(why) => s += &format!("stopped early: {why}\n"),
+        None => s += "completed\n",
+    }
+    s += if r.stop_timed_out {
+        "safe stop: NOT confirmed by every drive\n"
+    } else {
+        "safe stop: all drives stopped (holding)\n"
+    };
+    if let Some(n) = captured {
+        s += &format!("captured {n} frames\n");
+    }
+    write_out(out, &s)
+}

@@ -1,0 +1,104 @@
+//! The simulated hydraulic shoulder (`host sim`) and the controller
+//! (`host run`) as two threads over the in-process virtual bus, in real
+//! time, tracking the sample trajectory; the true plant state is checked
+//! against the trajectory at the end and the estimate during the run.
+
+use shoulder_core::control::{ControlLaw, FkMethod};
+use shoulder_host::can::virtual_bus::VirtualBus;
+use shoulder_host::master_loop::{run_loop, LoopConfig};
+use shoulder_host::shoulder_bus::{PlantLegs, ShoulderModel, Tracking};
+use shoulder_host::sim_drives::{run_sim, SimConfig};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+fn track(rate: f64, law: ControlLaw, fk: FkMethod) {
+    let model = ShoulderModel::from_params(&shoulder_host::Params::default()).unwrap();
+    let traj = model.sample_trajectory().unwrap();
+    let bus = VirtualBus::new();
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut sim_ep = bus.endpoint();
+    let s = stop.clone();
+    let dynamics = model.dynamics;
+    let plant = model.plant;
+    let start = traj.sample(0.0).theta;
+    let sim = std::thread::spawn(move || {
+        let mut legs = PlantLegs::new(dynamics, plant, start).unwrap();
+        let r = run_sim(&mut sim_ep, &mut legs, &SimConfig::default(), || {
+            s.load(Ordering::Relaxed)
+        })
+        .unwrap();
+        (r, legs.theta(), legs.max_angle)
+    });
+    let mut ep = bus.endpoint();
+    let mut ctl = Tracking::new(
+        model.controller(law, fk, rate).unwrap(),
+        traj.clone(),
+        0.5,
+        false,
+    );
+    let cfg = LoopConfig {
+        rate_hz: rate,
+        ..LoopConfig::default()
+    };
+    let report = run_loop(&mut ep, &mut ctl, &cfg).unwrap();
+    stop.store(true, Ordering::Relaxed);
+    let (sim, theta_end, max_angle) = sim.join().unwrap();
+    let rms = ctl.rms_error(report.cycles);
+    eprintln!(
+        "{rate} Hz {law:?} {fk:?}: cycles {} missed {} late syncs {} max error {:.2e} rad rms {:.2e} latency p50 {:?} p99 {:?} us, max force {:.0} N",
+        report.cycles,
+        report.missed_cycles,
+        report.late_syncs,
+        ctl.max_error,
+        rms,
+        report.latency_quantile(0.5),
+        report.latency_quantile(0.99),
+        report.max_force
+    );
+    assert_eq!(report.stopped_early, None);
+    assert!(!report.stop_timed_out);
+    assert_eq!(report.malformed + sim.decode_errors, 0);
+    // Real time in a debug build on a shared, loaded 2-core machine: cycles
+    // are missed when a thread is descheduled (the drives then hold after 3
+    // SYNCs without a setpoint). Release figures on an idle machine are in
+    // docs/can.md; these bounds hold under heavy load and still fail at
+    // once without working control (the trajectory spans +-0.4 rad).
+    assert!(
+        report.missed_cycles * 4 <= report.cycles,
+        "missed {}",
+        report.missed_cycles
+    );
+    assert!(ctl.max_error < 0.06, "max error {}", ctl.max_error);
+    assert!(rms < 0.01, "rms {rms}");
+    let end = traj.sample(traj.end_time()).theta;
+    assert!(
+        (theta_end - end).amax() < 0.01,
+        "end {theta_end:?} vs {end:?}"
+    );
+    assert!(max_angle < 0.45);
+    assert!(report.max_force <= 1200.0);
+}
+
+#[test]
+fn sim_and_run_track_the_sample_trajectory_over_the_virtual_bus() {
+    track(500.0, ControlLaw::ComputedTorque, FkMethod::ClosedForm);
+}
+
+#[test]
+fn run_and_sim_reject_bad_arguments_with_one_line() {
+    let exe = env!("CARGO_BIN_EXE_host");
+    let cases: [&[&str]; 5] = [
+        &["--iface", "virtual", "sim"],
+        &["--iface", "virtual", "run", "--rate", "0"],
+        &["--iface", "virtual", "run", "--rate", "nan"],
+        &["--iface", "virtual", "run", "--repeat", "0"],
+        &["--iface", "shoulder-none0", "run"],
+    ];
+    for args in cases {
+        let out = std::process::Command::new(exe).args(args).output().unwrap();
+        assert!(!out.status.success(), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.starts_with("error: "), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+    }
+}
