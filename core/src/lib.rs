@@ -35,6 +35,7 @@
 pub mod fk;
 pub mod geometry;
 pub mod kinematics;
+pub mod learned;
 pub mod real;
 
 pub use geometry::{Geometry, GeometryError};
