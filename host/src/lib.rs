@@ -5,6 +5,7 @@
 
 pub mod cli;
 pub mod error;
+pub mod learned;
 pub mod params;
 
 pub use error::HostError;

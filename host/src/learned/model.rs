@@ -1,0 +1,453 @@
+//! The trained model (f64) as the host stores it, its host-side inference,
+//! and its conversion to the core's fixed-size inference types.
+//!
+//! The host inference here is written independently of the core's (plain
+//! loops over `Vec`s, f64): the tests compare the two.
+
+use crate::error::{HostError, Result};
+use crate::params::GeometrySection;
+use serde::{Deserialize, Serialize};
+use shoulder_core::learned::mlp::{Activation, Dense, Mlp1, Mlp2};
+use shoulder_core::learned::normalize::Scaling;
+use shoulder_core::learned::rbf::Rbf;
+use shoulder_core::learned::{LearnedFk, LearnedStatus};
+use shoulder_core::Real;
+
+/// Hidden-unit transfer function (file form of the core's [`Activation`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum ActivationKind {
+    /// Hyperbolic tangent.
+    Tanh,
+    /// Logistic sigmoid.
+    Logistic,
+}
+
+impl ActivationKind {
+    /// The core's activation.
+    pub fn to_core(self) -> Activation {
+        match self {
+            ActivationKind::Tanh => Activation::Tanh,
+            ActivationKind::Logistic => Activation::Logistic,
+        }
+    }
+    /// Value and derivative at `x`.
+    pub fn eval(self, x: f64) -> (f64, f64) {
+        match self {
+            ActivationKind::Tanh => {
+                let t = x.tanh();
+                (t, 1.0 - t * t)
+            }
+            ActivationKind::Logistic => {
+                let s = 1.0 / (1.0 + (-x).exp());
+                (s, s * (1.0 - s))
+            }
+        }
+    }
+}
+
+/// A dense layer: `weights[j][i]` connects input `i` to output `j`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LayerData {
+    /// One row per output.
+    pub weights: Vec<Vec<f64>>,
+    /// One bias per output.
+    pub bias: Vec<f64>,
+}
+
+/// The network, in normalised units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Network {
+    /// A perceptron: hidden layers with `activation`, then a linear layer.
+    Mlp {
+        /// Hidden-unit transfer function.
+        activation: ActivationKind,
+        /// Hidden layers, then the output layer.
+        layers: Vec<LayerData>,
+    },
+    /// A Gaussian RBF network (response 0.5 at distance `spread`).
+    Rbf {
+        /// Spread (normalised input units).
+        spread: f64,
+        /// Centres, each of 4 normalised inputs.
+        centres: Vec<Vec<f64>>,
+        /// Output weights, 3 rows of one weight per centre.
+        weights: Vec<Vec<f64>>,
+        /// Output biases (3).
+        bias: Vec<f64>,
+    },
+}
+
+/// Per-component affine scaling (see the core's [`Scaling`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScalingData {
+    /// Midpoints (physical units).
+    pub center: Vec<f64>,
+    /// Half ranges (physical units, > 0).
+    pub half_range: Vec<f64>,
+}
+
+impl ScalingData {
+    /// Normalises `x`.
+    pub fn normalize(&self, x: &[f64]) -> Vec<f64> {
+        x.iter()
+            .zip(&self.center)
+            .zip(&self.half_range)
+            .map(|((x, c), h)| (x - c) / h)
+            .collect()
+    }
+    fn to_core<T: Real, const N: usize>(&self) -> Scaling<T, N> {
+        let mut s = Scaling {
+            center: [T::zero(); N],
+            half_range: [T::one(); N],
+        };
+        for i in 0..N {
+            s.center[i] = T::c(self.center[i]);
+            s.half_range[i] = T::c(self.half_range[i]);
+        }
+        s
+    }
+}
+
+/// What a model was trained on and how (kept in the file for the record).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainingInfo {
+    /// Seed of the data generator (and of the weight initialisation).
+    pub seed: u64,
+    /// Training / validation / test sample counts.
+    pub samples: [usize; 3],
+    /// Length noise standard deviation (m).
+    pub noise_std: f64,
+    /// Epochs run (MLP) or centres selected (RBF).
+    pub steps: usize,
+    /// Wall-clock training time (s).
+    pub train_time_s: f64,
+    /// Training MSE (rad^2, over all three angles).
+    pub train_mse: f64,
+    /// Validation MSE (rad^2).
+    pub val_mse: f64,
+    /// Bayesian regularisation: effective number of parameters gamma.
+    pub gamma: Option<f64>,
+    /// Bayesian regularisation: weight-decay hyper-parameter alpha.
+    pub alpha: Option<f64>,
+    /// Bayesian regularisation: noise hyper-parameter beta.
+    pub beta: Option<f64>,
+    /// Free-form description of the run (algorithm, hyper-parameters).
+    pub notes: String,
+}
+
+/// A trained forward-kinematics model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Model {
+    /// Leg lengths (m) to network inputs.
+    pub input: ScalingData,
+    /// Network outputs to angles (rad).
+    pub output: ScalingData,
+    /// Tolerance (normalised units) outside `[-1, 1]` before inputs are
+    /// flagged out of domain and clamped.
+    pub domain_margin: f64,
+    /// Largest magnitude of an estimated angle (rad).
+    pub output_limit: f64,
+    /// The network.
+    pub network: Network,
+    /// The geometry the training data came from.
+    pub geometry: GeometrySection,
+    /// The training record.
+    pub training: TrainingInfo,
+}
+
+fn bad(message: impl Into<String>) -> HostError {
+    HostError::Other(format!("invalid model: {}", message.into()))
+}
+
+fn all_finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+impl Model {
+    /// A short description: `mlp 4-12-15-3 tanh`, `rbf 4-150-3 spread 0.8`.
+    pub fn describe(&self) -> String {
+        match &self.network {
+            Network::Mlp { activation, layers } => {
+                let mut s = String::from("mlp 4");
+                for l in layers {
+                    s.push_str(&format!("-{}", l.bias.len()));
+                }
+                s + &format!(" {:?}", activation).to_lowercase()
+            }
+            Network::Rbf {
+                spread, centres, ..
+            } => format!("rbf 4-{}-3 spread {spread}", centres.len()),
+        }
+    }
+
+    /// The hidden-layer sizes of an MLP (empty for an RBF).
+    pub fn hidden_sizes(&self) -> Vec<usize> {
+        match &self.network {
+            Network::Mlp { layers, .. } => layers[..layers.len().saturating_sub(1)]
+                .iter()
+                .map(|l| l.bias.len())
+                .collect(),
+            Network::Rbf { .. } => Vec::new(),
+        }
+    }
+
+    /// Number of trainable parameters (for the RBF: centres, spread, weights,
+    /// biases).
+    pub fn parameter_count(&self) -> usize {
+        match &self.network {
+            Network::Mlp { layers, .. } => layers
+                .iter()
+                .map(|l| l.bias.len() * (l.weights.first().map_or(0, Vec::len) + 1))
+                .sum(),
+            Network::Rbf { centres, .. } => centres.len() * 4 + centres.len() * 3 + 3 + 1,
+        }
+    }
+
+    /// Checks shapes, finiteness and ranges; every loaded file goes through
+    /// this.
+    pub fn validate(&self) -> Result<()> {
+        for (name, s, n) in [("input", &self.input, 4), ("output", &self.output, 3)] {
+            if s.center.len() != n || s.half_range.len() != n {
+                return Err(bad(format!("{name} scaling must have {n} components")));
+            }
+            if !all_finite(&s.center) || !s.half_range.iter().all(|h| h.is_finite() && *h > 0.0)
+            {
+                return Err(bad(format!(
+                    "{name} scaling must be finite with positive half ranges"
+                )));
+            }
+        }
+        if !(self.domain_margin.is_finite() && self.domain_margin >= 0.0) {
+            return Err(bad("domain_margin must be >= 0"));
+        }
+        if !(self.output_limit.is_finite() && self.output_limit > 0.0) {
+            return Err(bad("output_limit must be > 0"));
+        }
+        match &self.network {
+            Network::Mlp { layers, .. } => {
+                if !(2..=3).contains(&layers.len()) {
+                    return Err(bad("an MLP has one or two hidden layers"));
+                }
+                let mut fan_in = 4;
+                for (k, l) in layers.iter().enumerate() {
+                    let out = l.bias.len();
+                    if out == 0 || l.weights.len() != out {
+                        return Err(bad(format!("layer {k}: weights/bias size mismatch")));
+                    }
+                    if l.weights.iter().any(|r| r.len() != fan_in || !all_finite(r))
+                        || !all_finite(&l.bias)
+                    {
+                        return Err(bad(format!(
+                            "layer {k}: rows must have {fan_in} finite weights"
+                        )));
+                    }
+                    fan_in = out;
+                }
+                if fan_in != 3 {
+                    return Err(bad("the output layer must have 3 units"));
+                }
+            }
+            Network::Rbf {
+                spread,
+                centres,
+                weights,
+                bias,
+            } => {
+                if !(spread.is_finite() && *spread > 0.0) {
+                    return Err(bad("spread must be > 0"));
+                }
+                if centres.is_empty() || centres.iter().any(|c| c.len() != 4 || !all_finite(c)) {
+                    return Err(bad("RBF centres must be non-empty, 4 finite values each"));
+                }
+                if weights.len() != 3
+                    || weights
+                        .iter()
+                        .any(|r| r.len() != centres.len() || !all_finite(r))
+                    || bias.len() != 3
+                    || !all_finite(bias)
+                {
+                    return Err(bad("RBF weights must be 3 rows of one weight per centre"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Evaluates the network on normalised inputs.
+    pub fn network_output(&self, x: &[f64]) -> [f64; 3] {
+        match &self.network {
+            Network::Mlp { activation, layers } => {
+                let mut a: Vec<f64> = x.to_vec();
+                for (k, l) in layers.iter().enumerate() {
+                    let last = k + 1 == layers.len();
+                    a = l
+                        .weights
+                        .iter()
+                        .zip(&l.bias)
+                        .map(|(row, b)| {
+                            let z = b + row.iter().zip(&a).map(|(w, v)| w * v).sum::<f64>();
+                            if last {
+                                z
+                            } else {
+                                activation.eval(z).0
+                            }
+                        })
+                        .collect();
+                }
+                [a[0], a[1], a[2]]
+            }
+            Network::Rbf {
+                spread,
+                centres,
+                weights,
+                bias,
+            } => {
+                let mut y = [bias[0], bias[1], bias[2]];
+                for (j, c) in centres.iter().enumerate() {
+                    let d2: f64 = c.iter().zip(x).map(|(c, x)| (x - c) * (x - c)).sum();
+                    let phi = (-std::f64::consts::LN_2 * d2 / (spread * spread)).exp();
+                    for k in 0..3 {
+                        y[k] += weights[k][j] * phi;
+                    }
+                }
+                y
+            }
+        }
+    }
+
+    /// Host inference (f64), with the same domain rules as the core's
+    /// `LearnedFk::infer`.
+    pub fn predict(&self, lengths: &[f64; 4]) -> ([f64; 3], LearnedStatus) {
+        if !all_finite(lengths) {
+            return ([0.0; 3], LearnedStatus::InvalidInput);
+        }
+        let mut status = LearnedStatus::Ok;
+        let bound = 1.0 + self.domain_margin;
+        let mut x = self.input.normalize(lengths);
+        for v in &mut x {
+            if v.abs() > bound {
+                *v = v.clamp(-bound, bound);
+                status = LearnedStatus::OutOfDomain;
+            }
+        }
+        let y = self.network_output(&x);
+        let mut theta = [0.0; 3];
+        for k in 0..3 {
+            let t = self.output.center[k] + self.output.half_range[k] * y[k];
+            if !t.is_finite() {
+                return ([0.0; 3], LearnedStatus::InvalidInput);
+            }
+            if t.abs() > self.output_limit {
+                status = LearnedStatus::OutOfDomain;
+            }
+            theta[k] = t.clamp(-self.output_limit, self.output_limit);
+        }
+        (theta, status)
+    }
+
+    fn core_common<T: Real, N>(&self, network: N) -> LearnedFk<T, N> {
+        LearnedFk {
+            input: self.input.to_core(),
+            output: self.output.to_core(),
+            domain_margin: T::c(self.domain_margin),
+            output_limit: T::c(self.output_limit),
+            network,
+        }
+    }
+
+    fn shape_error(&self, want: &str) -> HostError {
+        bad(format!("the model is `{}`, not {want}", self.describe()))
+    }
+
+    /// The core's fixed-size one-hidden-layer MLP of this model; an error if
+    /// the sizes differ.
+    pub fn to_core_mlp1<T: Real, const H: usize>(&self) -> Result<LearnedFk<T, Mlp1<T, 4, H, 3>>> {
+        match &self.network {
+            Network::Mlp { activation, layers } if layers.len() == 2 && layers[0].bias.len() == H => {
+                Ok(self.core_common(Mlp1 {
+                    activation: activation.to_core(),
+                    hidden: dense(&layers[0]),
+                    output: dense(&layers[1]),
+                }))
+            }
+            _ => Err(self.shape_error(&format!("mlp 4-{H}-3"))),
+        }
+    }
+
+    /// The core's fixed-size two-hidden-layer MLP of this model; an error if
+    /// the sizes differ.
+    pub fn to_core_mlp2<T: Real, const H1: usize, const H2: usize>(
+        &self,
+    ) -> Result<LearnedFk<T, Mlp2<T, 4, H1, H2, 3>>> {
+        match &self.network {
+            Network::Mlp { activation, layers }
+                if layers.len() == 3 && layers[0].bias.len() == H1 && layers[1].bias.len() == H2 =>
+            {
+                Ok(self.core_common(Mlp2 {
+                    activation: activation.to_core(),
+                    hidden1: dense(&layers[0]),
+                    hidden2: dense(&layers[1]),
+                    output: dense(&layers[2]),
+                }))
+            }
+            _ => Err(self.shape_error(&format!("mlp 4-{H1}-{H2}-3"))),
+        }
+    }
+
+    /// The core's fixed-size RBF network of this model; an error if the
+    /// number of centres differs.
+    pub fn to_core_rbf<T: Real, const C: usize>(&self) -> Result<LearnedFk<T, Rbf<T, 4, C, 3>>> {
+        match &self.network {
+            Network::Rbf {
+                spread,
+                centres,
+                weights,
+                bias,
+            } if centres.len() == C => {
+                let mut net = Rbf {
+                    centres: [[T::zero(); 4]; C],
+                    spread: T::c(*spread),
+                    weights: [[T::zero(); C]; 3],
+                    bias: [T::zero(); 3],
+                };
+                for (dst, src) in net.centres.iter_mut().zip(centres) {
+                    for (d, s) in dst.iter_mut().zip(src) {
+                        *d = T::c(*s);
+                    }
+                }
+                for (dst, src) in net.weights.iter_mut().zip(weights) {
+                    for (d, s) in dst.iter_mut().zip(src) {
+                        *d = T::c(*s);
+                    }
+                }
+                for (d, s) in net.bias.iter_mut().zip(bias) {
+                    *d = T::c(*s);
+                }
+                Ok(self.core_common(net))
+            }
+            _ => Err(self.shape_error(&format!("rbf 4-{C}-3"))),
+        }
+    }
+}
+
+fn dense<T: Real, const IN: usize, const OUT: usize>(l: &LayerData) -> Dense<T, IN, OUT> {
+    let mut d = Dense {
+        weights: [[T::zero(); IN]; OUT],
+        bias: [T::zero(); OUT],
+    };
+    for (dst, src) in d.weights.iter_mut().zip(&l.weights) {
+        for (x, s) in dst.iter_mut().zip(src) {
+            *x = T::c(*s);
+        }
+    }
+    for (x, s) in d.bias.iter_mut().zip(&l.bias) {
+        *x = T::c(*s);
+    }
+    d
+}
