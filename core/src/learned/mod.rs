@@ -49,8 +49,10 @@
 //! assert!(wild.pose.is_finite());
 //! ```
 
+pub mod anfis;
 pub mod mlp;
 pub mod normalize;
+pub mod pnn;
 pub mod rbf;
 pub mod trajectory;
 

@@ -14,6 +14,7 @@
 //! * [`metrics`], [`trajectory`], [`paper`]: the evaluation harness
 //!   (Table V statistics, CSV trajectories, the paper's figures).
 
+pub mod anfis_train;
 pub mod data;
 pub mod export;
 pub mod file;
@@ -22,6 +23,7 @@ pub mod metrics;
 pub mod mlp_train;
 pub mod model;
 pub mod paper;
+pub mod pnn_train;
 pub mod rbf_train;
 pub mod trajectory;
 
