@@ -109,7 +109,11 @@ pub struct AnfisFk<T> {
 
 impl<T: Real> Network<T, 4, 3> for AnfisFk<T> {
     fn evaluate(&self, x: &[T; 4]) -> [T; 3] {
-        [self.angles[0].eval(x), self.angles[1].eval(x), self.angles[2].eval(x)]
+        [
+            self.angles[0].eval(x),
+            self.angles[1].eval(x),
+            self.angles[2].eval(x),
+        ]
     }
     fn parameter_count(&self) -> usize {
         self.angles.iter().map(Anfis::parameter_count).sum()
@@ -122,7 +126,11 @@ mod tests {
 
     #[test]
     fn bell_function_shape() {
-        let mf = BellMf { a: 0.5f64, b: 2.0, c: 0.1 };
+        let mf = BellMf {
+            a: 0.5f64,
+            b: 2.0,
+            c: 0.1,
+        };
         assert_eq!(mf.eval(0.1), 1.0);
         assert!((mf.eval(0.6) - 0.5).abs() < 1e-15);
         assert!((mf.eval(-0.4) - 0.5).abs() < 1e-15);

@@ -50,10 +50,13 @@
 //! ```
 
 pub mod anfis;
+pub mod fixed;
 pub mod mlp;
 pub mod normalize;
 pub mod pnn;
 pub mod rbf;
+#[rustfmt::skip]
+mod tanh_table;
 pub mod trajectory;
 
 use crate::kinematics::{LegLengths, Pose};

@@ -103,12 +103,18 @@ pub fn eval_nodes<T: Real>(nodes: &[PdNode<T>], x: &[T; 4], scratch: &mut [T]) -
                 T::zero()
             }
         };
-        let m = node.kind.monomials(read(node.inputs[0]), read(node.inputs[1]));
+        let m = node
+            .kind
+            .monomials(read(node.inputs[0]), read(node.inputs[1]));
         let mut y = T::zero();
         for (c, v) in node.coeffs.iter().zip(m.iter()) {
             y += *c * *v;
         }
-        scratch[n] = if y.finite() { y.max(-lim).min(lim) } else { T::zero() };
+        scratch[n] = if y.finite() {
+            y.max(-lim).min(lim)
+        } else {
+            T::zero()
+        };
     }
     if n_nodes == 0 {
         T::zero()
@@ -166,8 +172,16 @@ mod tests {
         c1[7] = 1.0;
         let net = Pnn {
             nodes: [
-                PdNode { inputs: [0, 1], kind: PdKind::Biquadratic, coeffs: c0 },
-                PdNode { inputs: [4, 2], kind: PdKind::Bicubic, coeffs: c1 },
+                PdNode {
+                    inputs: [0, 1],
+                    kind: PdKind::Biquadratic,
+                    coeffs: c0,
+                },
+                PdNode {
+                    inputs: [4, 2],
+                    kind: PdKind::Bicubic,
+                    coeffs: c1,
+                },
             ],
         };
         let x = [0.5, -0.4, 0.3, 0.9];
@@ -179,7 +193,13 @@ mod tests {
     fn outputs_are_clamped_and_finite() {
         let mut c = [0.0f64; 10];
         c[6] = 1e300;
-        let net = Pnn { nodes: [PdNode { inputs: [0, 0], kind: PdKind::Bicubic, coeffs: c }] };
+        let net = Pnn {
+            nodes: [PdNode {
+                inputs: [0, 0],
+                kind: PdKind::Bicubic,
+                coeffs: c,
+            }],
+        };
         assert_eq!(net.eval(&[1.0, 0.0, 0.0, 0.0]), NODE_LIMIT);
         assert_eq!(net.eval(&[f64::MAX, 0.0, 0.0, 0.0]), 0.0);
     }

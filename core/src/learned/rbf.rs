@@ -23,9 +23,7 @@ pub struct Rbf<T, const I: usize, const C: usize, const O: usize> {
     pub bias: [T; O],
 }
 
-impl<T: Real, const I: usize, const C: usize, const O: usize> Network<T, I, O>
-    for Rbf<T, I, C, O>
-{
+impl<T: Real, const I: usize, const C: usize, const O: usize> Network<T, I, O> for Rbf<T, I, C, O> {
     #[inline]
     fn evaluate(&self, x: &[T; I]) -> [T; O] {
         let k = -T::c(core::f64::consts::LN_2) / (self.spread * self.spread);

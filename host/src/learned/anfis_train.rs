@@ -33,7 +33,10 @@ pub struct AnfisConfig {
 
 impl Default for AnfisConfig {
     fn default() -> Self {
-        AnfisConfig { epochs: 40, step: 0.01 }
+        AnfisConfig {
+            epochs: 40,
+            step: 0.01,
+        }
     }
 }
 
@@ -68,7 +71,12 @@ pub fn initial_premise() -> [[BellMf<f64>; M]; I] {
 
 /// Firing strengths of one sample: memberships `mu[i][m]`, rule strengths
 /// `w[r]` and their sum.
-fn firing(mfs: &[[BellMf<f64>; M]; I], x: &[f64; 4], mu: &mut [[f64; M]; I], w: &mut [f64; R]) -> f64 {
+fn firing(
+    mfs: &[[BellMf<f64>; M]; I],
+    x: &[f64; 4],
+    mu: &mut [[f64; M]; I],
+    w: &mut [f64; R],
+) -> f64 {
     for i in 0..I {
         for m in 0..M {
             mu[i][m] = mfs[i][m].eval(x[i]);
@@ -89,7 +97,11 @@ fn firing(mfs: &[[BellMf<f64>; M]; I], x: &[f64; 4], mu: &mut [[f64; M]; I], w: 
 }
 
 /// Consequents by least squares for the given premise.
-fn consequents(mfs: &[[BellMf<f64>; M]; I], data: &Problem, k: usize) -> Option<([[f64; I]; R], [f64; R])> {
+fn consequents(
+    mfs: &[[BellMf<f64>; M]; I],
+    data: &Problem,
+    k: usize,
+) -> Option<([[f64; I]; R], [f64; R])> {
     let n = data.x.len();
     let mut phi = DMatrix::<f64>::zeros(n, P);
     let mut y = DVector::<f64>::zeros(n);
@@ -138,7 +150,12 @@ fn consequents(mfs: &[[BellMf<f64>; M]; I], data: &Problem, k: usize) -> Option<
 }
 
 fn mse_of(net: &Anfis4, data: &Problem, k: usize) -> f64 {
-    let e: f64 = data.x.iter().zip(&data.y).map(|(x, y)| (net.eval(x) - y[k]).powi(2)).sum();
+    let e: f64 = data
+        .x
+        .iter()
+        .zip(&data.y)
+        .map(|(x, y)| (net.eval(x) - y[k]).powi(2))
+        .sum();
     e / data.x.len().max(1) as f64
 }
 
@@ -204,7 +221,12 @@ fn premise_gradient(net: &Anfis4, data: &Problem, k: usize) -> [[[f64; 3]; M]; I
 }
 
 /// Trains the network of output `k` (0..3).
-pub fn train_one(train: &Problem, val: &Problem, k: usize, cfg: &AnfisConfig) -> Option<TrainedAnfis> {
+pub fn train_one(
+    train: &Problem,
+    val: &Problem,
+    k: usize,
+    cfg: &AnfisConfig,
+) -> Option<TrainedAnfis> {
     let mut mfs = initial_premise();
     let mut step = cfg.step;
     let mut curve: Vec<EpochRecord> = Vec::new();
@@ -212,10 +234,18 @@ pub fn train_one(train: &Problem, val: &Problem, k: usize, cfg: &AnfisConfig) ->
     let mut errors: Vec<f64> = Vec::new();
     for epoch in 0..cfg.epochs.max(1) {
         let (linear, constant) = consequents(&mfs, train, k)?;
-        let net = Anfis { mfs, linear, constant };
+        let net = Anfis {
+            mfs,
+            linear,
+            constant,
+        };
         let train_mse = mse_of(&net, train, k);
         let val_mse = mse_of(&net, val, k);
-        curve.push(EpochRecord { train_mse, val_mse, step });
+        curve.push(EpochRecord {
+            train_mse,
+            val_mse,
+            step,
+        });
         if best.as_ref().is_none_or(|b| val_mse < b.0) && val_mse.is_finite() {
             best = Some((val_mse, net, epoch));
         }
@@ -235,7 +265,13 @@ pub fn train_one(train: &Problem, val: &Problem, k: usize, cfg: &AnfisConfig) ->
             break;
         }
         let g = premise_gradient(&net, train, k);
-        let norm = g.iter().flatten().flatten().map(|v| v * v).sum::<f64>().sqrt();
+        let norm = g
+            .iter()
+            .flatten()
+            .flatten()
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt();
         if !(norm > 0.0 && norm.is_finite()) {
             break;
         }
@@ -246,18 +282,31 @@ pub fn train_one(train: &Problem, val: &Problem, k: usize, cfg: &AnfisConfig) ->
                 let nb = b - step * g[i][m][1] / norm;
                 let nc = c - step * g[i][m][2] / norm;
                 // Keep the functions well-formed: width and slope positive.
-                mfs[i][m] = BellMf { a: na.max(1e-3), b: nb.clamp(0.1, 20.0), c: nc };
+                mfs[i][m] = BellMf {
+                    a: na.max(1e-3),
+                    b: nb.clamp(0.1, 20.0),
+                    c: nc,
+                };
             }
         }
     }
-    best.map(|(_, net, best_epoch)| TrainedAnfis { net, curve, best_epoch })
+    best.map(|(_, net, best_epoch)| TrainedAnfis {
+        net,
+        curve,
+        best_epoch,
+    })
 }
 
 /// Trains the three networks, one thread each (they are independent).
 pub fn train(train: &Problem, val: &Problem, cfg: &AnfisConfig) -> Option<[TrainedAnfis; 3]> {
     let results: Vec<Option<TrainedAnfis>> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..3).map(|k| s.spawn(move || train_one(train, val, k, cfg))).collect();
-        handles.into_iter().map(|h| h.join().ok().flatten()).collect()
+        let handles: Vec<_> = (0..3)
+            .map(|k| s.spawn(move || train_one(train, val, k, cfg)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().ok().flatten())
+            .collect()
     });
     let mut it = results.into_iter();
     Some([it.next()??, it.next()??, it.next()??])
@@ -273,10 +322,15 @@ mod tests {
     fn premise_gradient_matches_finite_differences() {
         let mut rng = 99u64;
         let mut next = || {
-            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((rng >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
         };
-        let mut p = Problem { x: Vec::new(), y: Vec::new() };
+        let mut p = Problem {
+            x: Vec::new(),
+            y: Vec::new(),
+        };
         for _ in 0..300 {
             let x = [next(), next(), next(), next()];
             p.x.push(x);
@@ -286,7 +340,11 @@ mod tests {
         mfs[1][2].b = 2.7;
         mfs[2][0].a = 0.7;
         let (linear, constant) = consequents(&mfs, &p, 0).expect("solvable");
-        let net = Anfis { mfs, linear, constant };
+        let net = Anfis {
+            mfs,
+            linear,
+            constant,
+        };
         let g = premise_gradient(&net, &p, 0);
         let sse = |n: &Anfis4| mse_of(n, &p, 0) * p.x.len() as f64;
         let h = 1e-6;
@@ -304,7 +362,11 @@ mod tests {
                     bump(&mut minus.mfs[i][m], -h);
                     let fd = (sse(&plus) - sse(&minus)) / (2.0 * h);
                     let tol = 1e-5 * (1.0 + fd.abs());
-                    assert!((g[i][m][q] - fd).abs() < tol, "[{i}][{m}][{q}] {} vs fd {fd}", g[i][m][q]);
+                    assert!(
+                        (g[i][m][q] - fd).abs() < tol,
+                        "[{i}][{m}][{q}] {} vs fd {fd}",
+                        g[i][m][q]
+                    );
                 }
             }
         }
@@ -316,20 +378,38 @@ mod tests {
     fn hybrid_learning_reduces_the_error() {
         let mut rng = 7u64;
         let mut next = || {
-            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((rng >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
         };
         let mut make = |n: usize| {
-            let mut p = Problem { x: Vec::new(), y: Vec::new() };
+            let mut p = Problem {
+                x: Vec::new(),
+                y: Vec::new(),
+            };
             for _ in 0..n {
                 let x = [next(), next(), next(), next()];
                 p.x.push(x);
-                p.y.push([0.0, (1.5 * x[0]).tanh() * (0.5 + 0.3 * x[1]) - 0.2 * x[2] * x[3], 0.0]);
+                p.y.push([
+                    0.0,
+                    (1.5 * x[0]).tanh() * (0.5 + 0.3 * x[1]) - 0.2 * x[2] * x[3],
+                    0.0,
+                ]);
             }
             p
         };
         let (train, val) = (make(1200), make(300));
-        let t = train_one(&train, &val, 1, &AnfisConfig { epochs: 8, step: 0.02 }).expect("trains");
+        let t = train_one(
+            &train,
+            &val,
+            1,
+            &AnfisConfig {
+                epochs: 8,
+                step: 0.02,
+            },
+        )
+        .expect("trains");
         let first = t.curve[0].train_mse;
         let last = t.curve.last().expect("epochs").train_mse;
         assert!(last < first, "{last} !< {first}");

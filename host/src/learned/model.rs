@@ -216,8 +216,7 @@ impl Model {
             if s.center.len() != n || s.half_range.len() != n {
                 return Err(bad(format!("{name} scaling must have {n} components")));
             }
-            if !all_finite(&s.center) || !s.half_range.iter().all(|h| h.is_finite() && *h > 0.0)
-            {
+            if !all_finite(&s.center) || !s.half_range.iter().all(|h| h.is_finite() && *h > 0.0) {
                 return Err(bad(format!(
                     "{name} scaling must be finite with positive half ranges"
                 )));
@@ -240,7 +239,9 @@ impl Model {
                     if out == 0 || l.weights.len() != out {
                         return Err(bad(format!("layer {k}: weights/bias size mismatch")));
                     }
-                    if l.weights.iter().any(|r| r.len() != fan_in || !all_finite(r))
+                    if l.weights
+                        .iter()
+                        .any(|r| r.len() != fan_in || !all_finite(r))
                         || !all_finite(&l.bias)
                     {
                         return Err(bad(format!(
@@ -369,7 +370,9 @@ impl Model {
     /// the sizes differ.
     pub fn to_core_mlp1<T: Real, const H: usize>(&self) -> Result<LearnedFk<T, Mlp1<T, 4, H, 3>>> {
         match &self.network {
-            Network::Mlp { activation, layers } if layers.len() == 2 && layers[0].bias.len() == H => {
+            Network::Mlp { activation, layers }
+                if layers.len() == 2 && layers[0].bias.len() == H =>
+            {
                 Ok(self.core_common(Mlp1 {
                     activation: activation.to_core(),
                     hidden: dense(&layers[0]),
@@ -387,7 +390,9 @@ impl Model {
     ) -> Result<LearnedFk<T, Mlp2<T, 4, H1, H2, 3>>> {
         match &self.network {
             Network::Mlp { activation, layers }
-                if layers.len() == 3 && layers[0].bias.len() == H1 && layers[1].bias.len() == H2 =>
+                if layers.len() == 3
+                    && layers[0].bias.len() == H1
+                    && layers[1].bias.len() == H2 =>
             {
                 Ok(self.core_common(Mlp2 {
                     activation: activation.to_core(),

@@ -59,7 +59,11 @@ pub struct PnnConfig {
 
 impl Default for PnnConfig {
     fn default() -> Self {
-        PnnConfig { schedule: PdSchedule::Bicubic, layers: 10, keep: 14 }
+        PnnConfig {
+            schedule: PdSchedule::Bicubic,
+            layers: 10,
+            keep: 14,
+        }
     }
 }
 
@@ -147,8 +151,12 @@ pub fn train_one(train: &Problem, val: &Problem, k: usize, cfg: &PnnConfig) -> T
     let yt: Vec<f64> = train.y.iter().map(|y| y[k]).collect();
     let yv: Vec<f64> = val.y.iter().map(|y| y[k]).collect();
     // Layer inputs: values on train and val.
-    let mut inputs_t: Vec<Vec<f64>> = (0..4).map(|i| train.x.iter().map(|x| x[i]).collect()).collect();
-    let mut inputs_v: Vec<Vec<f64>> = (0..4).map(|i| val.x.iter().map(|x| x[i]).collect()).collect();
+    let mut inputs_t: Vec<Vec<f64>> = (0..4)
+        .map(|i| train.x.iter().map(|x| x[i]).collect())
+        .collect();
+    let mut inputs_v: Vec<Vec<f64>> = (0..4)
+        .map(|i| val.x.iter().map(|x| x[i]).collect())
+        .collect();
     // layers[l] = survivors of layer l, as (inputs into layer l's inputs, kind, coeffs).
     let mut layers: Vec<Vec<(usize, usize, PdKind, [f64; 10], f64, f64)>> = Vec::new();
     let mut best_val = f64::INFINITY;
@@ -167,7 +175,14 @@ pub fn train_one(train: &Problem, val: &Problem, k: usize, cfg: &PnnConfig) -> T
                 let val_mse = mse(&v, &yv);
                 let train_mse = mse(&t, &yt);
                 if val_mse.is_finite() {
-                    cands.push(Candidate { inputs: [i, j], coeffs: c, train: t, val: v, val_mse, train_mse });
+                    cands.push(Candidate {
+                        inputs: [i, j],
+                        coeffs: c,
+                        train: t,
+                        val: v,
+                        val_mse,
+                        train_mse,
+                    });
                 }
             }
         }
@@ -180,7 +195,16 @@ pub fn train_one(train: &Problem, val: &Problem, k: usize, cfg: &PnnConfig) -> T
         layers.push(
             cands
                 .iter()
-                .map(|c| (c.inputs[0], c.inputs[1], kind, c.coeffs, c.train_mse, c.val_mse))
+                .map(|c| {
+                    (
+                        c.inputs[0],
+                        c.inputs[1],
+                        kind,
+                        c.coeffs,
+                        c.train_mse,
+                        c.val_mse,
+                    )
+                })
                 .collect(),
         );
         if layer_best < best_val {
@@ -206,7 +230,12 @@ fn prune(
     layers_grown: usize,
 ) -> TrainedPnn {
     if layers.is_empty() {
-        return TrainedPnn { nodes: Vec::new(), layers_grown, train_mse: f64::NAN, val_mse: f64::NAN };
+        return TrainedPnn {
+            nodes: Vec::new(),
+            layers_grown,
+            train_mse: f64::NAN,
+            val_mse: f64::NAN,
+        };
     }
     // used[l] = indices of layer l's survivors that the output needs.
     let mut used: Vec<Vec<usize>> = vec![Vec::new(); best_layer + 1];
@@ -237,13 +266,22 @@ fn prune(
             };
             let inputs = [map(a), map(b)];
             flat[l][n] = Some((4 + nodes.len()) as u8);
-            nodes.push(PdNode { inputs, kind, coeffs });
+            nodes.push(PdNode {
+                inputs,
+                kind,
+                coeffs,
+            });
         }
     }
     // The output node is layer best_layer's index 0: move it last if needed
     // (it is already last: used[best_layer] == [0]).
     let (.., train_mse, _) = layers[best_layer][0];
-    TrainedPnn { nodes, layers_grown, train_mse, val_mse: best_val }
+    TrainedPnn {
+        nodes,
+        layers_grown,
+        train_mse,
+        val_mse: best_val,
+    }
 }
 
 #[cfg(test)]
@@ -259,11 +297,16 @@ mod tests {
     fn learns_a_composed_polynomial_and_prunes_consistently() {
         let mut rng = 12345u64;
         let mut next = || {
-            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((rng >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
         };
         let mut make = |n: usize| {
-            let mut p = Problem { x: Vec::new(), y: Vec::new() };
+            let mut p = Problem {
+                x: Vec::new(),
+                y: Vec::new(),
+            };
             for _ in 0..n {
                 let x = [next(), next(), next(), next()];
                 let u = 0.3 * x[0] + 0.2 * x[1] * x[1];
@@ -275,16 +318,28 @@ mod tests {
         };
         let (train, val) = (make(2000), make(500));
         let var = val.y.iter().map(|y| y[0] * y[0]).sum::<f64>() / val.y.len() as f64;
-        let cfg = PnnConfig { schedule: PdSchedule::Biquadratic, layers: 5, keep: 6 };
+        let cfg = PnnConfig {
+            schedule: PdSchedule::Biquadratic,
+            layers: 5,
+            keep: 6,
+        };
         let net = train_one(&train, &val, 0, &cfg);
-        assert!(net.val_mse < 1e-3 * var, "val mse {} of variance {var}", net.val_mse);
+        assert!(
+            net.val_mse < 1e-3 * var,
+            "val mse {} of variance {var}",
+            net.val_mse
+        );
         let mut scratch = vec![0.0; net.nodes.len()];
         let mut err = 0.0;
         for (x, y) in val.x.iter().zip(&val.y) {
             err += (eval_nodes(&net.nodes, x, &mut scratch) - y[0]).powi(2);
         }
         let err = err / val.x.len() as f64;
-        assert!((err - net.val_mse).abs() <= 1e-9 * net.val_mse.max(1e-30), "{err} vs {}", net.val_mse);
+        assert!(
+            (err - net.val_mse).abs() <= 1e-9 * net.val_mse.max(1e-30),
+            "{err} vs {}",
+            net.val_mse
+        );
         assert!(net.layers_grown >= 2);
     }
 }

@@ -84,7 +84,13 @@ pub fn train(
     let norm0: Vec<f64> = (0..m)
         .map(|j| cols[j * n..(j + 1) * n].iter().map(|v| v * v).sum())
         .collect();
-    let energy: f64 = train.y.iter().flatten().map(|v| v * v).sum::<f64>().max(1e-300);
+    let energy: f64 = train
+        .y
+        .iter()
+        .flatten()
+        .map(|v| v * v)
+        .sum::<f64>()
+        .max(1e-300);
     let mut alive = vec![true; m];
     let mut chosen: Vec<usize> = Vec::new();
     let mut unexplained = 1.0;
@@ -221,7 +227,10 @@ mod tests {
             },
             &tr,
             &mut |p| {
-                assert!(p.train_mse <= last + 1e-12, "OLS must not increase the error");
+                assert!(
+                    p.train_mse <= last + 1e-12,
+                    "OLS must not increase the error"
+                );
                 last = p.train_mse;
             },
         )
