@@ -119,8 +119,11 @@ fn consequents(
         }
         y[row] = data.y[row][k];
     }
-    let mut g = phi.tr_mul(&phi);
-    let h = phi.tr_mul(&y);
+    let phit = phi.transpose();
+    // Explicit transpose: nalgebra's `tr_mul` does not use the blocked gemm
+    // (measured 1.0 s against 0.17 s for 1500 x 405).
+    let mut g = &phit * &phi;
+    let h = &phit * &y;
     let trace: f64 = (0..P).map(|i| g[(i, i)]).sum();
     let mut ridge = 1e-10 * trace / P as f64;
     let sol = loop {

@@ -80,8 +80,8 @@ pub struct TrainedPnn {
     pub val_mse: f64,
 }
 
-/// A candidate node during growth: its inputs refer to the previous layer's
-/// survivors (or to the lengths in layer 0).
+/// A candidate node during growth: its input `k < 4` is length `k`, `k >= 4`
+/// the previous layer's survivor `k - 4`.
 #[derive(Clone)]
 struct Candidate {
     inputs: [usize; 2],
@@ -214,8 +214,12 @@ pub fn train_one(train: &Problem, val: &Problem, k: usize, cfg: &PnnConfig) -> T
             // The external criterion stopped improving: GMDH's stop.
             break;
         }
-        inputs_t = cands.iter().map(|c| c.train.clone()).collect();
-        inputs_v = cands.iter().map(|c| c.val.clone()).collect();
+        // Next layer's inputs: the four lengths (always available, the
+        // "advanced" PNN structure of Oh and Pedrycz) then the survivors.
+        inputs_t.truncate(4);
+        inputs_v.truncate(4);
+        inputs_t.extend(cands.iter().map(|c| c.train.clone()));
+        inputs_v.extend(cands.iter().map(|c| c.val.clone()));
     }
     let layers_grown = layers.len();
     prune(&layers, best_layer, best_val, layers_grown)
@@ -244,8 +248,11 @@ fn prune(
         let mut need: Vec<usize> = Vec::new();
         for &n in &used[l] {
             let (a, b, ..) = layers[l][n];
-            need.push(a);
-            need.push(b);
+            for k in [a, b] {
+                if k >= 4 {
+                    need.push(k - 4);
+                }
+            }
         }
         need.sort_unstable();
         need.dedup();
@@ -258,10 +265,10 @@ fn prune(
         for &n in &used[l] {
             let (a, b, kind, coeffs, ..) = layers[l][n];
             let map = |k: usize| -> u8 {
-                if l == 0 {
+                if k < 4 {
                     k as u8
                 } else {
-                    flat[l - 1][k].unwrap_or(0)
+                    flat[l - 1][k - 4].unwrap_or(0)
                 }
             };
             let inputs = [map(a), map(b)];
