@@ -376,6 +376,100 @@ mod tests {
         }
     }
 
+    /// A random 4-12-15-3 network of a trained network's magnitudes, with
+    /// the scalings of the default geometry.
+    fn random_model(
+        seed: u64,
+        act: Activation,
+    ) -> crate::learned::LearnedFk<f64, crate::learned::mlp::Mlp2<f64, 4, 12, 15, 3>> {
+        use crate::learned::mlp::{Dense, Mlp2};
+        use crate::learned::normalize::Scaling;
+        let mut s = seed;
+        let mut next = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        fn dense<const IN: usize, const OUT: usize>(
+            next: &mut impl FnMut() -> f64,
+            scale: f64,
+        ) -> Dense<f64, IN, OUT> {
+            let mut d = Dense {
+                weights: [[0.0; IN]; OUT],
+                bias: [0.0; OUT],
+            };
+            for j in 0..OUT {
+                for i in 0..IN {
+                    d.weights[j][i] = next() * scale;
+                }
+                d.bias[j] = next() * 0.5;
+            }
+            d
+        }
+        crate::learned::LearnedFk {
+            input: Scaling {
+                center: [0.277; 4],
+                half_range: [0.117; 4],
+            },
+            output: Scaling {
+                center: [0.0; 3],
+                half_range: [core::f64::consts::FRAC_PI_6; 3],
+            },
+            domain_margin: 0.05,
+            output_limit: core::f64::consts::FRAC_PI_6 * 1.05,
+            network: Mlp2 {
+                activation: act,
+                hidden1: dense(&mut next, 3.0),
+                hidden2: dense(&mut next, 1.0),
+                output: dense(&mut next, 0.4),
+            },
+        }
+    }
+
+    /// The integer path against the f64 path of the same weights, on lengths
+    /// across and beyond the training box, and on every extreme integer
+    /// input (this test runs with overflow checks on: an overflow panics).
+    #[test]
+    fn fixed_mlp_tracks_the_float_mlp_and_never_overflows() {
+        use crate::kinematics::LegLengths;
+        for (seed, act) in [
+            (1u64, Activation::Tanh),
+            (2, Activation::Logistic),
+            (3, Activation::Tanh),
+        ] {
+            let m = random_model(seed, act);
+            let fx = quantize::mlp2(&m).expect("quantises");
+            assert_eq!(fx.check_ranges(), Ok(()));
+            let mut worst = 0.0f64;
+            let steps = 9i32;
+            for a in 0..steps {
+                for b in 0..steps {
+                    for c in 0..steps {
+                        for d in 0..steps {
+                            let span = |k: i32| 150_000 + k * 250_000 / (steps - 1);
+                            let um = [span(a), span(b), span(c), span(d)];
+                            let got = fx.infer(&um);
+                            let l = LegLengths(um.map(|v| v as f64 * 1e-6));
+                            let want = m.infer(&l);
+                            assert_eq!(got.status, want.status, "{um:?}");
+                            for k in 0..3 {
+                                let e = (got.theta_urad[k] as f64 * 1e-6 - want.pose.to_array()[k])
+                                    .abs();
+                                worst = worst.max(e);
+                            }
+                        }
+                    }
+                }
+            }
+            assert!(worst < 1e-5, "seed {seed}: worst {worst} rad");
+            for v in [i32::MIN, -1, 0, 1, i32::MAX] {
+                let e = fx.infer(&[v, i32::MAX, i32::MIN, v]);
+                assert!(e.theta_urad.iter().all(|t| t.abs() <= fx.output_limit_urad));
+            }
+        }
+    }
+
     #[test]
     fn range_check_rejects_what_could_overflow() {
         let big = FixedMlp1::<1> {
@@ -409,5 +503,102 @@ mod tests {
         assert_eq!(ok.check_ranges(1 << 20), Ok(()));
         let bad_frac = FixedMlp1::<1> { frac: 4, ..ok };
         assert_eq!(bad_frac.check_ranges(1 << 4), Err(RangeError::FractionBits));
+    }
+}
+
+/// Conversion of trained floating-point models to the integer path. Runs on
+/// the host (it uses floating point); the MCU only links the result.
+pub mod quantize {
+    use super::*;
+    use crate::learned::mlp::{Dense, Mlp2};
+    use crate::learned::LearnedFk;
+
+    fn q(v: f64, frac: u32) -> i32 {
+        let s = libm::round(v * (1u64 << frac) as f64);
+        s.clamp(i32::MIN as f64, i32::MAX as f64) as i32
+    }
+
+    fn dense<const IN: usize, const OUT: usize>(
+        d: &Dense<f64, IN, OUT>,
+        frac: u32,
+    ) -> FixedDense<IN, OUT> {
+        let mut out = FixedDense {
+            weights: [[0; IN]; OUT],
+            bias: [0; OUT],
+        };
+        for j in 0..OUT {
+            for i in 0..IN {
+                out.weights[j][i] = q(d.weights[j][i], frac);
+            }
+            out.bias[j] = q(d.bias[j], frac);
+        }
+        out
+    }
+
+    /// Largest `|b| + sum |w| x_max` of a layer, and largest `|w|`, `|b|`.
+    fn layer_bound<const IN: usize, const OUT: usize>(d: &Dense<f64, IN, OUT>, x_max: f64) -> f64 {
+        let mut worst = 0.0f64;
+        for j in 0..OUT {
+            let mut s = libm::fabs(d.bias[j]);
+            for i in 0..IN {
+                s += libm::fabs(d.weights[j][i]) * x_max;
+                worst = worst.max(libm::fabs(d.weights[j][i]));
+            }
+            worst = worst.max(s);
+        }
+        worst
+    }
+
+    /// Quantises a trained 4-`H1`-`H2`-3 MLP model: picks the largest `frac`
+    /// (at most 28) for which every value and accumulator bound fits, then
+    /// proves it with [`FixedLearnedFk::check_ranges`].
+    pub fn mlp2<const H1: usize, const H2: usize>(
+        m: &LearnedFk<f64, Mlp2<f64, 4, H1, H2, 3>>,
+    ) -> Result<FixedLearnedFk<FixedMlp2<H1, H2>>, RangeError> {
+        let x_max = 1.0 + m.domain_margin;
+        let n = &m.network;
+        let bound = layer_bound(&n.hidden1, x_max)
+            .max(layer_bound(&n.hidden2, 1.0))
+            .max(layer_bound(&n.output, 1.0))
+            .max(x_max);
+        if !bound.is_finite() {
+            return Err(RangeError::Scaling);
+        }
+        // bound * 2^frac < 2^30 leaves a factor 2 for rounding.
+        let mut frac = 28u32;
+        while frac > 8 && bound * (1u64 << frac) as f64 >= (1u64 << 30) as f64 {
+            frac -= 1;
+        }
+        let um = 1e6;
+        let mut fixed = FixedLearnedFk {
+            input_center_um: [0; 4],
+            input_gain: [0; 4],
+            x_limit: q(x_max, frac),
+            output_center_urad: [0; 3],
+            output_half_range_urad: [0; 3],
+            output_limit_urad: libm::round(m.output_limit * um) as i32,
+            network: FixedMlp2 {
+                frac,
+                activation: n.activation,
+                hidden1: dense(&n.hidden1, frac),
+                hidden2: dense(&n.hidden2, frac),
+                output: dense(&n.output, frac),
+            },
+        };
+        for i in 0..4 {
+            fixed.input_center_um[i] = libm::round(m.input.center[i] * um) as i32;
+            let hr_um = m.input.half_range[i] * um;
+            if !(hr_um > 0.0) {
+                return Err(RangeError::Scaling);
+            }
+            let gain = libm::round((1u64 << (frac + INPUT_SHIFT)) as f64 / hr_um);
+            fixed.input_gain[i] = gain as i64;
+        }
+        for k in 0..3 {
+            fixed.output_center_urad[k] = libm::round(m.output.center[k] * um) as i32;
+            fixed.output_half_range_urad[k] = libm::round(m.output.half_range[k] * um) as i32;
+        }
+        fixed.check_ranges()?;
+        Ok(fixed)
     }
 }

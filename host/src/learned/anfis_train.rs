@@ -122,7 +122,7 @@ fn consequents(
     let phit = phi.transpose();
     // Explicit transpose: nalgebra's `tr_mul` does not use the blocked gemm
     // (measured 1.0 s against 0.17 s for 1500 x 405).
-    let mut g = &phit * &phi;
+    let g = &phit * &phi;
     let h = &phit * &y;
     let trace: f64 = (0..P).map(|i| g[(i, i)]).sum();
     let mut ridge = 1e-10 * trace / P as f64;
@@ -139,8 +139,6 @@ fn consequents(
             return None;
         }
     };
-    // Keep g alive only for the loop above.
-    g.fill(0.0);
     let mut linear = [[0.0; I]; R];
     let mut constant = [0.0; R];
     for r in 0..R {
