@@ -16,7 +16,7 @@
 //! can overflow, and the saturating conversions are never exercised.
 
 use super::mlp::Activation;
-use super::tanh_table::TANH_Q30;
+use super::tables::TANH_Q30;
 use super::LearnedStatus;
 
 /// Why a fixed-point model was rejected.

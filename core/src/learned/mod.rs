@@ -51,12 +51,13 @@
 
 pub mod anfis;
 pub mod fixed;
+pub mod fixed_anfis;
 pub mod mlp;
 pub mod normalize;
 pub mod pnn;
 pub mod rbf;
 #[rustfmt::skip]
-mod tanh_table;
+mod tables;
 pub mod trajectory;
 
 use crate::kinematics::{LegLengths, Pose};
