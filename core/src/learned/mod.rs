@@ -144,10 +144,10 @@ impl<T: Real, N: Network<T, 4, 3>> LearnedFk<T, N> {
         let mut status = LearnedStatus::Ok;
         let mut x = self.input.normalize(&lengths.0);
         let bound = T::one() + self.domain_margin;
+        // A huge length normalises to +-infinity and is clamped like any
+        // other out-of-domain value; NaN cannot arise from finite lengths and
+        // a valid scaling (and would be caught on the output below).
         for xi in x.iter_mut() {
-            if !xi.finite() {
-                return invalid;
-            }
             if *xi > bound {
                 *xi = bound;
                 status = LearnedStatus::OutOfDomain;

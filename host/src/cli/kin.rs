@@ -37,6 +37,10 @@ pub enum KinCommand {
         /// Solver.
         #[arg(long, value_enum, default_value_t = FkMethod::ClosedForm)]
         method: FkMethod,
+        /// Use a trained model file (`host fk train`) as the FK engine
+        /// instead of `--method`.
+        #[arg(long, value_name = "FILE")]
+        engine: Option<std::path::PathBuf>,
     },
     /// The Jacobians J (l_dot = J omega) and J_theta (l_dot = J_theta theta_dot).
     Jacobian {
@@ -107,6 +111,15 @@ pub fn run(
     out: &mut dyn std::io::Write,
 ) -> Result<()> {
     let g = params.geometry::<f64>()?;
+    if let KinCommand::Fk {
+        lengths,
+        engine: Some(path),
+        ..
+    } = cmd
+    {
+        let l = LegLengths(parse_list::<4>("--lengths", lengths)?);
+        return write_out(out, &super::fk::engine_fk(path, &l, params, json)?);
+    }
     let text = match cmd {
         KinCommand::Ik { theta, deg } => {
             let pose = parse_theta(theta, *deg)?;
@@ -127,7 +140,9 @@ pub fn run(
                 s
             }
         }
-        KinCommand::Fk { lengths, method } => {
+        KinCommand::Fk {
+            lengths, method, ..
+        } => {
             let l = LegLengths(parse_list::<4>("--lengths", lengths)?);
             let opts = params.fk_options::<f64>();
             let sol = match method {

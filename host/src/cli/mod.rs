@@ -1,6 +1,7 @@
 //! The `host` command line. Each command group has its own module; this one
 //! only holds the top-level parser and the dispatch.
 
+pub mod fk;
 pub mod kin;
 
 use crate::error::Result;
@@ -29,6 +30,9 @@ pub enum Command {
     /// Kinematics: inverse, forward, Jacobian.
     #[command(subcommand)]
     Kin(kin::KinCommand),
+    /// Learned forward kinematics: train, evaluate, sweep, export.
+    #[command(subcommand)]
+    Fk(fk::FkCommand),
     /// Print the default parameter file (or the one given with --params).
     Params,
 }
@@ -38,6 +42,7 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
     let params = Params::load_or_default(cli.params.as_deref())?;
     match &cli.command {
         Command::Kin(cmd) => kin::run(cmd, &params, cli.json, out),
+        Command::Fk(cmd) => fk::run(cmd, &params, cli.json, out),
         Command::Params => {
             let text = if cli.json {
                 serde_json::to_string_pretty(&params).unwrap_or_default() + "\n"

@@ -80,7 +80,10 @@ pub fn generate(g: &Geometry<f64>, cfg: &DataConfig) -> Result<Dataset> {
     let n_test = (cfg.samples as f64 * cfg.test_fraction).round() as usize;
     let n_train = cfg.samples.saturating_sub(n_val + n_test);
     if n_train < 10 {
-        return Err(HostError::arg("--samples", "need at least 10 training samples"));
+        return Err(HostError::arg(
+            "--samples",
+            "need at least 10 training samples",
+        ));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let noise = Normal::new(0.0, cfg.noise_std.max(f64::MIN_POSITIVE))
@@ -140,7 +143,14 @@ mod tests {
                 assert!((x - y).abs() < 1e-9);
             }
         }
-        assert!(generate(&g, &DataConfig { noise_std: -1.0, ..cfg }).is_err());
+        assert!(generate(
+            &g,
+            &DataConfig {
+                noise_std: -1.0,
+                ..cfg
+            }
+        )
+        .is_err());
         assert!(generate(&g, &DataConfig { samples: 5, ..cfg }).is_err());
     }
 }

@@ -64,6 +64,19 @@ fn dense_lit(s: Scalar, l: &LayerData) -> String {
     )
 }
 
+/// The Rust source of a model file's bytes, exactly as `host fk export`
+/// writes it; `file_name` goes into the header comment with the file's
+/// CRC-32.
+pub fn rust_source_of_file(
+    bytes: &[u8],
+    file_name: &str,
+    scalar: Scalar,
+) -> crate::error::Result<String> {
+    let model = super::file::from_bytes(bytes, file_name)?;
+    let origin = format!("`{file_name}` (crc32 {:08x})", super::file::crc32(bytes));
+    Ok(rust_source(&model, scalar, &origin))
+}
+
 /// The Rust source of `model`; `origin` (e.g. the model file name and its
 /// checksum) goes into the header comment.
 pub fn rust_source(model: &Model, scalar: Scalar, origin: &str) -> String {
@@ -121,15 +134,17 @@ pub fn rust_source(model: &Model, scalar: Scalar, origin: &str) -> String {
             spread,
             centres,
             weights,
+            linear,
             bias,
         } => (
             "rbf::Rbf",
             format!("Rbf<{t}, 4, {}, 3>", centres.len()),
             format!(
-                "Rbf {{\n        centres: {},\n        spread: {},\n        weights: {},\n        bias: {},\n    }}",
+                "Rbf {{\n        centres: {},\n        spread: {},\n        weights: {},\n        linear: {},\n        bias: {},\n    }}",
                 mat_lit(scalar, centres, "        "),
                 scalar.lit(*spread),
                 mat_lit(scalar, weights, "        "),
+                mat_lit(scalar, linear, "        "),
                 vec_lit(scalar, bias)
             ),
         ),

@@ -77,6 +77,19 @@ pub enum Learner {
     },
 }
 
+/// The data configuration that regenerates a model's data set (and so its
+/// test set).
+pub fn data_config_of(model: &Model) -> DataConfig {
+    let t = &model.training;
+    DataConfig {
+        samples: t.samples.iter().sum(),
+        seed: t.seed,
+        noise_std: t.noise_std,
+        val_fraction: t.split[0],
+        test_fraction: t.split[1],
+    }
+}
+
 /// A trained model with its data set and test statistics.
 #[derive(Debug, Clone)]
 pub struct Fitted {
@@ -120,6 +133,7 @@ pub fn fit(
             spread: 1.0,
             centres: vec![],
             weights: vec![],
+            linear: vec![],
             bias: vec![],
         },
         geometry: *geometry,
@@ -127,6 +141,7 @@ pub fn fit(
             seed: data_cfg.seed,
             samples: [data.train.len(), data.val.len(), data.test.len()],
             noise_std: data_cfg.noise_std,
+            split: [data_cfg.val_fraction, data_cfg.test_fraction],
             ..TrainingInfo::default()
         },
     };
@@ -145,10 +160,13 @@ pub fn fit(
             model.training.alpha = Some(rep.alpha);
             model.training.beta = Some(rep.beta);
             model.training.notes = format!(
-                "LM + Bayesian regularisation, {} epochs (stop: {}), hidden {:?}, {:?}, seed {}",
-                rep.epochs, rep.stop, cfg.hidden, cfg.activation, cfg.seed
-            )
-            .to_lowercase();
+                "LM + Bayesian regularisation, {} epochs (stop: {}), hidden {:?}, {}, seed {}",
+                rep.epochs,
+                rep.stop,
+                cfg.hidden,
+                cfg.activation.to_core().as_str(),
+                cfg.seed
+            );
         }
         Learner::Rbf { config, spreads } => {
             if spreads.is_empty() {

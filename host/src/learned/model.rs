@@ -67,7 +67,8 @@ pub enum Network {
         /// Hidden layers, then the output layer.
         layers: Vec<LayerData>,
     },
-    /// A Gaussian RBF network (response 0.5 at distance `spread`).
+    /// A Gaussian RBF network (response 0.5 at distance `spread`) with an
+    /// affine tail.
     Rbf {
         /// Spread (normalised input units).
         spread: f64,
@@ -75,6 +76,8 @@ pub enum Network {
         centres: Vec<Vec<f64>>,
         /// Output weights, 3 rows of one weight per centre.
         weights: Vec<Vec<f64>>,
+        /// Affine tail, 3 rows of 4 input coefficients.
+        linear: Vec<Vec<f64>>,
         /// Output biases (3).
         bias: Vec<f64>,
     },
@@ -122,6 +125,9 @@ pub struct TrainingInfo {
     pub samples: [usize; 3],
     /// Length noise standard deviation (m).
     pub noise_std: f64,
+    /// Validation and test fractions of the data set (with `seed`, the
+    /// samples and `noise_std`, enough to regenerate the test set).
+    pub split: [f64; 2],
     /// Epochs run (MLP) or centres selected (RBF).
     pub steps: usize,
     /// Wall-clock training time (s).
@@ -178,7 +184,7 @@ impl Model {
                 for l in layers {
                     s.push_str(&format!("-{}", l.bias.len()));
                 }
-                s + &format!(" {:?}", activation).to_lowercase()
+                s + " " + activation.to_core().as_str()
             }
             Network::Rbf {
                 spread, centres, ..
@@ -205,7 +211,7 @@ impl Model {
                 .iter()
                 .map(|l| l.bias.len() * (l.weights.first().map_or(0, Vec::len) + 1))
                 .sum(),
-            Network::Rbf { centres, .. } => centres.len() * 4 + centres.len() * 3 + 3 + 1,
+            Network::Rbf { centres, .. } => centres.len() * 4 + centres.len() * 3 + 12 + 3 + 1,
         }
     }
 
@@ -216,8 +222,7 @@ impl Model {
             if s.center.len() != n || s.half_range.len() != n {
                 return Err(bad(format!("{name} scaling must have {n} components")));
             }
-            if !all_finite(&s.center) || !s.half_range.iter().all(|h| h.is_finite() && *h > 0.0)
-            {
+            if !all_finite(&s.center) || !s.half_range.iter().all(|h| h.is_finite() && *h > 0.0) {
                 return Err(bad(format!(
                     "{name} scaling must be finite with positive half ranges"
                 )));
@@ -240,7 +245,9 @@ impl Model {
                     if out == 0 || l.weights.len() != out {
                         return Err(bad(format!("layer {k}: weights/bias size mismatch")));
                     }
-                    if l.weights.iter().any(|r| r.len() != fan_in || !all_finite(r))
+                    if l.weights
+                        .iter()
+                        .any(|r| r.len() != fan_in || !all_finite(r))
                         || !all_finite(&l.bias)
                     {
                         return Err(bad(format!(
@@ -257,8 +264,12 @@ impl Model {
                 spread,
                 centres,
                 weights,
+                linear,
                 bias,
             } => {
+                if linear.len() != 3 || linear.iter().any(|r| r.len() != 4 || !all_finite(r)) {
+                    return Err(bad("RBF linear tail must be 3 rows of 4 finite values"));
+                }
                 if !(spread.is_finite() && *spread > 0.0) {
                     return Err(bad("spread must be > 0"));
                 }
@@ -306,9 +317,13 @@ impl Model {
                 spread,
                 centres,
                 weights,
+                linear,
                 bias,
             } => {
                 let mut y = [bias[0], bias[1], bias[2]];
+                for k in 0..3 {
+                    y[k] += linear[k].iter().zip(x).map(|(a, x)| a * x).sum::<f64>();
+                }
                 for (j, c) in centres.iter().enumerate() {
                     let d2: f64 = c.iter().zip(x).map(|(c, x)| (x - c) * (x - c)).sum();
                     let phi = (-std::f64::consts::LN_2 * d2 / (spread * spread)).exp();
@@ -369,7 +384,9 @@ impl Model {
     /// the sizes differ.
     pub fn to_core_mlp1<T: Real, const H: usize>(&self) -> Result<LearnedFk<T, Mlp1<T, 4, H, 3>>> {
         match &self.network {
-            Network::Mlp { activation, layers } if layers.len() == 2 && layers[0].bias.len() == H => {
+            Network::Mlp { activation, layers }
+                if layers.len() == 2 && layers[0].bias.len() == H =>
+            {
                 Ok(self.core_common(Mlp1 {
                     activation: activation.to_core(),
                     hidden: dense(&layers[0]),
@@ -387,7 +404,9 @@ impl Model {
     ) -> Result<LearnedFk<T, Mlp2<T, 4, H1, H2, 3>>> {
         match &self.network {
             Network::Mlp { activation, layers }
-                if layers.len() == 3 && layers[0].bias.len() == H1 && layers[1].bias.len() == H2 =>
+                if layers.len() == 3
+                    && layers[0].bias.len() == H1
+                    && layers[1].bias.len() == H2 =>
             {
                 Ok(self.core_common(Mlp2 {
                     activation: activation.to_core(),
@@ -408,14 +427,21 @@ impl Model {
                 spread,
                 centres,
                 weights,
+                linear,
                 bias,
             } if centres.len() == C => {
                 let mut net = Rbf {
                     centres: [[T::zero(); 4]; C],
                     spread: T::c(*spread),
                     weights: [[T::zero(); C]; 3],
+                    linear: [[T::zero(); 4]; 3],
                     bias: [T::zero(); 3],
                 };
+                for (dst, src) in net.linear.iter_mut().zip(linear) {
+                    for (d, s) in dst.iter_mut().zip(src) {
+                        *d = T::c(*s);
+                    }
+                }
                 for (dst, src) in net.centres.iter_mut().zip(centres) {
                     for (d, s) in dst.iter_mut().zip(src) {
                         *d = T::c(*s);

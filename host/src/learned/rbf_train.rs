@@ -3,7 +3,8 @@
 //! 1991), output weights by linear least squares.
 //!
 //! * Candidate centres: the first `candidates` training inputs.
-//! * The constant (bias) regressor is selected first; each further step picks
+//! * The affine tail (a constant and the four inputs) is selected first; each
+//!   further step picks
 //!   the candidate whose column, orthogonalised (modified Gram-Schmidt)
 //!   against the columns already chosen, has the largest error reduction
 //!   ratio summed over the three outputs, `sum_k (w . y_k)^2 / (w . w)`.
@@ -12,8 +13,10 @@
 //! * Selection stops at `max_centres` or when the unexplained fraction of
 //!   the target energy falls below `tolerance`.
 //! * The output weights and biases are then the linear least-squares solution
-//!   on the chosen columns (SVD, so an ill-conditioned design is still solved
-//!   stably).
+//!   on the chosen columns, through the SVD with the smallest ridge that keeps
+//!   the f32 rounding error within budget ([`RbfConfig::ridge`]): Gaussian
+//!   designs are ill-conditioned, and unbounded weights would cancel each
+//!   other and lose the f32 accuracy.
 //!
 //! The spread is a fixed hyper-parameter here; [`super::fit::Learner::Rbf`] trains one
 //! network per spread and keeps the best on the validation set, as Table II
@@ -36,6 +39,17 @@ pub struct RbfConfig {
     pub candidates: usize,
     /// Stop when the unexplained fraction of the target energy is below this.
     pub tolerance: f64,
+    /// Smallest ridge of the final least squares, relative to the largest
+    /// squared singular value of the design matrix. The ridge bounds the
+    /// output weights: f32 inference sums `weight * response` over the
+    /// centres, and large cancelling weights lose the f32 accuracy. The
+    /// trainer tries this ridge, then the decades 1e-12..1e-4 above it, and
+    /// keeps the first whose f32 rounding bound is within `f32_budget`.
+    pub ridge: f64,
+    /// Largest accepted f32 rounding bound `2 eps_f32 max sum |w phi|` of
+    /// the outputs, in normalised units (1e-5 is 5.2e-6 rad for the
+    /// default workspace).
+    pub f32_budget: f64,
 }
 
 impl Default for RbfConfig {
@@ -45,8 +59,17 @@ impl Default for RbfConfig {
             max_centres: 200,
             candidates: 1500,
             tolerance: 1e-12,
+            ridge: 0.0,
+            f32_budget: 1e-5,
         }
     }
+}
+
+/// Bound on the f32 rounding error of the outputs (normalised units):
+/// `2 eps_f32 max_x sum_j |w_j phi_j(x)|`, over the training inputs.
+fn f32_bound(abs_a: &DMatrix<f64>, sol: &DMatrix<f64>) -> f64 {
+    let s = abs_a * sol.abs();
+    2.0 * f32::EPSILON as f64 * s.max()
 }
 
 fn gaussian(x: &[f64; 4], c: &[f64; 4], k: f64) -> f64 {
@@ -63,6 +86,9 @@ pub fn train(
 ) -> Result<Network> {
     if !(cfg.spread.is_finite() && cfg.spread > 0.0) {
         return Err(HostError::arg("--spread", "must be a positive number"));
+    }
+    if !(cfg.ridge.is_finite() && cfg.ridge >= 0.0) {
+        return Err(HostError::arg("--ridge", "must be a number >= 0"));
     }
     if cfg.max_centres == 0 || cfg.candidates == 0 {
         return Err(HostError::arg("--centres", "need at least one centre"));
@@ -84,7 +110,13 @@ pub fn train(
     let norm0: Vec<f64> = (0..m)
         .map(|j| cols[j * n..(j + 1) * n].iter().map(|v| v * v).sum())
         .collect();
-    let energy: f64 = train.y.iter().flatten().map(|v| v * v).sum::<f64>().max(1e-300);
+    let energy: f64 = train
+        .y
+        .iter()
+        .flatten()
+        .map(|v| v * v)
+        .sum::<f64>()
+        .max(1e-300);
     let mut alive = vec![true; m];
     let mut chosen: Vec<usize> = Vec::new();
     let mut unexplained = 1.0;
@@ -106,15 +138,34 @@ pub fn train(
             }
         }
     };
-    // The bias column first; the targets' residual energy after it.
-    let ones = vec![1.0; n];
-    orth(&mut cols, &alive, &ones);
+    // The affine tail first: the bias column and the four inputs are
+    // regressors of every model; orthogonalise candidates and targets
+    // against them (modified Gram-Schmidt).
     let mut y_res: Vec<[f64; 3]> = train.y.clone();
-    let mean: [f64; 3] = [0, 1, 2].map(|k| y_res.iter().map(|y| y[k]).sum::<f64>() / n as f64);
-    for y in &mut y_res {
-        for kk in 0..3 {
-            y[kk] -= mean[kk];
+    let mut basis: Vec<Vec<f64>> = Vec::new();
+    let tail_cols: Vec<Vec<f64>> = std::iter::once(vec![1.0; n])
+        .chain((0..4).map(|i| train.x.iter().map(|x| x[i]).collect()))
+        .collect();
+    for mut col in tail_cols {
+        for q in &basis {
+            let qq: f64 = q.iter().map(|v| v * v).sum();
+            let a = col.iter().zip(q).map(|(x, y)| x * y).sum::<f64>() / qq;
+            for (x, y) in col.iter_mut().zip(q) {
+                *x -= a * y;
+            }
         }
+        let cc: f64 = col.iter().map(|v| v * v).sum();
+        if cc <= 1e-12 * n as f64 {
+            continue;
+        }
+        orth(&mut cols, &alive, &col);
+        for kk in 0..3 {
+            let g = col.iter().zip(&y_res).map(|(a, y)| a * y[kk]).sum::<f64>() / cc;
+            for (y, a) in y_res.iter_mut().zip(&col) {
+                y[kk] -= g * a;
+            }
+        }
+        basis.push(col);
     }
     let target = cfg.max_centres.min(m);
     while chosen.len() < target {
@@ -164,30 +215,71 @@ pub fn train(
         }
     }
     let _ = unexplained;
-    // Final weights by linear least squares on [phi(chosen), 1].
+    // Final weights by linear least squares on [phi(chosen), x1..x4, 1].
     let c = chosen.len();
-    let mut a = DMatrix::zeros(n, c + 1);
+    let mut a = DMatrix::zeros(n, c + 5);
     let mut b = DMatrix::zeros(n, 3);
     for (i, (x, y)) in train.x.iter().zip(&train.y).enumerate() {
         for (jj, &j) in chosen.iter().enumerate() {
             a[(i, jj)] = gaussian(x, &cand[j], k);
         }
-        a[(i, c)] = 1.0;
+        for d in 0..4 {
+            a[(i, c + d)] = x[d];
+        }
+        a[(i, c + 4)] = 1.0;
         for kk in 0..3 {
             b[(i, kk)] = y[kk];
         }
     }
+    // Ridge-regularised least squares through the SVD:
+    // w = V diag(s / (s^2 + lambda)) U^T b, lambda = ridge * s_max^2,
+    // with the smallest ridge of the ladder whose f32 rounding bound fits
+    // the budget.
+    let abs_a = a.abs();
     let svd = a.svd(true, true);
-    let sol = svd
-        .solve(&b, 1e-12 * svd.singular_values.max())
-        .map_err(|e| HostError::Other(format!("RBF least squares failed: {e}")))?;
+    let (Some(u), Some(vt)) = (&svd.u, &svd.v_t) else {
+        return Err(HostError::Other("RBF least squares: SVD failed".into()));
+    };
+    let s_max = svd.singular_values.max();
+    let utb0 = u.transpose() * &b;
+    let mut ladder = vec![cfg.ridge];
+    ladder.extend(
+        (0..=8)
+            .map(|e| 1e-12 * 10f64.powi(e))
+            .filter(|r| *r > cfg.ridge),
+    );
+    let mut sol = DMatrix::zeros(c + 5, 3);
+    for &ridge in &ladder {
+        let lambda = ridge * s_max * s_max;
+        let mut utb = utb0.clone();
+        for (i, s) in svd.singular_values.iter().enumerate() {
+            let f = if *s > 0.0 { s / (s * s + lambda) } else { 0.0 };
+            for kk in 0..3 {
+                utb[(i, kk)] *= f;
+            }
+        }
+        sol = vt.transpose() * utb;
+        if sol.iter().any(|v| !v.is_finite()) {
+            return Err(HostError::Other(
+                "RBF least squares gave non-finite weights".into(),
+            ));
+        }
+        let bound = f32_bound(&abs_a, &sol);
+        log::info!("rbf ridge {ridge:e}: f32 rounding bound {bound:.2e}");
+        if bound <= cfg.f32_budget {
+            break;
+        }
+    }
     Ok(Network::Rbf {
         spread: cfg.spread,
         centres: chosen.iter().map(|&j| cand[j].to_vec()).collect(),
         weights: (0..3)
             .map(|kk| (0..c).map(|jj| sol[(jj, kk)]).collect())
             .collect(),
-        bias: (0..3).map(|kk| sol[(c, kk)]).collect(),
+        linear: (0..3)
+            .map(|kk| (0..4).map(|d| sol[(c + d, kk)]).collect())
+            .collect(),
+        bias: (0..3).map(|kk| sol[(c + 4, kk)]).collect(),
     })
 }
 
@@ -221,7 +313,10 @@ mod tests {
             },
             &tr,
             &mut |p| {
-                assert!(p.train_mse <= last + 1e-12, "OLS must not increase the error");
+                assert!(
+                    p.train_mse <= last + 1e-12,
+                    "OLS must not increase the error"
+                );
                 last = p.train_mse;
             },
         )

@@ -39,9 +39,12 @@ pub fn parse_csv(text: &str, origin: &str) -> Result<Vec<TrajectoryPoint>> {
         .enumerate()
         .map(|(i, l)| (i + 1, l.trim()))
         .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-    let (hl, header) = lines
-        .next()
-        .ok_or_else(|| err(1, "empty file: expected the header t,theta_x,theta_y,theta_z".into()))?;
+    let (hl, header) = lines.next().ok_or_else(|| {
+        err(
+            1,
+            "empty file: expected the header t,theta_x,theta_y,theta_z".into(),
+        )
+    })?;
     let cols: Vec<&str> = header.split(',').map(str::trim).collect();
     if cols != ["t", "theta_x", "theta_y", "theta_z"] {
         return Err(err(
@@ -67,11 +70,17 @@ pub fn parse_csv(text: &str, origin: &str) -> Result<Vec<TrajectoryPoint>> {
         }
         if let Some(prev) = out.last() {
             if v[0] < prev.t {
-                return Err(err(ln, format!("time {} is before the previous {}", v[0], prev.t)));
+                return Err(err(
+                    ln,
+                    format!("time {} is before the previous {}", v[0], prev.t),
+                ));
             }
         }
         if v[1..].iter().any(|a| a.abs() > std::f64::consts::PI) {
-            return Err(err(ln, "an angle exceeds pi rad: are the angles in degrees?".into()));
+            return Err(err(
+                ln,
+                "an angle exceeds pi rad: are the angles in degrees?".into(),
+            ));
         }
         out.push(TrajectoryPoint {
             t: v[0],
@@ -99,18 +108,33 @@ mod tests {
 
     #[test]
     fn parses_good_csv_and_reports_line_numbers() {
-        let ok = parse_csv("# c\nt, theta_x,theta_y,theta_z\n0,0.1,0.2,0.3\n\n0.01,-0.1,0,1e-3\n", "f")
-            .unwrap();
+        let ok = parse_csv(
+            "# c\nt, theta_x,theta_y,theta_z\n0,0.1,0.2,0.3\n\n0.01,-0.1,0,1e-3\n",
+            "f",
+        )
+        .unwrap();
         assert_eq!(ok.len(), 2);
         assert_eq!(ok[1].theta, [-0.1, 0.0, 1e-3]);
         let cases = [
             ("", "f:1: empty"),
             ("t,x,y,z\n", "f:1: expected the header"),
             ("t,theta_x,theta_y,theta_z\n", "no samples"),
-            ("t,theta_x,theta_y,theta_z\n0,1,2\n", "f:2: expected 4 fields"),
-            ("t,theta_x,theta_y,theta_z\n0,0,0,0\n1,0,abc,0\n", "f:3: field 3 (`abc`)"),
-            ("t,theta_x,theta_y,theta_z\n0,0,NaN,0\n", "f:2: field 3 (`NaN`) is not finite"),
-            ("t,theta_x,theta_y,theta_z\n1,0,0,0\n0.5,0,0,0\n", "f:3: time 0.5"),
+            (
+                "t,theta_x,theta_y,theta_z\n0,1,2\n",
+                "f:2: expected 4 fields",
+            ),
+            (
+                "t,theta_x,theta_y,theta_z\n0,0,0,0\n1,0,abc,0\n",
+                "f:3: field 3 (`abc`)",
+            ),
+            (
+                "t,theta_x,theta_y,theta_z\n0,0,NaN,0\n",
+                "f:2: field 3 (`NaN`) is not finite",
+            ),
+            (
+                "t,theta_x,theta_y,theta_z\n1,0,0,0\n0.5,0,0,0\n",
+                "f:3: time 0.5",
+            ),
             ("t,theta_x,theta_y,theta_z\n0,30,0,0\n", "degrees"),
         ];
         for (text, want) in cases {

@@ -1,0 +1,783 @@
+//! `host fk train|eval|sweep|export`: the learned forward kinematics
+//! (seed 000), and the learned engine of `host kin fk --engine FILE`.
+//!
+//! Progress goes to stderr: a progress bar (epoch, loss, ETA) on a terminal,
+//! one plain line per 5 % otherwise. Results go to stdout, as text or, with
+//! `--json`, as one JSON object:
+//!
+//! * `eval`: `{"model", "parameters", "train_time_s", "inference_ns_per_call",
+//!   "trajectory": {"source", "samples", "out_of_domain", "per_angle":
+//!   [{"emax","sse","mse","mae"} x3], "all": {..}, "paper": {"label",
+//!   "per_angle": [[emax, sse, mse, mae] x3]}}, "test": {same without paper}}`;
+//! * `train`: `{"out", "model", "parameters", "train_time_s", "epochs",
+//!   "gamma", "test": {..}, "trajectory": {..}}`;
+//! * `sweep`: `{"rows": [{"label", "parameters", "train_time_s", "test_mse",
+//!   "test_mae", "test_emax", "trajectory_emax", "paper": {..}|null}]}`.
+
+use super::kin::parse_list;
+use super::write_out;
+use crate::error::{HostError, Result};
+use crate::learned::data::DataConfig;
+use crate::learned::export::{self, Scalar};
+use crate::learned::fit::{self, Fitted, Learner};
+use crate::learned::metrics::ErrorStats;
+use crate::learned::mlp_train::MlpConfig;
+use crate::learned::model::{ActivationKind, Model, Network};
+use crate::learned::paper::{self, TrackingRow, TrainingRow};
+use crate::learned::rbf_train::RbfConfig;
+use crate::learned::trajectory::{self, TrajectoryPoint};
+use crate::learned::{file, Progress};
+use crate::params::Params;
+use clap::{Args, Subcommand, ValueEnum};
+use serde_json::{json, Value};
+use shoulder_core::{kinematics, Geometry, LegLengths, Pose};
+use std::fmt::Write as _;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Learned forward-kinematics commands.
+#[derive(Debug, Subcommand)]
+pub enum FkCommand {
+    /// Train a model and write it to a model file.
+    Train {
+        /// Model and data settings.
+        #[command(flatten)]
+        spec: TrainArgs,
+        /// Model file to write.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+    },
+    /// Evaluate a model on a trajectory and on its test set (Table V).
+    Eval {
+        /// Model file.
+        #[arg(long, value_name = "FILE")]
+        model: PathBuf,
+        /// CSV trajectory (t,theta_x,theta_y,theta_z; rad); default: the
+        /// built-in sample trajectory.
+        #[arg(long, value_name = "CSV")]
+        trajectory: Option<PathBuf>,
+    },
+    /// Train the rows of Table I (MLP) or a spread sweep (Table II, RBF).
+    Sweep {
+        /// Model type.
+        #[arg(long, value_enum)]
+        model: ModelKind,
+        /// Few samples, few epochs, one row per table: for CI.
+        #[arg(long)]
+        quick: bool,
+        /// Total number of samples (train + validation + test).
+        #[arg(long, default_value_t = 3000)]
+        samples: usize,
+        /// MLP epochs per row.
+        #[arg(long, default_value_t = 300)]
+        epochs: usize,
+        /// Seed of data and initial weights.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Write a model as Rust source with `const` weights.
+    Export {
+        /// Model file.
+        #[arg(long, value_name = "FILE")]
+        model: PathBuf,
+        /// Rust file to write.
+        #[arg(long, value_name = "OUT.rs")]
+        rust: PathBuf,
+        /// Scalar type of the constants.
+        #[arg(long, value_enum, default_value_t = Scalar::F32)]
+        scalar: Scalar,
+    },
+}
+
+/// Model type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ModelKind {
+    /// Multilayer perceptron (LM + Bayesian regularisation).
+    Mlp,
+    /// Gaussian RBF network (OLS centre selection).
+    Rbf,
+}
+
+/// Settings of `host fk train`.
+#[derive(Debug, Clone, Args)]
+pub struct TrainArgs {
+    /// Model type.
+    #[arg(long, value_enum)]
+    pub model: ModelKind,
+    /// MLP hidden layer sizes: `S` or `S1,S2`.
+    #[arg(long, default_value = "12,15", value_name = "S[,S2]")]
+    pub hidden: String,
+    /// MLP hidden-unit transfer function.
+    #[arg(long, value_enum, default_value_t = ActivationKind::Tanh)]
+    pub activation: ActivationKind,
+    /// MLP: maximum number of Levenberg-Marquardt epochs.
+    #[arg(long, default_value_t = 500)]
+    pub epochs: usize,
+    /// MLP: wall-clock budget in seconds (stops after the epoch that exceeds it).
+    #[arg(long, value_name = "S")]
+    pub time_limit: Option<f64>,
+    /// RBF: spreads to try, comma-separated (normalised units); the best on
+    /// the validation set is kept.
+    #[arg(long, default_value = "0.6,0.9,1.3,2", value_name = "S[,S..]")]
+    pub spread: String,
+    /// RBF: largest number of centres.
+    #[arg(long, default_value_t = 200)]
+    pub centres: usize,
+    /// RBF: number of training inputs offered as candidate centres.
+    #[arg(long, default_value_t = 1500)]
+    pub candidates: usize,
+    /// RBF: smallest ridge of the output least squares, relative to the
+    /// largest squared singular value; larger decades are tried until the
+    /// f32 rounding bound fits 1e-5 (normalised).
+    #[arg(long, default_value_t = RbfConfig::default().ridge)]
+    pub ridge: f64,
+    /// Total number of samples (train + validation + test).
+    #[arg(long, default_value_t = 3000)]
+    pub samples: usize,
+    /// Fractions held out for validation and test.
+    #[arg(long, default_value = "0.15,0.15", value_name = "VAL,TEST")]
+    pub split: String,
+    /// Gaussian noise on the leg lengths, standard deviation (m).
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f64,
+    /// Seed of the data and of the initial weights.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+fn parse_sizes(text: &str) -> Result<Vec<usize>> {
+    text.split(',')
+        .map(|p| {
+            p.trim()
+                .parse::<usize>()
+                .map_err(|_| HostError::arg("--hidden", format!("`{p}` is not a layer size")))
+        })
+        .collect()
+}
+
+fn parse_floats(arg: &'static str, text: &str) -> Result<Vec<f64>> {
+    text.split(',')
+        .map(|p| {
+            p.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| HostError::arg(arg, format!("`{p}` is not a number")))
+        })
+        .collect()
+}
+
+impl TrainArgs {
+    fn data_config(&self) -> Result<DataConfig> {
+        let split = parse_list::<2>("--split", &self.split)?;
+        Ok(DataConfig {
+            samples: self.samples,
+            seed: self.seed,
+            noise_std: self.noise,
+            val_fraction: split[0],
+            test_fraction: split[1],
+        })
+    }
+
+    fn learner(&self) -> Result<Learner> {
+        Ok(match self.model {
+            ModelKind::Mlp => {
+                if let Some(t) = self.time_limit {
+                    if !(t.is_finite() && t > 0.0) {
+                        return Err(HostError::arg("--time-limit", "must be a positive number"));
+                    }
+                }
+                Learner::Mlp(MlpConfig {
+                    hidden: parse_sizes(&self.hidden)?,
+                    activation: self.activation,
+                    epochs: self.epochs,
+                    seed: self.seed,
+                    time_limit_s: self.time_limit.unwrap_or(f64::INFINITY),
+                })
+            }
+            ModelKind::Rbf => Learner::Rbf {
+                config: RbfConfig {
+                    max_centres: self.centres,
+                    candidates: self.candidates,
+                    ridge: self.ridge,
+                    ..RbfConfig::default()
+                },
+                spreads: parse_floats("--spread", &self.spread)?,
+            },
+        })
+    }
+}
+
+/// Reports training progress on stderr: a bar on a terminal, plain lines
+/// otherwise.
+struct Reporter {
+    bar: Option<indicatif::ProgressBar>,
+    label: String,
+    last_line: usize,
+    mlp: bool,
+}
+
+impl Reporter {
+    fn new(label: &str, mlp: bool) -> Self {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let b = indicatif::ProgressBar::new(1);
+            let style = indicatif::ProgressStyle::with_template(
+                "{prefix} [{bar:30}] {pos}/{len} {msg} ETA {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> ");
+            b.set_style(style);
+            b.set_prefix(label.to_string());
+            b
+        });
+        Reporter {
+            bar,
+            label: label.to_string(),
+            last_line: 0,
+            mlp,
+        }
+    }
+
+    fn loss(&self, p: &Progress) -> String {
+        if self.mlp {
+            format!(
+                "train mse {:.3e} val mse {:.3e} rad^2",
+                p.train_mse, p.val_mse
+            )
+        } else {
+            format!("unexplained {:.3e}", p.train_mse)
+        }
+    }
+
+    fn update(&mut self, p: Progress) {
+        if let Some(b) = &self.bar {
+            if p.step <= 1 {
+                b.reset();
+            }
+            b.set_length(p.total as u64);
+            b.set_position(p.step as u64);
+            b.set_message(self.loss(&p));
+        } else {
+            let every = (p.total / 20).max(1);
+            if p.step == 1 || p.step >= self.last_line + every || p.step == p.total {
+                self.last_line = p.step;
+                eprintln!(
+                    "{}: {} {}/{} {}",
+                    self.label,
+                    if self.mlp { "epoch" } else { "centre" },
+                    p.step,
+                    p.total,
+                    self.loss(&p)
+                );
+            }
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+/// The Table V row that corresponds to a model.
+pub fn paper_row(model: &Model) -> TrackingRow {
+    match (&model.network, model.hidden_sizes().len()) {
+        (Network::Rbf { .. }, _) => paper::TABLE_V_RBF,
+        (_, 1) => paper::TABLE_V_MLP1,
+        _ => paper::TABLE_V_MLP2,
+    }
+}
+
+/// Statistics of a model on a trajectory (lengths by the model's geometry).
+pub fn trajectory_stats(model: &Model, traj: &[TrajectoryPoint]) -> Result<ErrorStats> {
+    let g = model_geometry(model)?;
+    Ok(ErrorStats::of_model(
+        model,
+        traj.iter().map(|p| {
+            let pose = Pose::new(p.theta[0], p.theta[1], p.theta[2]);
+            (kinematics::inverse_kinematics(&g, &pose).0, p.theta)
+        }),
+    ))
+}
+
+fn model_geometry(model: &Model) -> Result<Geometry<f64>> {
+    Geometry::new(&model.geometry.to_core())
+        .map_err(|e| HostError::Other(format!("invalid model: geometry: {e}")))
+}
+
+/// Loads a model and checks that it was trained for the geometry in `params`.
+pub fn load_for(path: &Path, params: &Params) -> Result<Model> {
+    let model = file::load(path)?;
+    if model.geometry != params.geometry {
+        return Err(HostError::Other(format!(
+            "{}: the model was trained for a different geometry than the parameter file's \
+             [geometry] (pass the --params it was trained with)",
+            path.display()
+        )));
+    }
+    Ok(model)
+}
+
+/// Host inference time per call (ns), measured over repeated passes.
+pub fn inference_ns(model: &Model, inputs: &[[f64; 4]]) -> f64 {
+    if inputs.is_empty() {
+        return f64::NAN;
+    }
+    let start = Instant::now();
+    let mut calls = 0usize;
+    while calls < 2000 || start.elapsed().as_secs_f64() < 0.2 {
+        for l in inputs {
+            std::hint::black_box(model.predict(std::hint::black_box(l)));
+        }
+        calls += inputs.len();
+    }
+    start.elapsed().as_secs_f64() * 1e9 / calls as f64
+}
+
+fn stats_json(s: &ErrorStats) -> Value {
+    serde_json::to_value(s).unwrap_or(Value::Null)
+}
+
+fn paper_json(p: &TrackingRow) -> Value {
+    json!({"label": p.label, "per_angle": p.per_angle})
+}
+
+const ANGLES: [&str; 3] = ["theta_x", "theta_y", "theta_z"];
+
+fn stats_table(s: &mut String, st: &ErrorStats, paper: Option<&TrackingRow>) {
+    if let Some(p) = paper {
+        let _ = writeln!(
+            s,
+            "  {:<8} {:>9} {:>8} {:>9} {:>8} {:>9} {:>8} {:>9} {:>8}",
+            "angle", "Emax", "paper", "SSE", "paper", "MSE", "paper", "MAE", "paper"
+        );
+        for (k, a) in st.per_angle.iter().enumerate() {
+            let q = p.per_angle[k];
+            let _ = writeln!(
+                s,
+                "  {:<8} {:>9.2e} {:>8.2e} {:>9.2e} {:>8.2e} {:>9.2e} {:>8.2e} {:>9.2e} {:>8.2e}",
+                ANGLES[k], a.emax, q[0], a.sse, q[1], a.mse, q[2], a.mae, q[3]
+            );
+        }
+        let ratio = p.worst_emax() / st.all.emax;
+        let _ = writeln!(
+            s,
+            "  worst-angle Emax {:.3e} rad vs paper {:.3e} rad: {:.1}x better",
+            st.all.emax,
+            p.worst_emax(),
+            ratio
+        );
+    } else {
+        let _ = writeln!(
+            s,
+            "  {:<8} {:>9} {:>9} {:>9} {:>9}",
+            "angle", "Emax", "SSE", "MSE", "MAE"
+        );
+        for (k, a) in st.per_angle.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "  {:<8} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e}",
+                ANGLES[k], a.emax, a.sse, a.mse, a.mae
+            );
+        }
+        let a = st.all;
+        let _ = writeln!(
+            s,
+            "  {:<8} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e}",
+            "all", a.emax, a.sse, a.mse, a.mae
+        );
+    }
+    if st.out_of_domain > 0 {
+        let _ = writeln!(s, "  {} samples flagged out of domain", st.out_of_domain);
+    }
+}
+
+fn test_stats(model: &Model) -> Result<ErrorStats> {
+    let g = model_geometry(model)?;
+    let data = crate::learned::data::generate(&g, &fit::data_config_of(model))?;
+    Ok(ErrorStats::of_model(
+        model,
+        data.test.iter().map(|s| (s.lengths, s.theta)),
+    ))
+}
+
+/// The `eval` report of a model.
+fn eval_report(
+    model: &Model,
+    traj: &[TrajectoryPoint],
+    source: &str,
+    json: bool,
+) -> Result<String> {
+    let paper = paper_row(model);
+    let ts = trajectory_stats(model, traj)?;
+    let test = test_stats(model)?;
+    let g = model_geometry(model)?;
+    let inputs: Vec<[f64; 4]> = traj
+        .iter()
+        .map(|p| {
+            kinematics::inverse_kinematics(&g, &Pose::new(p.theta[0], p.theta[1], p.theta[2])).0
+        })
+        .collect();
+    let ns = inference_ns(model, &inputs);
+    if json {
+        let mut tj = stats_json(&ts);
+        if let Value::Object(m) = &mut tj {
+            m.insert("source".into(), json!(source));
+            m.insert("paper".into(), paper_json(&paper));
+        }
+        return Ok(json!({
+            "model": model.describe(),
+            "parameters": model.parameter_count(),
+            "train_time_s": model.training.train_time_s,
+            "training": model.training.notes,
+            "inference_ns_per_call": ns,
+            "trajectory": tj,
+            "test": stats_json(&test),
+        })
+        .to_string()
+            + "\n");
+    }
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "model      {} ({} parameters)\ntraining   {}\n           {:.1} s, train mse {:.3e} rad^2, val mse {:.3e} rad^2",
+        model.describe(),
+        model.parameter_count(),
+        model.training.notes,
+        model.training.train_time_s,
+        model.training.train_mse,
+        model.training.val_mse
+    );
+    let _ = writeln!(s, "inference  {:.0} ns per call (host, f64)", ns);
+    let _ = writeln!(
+        s,
+        "trajectory {source}, {} samples; beside: seed 000 Table V, {}",
+        ts.samples, paper.label
+    );
+    stats_table(&mut s, &ts, Some(&paper));
+    let _ = writeln!(s, "test set   {} samples (rad, rad^2)", test.samples);
+    stats_table(&mut s, &test, None);
+    Ok(s)
+}
+
+/// Runs one `fk` command.
+pub fn run(
+    cmd: &FkCommand,
+    params: &Params,
+    json: bool,
+    out: &mut dyn std::io::Write,
+) -> Result<()> {
+    let text = match cmd {
+        FkCommand::Train { spec, out: path } => {
+            let learner = spec.learner()?;
+            let data = spec.data_config()?;
+            let mut rep = Reporter::new("train", spec.model == ModelKind::Mlp);
+            let fitted = fit::fit(&params.geometry, &data, &learner, &mut |p| rep.update(p));
+            rep.finish();
+            let Fitted { model, test, .. } = fitted?;
+            file::save(&model, path)?;
+            let ts = trajectory_stats(&model, &trajectory::builtin())?;
+            if json {
+                json!({
+                    "out": path.display().to_string(),
+                    "model": model.describe(),
+                    "parameters": model.parameter_count(),
+                    "train_time_s": model.training.train_time_s,
+                    "epochs": model.training.steps,
+                    "gamma": model.training.gamma,
+                    "test": stats_json(&test),
+                    "trajectory": stats_json(&ts),
+                })
+                .to_string()
+                    + "\n"
+            } else {
+                let mut s = String::new();
+                let _ = writeln!(
+                    s,
+                    "wrote {} : {} ({} parameters)\n{}\ntraining time {:.2} s",
+                    path.display(),
+                    model.describe(),
+                    model.parameter_count(),
+                    model.training.notes,
+                    model.training.train_time_s
+                );
+                if let Some(g) = model.training.gamma {
+                    let _ = writeln!(
+                        s,
+                        "effective parameters gamma {:.1} of {}",
+                        g,
+                        model.parameter_count()
+                    );
+                }
+                let _ = writeln!(
+                    s,
+                    "test set: mse {:.3e} rad^2, mae {:.3e} rad, emax {:.3e} rad",
+                    test.all.mse, test.all.mae, test.all.emax
+                );
+                let _ = writeln!(
+                    s,
+                    "sample trajectory: worst-angle emax {:.3e} rad (paper {:.3e} rad)",
+                    ts.all.emax,
+                    paper_row(&model).worst_emax()
+                );
+                s
+            }
+        }
+        FkCommand::Eval {
+            model,
+            trajectory: csv,
+        } => {
+            let m = load_for(model, params)?;
+            let (traj, source) = match csv {
+                Some(p) => (trajectory::load_csv(p)?, p.display().to_string()),
+                None => (trajectory::builtin(), "built-in sample".to_string()),
+            };
+            eval_report(&m, &traj, &source, json)?
+        }
+        FkCommand::Export {
+            model,
+            rust,
+            scalar,
+        } => {
+            let bytes = std::fs::read(model).map_err(|source| HostError::Io {
+                path: model.clone(),
+                source,
+            })?;
+            let name = model
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let m = file::from_bytes(&bytes, &model.display().to_string())?;
+            let src = export::rust_source_of_file(&bytes, &name, *scalar)?;
+            std::fs::write(rust, src).map_err(|source| HostError::Io {
+                path: rust.clone(),
+                source,
+            })?;
+            if json {
+                json!({"model": m.describe(), "rust": rust.display().to_string()}).to_string()
+                    + "\n"
+            } else {
+                format!("wrote {} ({})\n", rust.display(), m.describe())
+            }
+        }
+        FkCommand::Sweep {
+            model,
+            quick,
+            samples,
+            epochs,
+            seed,
+        } => sweep(params, *model, *quick, *samples, *epochs, *seed, json)?,
+    };
+    write_out(out, &text)
+}
+
+struct SweepRow {
+    label: String,
+    fitted: Fitted,
+    traj_emax: f64,
+    paper: Option<TrainingRow>,
+}
+
+fn sweep(
+    params: &Params,
+    kind: ModelKind,
+    quick: bool,
+    samples: usize,
+    epochs: usize,
+    seed: u64,
+    json: bool,
+) -> Result<String> {
+    let (samples, epochs) = if quick {
+        (samples.min(600), epochs.min(15))
+    } else {
+        (samples, epochs)
+    };
+    let data = DataConfig {
+        samples,
+        seed,
+        ..DataConfig::default()
+    };
+    let traj = trajectory::builtin();
+    let mut rows = Vec::new();
+    let mut run_one = |label: String, learner: Learner, paper: Option<TrainingRow>| -> Result<()> {
+        let mut rep = Reporter::new(&label, kind == ModelKind::Mlp);
+        let fitted = fit::fit(&params.geometry, &data, &learner, &mut |p| rep.update(p));
+        rep.finish();
+        let fitted = fitted?;
+        let traj_emax = trajectory_stats(&fitted.model, &traj)?.all.emax;
+        eprintln!(
+            "{label}: {:.1} s, test mse {:.3e}",
+            fitted.model.training.train_time_s, fitted.test.all.mse
+        );
+        rows.push(SweepRow {
+            label,
+            fitted,
+            traj_emax,
+            paper,
+        });
+        Ok(())
+    };
+    match kind {
+        ModelKind::Mlp => {
+            let table: Vec<TrainingRow> = if quick {
+                vec![paper::TABLE_I_ONE[0], paper::TABLE_I_TWO[0]]
+            } else {
+                paper::TABLE_I_ONE
+                    .iter()
+                    .chain(&paper::TABLE_I_TWO)
+                    .copied()
+                    .collect()
+            };
+            for row in table {
+                let learner = Learner::Mlp(MlpConfig {
+                    hidden: row.hidden.to_vec(),
+                    epochs,
+                    seed,
+                    ..MlpConfig::default()
+                });
+                run_one(row.label.to_string(), learner, Some(row))?;
+            }
+        }
+        ModelKind::Rbf => {
+            let spreads: &[f64] = if quick {
+                &[0.8, 1.6]
+            } else {
+                &[0.4, 0.6, 0.8, 1.0, 1.3, 1.6, 2.0, 2.5, 3.0, 4.0]
+            };
+            let centres = if quick { 40 } else { 200 };
+            for (i, &spread) in spreads.iter().enumerate() {
+                let learner = Learner::Rbf {
+                    config: RbfConfig {
+                        max_centres: centres,
+                        ..RbfConfig::default()
+                    },
+                    spreads: vec![spread],
+                };
+                // The paper reports its two best spreads as RBF1 and RBF2;
+                // they are shown beside every row for scale.
+                let paper = paper::TABLE_II.get(i.min(1)).copied();
+                run_one(format!("spread={spread}"), learner, paper)?;
+            }
+        }
+    }
+    if json {
+        let rows: Vec<Value> = rows
+            .iter()
+            .map(|r| {
+                json!({
+                    "label": r.label,
+                    "parameters": r.fitted.model.parameter_count(),
+                    "train_time_s": r.fitted.model.training.train_time_s,
+                    "train_mse": r.fitted.model.training.train_mse,
+                    "test_mse": r.fitted.test.all.mse,
+                    "test_sse": r.fitted.test.all.sse,
+                    "test_mae": r.fitted.test.all.mae,
+                    "test_emax": r.fitted.test.all.emax,
+                    "trajectory_emax": r.traj_emax,
+                    "paper": r.paper.map(|p| json!({
+                        "label": p.label, "time_s": p.time_s, "mse": p.mse,
+                        "sse": p.sse, "mae": p.mae})),
+                })
+            })
+            .collect();
+        return Ok(json!({"quick": quick, "samples": samples, "rows": rows}).to_string() + "\n");
+    }
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{} sweep, {} samples (70/15/15), seed {seed}{}; ours: test set, paper: training (Table {})",
+        if kind == ModelKind::Mlp { "MLP" } else { "RBF" },
+        samples,
+        if quick { ", quick" } else { "" },
+        if kind == ModelKind::Mlp { "I" } else { "II" },
+    );
+    let _ = writeln!(
+        s,
+        "{:<13} {:>6} {:>9} {:>8} {:>9} {:>8} {:>9} {:>8} {:>9} {:>9}",
+        "network",
+        "params",
+        "time s",
+        "paper",
+        "MSE",
+        "paper",
+        "MAE",
+        "paper",
+        "test Emax",
+        "traj Emax"
+    );
+    for r in &rows {
+        let t = &r.fitted;
+        let (pt, pm, pa) = r
+            .paper
+            .map(|p| {
+                (
+                    format!("{:.1e}", p.time_s),
+                    format!("{:.1e}", p.mse),
+                    format!("{:.1e}", p.mae),
+                )
+            })
+            .unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "{:<13} {:>6} {:>9.2} {:>8} {:>9.2e} {:>8} {:>9.2e} {:>8} {:>9.2e} {:>9.2e}",
+            r.label,
+            t.model.parameter_count(),
+            t.model.training.train_time_s,
+            pt,
+            t.test.all.mse,
+            pm,
+            t.test.all.mae,
+            pa,
+            t.test.all.emax,
+            r.traj_emax
+        );
+    }
+    Ok(s)
+}
+
+/// `host kin fk --engine FILE`: the learned model as the FK engine.
+pub fn engine_fk(
+    path: &Path,
+    lengths: &LegLengths<f64>,
+    params: &Params,
+    json: bool,
+) -> Result<String> {
+    let model = load_for(path, params)?;
+    let (theta, status) = model.predict(&lengths.0);
+    let g = params.geometry::<f64>()?;
+    let back = kinematics::inverse_kinematics(&g, &Pose::new(theta[0], theta[1], theta[2]));
+    let residuals: Vec<f64> = back.0.iter().zip(&lengths.0).map(|(a, b)| a - b).collect();
+    let rms = (residuals.iter().map(|r| r * r).sum::<f64>() / 4.0).sqrt();
+    Ok(if json {
+        json!({
+            "lengths": lengths.0,
+            "method": "learned",
+            "engine": model.describe(),
+            "theta": theta,
+            "residuals": residuals,
+            "rms_residual": rms,
+            "status": status.as_str(),
+        })
+        .to_string()
+            + "\n"
+    } else {
+        format!(
+            "method    learned ({})\ntheta     {:.9} {:.9} {:.9} rad ({:.5} {:.5} {:.5} deg)\n\
+             residuals {:.3e} {:.3e} {:.3e} {:.3e} m\nstatus    {}\n",
+            model.describe(),
+            theta[0],
+            theta[1],
+            theta[2],
+            theta[0].to_degrees(),
+            theta[1].to_degrees(),
+            theta[2].to_degrees(),
+            residuals[0],
+            residuals[1],
+            residuals[2],
+            residuals[3],
+            status.as_str()
+        )
+    })
+}
