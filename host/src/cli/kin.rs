@@ -5,7 +5,11 @@
 //! * `fk`: `{"lengths": [..4], "method": "closed-form"|"least-squares",
 //!   "theta": [tx, ty, tz], "residuals": [..4], "rms_residual": m,
 //!   "status": "ok"|"outside_workspace"|"near_singular"|"inconsistent"|
-//!   "not_converged"|"invalid_input", "iterations": n, "condition": c}`
+//!   "not_converged"|"invalid_input", "iterations": n, "condition": c}`;
+//!   with `--engine FILE` (a trained model, see `cli::fk`):
+//!   `{"lengths", "method": "learned", "engine": "mlp 4-12-15-3 tanh",
+//!   "theta", "residuals", "rms_residual", "status": "ok"|"out_of_domain"|
+//!   "invalid_input"}`
 //! * `jacobian`: `{"theta": [..3], "j": [[..3] x4], "j_theta": [[..3] x4],
 //!   "condition": c, "condition_theta": c}` (rows are legs 1..4).
 

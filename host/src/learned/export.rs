@@ -155,6 +155,7 @@ pub fn rust_source(model: &Model, scalar: Scalar, origin: &str) -> String {
          /// The type of the exported model.\n\
          pub type Model = LearnedFk<{t}, {ty}>;\n\n\
          /// The exported model: `MODEL.infer(&lengths)`.\n\
+         #[allow(clippy::approx_constant, clippy::excessive_precision)]\n\
          pub const MODEL: Model = LearnedFk {{\n    \
          input: {},\n    \
          output: {},\n    \

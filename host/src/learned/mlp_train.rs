@@ -292,7 +292,7 @@ pub fn train(
     val: &Problem,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(Network, MlpReport)> {
-    if cfg.hidden.is_empty() || cfg.hidden.len() > 2 || cfg.hidden.iter().any(|&h| h == 0) {
+    if cfg.hidden.is_empty() || cfg.hidden.len() > 2 || cfg.hidden.contains(&0) {
         return Err(HostError::arg(
             "--hidden",
             "one or two hidden layer sizes, each at least 1",

@@ -9,7 +9,7 @@
 //!   (MacKay's evidence framework, Foresee & Hagan 1997);
 //! * [`rbf_train`]: Gaussian RBF with orthogonal-least-squares forward
 //!   selection of the centres (Chen, Cowan & Grant 1991);
-//! * [`file`]: the versioned, checksummed model file;
+//! * [`mod@file`]: the versioned, checksummed model file;
 //! * [`export`]: Rust source with `const` weights for the firmware;
 //! * [`metrics`], [`trajectory`], [`paper`]: the evaluation harness
 //!   (Table V statistics, CSV trajectories, the paper's figures).

@@ -8,6 +8,7 @@ use shoulder_core::learned::{mlp::{Activation, Dense, Mlp2}, normalize::Scaling,
 pub type Model = LearnedFk<f32, Mlp2<f32, 4, 6, 5, 3>>;
 
 /// The exported model: `MODEL.infer(&lengths)`.
+#[allow(clippy::approx_constant, clippy::excessive_precision)]
 pub const MODEL: Model = LearnedFk {
     input: Scaling {
         center: [0.2790091, 0.28134587, 0.28010675, 0.2771982],
