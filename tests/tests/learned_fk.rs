@@ -372,3 +372,27 @@ fn cli_train_eval_export_and_engine() {
     assert!(cli(&["fk", "train", "--model", "mlp", "--hidden", "0", "--out", m]).is_err());
     assert!(cli(&["fk", "train", "--model", "rbf", "--spread", "x", "--out", m]).is_err());
 }
+
+#[test]
+fn cli_sweep_quick_reproduces_the_table_rows() {
+    let v = json(&cli(&["fk", "sweep", "--model", "mlp", "--quick", "--json"]).unwrap());
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[0]["label"], "S=27");
+    assert_eq!(rows[0]["paper"]["mse"], 2.8e-5);
+    assert_eq!(rows[1]["label"], "S1=10 S2=15");
+    assert_eq!(
+        rows[1]["parameters"],
+        4 * 10 + 10 + 10 * 15 + 15 + 15 * 3 + 3
+    );
+    for r in rows {
+        let mse = r["test_mse"].as_f64().unwrap();
+        assert!(mse.is_finite() && mse > 0.0 && mse < 0.01, "{r}");
+    }
+    let text = cli(&["fk", "sweep", "--model", "rbf", "--quick"]).unwrap();
+    assert!(
+        text.contains("spread=0.8") && text.contains("spread=1.6"),
+        "{text}"
+    );
+    assert!(text.contains("7.5e2"), "paper's RBF1 training time: {text}");
+}
