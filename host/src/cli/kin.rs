@@ -5,7 +5,11 @@
 //! * `fk`: `{"lengths": [..4], "method": "closed-form"|"least-squares",
 //!   "theta": [tx, ty, tz], "residuals": [..4], "rms_residual": m,
 //!   "status": "ok"|"outside_workspace"|"near_singular"|"inconsistent"|
-//!   "not_converged"|"invalid_input", "iterations": n, "condition": c}`
+//!   "not_converged"|"invalid_input", "iterations": n, "condition": c}`;
+//!   with `--engine FILE` (a trained model, see `cli::fk`):
+//!   `{"lengths", "method": "learned", "engine": "mlp 4-12-15-3 tanh",
+//!   "theta", "residuals", "rms_residual", "status": "ok"|"out_of_domain"|
+//!   "invalid_input"}`
 //! * `jacobian`: `{"theta": [..3], "j": [[..3] x4], "j_theta": [[..3] x4],
 //!   "condition": c, "condition_theta": c}` (rows are legs 1..4).
 
@@ -37,6 +41,10 @@ pub enum KinCommand {
         /// Solver.
         #[arg(long, value_enum, default_value_t = FkMethod::ClosedForm)]
         method: FkMethod,
+        /// Use a trained model file (`host fk train`) as the FK engine
+        /// instead of `--method`.
+        #[arg(long, value_name = "FILE")]
+        engine: Option<std::path::PathBuf>,
     },
     /// The Jacobians J (l_dot = J omega) and J_theta (l_dot = J_theta theta_dot).
     Jacobian {
@@ -107,6 +115,15 @@ pub fn run(
     out: &mut dyn std::io::Write,
 ) -> Result<()> {
     let g = params.geometry::<f64>()?;
+    if let KinCommand::Fk {
+        lengths,
+        engine: Some(path),
+        ..
+    } = cmd
+    {
+        let l = LegLengths(parse_list::<4>("--lengths", lengths)?);
+        return write_out(out, &super::fk::engine_fk(path, &l, params, json)?);
+    }
     let text = match cmd {
         KinCommand::Ik { theta, deg } => {
             let pose = parse_theta(theta, *deg)?;
@@ -127,7 +144,9 @@ pub fn run(
                 s
             }
         }
-        KinCommand::Fk { lengths, method } => {
+        KinCommand::Fk {
+            lengths, method, ..
+        } => {
             let l = LegLengths(parse_list::<4>("--lengths", lengths)?);
             let opts = params.fk_options::<f64>();
             let sol = match method {
