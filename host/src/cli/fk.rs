@@ -17,6 +17,7 @@
 use super::kin::parse_list;
 use super::write_out;
 use crate::error::{HostError, Result};
+use crate::learned::anfis_train::AnfisConfig;
 use crate::learned::data::DataConfig;
 use crate::learned::export::{self, Scalar};
 use crate::learned::fit::{self, Fitted, Learner};
@@ -24,6 +25,7 @@ use crate::learned::metrics::ErrorStats;
 use crate::learned::mlp_train::MlpConfig;
 use crate::learned::model::{ActivationKind, Model, Network};
 use crate::learned::paper::{self, TrackingRow, TrainingRow};
+use crate::learned::pnn_train::{PdSchedule, PnnConfig};
 use crate::learned::rbf_train::RbfConfig;
 use crate::learned::trajectory::{self, TrajectoryPoint};
 use crate::learned::{file, Progress};
@@ -66,9 +68,11 @@ pub enum FkCommand {
         /// Few samples, few epochs, one row per table: for CI.
         #[arg(long)]
         quick: bool,
-        /// Total number of samples (train + validation + test).
-        #[arg(long, default_value_t = 3000)]
-        samples: usize,
+        /// Total number of samples (train + validation + test); default 3000
+        /// (MLP, RBF), 15,000 (PNN, as in the paper), 2143 (ANFIS: 1500 for
+        /// training, as in the paper).
+        #[arg(long)]
+        samples: Option<usize>,
         /// MLP epochs per row.
         #[arg(long, default_value_t = 300)]
         epochs: usize,
@@ -97,6 +101,10 @@ pub enum ModelKind {
     Mlp,
     /// Gaussian RBF network (OLS centre selection).
     Rbf,
+    /// Polynomial neural network (GMDH), one per angle.
+    Pnn,
+    /// ANFIS (3 bell functions per input, 81 rules), one per angle.
+    Anfis,
 }
 
 /// Settings of `host fk train`.
@@ -132,7 +140,20 @@ pub struct TrainArgs {
     /// f32 rounding bound fits 1e-5 (normalised).
     #[arg(long, default_value_t = RbfConfig::default().ridge)]
     pub ridge: f64,
-    /// Total number of samples (train + validation + test).
+    /// PNN: polynomial of the partial descriptions.
+    #[arg(long, value_enum, default_value_t = PdArg::BiquadraticToBicubic)]
+    pub pd: PdArg,
+    /// PNN: largest number of layers (`numl`, at most 25).
+    #[arg(long, default_value_t = 10)]
+    pub layers: usize,
+    /// PNN: partial descriptions kept per layer (`rempd`, at most 15).
+    #[arg(long, default_value_t = 14)]
+    pub keep: usize,
+    /// ANFIS: hybrid-learning epochs (the paper: 2).
+    #[arg(long, default_value_t = AnfisConfig::default().epochs)]
+    pub anfis_epochs: usize,
+    /// Total number of samples (train + validation + test). ANFIS in the
+    /// paper: 1500 training samples (`--samples 2143`); PNN: about 15,000.
     #[arg(long, default_value_t = 3000)]
     pub samples: usize,
     /// Fractions held out for validation and test.
@@ -144,6 +165,30 @@ pub struct TrainArgs {
     /// Seed of the data and of the initial weights.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+}
+
+/// PNN partial-description polynomial (CLI form).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PdArg {
+    /// `c0 + c1 x1 + c2 x2`.
+    Bilinear,
+    /// Bilinear plus the three quadratic terms.
+    Biquadratic,
+    /// Biquadratic plus the four cubic terms.
+    Bicubic,
+    /// Biquadratic in the first layer, bicubic after.
+    BiquadraticToBicubic,
+}
+
+impl PdArg {
+    fn schedule(self) -> PdSchedule {
+        match self {
+            PdArg::Bilinear => PdSchedule::Bilinear,
+            PdArg::Biquadratic => PdSchedule::Biquadratic,
+            PdArg::Bicubic => PdSchedule::Bicubic,
+            PdArg::BiquadraticToBicubic => PdSchedule::BiquadraticToBicubic,
+        }
+    }
 }
 
 fn parse_sizes(text: &str) -> Result<Vec<usize>> {
@@ -194,6 +239,28 @@ impl TrainArgs {
                     epochs: self.epochs,
                     seed: self.seed,
                     time_limit_s: self.time_limit.unwrap_or(f64::INFINITY),
+                })
+            }
+            ModelKind::Pnn => {
+                if !(1..=25).contains(&self.layers) || !(2..=15).contains(&self.keep) {
+                    return Err(HostError::arg(
+                        "--layers/--keep",
+                        "numl must be 1..=25 and rempd 2..=15",
+                    ));
+                }
+                Learner::Pnn(PnnConfig {
+                    schedule: self.pd.schedule(),
+                    layers: self.layers,
+                    keep: self.keep,
+                })
+            }
+            ModelKind::Anfis => {
+                if !(1..=1000).contains(&self.anfis_epochs) {
+                    return Err(HostError::arg("--anfis-epochs", "must be 1..=1000"));
+                }
+                Learner::Anfis(AnfisConfig {
+                    epochs: self.anfis_epochs,
+                    ..AnfisConfig::default()
                 })
             }
             ModelKind::Rbf => Learner::Rbf {
@@ -285,6 +352,8 @@ impl Reporter {
 pub fn paper_row(model: &Model) -> TrackingRow {
     match (&model.network, model.hidden_sizes().len()) {
         (Network::Rbf { .. }, _) => paper::TABLE_V_RBF,
+        (Network::Pnn { .. }, _) => paper::TABLE_V_PNN,
+        (Network::Anfis { .. }, _) => paper::TABLE_V_ANFIS,
         (_, 1) => paper::TABLE_V_MLP1,
         _ => paper::TABLE_V_MLP2,
     }
@@ -584,11 +653,16 @@ fn sweep(
     params: &Params,
     kind: ModelKind,
     quick: bool,
-    samples: usize,
+    samples: Option<usize>,
     epochs: usize,
     seed: u64,
     json: bool,
 ) -> Result<String> {
+    let samples = samples.unwrap_or(match kind {
+        ModelKind::Pnn => 15_000,
+        ModelKind::Anfis => 2143,
+        _ => 3000,
+    });
     let (samples, epochs) = if quick {
         (samples.min(600), epochs.min(15))
     } else {
@@ -661,6 +735,42 @@ fn sweep(
                 run_one(format!("spread={spread}"), learner, paper)?;
             }
         }
+        ModelKind::Pnn => {
+            // Table III: numl 10, rempd 14, about 15,000 samples.
+            let (layers, keep) = if quick { (3, 6) } else { (10, 14) };
+            for (row, _) in paper::TABLE_III {
+                let schedule = match row.label {
+                    "bilinear" => PdSchedule::Bilinear,
+                    "biquadratic" => PdSchedule::Biquadratic,
+                    "bicubic" => PdSchedule::Bicubic,
+                    _ => PdSchedule::BiquadraticToBicubic,
+                };
+                run_one(
+                    row.label.to_string(),
+                    Learner::Pnn(PnnConfig {
+                        schedule,
+                        layers,
+                        keep,
+                    }),
+                    Some(row),
+                )?;
+            }
+        }
+        ModelKind::Anfis => {
+            // Table IV: 2 epochs; then the curve with more.
+            let epochs: &[usize] = if quick { &[1, 2] } else { &[2, 5, 10, 20, 40] };
+            for &e in epochs {
+                let paper = (e == 2).then_some(paper::TABLE_IV.0);
+                run_one(
+                    format!("{e} epochs"),
+                    Learner::Anfis(AnfisConfig {
+                        epochs: e,
+                        ..AnfisConfig::default()
+                    }),
+                    paper,
+                )?;
+            }
+        }
     }
     if json {
         let rows: Vec<Value> = rows
@@ -688,10 +798,20 @@ fn sweep(
     let _ = writeln!(
         s,
         "{} sweep, {} samples (70/15/15), seed {seed}{}; ours: test set, paper: training (Table {})",
-        if kind == ModelKind::Mlp { "MLP" } else { "RBF" },
+        match kind {
+            ModelKind::Mlp => "MLP",
+            ModelKind::Rbf => "RBF",
+            ModelKind::Pnn => "PNN",
+            ModelKind::Anfis => "ANFIS",
+        },
         samples,
         if quick { ", quick" } else { "" },
-        if kind == ModelKind::Mlp { "I" } else { "II" },
+        match kind {
+            ModelKind::Mlp => "I",
+            ModelKind::Rbf => "II",
+            ModelKind::Pnn => "III, mean of the per-angle MSEs",
+            ModelKind::Anfis => "IV, mean of the per-angle MSEs",
+        },
     );
     let _ = writeln!(
         s,

@@ -148,6 +148,74 @@ pub fn rust_source(model: &Model, scalar: Scalar, origin: &str) -> String {
                 vec_lit(scalar, bias)
             ),
         ),
+        Network::Pnn { nets, .. } => {
+            let kind = |k: &str| match k {
+                "bilinear" => "PdKind::Bilinear",
+                "biquadratic" => "PdKind::Biquadratic",
+                _ => "PdKind::Bicubic",
+            };
+            let net_lit = |nodes: &Vec<super::model::PnnNodeData>| -> String {
+                let mut v = String::from("Pnn {\n            nodes: [\n");
+                for n in nodes {
+                    let mut c = n.coeffs.clone();
+                    c.resize(10, 0.0);
+                    let _ = writeln!(
+                        v,
+                        "                PdNode {{ inputs: [{}, {}], kind: {}, coeffs: {} }},",
+                        n.inputs[0],
+                        n.inputs[1],
+                        kind(&n.kind),
+                        vec_lit(scalar, &c)
+                    );
+                }
+                v + "            ],\n        }"
+            };
+            (
+                "pnn::{PdKind, PdNode, Pnn, PnnFk}",
+                format!("PnnFk<{t}, {}, {}, {}>", nets[0].len(), nets[1].len(), nets[2].len()),
+                format!(
+                    "PnnFk {{\n        x: {},\n        y: {},\n        z: {},\n    }}",
+                    net_lit(&nets[0]),
+                    net_lit(&nets[1]),
+                    net_lit(&nets[2])
+                ),
+            )
+        }
+        Network::Anfis { nets } => {
+            let net_lit = |n: &super::model::AnfisData| -> String {
+                let mut v = String::from("Anfis {\n            mfs: [\n");
+                for row in &n.mfs {
+                    v.push_str("                [");
+                    for p in row {
+                        let _ = write!(
+                            v,
+                            "BellMf {{ a: {}, b: {}, c: {} }}, ",
+                            scalar.lit(p[0]),
+                            scalar.lit(p[1]),
+                            scalar.lit(p[2])
+                        );
+                    }
+                    v.push_str("],\n");
+                }
+                let _ = write!(
+                    v,
+                    "            ],\n            linear: {},\n            constant: {},\n        }}",
+                    mat_lit(scalar, &n.linear, "            "),
+                    vec_lit(scalar, &n.constant)
+                );
+                v
+            };
+            (
+                "anfis::{Anfis, AnfisFk, BellMf}",
+                format!("AnfisFk<{t}>"),
+                format!(
+                    "AnfisFk {{\n        angles: [\n        {},\n        {},\n        {},\n        ],\n    }}",
+                    net_lit(&nets[0]),
+                    net_lit(&nets[1]),
+                    net_lit(&nets[2])
+                ),
+            )
+        }
     };
     let _ = writeln!(
         out,

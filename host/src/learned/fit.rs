@@ -1,10 +1,12 @@
 //! From a data configuration to a trained [`Model`]: normalisation, training,
 //! bookkeeping.
 
+use super::anfis_train::{self, AnfisConfig};
 use super::data::{self, DataConfig, Dataset, Sample};
 use super::metrics::ErrorStats;
 use super::mlp_train::{self, MlpConfig, Problem};
 use super::model::{Model, ScalingData, TrainingInfo};
+use super::pnn_train::{self, PnnConfig};
 use super::rbf_train::{self, RbfConfig};
 use super::Progress;
 use crate::error::{HostError, Result};
@@ -75,6 +77,10 @@ pub enum Learner {
         /// Spreads to try (normalised units).
         spreads: Vec<f64>,
     },
+    /// PNN (GMDH) per angle.
+    Pnn(PnnConfig),
+    /// ANFIS per angle, Jang's hybrid rule.
+    Anfis(AnfisConfig),
 }
 
 /// The data configuration that regenerates a model's data set (and so its
@@ -195,6 +201,75 @@ pub fn fit(
                     model.training.steps
                 );
             }
+        }
+        Learner::Pnn(cfg) => {
+            let mut nets = Vec::new();
+            let mut grown = Vec::new();
+            for k in 0..3 {
+                let net = pnn_train::train_one(&train, &val, k, cfg);
+                if net.nodes.is_empty() {
+                    return Err(HostError::Other(format!(
+                        "PNN of angle {k}: no partial description could be fitted"
+                    )));
+                }
+                progress(Progress {
+                    step: k + 1,
+                    total: 3,
+                    train_mse: net.train_mse * h2,
+                    val_mse: net.val_mse * h2,
+                });
+                grown.push(net.layers_grown);
+                nets.push(
+                    net.nodes
+                        .iter()
+                        .map(super::model::PnnNodeData::from_core)
+                        .collect(),
+                );
+            }
+            model.network = super::model::Network::Pnn {
+                schedule: cfg.schedule.as_str().to_string(),
+                nets,
+            };
+            model.training.steps = grown.iter().copied().max().unwrap_or(0);
+            model.training.notes = format!(
+                "GMDH PNN ({}), numl {}, rempd {}, layers grown {grown:?}, lengths visible to every layer",
+                cfg.schedule.as_str(),
+                cfg.layers,
+                cfg.keep
+            );
+        }
+        Learner::Anfis(cfg) => {
+            let nets = anfis_train::train(&train, &val, cfg)
+                .ok_or_else(|| HostError::Other("ANFIS: the least-squares step failed".into()))?;
+            for (k, n) in nets.iter().enumerate() {
+                for (e, r) in n.curve.iter().enumerate() {
+                    log::info!(
+                        "anfis angle {k} epoch {e}: train mse {:.3e} val mse {:.3e} step {:.4}",
+                        r.train_mse * h2,
+                        r.val_mse * h2,
+                        r.step
+                    );
+                }
+                let last = n.curve.last().copied();
+                progress(Progress {
+                    step: k + 1,
+                    total: 3,
+                    train_mse: last.map_or(f64::NAN, |r| r.train_mse * h2),
+                    val_mse: last.map_or(f64::NAN, |r| r.val_mse * h2),
+                });
+            }
+            model.network = super::model::Network::Anfis {
+                nets: nets
+                    .iter()
+                    .map(|n| super::model::AnfisData::from_core(&n.net))
+                    .collect(),
+            };
+            model.training.steps = cfg.epochs;
+            model.training.notes = format!(
+                "ANFIS hybrid (LSE + GD, Jang step rule), {} epochs, best epochs {:?}",
+                cfg.epochs,
+                nets.iter().map(|n| n.best_epoch).collect::<Vec<_>>()
+            );
         }
     }
     model.training.train_time_s = start.elapsed().as_secs_f64();

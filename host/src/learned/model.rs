@@ -1,14 +1,19 @@
 //! The trained model (f64) as the host stores it, its host-side inference,
 //! and its conversion to the core's fixed-size inference types.
 //!
-//! The host inference here is written independently of the core's (plain
-//! loops over `Vec`s, f64): the tests compare the two.
+//! The host inference of MLP and RBF here is written independently of the
+//! core's (plain loops over `Vec`s, f64): the tests compare the two. PNN and
+//! ANFIS use the core's generic code in f64 (their independent checks are
+//! in their training modules: finite-difference gradients, selection errors
+//! recomputed from the pruned node lists).
 
 use crate::error::{HostError, Result};
 use crate::params::GeometrySection;
 use serde::{Deserialize, Serialize};
+use shoulder_core::learned::anfis::{Anfis, AnfisFk, BellMf};
 use shoulder_core::learned::mlp::{Activation, Dense, Mlp1, Mlp2};
 use shoulder_core::learned::normalize::Scaling;
+use shoulder_core::learned::pnn::{eval_nodes, PdKind, PdNode};
 use shoulder_core::learned::rbf::Rbf;
 use shoulder_core::learned::{LearnedFk, LearnedStatus};
 use shoulder_core::Real;
@@ -81,6 +86,122 @@ pub enum Network {
         /// Output biases (3).
         bias: Vec<f64>,
     },
+    /// Three polynomial networks (GMDH), one per angle.
+    Pnn {
+        /// PD schedule (`bilinear`, `biquadratic`, `bicubic`,
+        /// `biquadratic-to-bicubic`), for the record.
+        schedule: String,
+        /// Per angle, the pruned nodes in evaluation order, output last.
+        nets: Vec<Vec<PnnNodeData>>,
+    },
+    /// Three ANFIS networks (4 inputs, 3 bell functions each, 81 rules).
+    Anfis {
+        /// Per angle.
+        nets: Vec<AnfisData>,
+    },
+}
+
+/// One partial description of a PNN.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PnnNodeData {
+    /// Inputs: `k < 4` is length `k`, `k >= 4` node `k - 4` (earlier).
+    pub inputs: [u8; 2],
+    /// `bilinear`, `biquadratic` or `bicubic`.
+    pub kind: String,
+    /// Coefficients (3, 6 or 10).
+    pub coeffs: Vec<f64>,
+}
+
+/// One ANFIS network.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnfisData {
+    /// `mfs[i][m] = [a, b, c]` of the bell function `m` of input `i` (4 x 3).
+    pub mfs: Vec<Vec<[f64; 3]>>,
+    /// Linear consequents, 81 rows of 4.
+    pub linear: Vec<Vec<f64>>,
+    /// Constant consequents, 81.
+    pub constant: Vec<f64>,
+}
+
+/// The PD kind of a node name.
+pub fn pd_kind(name: &str) -> Option<PdKind> {
+    match name {
+        "bilinear" => Some(PdKind::Bilinear),
+        "biquadratic" => Some(PdKind::Biquadratic),
+        "bicubic" => Some(PdKind::Bicubic),
+        _ => None,
+    }
+}
+
+impl PnnNodeData {
+    /// The core node (in scalar `T`); `None` for an unknown kind.
+    pub fn to_core<T: Real>(&self) -> Option<PdNode<T>> {
+        let kind = pd_kind(&self.kind)?;
+        let mut coeffs = [T::zero(); 10];
+        for (c, v) in coeffs.iter_mut().zip(&self.coeffs) {
+            *c = T::c(*v);
+        }
+        Some(PdNode {
+            inputs: self.inputs,
+            kind,
+            coeffs,
+        })
+    }
+    /// From a trained core node.
+    pub fn from_core(n: &PdNode<f64>) -> Self {
+        PnnNodeData {
+            inputs: n.inputs,
+            kind: n.kind.as_str().to_string(),
+            coeffs: n.coeffs[..n.kind.terms()].to_vec(),
+        }
+    }
+}
+
+impl AnfisData {
+    /// The core network (in scalar `T`). Shapes must have been validated.
+    pub fn to_core<T: Real>(&self) -> Anfis<T, 4, 3, 81> {
+        let mut net = Anfis {
+            mfs: [[BellMf {
+                a: T::one(),
+                b: T::one(),
+                c: T::zero(),
+            }; 3]; 4],
+            linear: [[T::zero(); 4]; 81],
+            constant: [T::zero(); 81],
+        };
+        for (i, row) in self.mfs.iter().enumerate().take(4) {
+            for (m, p) in row.iter().enumerate().take(3) {
+                net.mfs[i][m] = BellMf {
+                    a: T::c(p[0]),
+                    b: T::c(p[1]),
+                    c: T::c(p[2]),
+                };
+            }
+        }
+        for (r, row) in self.linear.iter().enumerate().take(81) {
+            for (j, v) in row.iter().enumerate().take(4) {
+                net.linear[r][j] = T::c(*v);
+            }
+        }
+        for (r, v) in self.constant.iter().enumerate().take(81) {
+            net.constant[r] = T::c(*v);
+        }
+        net
+    }
+    /// From a trained core network.
+    pub fn from_core(n: &Anfis<f64, 4, 3, 81>) -> Self {
+        AnfisData {
+            mfs: n
+                .mfs
+                .iter()
+                .map(|row| row.iter().map(|m| [m.a, m.b, m.c]).collect())
+                .collect(),
+            linear: n.linear.iter().map(|r| r.to_vec()).collect(),
+            constant: n.constant.to_vec(),
+        }
+    }
 }
 
 /// Per-component affine scaling (see the core's [`Scaling`]).
@@ -189,6 +310,14 @@ impl Model {
             Network::Rbf {
                 spread, centres, ..
             } => format!("rbf 4-{}-3 spread {spread}", centres.len()),
+            Network::Pnn { schedule, nets } => format!(
+                "pnn {schedule} nodes {}",
+                nets.iter()
+                    .map(|n| n.len().to_string())
+                    .collect::<Vec<_>>()
+                    .join("/")
+            ),
+            Network::Anfis { .. } => "anfis 4x3 bell, 81 rules x 3".to_string(),
         }
     }
 
@@ -199,7 +328,7 @@ impl Model {
                 .iter()
                 .map(|l| l.bias.len())
                 .collect(),
-            Network::Rbf { .. } => Vec::new(),
+            Network::Rbf { .. } | Network::Pnn { .. } | Network::Anfis { .. } => Vec::new(),
         }
     }
 
@@ -212,6 +341,8 @@ impl Model {
                 .map(|l| l.bias.len() * (l.weights.first().map_or(0, Vec::len) + 1))
                 .sum(),
             Network::Rbf { centres, .. } => centres.len() * 4 + centres.len() * 3 + 12 + 3 + 1,
+            Network::Pnn { nets, .. } => nets.iter().flatten().map(|n| n.coeffs.len()).sum(),
+            Network::Anfis { nets } => nets.len() * (4 * 3 * 3 + 81 * 5),
         }
     }
 
@@ -286,6 +417,64 @@ impl Model {
                     return Err(bad("RBF weights must be 3 rows of one weight per centre"));
                 }
             }
+            Network::Pnn { nets, .. } => {
+                if nets.len() != 3 {
+                    return Err(bad("a PNN model has 3 networks"));
+                }
+                for (k, net) in nets.iter().enumerate() {
+                    if net.is_empty() || net.len() > 250 {
+                        return Err(bad(format!("PNN {k}: 1 to 250 nodes")));
+                    }
+                    for (n, node) in net.iter().enumerate() {
+                        let Some(kind) = pd_kind(&node.kind) else {
+                            return Err(bad(format!(
+                                "PNN {k} node {n}: unknown kind `{}`",
+                                node.kind
+                            )));
+                        };
+                        if node.coeffs.len() != kind.terms() || !all_finite(&node.coeffs) {
+                            return Err(bad(format!(
+                                "PNN {k} node {n}: {} finite coefficients",
+                                kind.terms()
+                            )));
+                        }
+                        if node.inputs.iter().any(|&i| i as usize >= 4 + n) {
+                            return Err(bad(format!(
+                                "PNN {k} node {n}: input refers to a later node"
+                            )));
+                        }
+                    }
+                }
+            }
+            Network::Anfis { nets } => {
+                if nets.len() != 3 {
+                    return Err(bad("an ANFIS model has 3 networks"));
+                }
+                for (k, net) in nets.iter().enumerate() {
+                    if net.mfs.len() != 4 || net.mfs.iter().any(|r| r.len() != 3) {
+                        return Err(bad(format!("ANFIS {k}: 4 inputs x 3 membership functions")));
+                    }
+                    if net
+                        .mfs
+                        .iter()
+                        .flatten()
+                        .any(|p| !all_finite(p) || p[0] == 0.0 || !(p[1] > 0.0))
+                    {
+                        return Err(bad(format!(
+                            "ANFIS {k}: membership functions need a != 0, b > 0"
+                        )));
+                    }
+                    if net.linear.len() != 81
+                        || net.linear.iter().any(|r| r.len() != 4 || !all_finite(r))
+                        || net.constant.len() != 81
+                        || !all_finite(&net.constant)
+                    {
+                        return Err(bad(format!(
+                            "ANFIS {k}: 81 rules of 4 + 1 finite consequents"
+                        )));
+                    }
+                }
+            }
         }
         Ok(())
     }
@@ -333,6 +522,49 @@ impl Model {
                 }
                 y
             }
+            Network::Pnn { nets, .. } => {
+                let xa = [x[0], x[1], x[2], x[3]];
+                let mut y = [0.0; 3];
+                for (k, net) in nets.iter().enumerate().take(3) {
+                    let nodes: Vec<PdNode<f64>> =
+                        net.iter().filter_map(PnnNodeData::to_core).collect();
+                    let mut scratch = vec![0.0; nodes.len()];
+                    y[k] = eval_nodes(&nodes, &xa, &mut scratch);
+                }
+                y
+            }
+            Network::Anfis { nets } => {
+                let xa = [x[0], x[1], x[2], x[3]];
+                let mut y = [0.0; 3];
+                for (k, net) in nets.iter().enumerate().take(3) {
+                    y[k] = net.to_core::<f64>().eval(&xa);
+                }
+                y
+            }
+        }
+    }
+
+    /// The core's ANFIS of this model (scalar `T`).
+    pub fn to_core_anfis<T: Real>(&self) -> Result<LearnedFk<T, AnfisFk<T>>> {
+        match &self.network {
+            Network::Anfis { nets } if nets.len() == 3 => Ok(self.core_common(AnfisFk {
+                angles: [nets[0].to_core(), nets[1].to_core(), nets[2].to_core()],
+            })),
+            _ => Err(self.shape_error("an ANFIS")),
+        }
+    }
+
+    /// The PNN node lists of this model in scalar `T` (evaluate with
+    /// `shoulder_core::learned::pnn::eval_nodes`).
+    pub fn to_core_pnn<T: Real>(&self) -> Result<[Vec<PdNode<T>>; 3]> {
+        match &self.network {
+            Network::Pnn { nets, .. } if nets.len() == 3 => {
+                let conv = |n: &Vec<PnnNodeData>| -> Vec<PdNode<T>> {
+                    n.iter().filter_map(PnnNodeData::to_core).collect()
+                };
+                Ok([conv(&nets[0]), conv(&nets[1]), conv(&nets[2])])
+            }
+            _ => Err(self.shape_error("a PNN")),
         }
     }
 

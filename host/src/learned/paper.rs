@@ -48,6 +48,42 @@ pub const TABLE_II: [TrainingRow; 2] = [
     row("RBF2", &[], 680.0, 9.9e-6, 0.074, 0.0017),
 ];
 
+/// Table III (PNN, numl 10, rempd 14): training MSE per angle
+/// (theta_x, theta_y, theta_z), rad^2; the `mse` of these rows is their mean
+/// (the paper gives no SSE or MAE: NaN).
+pub const TABLE_III: [(TrainingRow, [f64; 3]); 4] = [
+    (
+        row("bilinear", &[], 32.828, 2.6e-4, f64::NAN, f64::NAN),
+        [2.7e-5, 6.1e-4, 1.8e-4],
+    ),
+    (
+        row("biquadratic", &[], 124.172, 3.6e-7, f64::NAN, f64::NAN),
+        [6.3e-8, 8e-7, 2.3e-7],
+    ),
+    (
+        row("bicubic", &[], 226.6, 1.1e-7, f64::NAN, f64::NAN),
+        [5.1e-9, 2e-7, 1.1e-7],
+    ),
+    (
+        row(
+            "biquadratic-to-bicubic",
+            &[],
+            227.0,
+            6.0e-7,
+            f64::NAN,
+            f64::NAN,
+        ),
+        [2.9e-7, 7.8e-7, 7.3e-7],
+    ),
+];
+
+/// Table IV (ANFIS, 2 epochs, 1500 samples): training MSE per angle, rad^2;
+/// `mse` is their mean.
+pub const TABLE_IV: (TrainingRow, [f64; 3]) = (
+    row("ANFIS 2 epochs", &[], 195.0, 3.7e-6, f64::NAN, f64::NAN),
+    [3.3e-6, 5.1e-6, 2.8e-6],
+);
+
 const fn row(
     label: &'static str,
     hidden: &'static [usize],
@@ -103,6 +139,28 @@ pub const TABLE_V_RBF: TrackingRow = TrackingRow {
         [0.018, 0.019, 9.9e-5, 0.008],
         [0.017, 0.016, 8.3e-5, 0.007],
         [0.1, 0.53, 0.002, 0.033],
+    ],
+};
+
+/// Table V, the PNN (biquadratic to bicubic, numl 10, rempd 14). The
+/// extraction prints theta_y's Emax as 0.001, below its own MAE of 0.01: a
+/// typo in the paper; kept as printed.
+pub const TABLE_V_PNN: TrackingRow = TrackingRow {
+    label: "PNN Biquadratic/Bicubic numl=10 rempd=14",
+    per_angle: [
+        [0.009, 0.008, 4e-5, 0.006],
+        [0.001, 0.021, 1e-4, 0.01],
+        [0.014, 0.017, 8.6e-5, 0.008],
+    ],
+};
+
+/// Table V, ANFIS with 3 bell functions per input.
+pub const TABLE_V_ANFIS: TrackingRow = TrackingRow {
+    label: "ANFIS (3 MF for each input)",
+    per_angle: [
+        [1.9e-3, 2.7e-4, 1.3e-6, 9.3e-4],
+        [2.5e-3, 5.7e-4, 2.9e-6, 1.6e-3],
+        [1.4e-3, 6.1e-4, 3.0e-6, 1.3e-3],
     ],
 };
 
