@@ -3,6 +3,9 @@
 //! The binary `host` is a thin shell over these modules; each command group
 //! lives in its own module under [`cli`].
 
+// `!(x > y)` is deliberate: it is true for NaN, which is the point.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod cli;
 pub mod error;
 pub mod learned;

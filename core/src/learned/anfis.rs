@@ -2,6 +2,9 @@
 //! generalised bell membership functions, product t-norm and normalised
 //! firing strengths (seed 000 §IV.D). One network per output angle.
 
+// Index loops mirror the formulas (rules, inputs, functions).
+#![allow(clippy::needless_range_loop)]
+
 use super::Network;
 use crate::real::Real;
 

@@ -15,6 +15,9 @@
 //! is below `2^62` (accumulators) and `2^31` (stored values): then nothing
 //! can overflow, and the saturating conversions are never exercised.
 
+// Index loops mirror the formulas (rules, inputs, functions).
+#![allow(clippy::needless_range_loop)]
+
 use super::mlp::Activation;
 use super::tables::TANH_Q30;
 use super::LearnedStatus;

@@ -7,6 +7,9 @@
 //! then taken to Q.22 before they weight the consequents, so the numerator `sum w_r f_r` is below
 //! `81 * 2^22 * 2^31 < 2^60` for any consequent that fits an `i32`.
 
+// Index loops mirror the formulas (rules, inputs, functions).
+#![allow(clippy::needless_range_loop)]
+
 use super::fixed::{shift_round, FixedNetwork, RangeError};
 use super::tables::{EXP2_Q30, LOG2_Q30};
 

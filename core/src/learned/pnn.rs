@@ -2,6 +2,9 @@
 //! seed 000 §IV.C): layers of partial descriptions (PDs), each a polynomial
 //! of two inputs, kept after pruning as a flat, topologically ordered list.
 
+// Index loops mirror the formulas (rules, inputs, functions).
+#![allow(clippy::needless_range_loop)]
+
 use super::Network;
 use crate::real::Real;
 

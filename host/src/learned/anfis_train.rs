@@ -9,6 +9,9 @@
 //! up-down oscillations), the step normalised by the gradient's length. The
 //! epoch with the lowest validation error is kept (Jang's checking data).
 
+// Index loops mirror the formulas (rules, inputs, functions).
+#![allow(clippy::needless_range_loop)]
+
 use super::mlp_train::Problem;
 use nalgebra::{DMatrix, DVector};
 use shoulder_core::learned::anfis::{Anfis, BellMf};
@@ -247,7 +250,7 @@ pub fn train_one(
             val_mse,
             step,
         });
-        if best.as_ref().is_none_or(|b| val_mse < b.0) && val_mse.is_finite() {
+        if best.as_ref().map_or(true, |b| val_mse < b.0) && val_mse.is_finite() {
             best = Some((val_mse, net, epoch));
         }
         errors.push(train_mse);

@@ -7,6 +7,9 @@
 //! error stops improving or `numl` layers exist. The best PD of the best
 //! layer is the output; nodes it does not depend on are pruned.
 
+// Index loops mirror the formulas (rules, inputs, functions).
+#![allow(clippy::needless_range_loop)]
+
 use super::mlp_train::Problem;
 use nalgebra::{DMatrix, DVector};
 use shoulder_core::learned::pnn::{PdKind, PdNode, NODE_LIMIT};
@@ -92,6 +95,11 @@ struct Candidate {
     train_mse: f64,
 }
 
+/// A kept node of a layer: its two inputs (`k < 4` a length, `k >= 4` the
+/// previous layer's survivor `k - 4`), polynomial, coefficients, training
+/// and selection MSE.
+type Survivor = (usize, usize, PdKind, [f64; 10], f64, f64);
+
 fn clamp(y: f64) -> f64 {
     if y.is_finite() {
         y.clamp(-NODE_LIMIT, NODE_LIMIT)
@@ -158,7 +166,7 @@ pub fn train_one(train: &Problem, val: &Problem, k: usize, cfg: &PnnConfig) -> T
         .map(|i| val.x.iter().map(|x| x[i]).collect())
         .collect();
     // layers[l] = survivors of layer l, as (inputs into layer l's inputs, kind, coeffs).
-    let mut layers: Vec<Vec<(usize, usize, PdKind, [f64; 10], f64, f64)>> = Vec::new();
+    let mut layers: Vec<Vec<Survivor>> = Vec::new();
     let mut best_val = f64::INFINITY;
     let mut best_layer = 0;
     for layer in 0..cfg.layers.max(1) {
@@ -228,7 +236,7 @@ pub fn train_one(train: &Problem, val: &Problem, k: usize, cfg: &PnnConfig) -> T
 /// Traces the output node (best of `best_layer`, index 0 after sorting)
 /// back to the lengths and lays the used nodes out in evaluation order.
 fn prune(
-    layers: &[Vec<(usize, usize, PdKind, [f64; 10], f64, f64)>],
+    layers: &[Vec<Survivor>],
     best_layer: usize,
     best_val: f64,
     layers_grown: usize,
