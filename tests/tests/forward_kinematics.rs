@@ -271,3 +271,29 @@ fn one_micron_noise_gives_the_design_error_level() {
     assert!(median > 5e-6 && median < 5e-5, "median {median}");
     assert!(worst < 3e-4, "worst {worst}");
 }
+
+/// Refinement of a coarse estimate (as a learned FK gives, 1e-2 rad off):
+/// Gauss-Newton converges quadratically on consistent lengths,
+/// `e_{k+1} <= C e_k^2` (worst over the poses: C about 6, then 20).
+#[test]
+fn refine_improves_a_coarse_estimate_step_by_step() {
+    let g = Geometry::<f64>::default();
+    let opts = FkOptions::default();
+    let mut rng = rng(16);
+    let (mut e0, mut e1, mut e2) = (0.0f64, 0.0f64, 0.0f64);
+    for _ in 0..500 {
+        let p = random_pose(&mut rng, &g, 0.95);
+        let l = kinematics::inverse_kinematics(&g, &p);
+        let coarse = Pose::new(p.theta_x + 0.01, p.theta_y - 0.008, p.theta_z + 0.012);
+        let r1 = fk::refine(&g, &l, &coarse, 1, &opts);
+        let r2 = fk::refine(&g, &l, &coarse, 2, &opts);
+        assert_eq!(r1.iterations, 1);
+        assert_eq!(r2.status, FkStatus::Ok);
+        e0 = e0.max((coarse.to_vector() - p.to_vector()).amax());
+        e1 = e1.max((r1.pose.to_vector() - p.to_vector()).amax());
+        e2 = e2.max((r2.pose.to_vector() - p.to_vector()).amax());
+    }
+    assert!(e1 < 10.0 * e0 * e0, "one step: {e1:e} from {e0:e}");
+    assert!(e2 < 30.0 * e1 * e1, "two steps: {e2:e} from {e1:e}");
+    assert!(e2 < 3e-5, "two steps: {e2:e}");
+}

@@ -121,3 +121,24 @@ fn evaluate<T: Real>(
     let jt = kinematics::jacobian_theta(g, &pose);
     (r.norm_squared() * T::c(0.5), r, jt)
 }
+
+/// A learned (or any) estimate refined by exactly `steps` Gauss-Newton
+/// (Levenberg-Marquardt) steps on the four legs: the "learned-plus-refined"
+/// FK. Unlike [`least_squares`], not reaching the step tolerance is not a
+/// fault here (the caller asked for a fixed cost), so the status reflects
+/// only the input, the residuals, the conditioning and the workspace.
+pub fn refine<T: Real>(
+    geometry: &Geometry<T>,
+    lengths: &LegLengths<T>,
+    estimate: &Pose<T>,
+    steps: u8,
+    opts: &FkOptions<T>,
+) -> FkSolution<T> {
+    let o = FkOptions { max_iterations: steps.max(1), ..*opts };
+    let sol = least_squares(geometry, lengths, Some(estimate), &o);
+    if sol.status == super::FkStatus::NotConverged {
+        let r = kinematics::rotation(&sol.pose);
+        return assess(geometry, lengths, sol.pose, &r, sol.iterations, true, opts);
+    }
+    sol
+}

@@ -20,7 +20,7 @@ mod closed_form;
 mod least_squares;
 
 pub use closed_form::closed_form;
-pub use least_squares::least_squares;
+pub use least_squares::{least_squares, refine};
 
 use crate::geometry::Geometry;
 use crate::kinematics::{self, LegLengths, Pose};
