@@ -134,7 +134,10 @@ pub fn refine<T: Real>(
     steps: u8,
     opts: &FkOptions<T>,
 ) -> FkSolution<T> {
-    let o = FkOptions { max_iterations: steps.max(1), ..*opts };
+    let o = FkOptions {
+        max_iterations: steps.max(1),
+        ..*opts
+    };
     let sol = least_squares(geometry, lengths, Some(estimate), &o);
     if sol.status == super::FkStatus::NotConverged {
         let r = kinematics::rotation(&sol.pose);

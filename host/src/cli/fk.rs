@@ -59,6 +59,9 @@ pub enum FkCommand {
         /// built-in sample trajectory.
         #[arg(long, value_name = "CSV")]
         trajectory: Option<PathBuf>,
+        /// Also run the integer-only path (ANFIS models) beside the f32 one.
+        #[arg(long)]
+        fixed_point: bool,
     },
     /// Train the rows of Table I (MLP) or a spread sweep (Table II, RBF).
     Sweep {
@@ -597,13 +600,30 @@ pub fn run(
         FkCommand::Eval {
             model,
             trajectory: csv,
+            fixed_point,
         } => {
             let m = load_for(model, params)?;
             let (traj, source) = match csv {
                 Some(p) => (trajectory::load_csv(p)?, p.display().to_string()),
                 None => (trajectory::builtin(), "built-in sample".to_string()),
             };
-            eval_report(&m, &traj, &source, json)?
+            let mut text = eval_report(&m, &traj, &source, json)?;
+            if *fixed_point {
+                let r = super::fk_fixed::fixed_point_report(&m, &model_geometry(&m)?, &traj)?;
+                if json {
+                    text.push_str(
+                        &(json!({"fixed_point": {"frac": r.frac, "emax_f32": r.emax_f32, "emax_fixed": r.emax_fixed}})
+                            .to_string()
+                            + "\n"),
+                    );
+                } else {
+                    text.push_str(&format!(
+                        "integer path (Q{}.{}, lengths in um) against f32, trajectory Emax per angle (rad):\n  f32   {:.3e} {:.3e} {:.3e}\n  fixed {:.3e} {:.3e} {:.3e}\n",
+                        31 - r.frac, r.frac, r.emax_f32[0], r.emax_f32[1], r.emax_f32[2], r.emax_fixed[0], r.emax_fixed[1], r.emax_fixed[2]
+                    ));
+                }
+            }
+            text
         }
         FkCommand::Export {
             model,

@@ -2,6 +2,7 @@
 //! only holds the top-level parser and the dispatch.
 
 pub mod fk;
+pub mod fk_fixed;
 pub mod kin;
 
 use crate::error::Result;
