@@ -644,7 +644,7 @@ fn sweep(
             let spreads: &[f64] = if quick {
                 &[0.8, 1.6]
             } else {
-                &[0.4, 0.6, 0.8, 1.0, 1.3, 1.6, 2.0, 2.5, 3.0, 4.0]
+                &[0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0, 1.3]
             };
             let centres = if quick { 40 } else { 200 };
             for (i, &spread) in spreads.iter().enumerate() {

@@ -309,6 +309,8 @@ mod tests {
             &RbfConfig {
                 spread: 1.5,
                 max_centres: 60,
+                // plain least squares: this test is about the selection
+                f32_budget: f64::INFINITY,
                 ..RbfConfig::default()
             },
             &tr,
