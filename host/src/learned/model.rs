@@ -167,6 +167,9 @@ pub struct Model {
     pub training: TrainingInfo,
 }
 
+/// Widest layer a model file may have.
+pub const MAX_UNITS: usize = 256;
+
 fn bad(message: impl Into<String>) -> HostError {
     HostError::Other(format!("invalid model: {}", message.into()))
 }
@@ -242,6 +245,9 @@ impl Model {
                 let mut fan_in = 4;
                 for (k, l) in layers.iter().enumerate() {
                     let out = l.bias.len();
+                    if out > MAX_UNITS {
+                        return Err(bad(format!("layer {k}: more than {MAX_UNITS} units")));
+                    }
                     if out == 0 || l.weights.len() != out {
                         return Err(bad(format!("layer {k}: weights/bias size mismatch")));
                     }
@@ -294,22 +300,21 @@ impl Model {
     pub fn network_output(&self, x: &[f64]) -> [f64; 3] {
         match &self.network {
             Network::Mlp { activation, layers } => {
-                let mut a: Vec<f64> = x.to_vec();
+                // Two stack buffers (no allocation per call); validate()
+                // bounds the layer widths by MAX_UNITS.
+                let mut a = [0.0; MAX_UNITS];
+                let mut b = [0.0; MAX_UNITS];
+                let mut width = x.len().min(MAX_UNITS);
+                a[..width].copy_from_slice(&x[..width]);
                 for (k, l) in layers.iter().enumerate() {
                     let last = k + 1 == layers.len();
-                    a = l
-                        .weights
-                        .iter()
-                        .zip(&l.bias)
-                        .map(|(row, b)| {
-                            let z = b + row.iter().zip(&a).map(|(w, v)| w * v).sum::<f64>();
-                            if last {
-                                z
-                            } else {
-                                activation.eval(z).0
-                            }
-                        })
-                        .collect();
+                    let n_out = l.bias.len().min(MAX_UNITS);
+                    for (j, (row, bias)) in l.weights.iter().zip(&l.bias).take(n_out).enumerate() {
+                        let z = bias + row.iter().zip(&a[..width]).map(|(w, v)| w * v).sum::<f64>();
+                        b[j] = if last { z } else { activation.eval(z).0 };
+                    }
+                    std::mem::swap(&mut a, &mut b);
+                    width = n_out;
                 }
                 [a[0], a[1], a[2]]
             }
@@ -344,7 +349,10 @@ impl Model {
         }
         let mut status = LearnedStatus::Ok;
         let bound = 1.0 + self.domain_margin;
-        let mut x = self.input.normalize(lengths);
+        let mut x = [0.0; 4];
+        for (i, v) in x.iter_mut().enumerate() {
+            *v = (lengths[i] - self.input.center[i]) / self.input.half_range[i];
+        }
         for v in &mut x {
             if v.abs() > bound {
                 *v = v.clamp(-bound, bound);
