@@ -16,6 +16,9 @@ mod mlp1;
 #[rustfmt::skip]
 #[path = "models/rbf.rs"]
 mod rbf;
+#[rustfmt::skip]
+#[path = "models/rbf150.rs"]
+mod rbf150;
 
 fn inputs() -> Vec<LegLengths<f32>> {
     let g = Geometry::<f32>::default();
@@ -37,8 +40,11 @@ fn bench(c: &mut Criterion) {
     c.bench_function("learned f32 mlp 4-34-3", |b| {
         b.iter(|| mlp1::MODEL.infer(black_box(&next())))
     });
-    c.bench_function("learned f32 rbf", |b| {
+    c.bench_function("learned f32 rbf 4-400-3", |b| {
         b.iter(|| rbf::MODEL.infer(black_box(&next())))
+    });
+    c.bench_function("learned f32 rbf 4-150-3", |b| {
+        b.iter(|| rbf150::MODEL.infer(black_box(&next())))
     });
 }
 

@@ -19,6 +19,9 @@ mod mlp1;
 #[rustfmt::skip]
 #[path = "../benches/models/rbf.rs"]
 mod rbf;
+#[rustfmt::skip]
+#[path = "../benches/models/rbf150.rs"]
+mod rbf150;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -34,6 +37,7 @@ fn main() {
         let e = match which {
             "mlp1" => mlp1::MODEL.infer(l),
             "rbf" => rbf::MODEL.infer(l),
+            "rbf150" => rbf150::MODEL.infer(l),
             _ => mlp2::MODEL.infer(l),
         };
         acc += e.pose.theta_x;
