@@ -44,6 +44,7 @@ pub mod geometry;
 pub mod kinematics;
 #[cfg(feature = "mcu-cycle")]
 pub mod mcu_cycle;
+pub mod learned;
 pub mod noise;
 pub mod plant;
 pub mod real;

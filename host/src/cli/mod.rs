@@ -1,6 +1,8 @@
 //! The `host` command line. Each command group has its own module; this one
 //! only holds the top-level parser and the dispatch.
 
+pub mod fk;
+pub mod fk_fixed;
 pub mod kin;
 pub mod robust;
 
@@ -30,6 +32,9 @@ pub enum Command {
     /// Kinematics: inverse, forward, Jacobian.
     #[command(subcommand)]
     Kin(kin::KinCommand),
+    /// Learned forward kinematics: train, evaluate, sweep, export.
+    #[command(subcommand)]
+    Fk(fk::FkCommand),
     /// Print the default parameter file (or the one given with --params).
     Params,
     /// Robust-stability check of computed torque (seed 001 §VI, eqs. 43-44).
@@ -42,6 +47,7 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
     match &cli.command {
         Command::Kin(cmd) => kin::run(cmd, &params, cli.json, out),
         Command::Robust(args) => robust::run(args, &params, cli.json, out),
+        Command::Fk(cmd) => fk::run(cmd, &params, cli.json, out),
         Command::Params => {
             let text = if cli.json {
                 serde_json::to_string_pretty(&params).unwrap_or_default() + "\n"
