@@ -15,8 +15,10 @@
 //! anywhere (checked on a grid of at least 1 kHz and 200 samples per
 //! segment), before anything moves.
 //!
-//! [`sample`] is the project's sample trajectory (in the spirit of seed 000
-//! Fig. 5), shared by the closed-loop simulation and the learned-FK harness.
+//! [`sample`] is the closed-loop simulation's sample trajectory (in the
+//! spirit of seed 000 Fig. 5). The learned-FK harness has its own
+//! point-to-point sample, `learned::trajectory` (both were written in
+//! parallel; unifying them is an open item).
 
 use crate::geometry::Geometry;
 use crate::real::Real;
