@@ -42,9 +42,9 @@ pub mod dynamics;
 pub mod fk;
 pub mod geometry;
 pub mod kinematics;
+pub mod learned;
 #[cfg(feature = "mcu-cycle")]
 pub mod mcu_cycle;
-pub mod learned;
 pub mod noise;
 pub mod plant;
 pub mod real;
