@@ -42,6 +42,7 @@ pub mod dynamics;
 pub mod fk;
 pub mod geometry;
 pub mod kinematics;
+pub mod learned;
 #[cfg(feature = "mcu-cycle")]
 pub mod mcu_cycle;
 pub mod noise;

@@ -3,6 +3,8 @@
 
 pub mod can;
 pub mod can_shoulder;
+pub mod fk;
+pub mod fk_fixed;
 pub mod kin;
 pub mod robust;
 
@@ -36,6 +38,9 @@ pub enum Command {
     /// Kinematics: inverse, forward, Jacobian.
     #[command(subcommand)]
     Kin(kin::KinCommand),
+    /// Learned forward kinematics: train, evaluate, sweep, export.
+    #[command(subcommand)]
+    Fk(fk::FkCommand),
     /// Print the default parameter file (or the one given with --params).
     Params,
     /// CAN: live traffic decoded, per-node rates, bus load.
@@ -79,6 +84,7 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
         Command::Sim(a) => can_shoulder::sim(&cli.iface, &params, a, out),
         Command::Run(a) => can_shoulder::run(&cli.iface, &params, a, cli.json, out),
         Command::Robust(args) => robust::run(args, &params, cli.json, out),
+        Command::Fk(cmd) => fk::run(cmd, &params, cli.json, out),
         Command::Params => {
             let text = if cli.json {
                 serde_json::to_string_pretty(&params).unwrap_or_default() + "\n"
