@@ -1,5 +1,9 @@
 //! Shared helpers of the integration tests: seeded pose sampling and noise.
 
+pub mod candump;
+#[cfg(feature = "vcan_tests")]
+pub mod vcan;
+
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use shoulder_core::{Geometry, Pose};

@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# The real-SocketCAN test tier in one command (called from .ci/run):
+# installs what it needs (Debian 12, root), builds static test binaries,
+# boots one QEMU VM with vcan0 per test binary (tests/tests/vcan*.rs) and
+# exits non-zero if any test fails. Extra arguments go to the test binaries
+# (after cargo's `--`), e.g. `scripts/vcan-tests.sh candump`.
+# See docs/vcan-vm.md.
+set -euo pipefail
+
+ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$ROOT"
+TARGET=x86_64-unknown-linux-gnu
+t0=$SECONDS
+
+# The VM (apt, kernel download, initramfs) is prepared while cargo builds.
+prep_log=$(mktemp)
+"$ROOT/scripts/vcan-vm.sh" prepare > "$prep_log" 2>&1 &
+prep_pid=$!
+
+# Static binaries: the guest has no Rust runtime libraries (it has only the
+# libc that can-utils need). With an explicit --target the flags reach only
+# the target artifacts, not build scripts or proc macros.
+export RUSTFLAGS="${RUSTFLAGS:-} -C target-feature=+crt-static"
+build_status=0
+{
+    # Workspace binaries the VM tests start as child processes.
+    cargo build -p shoulder-host --bins --target "$TARGET" &&
+    cargo test -p shoulder-tests --features vcan_tests --target "$TARGET" \
+        --test 'vcan*' --no-run
+} || build_status=$?
+t_build=$SECONDS
+
+prep_status=0
+wait "$prep_pid" || prep_status=$?
+sed 's/^/  /' "$prep_log" >&2
+rm -f "$prep_log"
+[ "$prep_status" = 0 ] || { echo "vcan-tests: VM preparation failed" >&2; exit "$prep_status"; }
+[ "$build_status" = 0 ] || { echo "vcan-tests: build failed" >&2; exit "$build_status"; }
+t_prep=$SECONDS
+
+status=0
+CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER="$ROOT/scripts/vm-runner.sh" \
+    cargo test -p shoulder-tests --features vcan_tests --target "$TARGET" \
+    --test 'vcan*' -- "$@" || status=$?
+
+echo "vcan-tests: build $((t_build - t0)) s, VM ready after $((t_prep - t0)) s," \
+    "tests $((SECONDS - t_prep)) s, total $((SECONDS - t0)) s, status $status" >&2
+exit "$status"
