@@ -53,11 +53,20 @@ die() { printf 'vcan-vm: error: %s\n' "$*" >&2; exit 2; }
 # Quote a string for a POSIX shell (busybox ash in the guest).
 shq() { printf "'%s'" "$(printf '%s' "$1" | sed "s/'/'\\\\''/g")"; }
 
+# Run an apt command; show its output only if it fails.
+apt_quiet() {
+    local out
+    if ! out=$("$@" 2>&1); then
+        printf '%s\n' "$out" >&2
+        die "$* failed"
+    fi
+}
+
 APT_UPDATED=0
 apt_update_once() {
     if [ "$APT_UPDATED" = 0 ]; then
         log "apt-get update"
-        apt-get update -qq >&2
+        apt_quiet apt-get update -qq
         APT_UPDATED=1
     fi
 }
@@ -79,8 +88,9 @@ ensure_tools() {
         [ "$(id -u)" = 0 ] || die "missing packages ${missing[*]} (run as root to install them)"
         apt_update_once
         log "apt-get install ${missing[*]}"
-        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-            "${missing[@]}" >&2
+        DEBIAN_FRONTEND=noninteractive \
+            apt_quiet apt-get install -y -qq \
+            --no-install-recommends "${missing[@]}"
     fi
 }
 
@@ -273,12 +283,14 @@ prepare() {
     # One preparer at a time (parallel test runners share the cache).
     exec 9> "$CACHE/.lock"
     flock 9
+    local t0=$SECONDS
     ensure_tools
     fetch_kernel
     if ! [ -f "$CACHE/kernel/vmlinux" ] && ! [ -f "$CACHE/kernel/vmlinux.none" ]; then
         extract_vmlinux "$CACHE/kernel/vmlinuz" "$CACHE/kernel/vmlinux"
     fi
     build_initramfs
+    [ $((SECONDS - t0)) -gt 1 ] && log "VM ready in $((SECONDS - t0)) s ($CACHE)"
     flock -u 9
     exec 9>&-
 }
