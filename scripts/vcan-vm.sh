@@ -37,7 +37,7 @@ SMP=${VCAN_VM_SMP:-2}
 ACCEL=${VCAN_VM_ACCEL:-tcg}
 
 # Bump when the initramfs layout or /init changes, to force a rebuild.
-LAYOUT_VERSION=4
+LAYOUT_VERSION=5
 
 # Guest kernel modules (dependencies are resolved with modprobe).
 MODULES=(can can_raw can_bcm can_gw can_dev vcan
@@ -115,17 +115,21 @@ fetch_kernel() {
         return
     fi
     local pkg kver deb
-    pkg=$(kernel_package)
-    kver=${pkg#linux-image-}
-    log "fetching $pkg"
     rm -rf "$CACHE/kernel" "$CACHE/download"
     mkdir -p "$CACHE/download"
-    # apt-get download writes to the current directory; _apt cannot write
-    # there, which apt reports as a harmless warning.
+    pkg=$(kernel_package)
+    log "fetching $pkg"
+    # apt-get download writes to the current directory (as root: _apt cannot
+    # write there, which apt reports as a harmless warning). Stale package
+    # lists can name a kernel the mirror no longer has: update and retry.
     if ! (cd "$CACHE/download" && apt-get download -qq "$pkg" 2>/dev/null); then
         apt_update_once
-        (cd "$CACHE/download" && apt-get download -qq "$pkg" 2>/dev/null)
+        pkg=$(kernel_package)
+        log "fetching $pkg (after apt-get update)"
+        (cd "$CACHE/download" && apt-get download -qq "$pkg" 2>/dev/null) \
+            || die "apt-get download $pkg failed"
     fi
+    kver=${pkg#linux-image-}
     deb=$(ls "$CACHE/download"/"$pkg"_*.deb)
     mkdir -p "$CACHE/kernel/root"
     dpkg -x "$deb" "$CACHE/kernel/root"
@@ -209,7 +213,9 @@ for arg in $(cat /proc/cmdline); do
 done
 
 stty -onlcr 2>/dev/null
-if [ -n "$job" ] && [ -f "$job/run.sh" ]; then
+if [ -n "$job" ] && ! [ -f "$job/run.sh" ]; then
+    fail "job $job/run.sh not found (not under a 9p share?)"
+elif [ -n "$job" ]; then
     echo "@@VCAN-VM-START@@"
     sh "$job/run.sh" < /dev/null
     status=$?
@@ -377,7 +383,7 @@ run() {
     local start rc qrc=0
     start=${EPOCHREALTIME/./}
     set +e
-    boot "$job" "$bin_dir" | filter_console
+    boot "$job" "$bin_dir" "$runs" | filter_console
     qrc=${PIPESTATUS[0]}
     set -e
     if [ -f "$job/status" ]; then
