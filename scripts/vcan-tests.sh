@@ -1,31 +1,40 @@
 #!/usr/bin/env bash
 # The real-SocketCAN test tier in one command (called from .ci/run):
-# installs what it needs (Debian 12, root), builds static test binaries,
-# boots one QEMU VM with vcan0 per test binary (tests/tests/vcan*.rs) and
-# exits non-zero if any test fails. Extra arguments go to the test binaries
-# (after cargo's `--`), e.g. `scripts/vcan-tests.sh candump`.
-# See docs/vcan-vm.md.
+# installs what it needs (Debian 12, root), builds the test binaries, boots
+# one QEMU VM with vcan0 per test binary (tests/tests/vcan*.rs) and exits
+# non-zero if any test fails. See docs/vcan-vm.md.
+#
+#   scripts/vcan-tests.sh [--static] [TEST-ARGS...]
+#
+# By default the binaries are the ordinary dev-profile ones (target/debug),
+# so the tier reuses what `cargo test --workspace` built. --static builds
+# them with glibc's crt-static for x86_64-unknown-linux-gnu instead
+# (target/x86_64-unknown-linux-gnu/, a separate build of every dependency).
+# TEST-ARGS go to the test binaries, e.g. `scripts/vcan-tests.sh candump`.
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$ROOT"
-TARGET=x86_64-unknown-linux-gnu
 t0=$SECONDS
+cargo_args=()
+if [ "${1:-}" = "--static" ]; then
+    shift
+    # With an explicit --target the flags reach only the target artifacts,
+    # not build scripts or proc macros (which cannot be static).
+    export RUSTFLAGS="${RUSTFLAGS:-} -C target-feature=+crt-static"
+    cargo_args=(--target x86_64-unknown-linux-gnu)
+fi
 
 # The VM (apt, kernel download, initramfs) is prepared while cargo builds.
 prep_log=$(mktemp)
 "$ROOT/scripts/vcan-vm.sh" prepare > "$prep_log" 2>&1 &
 prep_pid=$!
 
-# Static binaries: the guest has no Rust runtime libraries (it has only the
-# libc that can-utils need). With an explicit --target the flags reach only
-# the target artifacts, not build scripts or proc macros.
-export RUSTFLAGS="${RUSTFLAGS:-} -C target-feature=+crt-static"
 build_status=0
 {
     # Workspace binaries the VM tests start as child processes.
-    cargo build -p shoulder-host --bins --target "$TARGET" &&
-    cargo test -p shoulder-tests --features vcan_tests --target "$TARGET" \
+    cargo build -p shoulder-host --bins "${cargo_args[@]}" &&
+    cargo test -p shoulder-tests --features vcan_tests "${cargo_args[@]}" \
         --test 'vcan*' --no-run
 } || build_status=$?
 t_build=$SECONDS
@@ -40,7 +49,7 @@ t_prep=$SECONDS
 
 status=0
 CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER="$ROOT/scripts/vm-runner.sh" \
-    cargo test -p shoulder-tests --features vcan_tests --target "$TARGET" \
+    cargo test -p shoulder-tests --features vcan_tests "${cargo_args[@]}" \
     --test 'vcan*' -- "$@" || status=$?
 
 echo "vcan-tests: build $((t_build - t0)) s, VM ready after $((t_prep - t0)) s," \

@@ -37,13 +37,17 @@ SMP=${VCAN_VM_SMP:-2}
 ACCEL=${VCAN_VM_ACCEL:-tcg}
 
 # Bump when the initramfs layout or /init changes, to force a rebuild.
-LAYOUT_VERSION=5
+LAYOUT_VERSION=6
 
 # Guest kernel modules (dependencies are resolved with modprobe).
 MODULES=(can can_raw can_bcm can_gw can_dev vcan
          virtio virtio_ring virtio_pci 9pnet 9pnet_virtio 9p)
 # can-utils binaries copied into the guest (with their libraries).
 CAN_UTILS=(candump cansend cangen canplayer canbusload cansequence cangw)
+# Libraries of dynamically linked Rust binaries (besides libc and the
+# loader, which can-utils bring): with them, ordinary `cargo test` binaries
+# run in the guest unchanged. Copied from this host, so they match it.
+RUST_LIBS=(libgcc_s.so.1 libm.so.6)
 START_MARK='@@VCAN-VM-START@@'
 END_MARK='@@VCAN-VM-END@@'
 
@@ -165,6 +169,25 @@ extract_vmlinux() {
     fi
 }
 
+# Path of a shared library as the host's loader finds it.
+lib_path() {
+    ldconfig -p | awk -v n="$1" '$1 == n && /x86-64/ {print $NF; exit}'
+}
+
+# Check that a dynamically linked binary finds all its libraries in the
+# guest (static binaries always do).
+check_libs() {
+    local bin=$1 lib missing=()
+    [ -f "$bin" ] || return 0
+    for lib in $(ldd "$bin" 2>/dev/null | awk '/=> \// {print $3} /^\t\// {print $1}'); do
+        grep -qxF "$lib" "$CACHE/initramfs.libs" || missing+=("$lib")
+    done
+    if [ ${#missing[@]} -gt 0 ]; then
+        die "$bin needs ${missing[*]}, which the VM lacks: link it statically" \
+            '(RUSTFLAGS="-C target-feature=+crt-static" with --target x86_64-unknown-linux-gnu)'
+    fi
+}
+
 # Copy an executable and the shared libraries it needs (by ldd) into $1.
 copy_with_libs() {
     local dest=$1 bin=$2 lib
@@ -234,9 +257,13 @@ EOF
 }
 
 build_initramfs() {
-    local kver stamp
+    local kver stamp libsum
     kver=$(cat "$CACHE/kernel/version")
-    stamp="layout=$LAYOUT_VERSION kernel=$kver modules=${MODULES[*]} utils=${CAN_UTILS[*]}"
+    # Rebuild when the host's libraries change (they must match the host's
+    # binaries that run in the guest).
+    libsum=$(for l in "${RUST_LIBS[@]}" libc.so.6; do lib_path "$l"; done \
+        | xargs -r readlink -f | xargs -r md5sum | md5sum | cut -c1-12)
+    stamp="layout=$LAYOUT_VERSION kernel=$kver modules=${MODULES[*]} utils=${CAN_UTILS[*]} libs=$libsum"
     if [ -f "$CACHE/initramfs.img" ] && [ "$(cat "$CACHE/initramfs.stamp" 2>/dev/null)" = "$stamp" ]; then
         return
     fi
@@ -274,6 +301,15 @@ build_initramfs() {
     for u in "${CAN_UTILS[@]}"; do
         copy_with_libs "$root" "$(command -v "$u")"
     done
+    local l p
+    for l in "${RUST_LIBS[@]}"; do
+        p=$(lib_path "$l")
+        [ -n "$p" ] || die "library $l not found on this host"
+        install -D -m 0755 "$(readlink -f "$p")" "$root$p"
+    done
+    # What the guest can resolve, for the runner's check of dynamic binaries.
+    (cd "$root" && find . \( -name '*.so*' -o -name 'ld-linux*' \) | sed 's|^\.||') \
+        > "$CACHE/initramfs.libs.tmp"
     echo "root:x:0:0:root:/root:/bin/sh" > "$root/etc/passwd"
     echo "root:x:0:" > "$root/etc/group"
     write_init "$root/init"
@@ -281,6 +317,7 @@ build_initramfs() {
     # Uncompressed: decompressing in the guest costs seconds under TCG.
     (cd "$root" && find . -print0 | cpio --null -o -H newc --quiet) > "$CACHE/initramfs.img.tmp"
     mv "$CACHE/initramfs.img.tmp" "$CACHE/initramfs.img"
+    mv "$CACHE/initramfs.libs.tmp" "$CACHE/initramfs.libs"
     printf '%s\n' "$stamp" > "$CACHE/initramfs.stamp"
 }
 
@@ -359,6 +396,7 @@ run() {
     [ "${1:-}" = "--" ] && shift
     [ $# -gt 0 ] || die "usage: $0 run [--] COMMAND [ARGS...]"
     prepare
+    check_libs "$(command -v "$1" || echo "$1")"
     local job runs=$CACHE/jobs
     mkdir -p "$runs"
     job=$(mktemp -d "$runs/job.XXXXXX")

@@ -108,8 +108,8 @@ pub fn from_socketcan(f: &CanFrame) -> LogFrame {
 }
 
 /// A binary of the workspace built for the same target and profile as the
-/// running test binary (`target/<triple>/<profile>/<name>`): the way a VM test
-/// starts, say, the static `host` binary. `scripts/vcan-tests.sh` builds the
+/// running test binary (`target/[<triple>/]<profile>/<name>`): the way a VM
+/// test starts, say, the `host` binary. `scripts/vcan-tests.sh` builds the
 /// workspace binaries before the tests. `SHOULDER_BIN_DIR` overrides the
 /// directory.
 pub fn workspace_bin(name: &str) -> PathBuf {
@@ -127,8 +127,8 @@ pub fn workspace_bin(name: &str) -> PathBuf {
     let path = dir.join(name);
     assert!(
         path.is_file(),
-        "{} not built: build it with the same --target and RUSTFLAGS as the tests \
-         (scripts/vcan-tests.sh does)",
+        "{} not built: build it with the same profile, --target and RUSTFLAGS as \
+         the tests (scripts/vcan-tests.sh does)",
         path.display()
     );
     path

@@ -306,9 +306,9 @@ fn candump_logs_every_frame_in_order() {
 }
 
 #[test]
-fn static_host_binary_runs_in_the_guest() {
+fn host_binary_runs_in_the_guest() {
     // The pattern for multi-process tests: start workspace binaries (built
-    // static, like the test) from the 9p share.
+    // like the test binary, same target and profile) from the 9p share.
     let host = workspace_bin("host");
     let out = run(Command::new(&host).args(["--json", "kin", "ik", "--theta", "0.1,-0.05,0.2"]));
     let v: serde_json::Value = serde_json::from_str(&out).expect("host --json prints JSON");
