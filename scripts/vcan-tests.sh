@@ -32,10 +32,12 @@ prep_pid=$!
 
 build_status=0
 {
-    # Workspace binaries the VM tests start as child processes.
-    cargo build -p shoulder-host --bins "${cargo_args[@]}" &&
-    cargo test -p shoulder-tests --features vcan_tests "${cargo_args[@]}" \
-        --test 'vcan*' --no-run
+    # The workspace binaries the VM tests start as child processes, and the
+    # test binaries, in one invocation: --workspace (not -p) and a test
+    # target give the feature unification of `cargo test --workspace`, so
+    # its build is reused.
+    cargo build --workspace --bins --test 'vcan*' \
+        --features shoulder-tests/vcan_tests "${cargo_args[@]}"
 } || build_status=$?
 t_build=$SECONDS
 
@@ -49,7 +51,7 @@ t_prep=$SECONDS
 
 status=0
 CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER="$ROOT/scripts/vm-runner.sh" \
-    cargo test -p shoulder-tests --features vcan_tests "${cargo_args[@]}" \
+    cargo test --workspace --features shoulder-tests/vcan_tests "${cargo_args[@]}" \
     --test 'vcan*' -- "$@" || status=$?
 
 echo "vcan-tests: build $((t_build - t0)) s, VM ready after $((t_prep - t0)) s," \
