@@ -516,7 +516,8 @@ pub mod quantize {
     use crate::learned::mlp::{Dense, Mlp2};
     use crate::learned::LearnedFk;
 
-    fn q(v: f64, frac: u32) -> i32 {
+    /// `round(v * 2^frac)` saturated to `i32`.
+    pub fn q(v: f64, frac: u32) -> i32 {
         let s = libm::round(v * (1u64 << frac) as f64);
         s.clamp(i32::MIN as f64, i32::MAX as f64) as i32
     }
@@ -572,21 +573,36 @@ pub mod quantize {
         while frac > 8 && bound * (1u64 << frac) as f64 >= (1u64 << 30) as f64 {
             frac -= 1;
         }
+        let network = FixedMlp2 {
+            frac,
+            activation: n.activation,
+            hidden1: dense(&n.hidden1, frac),
+            hidden2: dense(&n.hidden2, frac),
+            output: dense(&n.output, frac),
+        };
+        with_scalings(m, network)
+    }
+
+    /// Wraps an integer network in the integer forms of `m`'s scalings
+    /// (micrometres in, microradians out) and proves the whole model's
+    /// ranges ([`FixedLearnedFk::check_ranges`]).
+    pub fn with_scalings<T, N: FixedNetwork>(
+        m: &LearnedFk<f64, T>,
+        network: N,
+    ) -> Result<FixedLearnedFk<N>, RangeError> {
+        let frac = network.frac();
+        if !(8..=30).contains(&frac) {
+            return Err(RangeError::FractionBits);
+        }
         let um = 1e6;
         let mut fixed = FixedLearnedFk {
             input_center_um: [0; 4],
             input_gain: [0; 4],
-            x_limit: q(x_max, frac),
+            x_limit: q(1.0 + m.domain_margin, frac),
             output_center_urad: [0; 3],
             output_half_range_urad: [0; 3],
             output_limit_urad: libm::round(m.output_limit * um) as i32,
-            network: FixedMlp2 {
-                frac,
-                activation: n.activation,
-                hidden1: dense(&n.hidden1, frac),
-                hidden2: dense(&n.hidden2, frac),
-                output: dense(&n.output, frac),
-            },
+            network,
         };
         for i in 0..4 {
             fixed.input_center_um[i] = libm::round(m.input.center[i] * um) as i32;
@@ -594,8 +610,7 @@ pub mod quantize {
             if !(hr_um > 0.0) {
                 return Err(RangeError::Scaling);
             }
-            let gain = libm::round((1u64 << (frac + INPUT_SHIFT)) as f64 / hr_um);
-            fixed.input_gain[i] = gain as i64;
+            fixed.input_gain[i] = libm::round((1u64 << (frac + INPUT_SHIFT)) as f64 / hr_um) as i64;
         }
         for k in 0..3 {
             fixed.output_center_urad[k] = libm::round(m.output.center[k] * um) as i32;

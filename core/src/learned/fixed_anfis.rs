@@ -207,12 +207,9 @@ impl FixedNetwork for FixedAnfisFk {
 pub mod quantize {
     use super::*;
     use crate::learned::anfis::AnfisFk;
-    use crate::learned::fixed::{FixedLearnedFk, INPUT_SHIFT};
+    use crate::learned::fixed::quantize::{q, with_scalings};
+    use crate::learned::fixed::FixedLearnedFk;
     use crate::learned::LearnedFk;
-
-    fn q(v: f64, bits: u32) -> i32 {
-        libm::round(v * (1u64 << bits) as f64).clamp(i32::MIN as f64, i32::MAX as f64) as i32
-    }
 
     /// Quantises a trained ANFIS model: the largest `frac` (at most 28) for
     /// which every consequent bound fits, then the range proof.
@@ -272,30 +269,7 @@ pub mod quantize {
                 angles[k].constant[r] = q(net.constant[r], frac);
             }
         }
-        let um = 1e6;
-        let mut fixed = FixedLearnedFk {
-            input_center_um: [0; 4],
-            input_gain: [0; 4],
-            x_limit: q(x_max, frac),
-            output_center_urad: [0; 3],
-            output_half_range_urad: [0; 3],
-            output_limit_urad: libm::round(m.output_limit * um) as i32,
-            network: FixedAnfisFk { frac, angles },
-        };
-        for i in 0..4 {
-            fixed.input_center_um[i] = libm::round(m.input.center[i] * um) as i32;
-            let hr_um = m.input.half_range[i] * um;
-            if !(hr_um > 0.0) {
-                return Err(RangeError::Scaling);
-            }
-            fixed.input_gain[i] = libm::round((1u64 << (frac + INPUT_SHIFT)) as f64 / hr_um) as i64;
-        }
-        for k in 0..3 {
-            fixed.output_center_urad[k] = libm::round(m.output.center[k] * um) as i32;
-            fixed.output_half_range_urad[k] = libm::round(m.output.half_range[k] * um) as i32;
-        }
-        fixed.check_ranges()?;
-        Ok(fixed)
+        with_scalings(m, FixedAnfisFk { frac, angles })
     }
 }
 
