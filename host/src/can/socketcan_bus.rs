@@ -53,6 +53,12 @@ impl SocketCanBus {
             source,
         };
         socket.set_error_filter_accept_all().map_err(io)?;
+        // `read_frame_with_timestamp` needs the kernel's SCM_TIMESTAMPNS
+        // (socketcan 3.6 reads it with recvmsg; without the option every
+        // receive fails with "no SO_TIMESTAMPNS control message received").
+        // Found by the VM test of sim + run; verified in the VM with
+        // `host monitor` decoding frames sent by cansend.
+        socket.set_recv_timestamp(true).map_err(io)?;
         socket
             .set_write_timeout(Duration::from_millis(100))
             .map_err(io)?;

@@ -1,0 +1,230 @@
+//! `host sim` and `host run` as two processes over a real SocketCAN (vcan)
+//! interface, recorded by can-utils' `candump -L` (feature `vcan_tests`).
+//!
+//! Runs inside the test VM of `scripts/vcan-tests.sh` (docs/vcan-vm.md).
+//! The guest is emulated (TCG, two vCPUs on a shared machine), so the
+//! controller runs at [`RATE_HZ`] instead of the 1 kHz of the design: a
+//! 1 kHz loop is not realistic there. The run is the sample trajectory once
+//! (8 s) plus 0.5 s settle, the shortest `host run` offers.
+//!
+//! Checked against truth independent of the run's own report:
+//! - the bring-up order of CiA 301 as candump saw it: NMT reset
+//!   communication, the four boot-ups, an SDO answer from each drive, NMT
+//!   start (all nodes), an Operational heartbeat from each of the drives
+//!   1..4, then the first SYNC;
+//! - every logged frame decodes through the core's protocol decoder
+//!   (`shoulder_core::protocol::message::Message::decode`), and the SYNC
+//!   counters run 1, 2, .., 240, 1, .. without a gap (no frame lost by
+//!   the kernel, vcan or candump);
+//! - the log's SYNC count is the cycle count the rate and the trajectory's
+//!   length give, and the setpoint frames are the cycles not missed;
+//! - the summary's tracking error is within the bounds of the virtual-bus
+//!   run (`host/tests/can_shoulder.rs`), relaxed for TCG (see
+//!   [`MAX_ERROR_RAD`]).
+#![cfg(feature = "vcan_tests")]
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::Instant;
+
+use shoulder_core::protocol::message::Message;
+use shoulder_core::protocol::nmt::{NmtCommand, NmtState};
+use shoulder_tests::candump::LogRecord;
+use shoulder_tests::vcan::{to_socketcan, workspace_bin, Candump, Vcan};
+
+/// Control rate inside the emulated VM (the design's 1 kHz is not
+/// realistic under TCG; the virtual-bus test uses 500 Hz in debug).
+const RATE_HZ: f64 = 250.0;
+/// Plant period of the sim (µs; default 200). Under TCG one plant step of
+/// the debug build takes longer than 200 µs, and the sim only receives in
+/// what is left of its tick: at 200 µs it never reads a frame (measured:
+/// "0 frames in"). 2 ms leaves room, half the 4 ms control period.
+const SIM_TICK_US: &str = "500";
+/// Sample trajectory (8 s) plus the default settle time (0.5 s).
+const RUN_S: f64 = 8.5;
+/// Tracking bounds. The virtual-bus run (host/tests/can_shoulder.rs) asserts
+/// max 0.06 rad and RMS 0.01 rad; under TCG the threads of two processes
+/// are descheduled far more often, so the bounds here are 1.5x / 2x those.
+/// Still a sure failure without working control: the trajectory spans
+/// +-0.4 rad.
+const MAX_ERROR_RAD: f64 = 0.09;
+const RMS_ERROR_RAD: f64 = 0.02;
+/// At most this fraction of cycles may miss their feedback deadline (the
+/// virtual-bus test allows 1/4; relaxed to 1/3 for TCG).
+const MISSED_FRACTION: f64 = 1.0 / 3.0;
+
+/// Kills the child on drop, so a failing assertion leaves no orphan.
+struct KillOnDrop(Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn position(log: &[(LogRecord, Message)], from: usize, pred: impl Fn(&Message) -> bool) -> usize {
+    log.iter()
+        .skip(from)
+        .position(|(_, m)| pred(m))
+        .map(|i| i + from)
+        .unwrap_or_else(|| panic!("no such frame in the log after index {from}"))
+}
+
+#[test]
+fn sim_and_run_as_two_processes_over_vcan() {
+    let t_test = Instant::now();
+    let bus = Vcan::new("sh");
+    let host = workspace_bin("host");
+    let dump = Candump::start(bus.name(), &[]);
+
+    // The simulated shoulder; --duration is only a backstop, it is killed.
+    let mut sim = KillOnDrop(
+        Command::new(&host)
+            .args(["--iface", bus.name(), "sim", "--duration", "300"])
+            .args(["--tick-us", SIM_TICK_US])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("start host sim"),
+    );
+    // It prints one line once its drives listen on the bus.
+    let mut line = String::new();
+    BufReader::new(sim.0.stdout.take().expect("piped stdout"))
+        .read_line(&mut line)
+        .expect("read sim output");
+    assert!(line.contains("waiting for the master"), "sim said: {line:?}");
+
+    let t_run = Instant::now();
+    let rate = RATE_HZ.to_string();
+    let out = Command::new(&host)
+        .args(["--iface", bus.name(), "--json", "run", "--rate", &rate])
+        .output()
+        .expect("start host run");
+    let run_s = t_run.elapsed().as_secs_f64();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    // The sim has no end of its own: stop it, then the recording.
+    drop(sim);
+    let lines = dump.stop();
+    assert!(
+        out.status.success(),
+        "host run failed ({}): {stdout}{}\nfirst of {} frames logged:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr),
+        lines.len(),
+        lines[..lines.len().min(40)].join("\n")
+    );
+    let records = Candump::parse(&lines);
+
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).expect("run --json");
+    let num = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {v}"));
+    let cycles = num("cycles") as u64;
+    let missed = num("missed_cycles") as u64;
+    let max_err = num("max_error_rad");
+    let rms = num("rms_error_rad");
+
+    // Every frame known to the core's decoder.
+    let mut log = Vec::with_capacity(records.len());
+    for r in records {
+        assert_eq!(r.iface, bus.name());
+        let m = Message::decode(&to_socketcan(&r.frame))
+            .unwrap_or_else(|e| panic!("frame {} does not decode: {e:?}", r.frame));
+        log.push((r, m));
+    }
+
+    // The bring-up, in order.
+    let reset = position(&log, 0, |m| {
+        matches!(m, Message::Nmt(n) if n.command == NmtCommand::ResetCommunication && n.target.is_none())
+    });
+    let start = position(&log, reset, |m| {
+        matches!(m, Message::Nmt(n) if n.command == NmtCommand::Start && n.target.is_none())
+    });
+    let first_sync = position(&log, 0, |m| matches!(m, Message::Sync(_)));
+    for node in 1..=4u8 {
+        let is = |m: &Message, s: NmtState| {
+            matches!(m, Message::Heartbeat(h) if h.node.get() == node && h.state == s)
+        };
+        let boot = position(&log, reset, |m| is(m, NmtState::BootUp));
+        let sdo = position(
+            &log,
+            boot,
+            |m| matches!(m, Message::SdoResponse(n, _) if n.get() == node),
+        );
+        let op = position(&log, start, |m| is(m, NmtState::Operational));
+        assert!(
+            boot < sdo && sdo < start && start < op && op < first_sync,
+            "drive {node}: reset {reset} boot-up {boot} SDO {sdo} start {start} \
+             operational {op} first SYNC {first_sync}"
+        );
+    }
+
+    // SYNC counters continuous; SYNC timing and counts.
+    let syncs: Vec<(f64, u8)> = log
+        .iter()
+        .filter_map(|(r, m)| match m {
+            Message::Sync(s) => Some((r.time, s.counter)),
+            _ => None,
+        })
+        .collect();
+    for w in syncs.windows(2) {
+        let want = if w[0].1 == 240 { 1 } else { w[0].1 + 1 };
+        assert_eq!(w[1].1, want, "SYNC counter gap: {} then {}", w[0].1, w[1].1);
+    }
+    let expect_cycles = (RUN_S * RATE_HZ).ceil() as u64;
+    assert_eq!(syncs.len() as u64, expect_cycles, "SYNCs in the log");
+    assert_eq!(cycles, expect_cycles, "cycles in the summary");
+    let span = syncs.last().expect("syncs").0 - syncs[0].0;
+    let want_span = (expect_cycles - 1) as f64 / RATE_HZ;
+    // SYNCs are due on an absolute schedule: late ones catch up, so the
+    // span is the schedule's within the lateness of the last one.
+    assert!(
+        span > want_span * 0.98 && span < want_span + 2.0,
+        "SYNC span {span:.3} s vs {want_span:.3} s"
+    );
+    let count = |pred: &dyn Fn(&Message) -> bool| log.iter().filter(|(_, m)| pred(m)).count();
+    let setpoints = count(&|m| matches!(m, Message::Setpoints(_)));
+    assert_eq!(setpoints as u64, cycles - missed, "setpoint frames");
+    let feedback: Vec<usize> = (1..=4u8)
+        .map(|n| count(&|m| matches!(m, Message::Feedback(f) if f.node.get() == n)))
+        .collect();
+    for (i, &f) in feedback.iter().enumerate() {
+        // One per SYNC while Operational (the drives answer every SYNC).
+        assert_eq!(f as u64, cycles, "feedback frames of drive {}", i + 1);
+    }
+    let emcy = count(&|m| matches!(m, Message::Emcy(_)));
+
+    eprintln!(
+        "vcan shoulder at {RATE_HZ} Hz: run {run_s:.1} s (test {:.1} s); {} frames logged: \
+         {} SYNC, {setpoints} setpoints, feedback {feedback:?}, {emcy} EMCY; cycles {cycles} \
+         missed {missed} late SYNCs {}; tracking max {max_err:.3e} rad RMS {rms:.3e} rad; \
+         latency {}; bring-up {} s; max force {} N",
+        t_test.elapsed().as_secs_f64(),
+        log.len(),
+        syncs.len(),
+        v["late_syncs"],
+        v["latency_us"],
+        v["bring_up_s"],
+        v["max_force_n"],
+    );
+
+    assert_eq!(v["stopped_early"], serde_json::Value::Null, "{v}");
+    assert_eq!(v["stop_confirmed"], serde_json::Value::Bool(true), "{v}");
+    assert_eq!(num("malformed"), 0.0);
+    assert_eq!(emcy, 0, "EMCY frames during the run");
+    assert!(
+        (missed as f64) <= MISSED_FRACTION * cycles as f64,
+        "missed {missed} of {cycles}"
+    );
+    assert!(max_err < MAX_ERROR_RAD, "max error {max_err} rad");
+    assert!(rms < RMS_ERROR_RAD, "RMS error {rms} rad");
+    assert!(num("max_force_n") <= 1200.0);
+    // The safe stop is on the bus: NMT stop, then Stopped heartbeats.
+    let stop = position(&log, first_sync, |m| {
+        matches!(m, Message::Nmt(n) if n.command == NmtCommand::Stop && n.target.is_none())
+    });
+    for node in 1..=4u8 {
+        position(&log, stop, |m| {
+            matches!(m, Message::Heartbeat(h) if h.node.get() == node && h.state == NmtState::Stopped)
+        });
+    }
+}
