@@ -186,6 +186,7 @@ pub struct Controller<T: Real> {
     estimate: Option<JointState<T>>,
     fk_failures: u16,
     filter_a: T,
+    missed: u16,
 }
 
 impl<T: Real> Controller<T> {
@@ -225,6 +226,7 @@ impl<T: Real> Controller<T> {
             estimate: None,
             fk_failures: 0,
             filter_a,
+            missed: 0,
         })
     }
 
@@ -247,6 +249,20 @@ impl<T: Real> Controller<T> {
     pub fn reset(&mut self) {
         self.estimate = None;
         self.fk_failures = 0;
+        self.missed = 0;
+    }
+
+    /// A cycle passed without an update (its feedback was incomplete): the
+    /// next update spans one more period, so its rate estimate divides by
+    /// the true elapsed time (and the FK seed is predicted over it) instead
+    /// of seeing a two-period step as a doubled rate.
+    pub fn cycle_missed(&mut self) {
+        self.missed = self.missed.saturating_add(1);
+    }
+
+    /// Periods since the last update (1 when no cycle was missed).
+    fn periods(&self) -> T {
+        T::c(self.missed as f64 + 1.0)
     }
 
     fn solve_fk(&self, lengths: &LegLengths<T>, predicted: Option<&Pose<T>>) -> FkSolution<T> {
@@ -269,7 +285,7 @@ impl<T: Real> Controller<T> {
     ) -> ControlOutput<T> {
         let predicted = self
             .estimate
-            .map(|s| Pose::from_vector(&(s.theta + s.theta_dot * self.params.period)));
+            .map(|s| Pose::from_vector(&(s.theta + s.theta_dot * (self.params.period * self.periods()))));
         let sol = self.solve_fk(lengths, predicted.as_ref());
         let usable = matches!(sol.status, FkStatus::Ok | FkStatus::OutsideWorkspace);
         let (pose, fallback) = match (usable, predicted) {
@@ -323,8 +339,9 @@ impl<T: Real> Controller<T> {
         let estimate = match self.estimate {
             None => JointState::at_rest(theta),
             Some(prev) => {
-                let raw = (theta - prev.theta) / self.params.period;
-                let a = self.filter_a;
+                let n = self.missed as i32 + 1;
+                let raw = (theta - prev.theta) / (self.params.period * self.periods());
+                let a = self.filter_a.powi(n);
                 JointState {
                     theta,
                     theta_dot: prev.theta_dot * a + raw * (T::one() - a),
@@ -332,6 +349,7 @@ impl<T: Real> Controller<T> {
             }
         };
         self.estimate = Some(estimate);
+        self.missed = 0;
         let e = desired.theta - estimate.theta;
         let e_dot = desired.theta_dot - estimate.theta_dot;
         let (tau, j_theta) = match self.params.law {

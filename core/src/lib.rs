@@ -50,6 +50,7 @@ pub mod plant;
 pub mod protocol;
 pub mod real;
 pub mod robust;
+pub mod safety;
 pub mod trajectory;
 
 pub use control::{ControlLaw, Controller, ControllerParams};

@@ -5,16 +5,27 @@
 //! One cycle: wait for the cycle's start, send SYNC, collect the four
 //! feedback TPDOs (up to [`LoopConfig::feedback_deadline`] of the period),
 //! run the controller, send the setpoint RPDO. A cycle whose feedback is
-//! incomplete at the deadline reuses nothing: the controller is not run and
-//! no setpoint is sent, so the drives' setpoint timeout (3 SYNCs) makes
-//! them hold if it persists; it is counted as a missed cycle. The master
-//! stops (NMT stop, the drives hold) at the end of the run, on any
-//! [`MasterFault`], on a controller error and on a bus error.
+//! incomplete at the deadline is a missed cycle: the controller is not run,
+//! no setpoint is sent (the drives keep the last one, for at most 3 SYNCs),
+//! and the controller is told ([`CycleController::missed_cycle`]) so that
+//! its next rate estimate spans the true elapsed time. Persisting misses are
+//! the master's stale-feedback fault.
+//!
+//! Faults (docs/reliability.md): any [`MasterFault`] found by the core
+//! master (bus faults, EMCY, bus state, saturation, a non-finite setpoint),
+//! a controller error ([`Master::report_fault`]), a bus-off on sending. The
+//! reaction is the core's [`SafeStop`]: the setpoints are ramped from the
+//! last ones sent to the controller's hold forces
+//! ([`CycleController::hold_forces`], the gravity hold) in two cycles, then
+//! NMT stop (the drives hold), at most
+//! [`SAFE_STOP_CYCLES`](shoulder_core::safety::SAFE_STOP_CYCLES) + 1 cycles after the
+//! cycle of detection. The master also stops at the end of the run.
 
-use crate::can::{BusCondition, Received, Transport};
+use crate::can::{BusCondition, BusError, Received, Transport};
 use crate::error::{HostError, Result};
-use shoulder_core::protocol::master::{Master, MasterConfig, MasterFault, Phase};
+use shoulder_core::protocol::master::{BusState, Master, MasterConfig, MasterFault, Phase};
 use shoulder_core::protocol::CanFrame;
+use shoulder_core::safety::{ControlFault, SafeAction, SafeStop};
 use std::time::{Duration, Instant};
 
 /// What the control loop computes each cycle.
@@ -31,6 +42,34 @@ pub trait CycleController {
         lengths: &[f64; 4],
         forces: &[f64; 4],
     ) -> std::result::Result<[f64; 4], String>;
+    /// The cycle's feedback was incomplete: no update this cycle.
+    fn missed_cycle(&mut self) {}
+    /// The forces that hold the machine still at the last trusted pose (the
+    /// target of the safe stop's ramp); `None`: hold the last setpoints.
+    fn hold_forces(&self) -> Option<[f64; 4]> {
+        None
+    }
+    /// What kind of fault the last error of [`CycleController::update`] was.
+    fn fault_kind(&self) -> ControlFault {
+        ControlFault::Other
+    }
+}
+
+/// A fault during the run and the reaction to it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FaultRecord {
+    /// Short name ([`MasterFault::kind`], or `bus-off-send`).
+    pub kind: &'static str,
+    /// Readable description.
+    pub text: String,
+    /// The cycle of detection (cycle 1 is the first SYNC).
+    pub detected_cycle: u64,
+    /// The cycle in which NMT stop went out (the safe state), if it could.
+    pub safe_state_cycle: Option<u64>,
+    /// Setpoint frames of the ramp that were sent.
+    pub ramp_frames: u32,
+    /// What was done.
+    pub reaction: String,
 }
 
 /// Loop timing.
@@ -84,6 +123,12 @@ pub struct LoopReport {
     pub stop_timed_out: bool,
     /// Bus conditions reported by error frames.
     pub bus_errors: Vec<BusCondition>,
+    /// The fault that ended the run, if one did.
+    pub fault: Option<FaultRecord>,
+    /// Non-finite setpoints the controller asked for (none was sent).
+    pub nan_refused: u64,
+    /// The master's counters at the end.
+    pub master_stats: shoulder_core::protocol::master::MasterStats,
 }
 
 impl LoopReport {
@@ -139,6 +184,42 @@ fn fault_text(f: &MasterFault) -> String {
             format!("drive {} left operational ({})", node.get(), state.name())
         }
         MasterFault::Emcy { node, code } => format!("EMCY 0x{code:04X} from drive {}", node.get()),
+        MasterFault::FeedbackStale { node, cycles } => {
+            format!("no fresh feedback from drive {} for {cycles} cycles", node.get())
+        }
+        MasterFault::FeedbackConflict { node } => {
+            format!("two different feedback frames of drive {} for one SYNC", node.get())
+        }
+        MasterFault::ProtocolErrors { count } => {
+            format!("protocol error rate too high ({count} errors: malformed, foreign, duplicate, out of order)")
+        }
+        MasterFault::BusFlood { frames } => format!("bus flooded ({frames} frames in one cycle)"),
+        MasterFault::Bus { state } => match state {
+            BusState::Warning => "CAN error warning".into(),
+            BusState::Passive => "CAN controller error passive".into(),
+            BusState::BusOff => "CAN controller bus-off".into(),
+        },
+        MasterFault::Saturation { cycles } => {
+            format!("setpoints saturated at the force limit for {cycles} cycles")
+        }
+        MasterFault::NonFiniteSetpoint { drive } => {
+            format!("non-finite setpoint for drive {} (not sent)", drive + 1)
+        }
+        MasterFault::Control(c) => match c {
+            ControlFault::Fk(s) => format!("FK not trusted ({s:?})"),
+            ControlFault::NonFinite => "non-finite value in the controller".into(),
+            ControlFault::ForceSensor => "force sensor fault".into(),
+            ControlFault::Other => "controller fault".into(),
+        },
+    }
+}
+
+fn bus_state(c: BusCondition) -> Option<BusState> {
+    match c {
+        BusCondition::Warning => Some(BusState::Warning),
+        BusCondition::Passive => Some(BusState::Passive),
+        BusCondition::BusOff => Some(BusState::BusOff),
+        _ => None,
     }
 }
 
@@ -147,16 +228,33 @@ struct Io<'a> {
     master: Master,
     epoch: Instant,
     report: LoopReport,
+    last_sent: Option<[f64; 4]>,
 }
 
 impl Io<'_> {
+    /// Records a setpoint sent (clamped as the encoder clamps it).
+    fn note_sent(&mut self, sp: &[f64; 4]) {
+        let lim = self.master.force_limit::<f64>();
+        let c = sp.map(|f| f.clamp(-lim, lim));
+        self.report.max_force = c.iter().fold(self.report.max_force, |m, f| m.max(f.abs()));
+        self.last_sent = Some(c);
+    }
+
     fn now_us(&self) -> u64 {
         self.epoch.elapsed().as_micros() as u64
     }
 
     fn send(&mut self, f: &CanFrame) -> Result<()> {
-        self.bus.send(f)?;
-        Ok(())
+        match self.bus.send(f) {
+            Ok(()) => Ok(()),
+            Err(e) => {
+                if matches!(e, BusError::BusOff { .. }) {
+                    let now = self.now_us();
+                    self.master.on_bus_state(BusState::BusOff, now);
+                }
+                Err(e.into())
+            }
+        }
     }
 
     fn poll(&mut self) -> Result<()> {
@@ -178,8 +276,9 @@ impl Io<'_> {
             }
             Some(Received::Error(_, c)) => {
                 self.report.bus_errors.push(c);
-                if c == BusCondition::BusOff {
-                    return Err(HostError::Other(format!("{} is bus-off", self.bus.name())));
+                if let Some(state) = bus_state(c) {
+                    let now = self.now_us();
+                    self.master.on_bus_state(state, now);
                 }
                 Ok(true)
             }
@@ -211,6 +310,7 @@ pub fn run_loop(
         master: Master::new(config.master),
         epoch: Instant::now(),
         report: LoopReport::default(),
+        last_sent: None,
     };
     // Bring-up.
     let now = io.now_us();
@@ -233,49 +333,184 @@ pub fn run_loop(
     log::info!("bring-up done in {:.3} s", io.report.bring_up_s);
 
     let result = cycles(&mut io, controller, config);
-    // Safe stop, whatever happened.
-    let now = io.now_us();
-    io.master.shutdown(now);
+    let mut slot_next = match &result {
+        Ok(CyclesEnd::Done) => None,
+        Ok(CyclesEnd::Fault { next_slot, cycle }) => Some((*next_slot, *cycle)),
+        Err(_) => None,
+    };
+    if slot_next.is_none() && io.master.fault().is_some() {
+        // A fault found while the cycle failed for another reason (e.g.
+        // the bus-off send error): react the same way.
+        slot_next = Some((Instant::now(), io.master.stats().syncs));
+    }
+    let stop_sent = match slot_next {
+        Some((next, cycle)) => safe_stop(&mut io, controller, config, next, cycle),
+        None => false,
+    };
+    if !stop_sent {
+        // End of the run (or an error without a master fault): stop now.
+        let now = io.now_us();
+        io.master.shutdown(now);
+    }
     let stop_deadline = Instant::now() + Duration::from_secs(2);
     while !matches!(io.master.phase(), Phase::Stopped) && Instant::now() < stop_deadline {
-        io.poll()?;
-        while io.pump(Duration::from_micros(500))? {}
+        // Sending may fail (bus-off): keep listening until the deadline.
+        let _ = io.poll();
+        match io.pump(Duration::from_micros(500)) {
+            Ok(true) => while let Ok(true) = io.pump(Duration::from_micros(500)) {},
+            Ok(false) => {}
+            Err(_) => break,
+        }
     }
     io.report.stop_timed_out = io.master.phase() != Phase::Stopped || io.master.stop_timed_out();
     let s = io.master.stats();
     io.report.late_feedback = s.late_feedback;
     io.report.malformed = s.malformed;
-    if let Err(e) = result {
-        io.report.stopped_early = Some(e.to_string());
+    io.report.master_stats = s;
+    match result {
+        Err(e) => io.report.stopped_early = Some(e.to_string()),
+        Ok(CyclesEnd::Fault { .. }) => {
+            io.report.stopped_early = io.report.fault.as_ref().map(|f| f.text.clone())
+        }
+        Ok(CyclesEnd::Done) => {}
     }
     Ok(io.report)
+}
+
+/// How the cyclic phase ended.
+enum CyclesEnd {
+    /// All cycles run.
+    Done,
+    /// The master is in [`Phase::Fault`]; it is now cycle `cycle`, the next
+    /// cycle slot starts at `next_slot`.
+    Fault { next_slot: Instant, cycle: u64 },
+}
+
+/// The safe stop after a fault: ramp, then NMT stop, one action per cycle
+/// slot, the first one at once. Returns whether NMT stop was issued.
+fn safe_stop(
+    io: &mut Io<'_>,
+    controller: &dyn CycleController,
+    config: &LoopConfig,
+    mut next: Instant,
+    mut cycle: u64,
+) -> bool {
+    let Some(fault) = io.master.fault() else {
+        return false;
+    };
+    let detected = io.master.fault_cycle().unwrap_or(io.master.stats().syncs);
+    let period = Duration::from_secs_f64(1.0 / config.rate_hz);
+    let hold = controller.hold_forces();
+    let last = io.last_sent;
+    let from = last.or(hold).unwrap_or([0.0; 4]);
+    let to = hold.or(last).unwrap_or([0.0; 4]);
+    let mut stop = SafeStop::new(from, to);
+    let mut record = FaultRecord {
+        kind: fault.kind(),
+        text: fault_text(&fault),
+        detected_cycle: detected,
+        safe_state_cycle: None,
+        ramp_frames: 0,
+        reaction: String::new(),
+    };
+    let mut send_failed = false;
+    let mut first = true;
+    loop {
+        if !first {
+            while let Some(left) = next.checked_duration_since(Instant::now()) {
+                if io.pump(left).is_err() {
+                    break;
+                }
+            }
+            next += period;
+            cycle += 1;
+        }
+        first = false;
+        let _ = io.poll();
+        match stop.next_action() {
+            SafeAction::Setpoints(f) => match io.master.safe_setpoints::<CanFrame, f64>(&f) {
+                Ok(frame) => {
+                    if io.send(&frame).is_ok() {
+                        record.ramp_frames += 1;
+                        io.note_sent(&f);
+                    } else {
+                        send_failed = true;
+                    }
+                }
+                Err(_) => send_failed = true,
+            },
+            SafeAction::Stop => {
+                let now = io.now_us();
+                io.master.shutdown(now);
+                // The NMT stop goes out with this poll.
+                send_failed |= io.poll().is_err();
+                record.safe_state_cycle = Some(cycle);
+                break;
+            }
+            SafeAction::Done => break,
+        }
+    }
+    record.reaction = if send_failed {
+        "safe stop attempted, frames could not be sent (the drives hold when the master \
+         heartbeat stops)"
+            .into()
+    } else {
+        format!(
+            "ramp to {} in {} cycles, NMT stop (drives hold)",
+            if hold.is_some() { "gravity hold" } else { "last setpoints" },
+            record.ramp_frames
+        )
+    };
+    if send_failed {
+        record.safe_state_cycle = None;
+    }
+    log::warn!("fault at cycle {detected}: {}; {}", record.text, record.reaction);
+    io.report.fault = Some(record);
+    true
 }
 
 fn cycles(
     io: &mut Io<'_>,
     controller: &mut dyn CycleController,
     config: &LoopConfig,
-) -> Result<()> {
+) -> Result<CyclesEnd> {
     let period = Duration::from_secs_f64(1.0 / config.rate_hz);
     let deadline = period.mul_f64(config.feedback_deadline.clamp(0.1, 0.95));
     let n = (controller.duration() * config.rate_hz).ceil().max(0.0) as u64;
     let start = Instant::now() + period;
+    // Found in slot k (cycle k + 1, its SYNC sent or due).
+    let fault_end = |k: u64| CyclesEnd::Fault {
+        next_slot: start + period * (k as u32 + 1),
+        cycle: k + 1,
+    };
     for k in 0..n {
         let due = start + period * k as u32;
         // Wait for the cycle, receiving meanwhile. No busy wait: the SYNC
         // jitters by the timer slack (tens of µs), and the drives sample at
-        // the SYNC they receive, so the controller sees the true time.
+        // the SYNC they receive, so the controller sees the true time. A
+        // fault found meanwhile is reacted to at once.
         while let Some(left) = due.checked_duration_since(Instant::now()) {
             io.pump(left)?;
+            if io.master.fault().is_some() {
+                // Still in cycle k (slot k - 1).
+                return Ok(CyclesEnd::Fault {
+                    next_slot: due,
+                    cycle: k,
+                });
+            }
         }
         io.poll()?;
-        if let Some(f) = io.fault() {
-            return Err(HostError::Other(f));
+        if io.master.fault().is_some() {
+            return Ok(fault_end(k));
         }
         if Instant::now().duration_since(due) > period / 2 {
             io.report.late_syncs += 1;
         }
-        let Some(sync) = io.master.sync::<CanFrame>() else {
+        let now = io.now_us();
+        let Some(sync) = io.master.sync::<CanFrame>(now) else {
+            if io.master.fault().is_some() {
+                return Ok(fault_end(k));
+            }
             return Err(HostError::Other("master left operational".into()));
         };
         let t_sync = Instant::now();
@@ -283,13 +518,17 @@ fn cycles(
         io.report.cycles += 1;
         while !io.master.cycle_complete() {
             let el = t_sync.elapsed();
-            if el >= deadline {
+            if el >= deadline || io.master.fault().is_some() {
                 break;
             }
             io.pump(deadline - el)?;
         }
+        if io.master.fault().is_some() {
+            return Ok(fault_end(k));
+        }
         if !io.master.cycle_complete() {
             io.report.missed_cycles += 1;
+            controller.missed_cycle();
             continue;
         }
         let mut lengths = [0.0; 4];
@@ -302,22 +541,36 @@ fn cycles(
         }
         // The drives sampled at the SYNC: evaluate the controller there.
         let t = t_sync.saturating_duration_since(start).as_secs_f64();
-        let sp = controller
-            .update(t, &lengths, &forces)
-            .map_err(HostError::Other)?;
-        let (frame, saturated) = io
-            .master
-            .setpoints::<CanFrame, f64>(&sp)
-            .map_err(|e| HostError::Other(format!("setpoints not sent: {e}")))?;
+        let sp = match controller.update(t, &lengths, &forces) {
+            Ok(sp) => sp,
+            Err(e) => {
+                log::warn!("controller: {e}");
+                let now = io.now_us();
+                io.master.report_fault(controller.fault_kind(), now);
+                return Ok(fault_end(k));
+            }
+        };
+        let now = io.now_us();
+        let (frame, saturated) = match io.master.setpoints::<CanFrame, f64>(&sp, now) {
+            Ok(r) => r,
+            Err(e) => {
+                io.report.nan_refused += 1;
+                if io.master.fault().is_some() {
+                    return Ok(fault_end(k));
+                }
+                return Err(HostError::Other(format!("setpoints not sent: {e}")));
+            }
+        };
         io.send(&frame)?;
+        io.note_sent(&sp);
         io.report
             .latency_us
             .push(t_sync.elapsed().as_micros().min(u32::MAX as u128) as u32);
         io.report.saturated += saturated as u64;
-        let lim = io.master.force_limit::<f64>();
-        io.report.max_force = sp
-            .iter()
-            .fold(io.report.max_force, |m, f| m.max(f.abs().min(lim)));
+        if io.master.fault().is_some() {
+            // Sustained saturation: this cycle's (limited) frame went out.
+            return Ok(fault_end(k));
+        }
     }
-    Ok(())
+    Ok(CyclesEnd::Done)
 }

@@ -7,6 +7,8 @@ use crate::params::Params;
 use crate::sim_drives::Legs;
 use nalgebra::Vector3;
 use shoulder_core::control::{ControlLaw, Controller, ControllerParams, FkMethod};
+use shoulder_core::fk::FkStatus;
+use shoulder_core::safety::ControlFault;
 use shoulder_core::distribution::min_two_norm;
 use shoulder_core::dynamics::Dynamics;
 use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams};
@@ -100,6 +102,9 @@ pub struct Tracking {
     /// Cycles where FK fell back to the prediction.
     pub fk_fallbacks: u64,
     keep_log: bool,
+    /// The last estimate the controller trusted (for the safe stop's hold).
+    last_theta: Option<Vector3<f64>>,
+    last_fault: ControlFault,
 }
 
 impl Tracking {
@@ -120,6 +125,8 @@ impl Tracking {
             sq_error: 0.0,
             fk_fallbacks: 0,
             keep_log,
+            last_theta: None,
+            last_fault: ControlFault::Other,
         }
     }
 
@@ -158,12 +165,20 @@ impl CycleController for Tracking {
             .controller
             .update(&LegLengths(*lengths), forces, &desired);
         if out.status.fault {
+            self.last_fault = if out.status.fk != FkStatus::Ok && out.status.fk_fallback {
+                ControlFault::Fk(out.status.fk)
+            } else {
+                ControlFault::NonFinite
+            };
             return Err(format!(
                 "controller fault at t = {t:.3} s (FK {:?}, fallback {})",
                 out.status.fk, out.status.fk_fallback
             ));
         }
         self.fk_fallbacks += out.status.fk_fallback as u64;
+        if !out.status.fk_fallback && out.estimate.theta.iter().all(|x| x.is_finite()) {
+            self.last_theta = Some(out.estimate.theta);
+        }
         let e = desired.theta - out.estimate.theta;
         self.max_error = e.iter().fold(self.max_error, |m, x| m.max(x.abs()));
         self.sq_error += e.norm_squared();
@@ -174,6 +189,20 @@ impl CycleController for Tracking {
                 .push((t, [d[0], d[1], d[2]], [s[0], s[1], s[2]], out.setpoints.0));
         }
         Ok(out.setpoints.0)
+    }
+
+    fn missed_cycle(&mut self) {
+        self.controller.cycle_missed();
+    }
+
+    fn hold_forces(&self) -> Option<[f64; 4]> {
+        let theta = self.last_theta?;
+        let f = gravity_hold(self.controller.model(), &theta);
+        f.iter().all(|x| x.is_finite()).then_some(f)
+    }
+
+    fn fault_kind(&self) -> ControlFault {
+        self.last_fault
     }
 }
 

@@ -18,9 +18,31 @@
 //!    each with [`MasterConfig::sdo_timeout_ms`].
 //! 3. *Starting*: NMT start to all; wait for every drive's Operational
 //!    heartbeat.
-//! 4. *Operational*: cyclic exchange. A drive's heartbeat missing for
-//!    [`MasterConfig::drive_timeout_ms`], a drive leaving Operational, or an
-//!    EMCY with a non-zero code is a [`MasterFault`].
+//! 4. *Operational*: cyclic exchange, supervised (docs/reliability.md has
+//!    the full table). Each of these is a [`MasterFault`]:
+//!    - a drive's heartbeat missing for [`MasterConfig::drive_timeout_ms`],
+//!      a drive leaving Operational;
+//!    - a drive's feedback missing or stale (no feedback with the current
+//!      SYNC counter) for [`MasterConfig::stale_cycles`] consecutive cycles
+//!      (checked when the next SYNC is produced);
+//!    - two different feedback frames of one drive for the same SYNC;
+//!    - a rate of protocol errors (malformed frames, unknown or foreign
+//!      identifiers, identical duplicates, out-of-order counter echoes, EMCY
+//!      warnings) that exhausts the [`ErrorBudget`] of
+//!      [`MasterConfig::error_weight`] / [`MasterConfig::error_limit`];
+//!    - an EMCY of class [`EmcyClass::Fault`] ([`classify_emcy`]);
+//!    - more than [`MasterConfig::flood_frames`] frames received in each of
+//!      [`MasterConfig::flood_cycles`] consecutive cycles;
+//!    - the CAN controller error passive or bus-off ([`Master::on_bus_state`]);
+//!    - a non-finite setpoint, setpoints saturated at the force limit for
+//!      [`MasterConfig::saturation_cycles`] consecutive cycles;
+//!    - a fault reported by the application ([`Master::report_fault`]).
+//!
+//!    The reaction is the application's: [`crate::safety::SafeStop`] through
+//!    [`Master::safe_setpoints`], then [`Master::shutdown`].
+//!
+//! Every setpoint frame is made by one function,
+//! [`Master::encode_setpoints`]: finite, within the force limit, or refused.
 //!
 //! Shutdown ([`Master::shutdown`]): NMT stop to all (the drives hold), wait
 //! for their Stopped heartbeats, [`Phase::Stopped`].
@@ -34,6 +56,7 @@ use super::pdo::{self, Feedback, RawSetpoints};
 use super::sdo::{object, ObjectAddress, SdoData, SdoRequest, SdoResponse};
 use super::sync::{Sync, SyncCounter};
 use super::{standard_id, DecodeError, EncodeError, NodeId};
+use crate::safety::{classify_emcy, ControlFault, EmcyClass, ErrorBudget};
 use crate::Real;
 
 /// Master configuration.
@@ -60,6 +83,20 @@ pub struct MasterConfig {
     pub sdo_timeout_ms: u16,
     /// How long to wait for the Operational (or Stopped) heartbeats (ms).
     pub state_timeout_ms: u16,
+    /// A drive without fresh feedback in this many consecutive cycles is
+    /// lost ([`MasterFault::FeedbackStale`]).
+    pub stale_cycles: u8,
+    /// Weight of one protocol error in the [`ErrorBudget`].
+    pub error_weight: u16,
+    /// Level of the [`ErrorBudget`] beyond which the errors are a fault.
+    pub error_limit: u16,
+    /// More frames than this received in one cycle is a flooded cycle.
+    pub flood_frames: u16,
+    /// This many consecutive flooded cycles are a [`MasterFault::BusFlood`].
+    pub flood_cycles: u8,
+    /// This many consecutive cycles with a saturated setpoint are a
+    /// [`MasterFault::Saturation`] (0: never).
+    pub saturation_cycles: u16,
 }
 
 impl Default for MasterConfig {
@@ -76,8 +113,26 @@ impl Default for MasterConfig {
             boot_timeout_ms: 2000,
             sdo_timeout_ms: 100,
             state_timeout_ms: 500,
+            stale_cycles: 3,
+            error_weight: 10,
+            error_limit: 50,
+            flood_frames: 16,
+            flood_cycles: 2,
+            saturation_cycles: 20,
         }
     }
+}
+
+/// The CAN controller's state as the transport reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BusState {
+    /// Error counters at the warning level (96): reported, not a fault.
+    Warning,
+    /// Error passive (128): the bus is badly disturbed; a fault.
+    Passive,
+    /// Bus-off: this node can no longer send; a fault (the drives hold by
+    /// themselves when the master's heartbeat stops).
+    BusOff,
 }
 
 /// Why the master gave up.
@@ -130,13 +185,82 @@ pub enum MasterFault {
         /// Its state.
         state: NmtState,
     },
-    /// A drive sent an emergency.
+    /// A drive sent an emergency of class [`EmcyClass::Fault`].
     Emcy {
         /// The drive.
         node: NodeId,
         /// The error code.
         code: u16,
     },
+    /// No fresh feedback from a drive for [`MasterConfig::stale_cycles`]
+    /// consecutive cycles (silent drive, frames lost, stale counter echo).
+    FeedbackStale {
+        /// The drive.
+        node: NodeId,
+        /// Consecutive cycles without fresh feedback.
+        cycles: u8,
+    },
+    /// Two different feedback frames of one drive answer the same SYNC
+    /// (two nodes with one id, or a corrupted frame).
+    FeedbackConflict {
+        /// The drive.
+        node: NodeId,
+    },
+    /// The protocol errors exhausted the [`ErrorBudget`].
+    ProtocolErrors {
+        /// Errors counted since the start of the run.
+        count: u32,
+    },
+    /// The bus is flooded.
+    BusFlood {
+        /// Frames received in the last cycle.
+        frames: u16,
+    },
+    /// The CAN controller went error passive or bus-off.
+    Bus {
+        /// The state.
+        state: BusState,
+    },
+    /// Setpoints saturated at the force limit for
+    /// [`MasterConfig::saturation_cycles`] consecutive cycles.
+    Saturation {
+        /// Consecutive saturated cycles.
+        cycles: u16,
+    },
+    /// The application asked for a non-finite setpoint (never sent).
+    NonFiniteSetpoint {
+        /// The drive index (0..=3) of the first non-finite value.
+        drive: u8,
+    },
+    /// The application (controller) reported a fault.
+    Control(ControlFault),
+}
+
+impl MasterFault {
+    /// A short stable name of the fault kind (for logs and tables).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            MasterFault::BootTimeout { .. } => "boot-timeout",
+            MasterFault::SdoAbort { .. } => "sdo-abort",
+            MasterFault::SdoTimeout { .. } => "sdo-timeout",
+            MasterFault::ScaleMismatch { .. } => "scale-mismatch",
+            MasterFault::StateTimeout { .. } => "state-timeout",
+            MasterFault::HeartbeatLost { .. } => "heartbeat-lost",
+            MasterFault::DriveLeftOperational { .. } => "drive-left-operational",
+            MasterFault::Emcy { .. } => "emcy",
+            MasterFault::FeedbackStale { .. } => "feedback-stale",
+            MasterFault::FeedbackConflict { .. } => "feedback-conflict",
+            MasterFault::ProtocolErrors { .. } => "protocol-errors",
+            MasterFault::BusFlood { .. } => "bus-flood",
+            MasterFault::Bus { .. } => "bus-state",
+            MasterFault::Saturation { .. } => "saturation",
+            MasterFault::NonFiniteSetpoint { .. } => "non-finite-setpoint",
+            MasterFault::Control(ControlFault::Fk(_)) => "fk",
+            MasterFault::Control(ControlFault::NonFinite) => "control-non-finite",
+            MasterFault::Control(ControlFault::ForceSensor) => "force-sensor",
+            MasterFault::Control(ControlFault::Other) => "control",
+        }
+    }
 }
 
 /// The master's phase.
@@ -210,6 +334,17 @@ pub struct MasterStats {
     pub missing_feedback: u64,
     /// Frames for the master that did not decode.
     pub malformed: u64,
+    /// Frames with an identifier no drive of this layout sends (unknown
+    /// ids, other nodes, another master's SYNC/NMT/setpoints/SDO requests).
+    pub foreign: u64,
+    /// Identical repeats of a feedback frame within one cycle (discarded).
+    pub duplicate_feedback: u64,
+    /// Feedback whose counter is neither the current nor the previous SYNC.
+    pub out_of_order: u64,
+    /// EMCY of class [`EmcyClass::Warning`].
+    pub emcy_warnings: u64,
+    /// Most frames received in one cycle.
+    pub max_frames_per_cycle: u16,
 }
 
 /// The master state machine.
@@ -230,6 +365,13 @@ pub struct Master {
     feedback: [Option<Feedback>; DRIVES],
     stats: MasterStats,
     stop_timed_out: bool,
+    previous: Option<u8>,
+    stale: [u8; DRIVES],
+    budget: ErrorBudget,
+    cycle_frames: u16,
+    flooded: u8,
+    saturated_run: u16,
+    fault_cycle: Option<u64>,
 }
 
 const ALL: u8 = (1 << DRIVES) - 1;
@@ -256,6 +398,65 @@ impl Master {
             feedback: [None; DRIVES],
             stats: MasterStats::default(),
             stop_timed_out: false,
+            previous: None,
+            stale: [0; DRIVES],
+            budget: ErrorBudget::new(config.error_weight, config.error_limit),
+            cycle_frames: 0,
+            flooded: 0,
+            saturated_run: 0,
+            fault_cycle: None,
+        }
+    }
+
+    /// The cycle (number of SYNCs sent, so the first cycle is 1) in which
+    /// the last fault was detected.
+    pub fn fault_cycle(&self) -> Option<u64> {
+        self.fault_cycle
+    }
+
+    /// The fault, if the master is in [`Phase::Fault`].
+    pub fn fault(&self) -> Option<MasterFault> {
+        match self.phase {
+            Phase::Fault(f) => Some(f),
+            _ => None,
+        }
+    }
+
+    /// Enters [`Phase::Fault`] (the first fault wins; later ones are not
+    /// recorded). Returns the phase event.
+    fn raise(&mut self, fault: MasterFault, now_us: u64) -> MasterEvent {
+        if matches!(self.phase, Phase::Fault(_)) {
+            return MasterEvent::None;
+        }
+        self.fault_cycle = Some(self.stats.syncs);
+        self.set_phase(Phase::Fault(fault), now_us)
+    }
+
+    /// A fault found by the application (the controller) while
+    /// Operational: the master enters [`Phase::Fault`]. Ignored in other
+    /// phases.
+    pub fn report_fault(&mut self, fault: ControlFault, now_us: u64) {
+        if self.phase == Phase::Operational {
+            self.raise(MasterFault::Control(fault), now_us);
+        }
+    }
+
+    /// The transport's report of the CAN controller state. Error passive
+    /// and bus-off while Operational are faults; warning is only counted.
+    pub fn on_bus_state(&mut self, state: BusState, now_us: u64) {
+        match state {
+            BusState::Warning => {}
+            BusState::Passive | BusState::BusOff if self.phase == Phase::Operational => {
+                self.raise(MasterFault::Bus { state }, now_us);
+            }
+            _ => {}
+        }
+    }
+
+    fn protocol_error(&mut self, now_us: u64) {
+        if self.budget.record() && self.phase == Phase::Operational {
+            let count = self.budget.total();
+            self.raise(MasterFault::ProtocolErrors { count }, now_us);
         }
     }
 
@@ -320,8 +521,15 @@ impl Master {
         self.step = (0, 0);
         self.sdo_sent_us = None;
         self.current = None;
+        self.previous = None;
         self.feedback = [None; DRIVES];
         self.stop_timed_out = false;
+        self.stale = [0; DRIVES];
+        self.budget.reset();
+        self.cycle_frames = 0;
+        self.flooded = 0;
+        self.saturated_run = 0;
+        self.fault_cycle = None;
         for c in &mut self.consumers {
             c.reset();
         }
@@ -432,7 +640,7 @@ impl Master {
                 for i in 0..DRIVES {
                     if self.consumers[i].check(now_us) {
                         let node = self.config.drives[i];
-                        self.set_phase(Phase::Fault(MasterFault::HeartbeatLost { node }), now_us);
+                        self.raise(MasterFault::HeartbeatLost { node }, now_us);
                         changed = Some(self.phase);
                         break;
                     }
@@ -444,34 +652,52 @@ impl Master {
     }
 
     /// Handles one received frame.
+    ///
+    /// While Operational every frame counts towards the flood detector, and
+    /// a frame that does not decode or that no drive of this layout sends
+    /// (an extended or unknown id, another node, SYNC/NMT/setpoints/SDO
+    /// requests of another master) is a protocol error.
     pub fn on_frame<F: embedded_can::Frame>(&mut self, frame: &F, now_us: u64) -> MasterEvent {
-        let Ok(id) = standard_id(frame) else {
-            return MasterEvent::None;
+        if self.phase == Phase::Operational {
+            self.cycle_frames = self.cycle_frames.saturating_add(1);
+        }
+        let cob = match standard_id(frame).and_then(CobId::classify) {
+            Ok(c) => c,
+            Err(e) => {
+                self.stats.malformed += 1;
+                self.protocol_error(now_us);
+                return MasterEvent::Error(e);
+            }
         };
-        let Ok(cob) = CobId::classify(id) else {
+        let node = match cob {
+            CobId::Heartbeat(n) | CobId::Feedback(n) | CobId::SdoResponse(n) | CobId::Emcy(n) => {
+                self.index_of(n).map(|i| (i, n))
+            }
+            _ => None,
+        };
+        let Some((i, n)) = node else {
+            // The master's own frames are not received (no loopback): these
+            // come from somebody else.
+            self.stats.foreign += 1;
+            self.protocol_error(now_us);
             return MasterEvent::None;
         };
         let r = match cob {
-            CobId::Heartbeat(n) => match self.index_of(n) {
-                Some(i) => Heartbeat::decode(n, frame).map(|hb| self.on_heartbeat(i, hb, now_us)),
-                None => Ok(MasterEvent::None),
-            },
-            CobId::Feedback(n) => match self.index_of(n) {
-                Some(i) => Feedback::decode(n, frame).map(|fb| self.on_feedback(i, fb)),
-                None => Ok(MasterEvent::None),
-            },
-            CobId::SdoResponse(n) => match self.index_of(n) {
-                Some(i) => SdoResponse::decode(frame).map(|r| self.on_sdo(i, r, now_us)),
-                None => Ok(MasterEvent::None),
-            },
-            CobId::Emcy(n) => match self.index_of(n) {
-                Some(_) => Emcy::decode(n, frame).map(|e| self.on_emcy(e, now_us)),
-                None => Ok(MasterEvent::None),
-            },
+            CobId::Heartbeat(_) => {
+                Heartbeat::decode(n, frame).map(|hb| self.on_heartbeat(i, hb, now_us))
+            }
+            CobId::Feedback(_) => {
+                Feedback::decode(n, frame).map(|fb| self.on_feedback(i, fb, now_us))
+            }
+            CobId::SdoResponse(_) => SdoResponse::decode(frame).map(|r| self.on_sdo(i, r, now_us)),
+            CobId::Emcy(_) => Emcy::decode(n, frame).map(|e| self.on_emcy(e, now_us)),
             _ => Ok(MasterEvent::None),
         };
         r.unwrap_or_else(|e| {
             self.stats.malformed += 1;
+            if e.is_malformed() {
+                self.protocol_error(now_us);
+            }
             MasterEvent::Error(e)
         })
     }
@@ -504,7 +730,7 @@ impl Master {
                     node: hb.node,
                     state: s,
                 };
-                return self.set_phase(Phase::Fault(fault), now_us);
+                return self.raise(fault, now_us);
             }
             _ => {}
         }
@@ -585,25 +811,50 @@ impl Master {
     }
 
     fn on_emcy(&mut self, e: Emcy, now_us: u64) -> MasterEvent {
-        if self.phase == Phase::Operational && e.code != 0 {
-            self.set_phase(
-                Phase::Fault(MasterFault::Emcy {
-                    node: e.node,
-                    code: e.code,
-                }),
-                now_us,
-            );
+        if self.phase == Phase::Operational {
+            match classify_emcy(e.code) {
+                EmcyClass::Reset => {}
+                EmcyClass::Warning => {
+                    self.stats.emcy_warnings += 1;
+                    self.protocol_error(now_us);
+                }
+                EmcyClass::Fault => {
+                    self.raise(
+                        MasterFault::Emcy {
+                            node: e.node,
+                            code: e.code,
+                        },
+                        now_us,
+                    );
+                }
+            }
         }
         MasterEvent::Emcy(e)
     }
 
-    fn on_feedback(&mut self, i: usize, fb: Feedback) -> MasterEvent {
+    fn on_feedback(&mut self, i: usize, fb: Feedback, now_us: u64) -> MasterEvent {
         if self.phase != Phase::Operational {
             return MasterEvent::None;
         }
         if Some(fb.counter) != self.current {
-            self.stats.late_feedback += 1;
+            if self.previous.is_some() && Some(fb.counter) == self.previous {
+                // Answered the previous SYNC but missed its deadline: a
+                // timing matter, covered by the stale rule.
+                self.stats.late_feedback += 1;
+            } else {
+                self.stats.out_of_order += 1;
+                self.protocol_error(now_us);
+            }
             return MasterEvent::LateFeedback(fb.node);
+        }
+        if let Some(prev) = self.feedback[i] {
+            if prev == fb {
+                self.stats.duplicate_feedback += 1;
+                self.protocol_error(now_us);
+                return MasterEvent::None;
+            }
+            self.raise(MasterFault::FeedbackConflict { node: fb.node }, now_us);
+            return MasterEvent::Phase(self.phase);
         }
         let was_complete = self.cycle_complete();
         self.feedback[i] = Some(fb);
@@ -614,21 +865,63 @@ impl Master {
     }
 
     /// Starts a control cycle: the SYNC frame to send now. Only in
-    /// [`Phase::Operational`] (`None` otherwise). Feedback of the previous
-    /// cycle that did not arrive is counted in [`MasterStats::missing_feedback`].
-    pub fn sync<F: embedded_can::Frame>(&mut self) -> Option<F> {
+    /// [`Phase::Operational`] (`None` otherwise, also when closing the
+    /// previous cycle found a fault). Closing the previous cycle: feedback
+    /// that did not arrive is counted in [`MasterStats::missing_feedback`]
+    /// and by the stale rule, the cycle's frames by the flood rule, and the
+    /// error budget drains by one.
+    pub fn sync<F: embedded_can::Frame>(&mut self, now_us: u64) -> Option<F> {
         if self.phase != Phase::Operational {
             return None;
         }
         if self.current.is_some() {
             self.stats.missing_feedback +=
                 self.feedback.iter().filter(|f| f.is_none()).count() as u64;
+            self.close_cycle(now_us);
+            if self.phase != Phase::Operational {
+                return None;
+            }
         }
         let s: Sync = self.counter.next_sync();
+        self.previous = self.current;
         self.current = Some(s.counter);
         self.feedback = [None; DRIVES];
         self.stats.syncs += 1;
         s.encode().ok()
+    }
+
+    fn close_cycle(&mut self, now_us: u64) {
+        self.budget.leak();
+        self.stats.max_frames_per_cycle = self.stats.max_frames_per_cycle.max(self.cycle_frames);
+        if self.cycle_frames > self.config.flood_frames {
+            self.flooded = self.flooded.saturating_add(1);
+            if self.flooded >= self.config.flood_cycles.max(1) {
+                let frames = self.cycle_frames;
+                self.raise(MasterFault::BusFlood { frames }, now_us);
+            }
+        } else {
+            self.flooded = 0;
+        }
+        self.cycle_frames = 0;
+        for i in 0..DRIVES {
+            if self.feedback[i].is_some() {
+                self.stale[i] = 0;
+                continue;
+            }
+            self.stale[i] = self.stale[i].saturating_add(1);
+            if self.stale[i] >= self.config.stale_cycles.max(1) {
+                let fault = MasterFault::FeedbackStale {
+                    node: self.config.drives[i],
+                    cycles: self.stale[i],
+                };
+                self.raise(fault, now_us);
+            }
+        }
+        if self.phase != Phase::Operational && self.fault_cycle == Some(self.stats.syncs) {
+            // Found when the next cycle is due: that cycle is the one of
+            // detection (its SYNC is not sent).
+            self.fault_cycle = Some(self.stats.syncs + 1);
+        }
     }
 
     /// The counter of the current cycle's SYNC.
@@ -646,17 +939,68 @@ impl Master {
         self.feedback.iter().all(Option::is_some)
     }
 
-    /// The setpoint frame for `forces` (N), saturated at the force limit;
-    /// also returns whether a force was saturated. NaN or infinity is an
-    /// error (the caller must stop). Refused outside [`Phase::Operational`].
-    pub fn setpoints<F: embedded_can::Frame, T: Real>(
+    /// The one place where setpoint frames are made: `forces` (N) each
+    /// saturated at the configured force limit (itself at most the protocol
+    /// range), rounded to 0.1 N towards zero at the limit, so every decoded
+    /// force of the frame satisfies `|F| <= limit`. NaN or infinity is an
+    /// error: nothing is encoded. Also returns whether a force was
+    /// saturated. Any phase (the phase checks are the callers').
+    pub fn encode_setpoints<F: embedded_can::Frame, T: Real>(
         &self,
         forces: &[T; DRIVES],
+    ) -> Result<(F, bool), EncodeError> {
+        let (sp, saturated) = RawSetpoints::saturating(forces, self.force_limit::<T>())?;
+        Ok((sp.encode()?, saturated))
+    }
+
+    /// The cyclic setpoint frame for `forces` (N), through
+    /// [`Master::encode_setpoints`]; also returns whether a force was
+    /// saturated. Refused outside [`Phase::Operational`]. A non-finite
+    /// force is a [`MasterFault::NonFiniteSetpoint`] and saturation in
+    /// [`MasterConfig::saturation_cycles`] consecutive cycles a
+    /// [`MasterFault::Saturation`] (the frame of that cycle is still made:
+    /// it is within the limit).
+    pub fn setpoints<F: embedded_can::Frame, T: Real>(
+        &mut self,
+        forces: &[T; DRIVES],
+        now_us: u64,
     ) -> Result<(F, bool), EncodeError> {
         if self.phase != Phase::Operational {
             return Err(EncodeError::FrameRejected);
         }
-        let (sp, saturated) = RawSetpoints::saturating(forces, self.force_limit::<T>())?;
-        Ok((sp.encode()?, saturated))
+        match self.encode_setpoints(forces) {
+            Ok((f, saturated)) => {
+                if saturated {
+                    self.saturated_run = self.saturated_run.saturating_add(1);
+                    let n = self.config.saturation_cycles;
+                    if n > 0 && self.saturated_run >= n {
+                        let cycles = self.saturated_run;
+                        self.raise(MasterFault::Saturation { cycles }, now_us);
+                    }
+                } else {
+                    self.saturated_run = 0;
+                }
+                Ok((f, saturated))
+            }
+            Err(e) => {
+                let drive = forces.iter().position(|f| !f.finite()).unwrap_or(0) as u8;
+                self.raise(MasterFault::NonFiniteSetpoint { drive }, now_us);
+                Err(e)
+            }
+        }
+    }
+
+    /// A setpoint frame of the safe stop ([`crate::safety::SafeStop`]),
+    /// through [`Master::encode_setpoints`]: only in [`Phase::Fault`] or
+    /// [`Phase::Operational`] (the drives apply setpoints only while
+    /// Operational).
+    pub fn safe_setpoints<F: embedded_can::Frame, T: Real>(
+        &self,
+        forces: &[T; DRIVES],
+    ) -> Result<F, EncodeError> {
+        if !matches!(self.phase, Phase::Operational | Phase::Fault(_)) {
+            return Err(EncodeError::FrameRejected);
+        }
+        Ok(self.encode_setpoints(forces)?.0)
     }
 }

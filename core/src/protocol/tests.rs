@@ -25,8 +25,12 @@ struct Bus {
 
 impl Bus {
     fn new() -> Self {
+        Self::with(MasterConfig::default())
+    }
+
+    fn with(config: MasterConfig) -> Self {
         Bus {
-            master: Master::new(MasterConfig::default()),
+            master: Master::new(config),
             drives: (1..=4)
                 .map(|i| DriveNode::new(DriveConfig::new(n(i))))
                 .collect(),
@@ -100,10 +104,13 @@ impl Bus {
     }
 
     fn cycle(&mut self, forces: [f64; 4]) {
-        let sync: CanFrame = self.master.sync().unwrap();
+        let sync: CanFrame = self.master.sync(self.now).unwrap();
         self.deliver(std::vec![(None, sync)]);
         assert!(self.master.cycle_complete());
-        let (sp, _) = self.master.setpoints::<CanFrame, f64>(&forces).unwrap();
+        let (sp, _) = self
+            .master
+            .setpoints::<CanFrame, f64>(&forces, self.now)
+            .unwrap();
         self.deliver(std::vec![(None, sp)]);
         self.step_us(1000);
     }
@@ -142,7 +149,11 @@ fn bring_up_configures_every_drive_and_goes_operational() {
 
 #[test]
 fn setpoints_reach_each_drive_and_feedback_echoes_the_counter() {
-    let mut bus = Bus::new();
+    // Drive 4 is saturated throughout: the sustained-saturation fault is off.
+    let mut bus = Bus::with(MasterConfig {
+        saturation_cycles: 0,
+        ..MasterConfig::default()
+    });
     bus.bring_up();
     for k in 0..300 {
         let f = k as f64;
@@ -179,17 +190,17 @@ fn missing_setpoints_make_the_drive_hold() {
     bus.bring_up();
     bus.cycle([1.0; 4]);
     for _ in 0..3 {
-        let sync: CanFrame = bus.master.sync().unwrap();
+        let sync: CanFrame = bus.master.sync(bus.now).unwrap();
         bus.deliver(std::vec![(None, sync)]);
     }
     assert!(matches!(
         bus.drives[0].command::<f64>(),
         DriveCommand::Force(_)
     ));
-    let sync: CanFrame = bus.master.sync().unwrap();
+    let sync: CanFrame = bus.master.sync(bus.now).unwrap();
     bus.deliver(std::vec![(None, sync)]);
     assert_eq!(bus.drives[0].command::<f64>(), DriveCommand::Hold);
-    let sync: CanFrame = bus.master.sync().unwrap();
+    let sync: CanFrame = bus.master.sync(bus.now).unwrap();
     bus.deliver(std::vec![(None, sync)]);
     assert_ne!(bus.master.feedback()[0].unwrap().status & status::HOLD, 0);
 }

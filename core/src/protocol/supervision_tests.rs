@@ -1,0 +1,528 @@
+//! The master's fault detection (issue 7), master and four drives in
+//! lockstep; each test injects one fault at a known cycle and checks the
+//! detection cycle against the bound of the rule (docs/reliability.md), not
+//! against a value taken from a run.
+
+use super::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample, DriveState};
+use super::emcy::Emcy;
+use super::master::{BusState, Master, MasterConfig, MasterFault, Phase};
+use super::pdo::{Feedback, RawSetpoints};
+use super::{CanFrame, NodeId};
+use crate::safety::{ErrorBudget, SafeAction, SafeStop, SAFE_STOP_CYCLES};
+use std::vec::Vec;
+
+fn n(i: u8) -> NodeId {
+    NodeId::new(i).unwrap()
+}
+
+/// 1 kHz cycles; `mutate` sees every frame a drive sends and returns the
+/// frames that reach the bus instead.
+struct Rig {
+    master: Master,
+    drives: Vec<DriveNode>,
+    now: u64,
+    sent_setpoints: Vec<CanFrame>,
+    #[allow(clippy::type_complexity)]
+    mutate: Option<std::boxed::Box<dyn FnMut(u64, CanFrame) -> Vec<CanFrame>>>,
+    master_mute_heartbeat: bool,
+}
+
+impl Rig {
+    fn new(config: MasterConfig) -> Self {
+        let mut r = Rig {
+            master: Master::new(config),
+            drives: (1..=4)
+                .map(|i| DriveNode::new(DriveConfig::new(n(i))))
+                .collect(),
+            now: 0,
+            sent_setpoints: Vec::new(),
+            mutate: None,
+            master_mute_heartbeat: false,
+        };
+        r.step_us(0);
+        r.master.begin(0);
+        for _ in 0..10_000 {
+            if r.master.phase() == Phase::Operational {
+                return r;
+            }
+            r.step_us(100);
+        }
+        panic!("no bring-up: {:?}", r.master.phase());
+    }
+
+    fn cycle_no(&self) -> u64 {
+        self.master.stats().syncs
+    }
+
+    fn deliver(&mut self, from_master: Vec<CanFrame>) {
+        let mut queue: Vec<(Option<usize>, CanFrame)> =
+            from_master.into_iter().map(|f| (None, f)).collect();
+        while !queue.is_empty() {
+            let (src, f) = queue.remove(0);
+            if src.is_none() && self.master_mute_heartbeat && f.raw_id() == 0x77F {
+                continue;
+            }
+            let frames = match (src, self.mutate.as_mut()) {
+                (Some(_), Some(m)) => m(self.master.stats().syncs, f),
+                _ => std::vec![f],
+            };
+            for f in frames {
+                if src.is_some() {
+                    self.master.on_frame(&f, self.now);
+                }
+                for i in 0..4 {
+                    if Some(i) == src {
+                        continue;
+                    }
+                    let s = DriveSample {
+                        position_m: 0.28 + 0.001 * i as f64,
+                        force_n: 10.0,
+                    };
+                    let r = self.drives[i].on_frame(&f, self.now, &s);
+                    queue.extend(r.frames.into_iter().map(|g| (Some(i), g)));
+                }
+            }
+        }
+    }
+
+    fn step_us(&mut self, dt: u64) {
+        self.now += dt;
+        let mut q = Vec::new();
+        for i in 0..4 {
+            q.extend(self.drives[i].poll::<CanFrame>(self.now));
+        }
+        // Drive frames first (as if sent before the master's).
+        for f in q {
+            // Which drive: from the id's node bits.
+            let node = (f.raw_id() & 0x7F) as usize;
+            self.deliver_from(node.saturating_sub(1), f);
+        }
+        let (out, _) = self.master.poll::<CanFrame>(self.now);
+        self.deliver(out.into_iter().collect());
+    }
+
+    fn deliver_from(&mut self, i: usize, f: CanFrame) {
+        let frames = match self.mutate.as_mut() {
+            Some(m) => m(self.master.stats().syncs, f),
+            None => std::vec![f],
+        };
+        for f in frames {
+            self.master.on_frame(&f, self.now);
+            for j in 0..4 {
+                if j != i {
+                    let s = DriveSample {
+                        position_m: 0.28,
+                        force_n: 10.0,
+                    };
+                    let r = self.drives[j].on_frame(&f, self.now, &s);
+                    for g in r.frames {
+                        self.deliver_from(j, g);
+                    }
+                }
+            }
+        }
+    }
+
+    /// One 1 ms cycle: SYNC, feedback, setpoints (when the master is still
+    /// operational and the cycle is complete). `false` once faulted.
+    fn cycle(&mut self, forces: [f64; 4]) -> bool {
+        let Some(sync) = self.master.sync::<CanFrame>(self.now) else {
+            return false;
+        };
+        self.deliver(std::vec![sync]);
+        if self.master.cycle_complete() && self.master.phase() == Phase::Operational {
+            if let Ok((sp, _)) = self.master.setpoints::<CanFrame, f64>(&forces, self.now) {
+                self.sent_setpoints.push(sp);
+                self.deliver(std::vec![sp]);
+            }
+        }
+        for _ in 0..10 {
+            self.step_us(100);
+        }
+        self.master.phase() == Phase::Operational
+    }
+
+    /// Cycles until a fault (at most `max`); the fault and its cycle.
+    fn run_to_fault(&mut self, max: u64, forces: [f64; 4]) -> Option<(MasterFault, u64)> {
+        for _ in 0..max {
+            if !self.cycle(forces) {
+                break;
+            }
+        }
+        Some((self.master.fault()?, self.master.fault_cycle()?))
+    }
+}
+
+const HOLD: [f64; 4] = [10.0, 10.0, 20.0, 20.0];
+
+#[test]
+fn a_silent_drive_is_detected_within_stale_cycles() {
+    let cfg = MasterConfig::default();
+    let mut rig = Rig::new(cfg);
+    for _ in 0..50 {
+        assert!(rig.cycle(HOLD));
+    }
+    let injected = rig.cycle_no() + 1;
+    // Drive 2 stops sending anything from the next cycle on.
+    rig.mutate = Some(std::boxed::Box::new(|_, f: CanFrame| {
+        if f.raw_id() & 0x7F == 2 {
+            std::vec![]
+        } else {
+            std::vec![f]
+        }
+    }));
+    let (fault, at) = rig.run_to_fault(100, HOLD).expect("detected");
+    assert_eq!(
+        fault,
+        MasterFault::FeedbackStale {
+            node: n(2),
+            cycles: cfg.stale_cycles
+        }
+    );
+    let latency = at - injected;
+    assert!(latency <= cfg.stale_cycles as u64, "latency {latency}");
+    // Not earlier than the rule allows either.
+    assert!(latency + 1 >= cfg.stale_cycles as u64, "latency {latency}");
+}
+
+#[test]
+fn stale_counter_echo_is_not_fresh_feedback() {
+    // Drive 1 keeps answering, but always with the counter of cycle 50.
+    let cfg = MasterConfig::default();
+    let mut rig = Rig::new(cfg);
+    for _ in 0..50 {
+        assert!(rig.cycle(HOLD));
+    }
+    let injected = rig.cycle_no() + 1;
+    let frozen = rig.master.current_counter().unwrap();
+    rig.mutate = Some(std::boxed::Box::new(move |_, f: CanFrame| {
+        if f.raw_id() == 0x181 {
+            let mut fb = Feedback::decode(n(1), &f).unwrap();
+            fb.counter = frozen;
+            std::vec![fb.encode().unwrap()]
+        } else {
+            std::vec![f]
+        }
+    }));
+    let (fault, at) = rig.run_to_fault(100, HOLD).expect("detected");
+    // Either rule may fire first: stale (3 cycles) or the out-of-order
+    // errors (one per cycle: the budget's bound).
+    let budget = ErrorBudget::new(cfg.error_weight, cfg.error_limit);
+    let bound =
+        (cfg.stale_cycles as u64).max(budget.cycles_to_fault_at_one_per_cycle().unwrap() as u64);
+    assert!(
+        matches!(
+            fault,
+            MasterFault::FeedbackStale { node, .. } if node == n(1)
+        ) || matches!(fault, MasterFault::ProtocolErrors { .. }),
+        "{fault:?}"
+    );
+    assert!(at - injected <= bound);
+}
+
+#[test]
+fn identical_duplicates_are_counted_and_a_sustained_rate_faults() {
+    let cfg = MasterConfig::default();
+    let mut rig = Rig::new(cfg);
+    // One duplicate every 20 cycles: tolerated.
+    rig.mutate = Some(std::boxed::Box::new(|c, f: CanFrame| {
+        if f.raw_id() == 0x183 && c % 20 == 0 {
+            std::vec![f, f]
+        } else {
+            std::vec![f]
+        }
+    }));
+    for _ in 0..1000 {
+        assert!(rig.cycle(HOLD), "{:?}", rig.master.phase());
+    }
+    assert_eq!(rig.master.stats().duplicate_feedback, 50);
+    // Every feedback of drive 3 duplicated: a fault within the budget bound.
+    let injected = rig.cycle_no() + 1;
+    rig.mutate = Some(std::boxed::Box::new(|_, f: CanFrame| {
+        if f.raw_id() == 0x183 {
+            std::vec![f, f]
+        } else {
+            std::vec![f]
+        }
+    }));
+    let (fault, at) = rig.run_to_fault(100, HOLD).expect("detected");
+    assert!(
+        matches!(fault, MasterFault::ProtocolErrors { .. }),
+        "{fault:?}"
+    );
+    let bound = ErrorBudget::new(cfg.error_weight, cfg.error_limit)
+        .cycles_to_fault_at_one_per_cycle()
+        .unwrap() as u64;
+    assert!(at - injected < bound, "{} cycles", at - injected);
+}
+
+#[test]
+fn conflicting_feedback_for_one_sync_faults_at_once() {
+    let mut rig = Rig::new(MasterConfig::default());
+    for _ in 0..10 {
+        assert!(rig.cycle(HOLD));
+    }
+    let injected = rig.cycle_no() + 1;
+    rig.mutate = Some(std::boxed::Box::new(|_, f: CanFrame| {
+        if f.raw_id() == 0x184 {
+            let mut fb = Feedback::decode(n(4), &f).unwrap();
+            fb.position_raw += 500;
+            std::vec![f, fb.encode().unwrap()]
+        } else {
+            std::vec![f]
+        }
+    }));
+    let (fault, at) = rig.run_to_fault(10, HOLD).expect("detected");
+    assert_eq!(fault, MasterFault::FeedbackConflict { node: n(4) });
+    assert_eq!(at, injected);
+}
+
+#[test]
+fn malformed_frames_fault_by_rate_not_one_by_one() {
+    let cfg = MasterConfig::default();
+    let bad = [
+        CanFrame::standard(0x182, &[1, 2, 3]).unwrap(), // wrong length
+        CanFrame::standard(0x123, &[0; 8]).unwrap(),    // unknown id
+        CanFrame::standard(0x080, &[0]).unwrap(),       // another master's SYNC
+        CanFrame::standard(0x705, &[5]).unwrap(),       // a node not in the layout
+    ];
+    // Sparse: one bad frame every 15 cycles for 1500 cycles.
+    let mut rig = Rig::new(cfg);
+    for k in 0..1500u64 {
+        if k % 15 == 0 {
+            let f = bad[(k / 15) as usize % bad.len()];
+            rig.master.on_frame(&f, rig.now);
+        }
+        assert!(rig.cycle(HOLD), "cycle {k}: {:?}", rig.master.phase());
+    }
+    let s = rig.master.stats();
+    assert_eq!(s.malformed + s.foreign, 100);
+    // One bad frame per cycle: faults within the budget's bound.
+    let injected = rig.cycle_no() + 1;
+    let bound = ErrorBudget::new(cfg.error_weight, cfg.error_limit)
+        .cycles_to_fault_at_one_per_cycle()
+        .unwrap() as u64;
+    let mut at = None;
+    for k in 0..100usize {
+        rig.master.on_frame(&bad[k % bad.len()], rig.now);
+        if !rig.cycle(HOLD) {
+            at = rig.master.fault_cycle();
+            break;
+        }
+    }
+    assert!(matches!(
+        rig.master.fault(),
+        Some(MasterFault::ProtocolErrors { .. })
+    ));
+    assert!(at.unwrap() - injected < bound);
+}
+
+#[test]
+fn out_of_range_feedback_is_malformed() {
+    let mut rig = Rig::new(MasterConfig::default());
+    rig.cycle(HOLD);
+    // Force raw 30000 is beyond the ±20000 signal range.
+    let mut d = [1u8, 0, 0, 0, 0, 0];
+    d[4..6].copy_from_slice(&30000i16.to_le_bytes());
+    let before = rig.master.stats().malformed;
+    rig.master
+        .on_frame(&CanFrame::standard(0x181, &d).unwrap(), rig.now);
+    assert_eq!(rig.master.stats().malformed, before + 1);
+}
+
+#[test]
+fn emcy_warnings_are_counted_faults_stop_at_once() {
+    let mut rig = Rig::new(MasterConfig::default());
+    rig.cycle(HOLD);
+    let emcy = |code: u16| {
+        Emcy {
+            node: n(2),
+            code,
+            register: 1,
+            detail: [0; 5],
+        }
+        .encode::<CanFrame>()
+        .unwrap()
+    };
+    rig.master.on_frame(&emcy(0xFF01), rig.now);
+    rig.master.on_frame(&emcy(0x0000), rig.now);
+    assert!(rig.cycle(HOLD));
+    assert_eq!(rig.master.stats().emcy_warnings, 1);
+    let at = rig.cycle_no();
+    rig.master.on_frame(&emcy(0x5000), rig.now);
+    assert_eq!(
+        rig.master.fault(),
+        Some(MasterFault::Emcy {
+            node: n(2),
+            code: 0x5000
+        })
+    );
+    assert_eq!(rig.master.fault_cycle(), Some(at));
+}
+
+#[test]
+fn a_babbling_node_is_a_flood() {
+    let cfg = MasterConfig::default();
+    let mut rig = Rig::new(cfg);
+    for _ in 0..20 {
+        assert!(rig.cycle(HOLD));
+    }
+    assert!(rig.master.stats().max_frames_per_cycle <= cfg.flood_frames);
+    let injected = rig.cycle_no() + 1;
+    // Drive 2 repeats its heartbeat 40 times per cycle (valid frames).
+    let hb = CanFrame::standard(0x702, &[5]).unwrap();
+    let mut at = None;
+    for _ in 0..10 {
+        let ok = rig.cycle(HOLD);
+        for _ in 0..40 {
+            rig.master.on_frame(&hb, rig.now);
+        }
+        if !ok {
+            at = rig.master.fault_cycle();
+            break;
+        }
+    }
+    let at = at.or(rig.master.fault_cycle()).expect("detected");
+    assert!(matches!(
+        rig.master.fault(),
+        Some(MasterFault::BusFlood { .. })
+    ));
+    // Detected when the flood_cycles-th flooded cycle closes.
+    assert!(
+        at - injected <= cfg.flood_cycles as u64,
+        "{}",
+        at - injected
+    );
+}
+
+#[test]
+fn error_passive_and_bus_off_fault_warning_does_not() {
+    for (state, faults) in [
+        (BusState::Warning, false),
+        (BusState::Passive, true),
+        (BusState::BusOff, true),
+    ] {
+        let mut rig = Rig::new(MasterConfig::default());
+        rig.cycle(HOLD);
+        rig.master.on_bus_state(state, rig.now);
+        assert_eq!(rig.master.fault().is_some(), faults, "{state:?}");
+        if faults {
+            assert_eq!(rig.master.fault(), Some(MasterFault::Bus { state }));
+        }
+    }
+}
+
+#[test]
+fn sustained_saturation_faults_and_nothing_beyond_the_limit_is_sent() {
+    let cfg = MasterConfig::default();
+    let mut rig = Rig::new(cfg);
+    // Brief saturation (10 cycles) is tolerated.
+    for _ in 0..10 {
+        assert!(rig.cycle([5000.0, 0.0, 0.0, 0.0]));
+    }
+    assert!(rig.cycle(HOLD));
+    let injected = rig.cycle_no() + 1;
+    let (fault, at) = rig.run_to_fault(100, [0.0, -1e9, 0.0, 0.0]).unwrap();
+    assert!(matches!(fault, MasterFault::Saturation { .. }));
+    assert_eq!(at - injected + 1, cfg.saturation_cycles as u64);
+    let limit = cfg.force_limit_raw as f64 * 0.1;
+    for f in &rig.sent_setpoints {
+        let sp = RawSetpoints::decode(f).unwrap();
+        assert!(sp.newtons::<f64>().iter().all(|x| x.abs() <= limit));
+    }
+}
+
+#[test]
+fn a_nan_setpoint_is_never_sent_and_faults() {
+    let mut rig = Rig::new(MasterConfig::default());
+    rig.cycle(HOLD);
+    let before = rig.sent_setpoints.len();
+    let at = rig.cycle_no() + 1;
+    assert!(!rig.cycle([0.0, f64::NAN, 0.0, 0.0]));
+    assert_eq!(rig.sent_setpoints.len(), before);
+    assert_eq!(
+        rig.master.fault(),
+        Some(MasterFault::NonFiniteSetpoint { drive: 1 })
+    );
+    assert_eq!(rig.master.fault_cycle(), Some(at));
+    // Infinity too.
+    let mut rig = Rig::new(MasterConfig::default());
+    rig.cycle(HOLD);
+    assert!(!rig.cycle([f64::NEG_INFINITY, 0.0, 0.0, 0.0]));
+    assert_eq!(
+        rig.master.fault(),
+        Some(MasterFault::NonFiniteSetpoint { drive: 0 })
+    );
+}
+
+#[test]
+fn master_heartbeat_lost_at_the_drives_holds_within_their_consumer_time() {
+    let mut rig = Rig::new(MasterConfig::default());
+    let consumer_ms = MasterConfig::default().drive_master_timeout_ms as u64;
+    let hb_ms = MasterConfig::default().heartbeat_ms as u64;
+    rig.cycle(HOLD);
+    let t0 = rig.now;
+    rig.master_mute_heartbeat = true;
+    let mut held_at = None;
+    for _ in 0..400 {
+        rig.cycle(HOLD);
+        if rig
+            .drives
+            .iter()
+            .all(|d| d.command::<f64>() == DriveCommand::Hold)
+        {
+            held_at = Some(rig.now);
+            break;
+        }
+    }
+    let held_ms = (held_at.expect("drives hold") - t0) / 1000;
+    // The last heartbeat went out at most one period before t0.
+    assert!(held_ms <= consumer_ms + 2, "{held_ms} ms");
+    assert!(held_ms + hb_ms + 1 >= consumer_ms, "{held_ms} ms");
+    for d in &rig.drives {
+        assert_eq!(d.state(), DriveState::PreOperational);
+    }
+    // The master sees the EMCY 0x8130 (class fault) or the state change.
+    assert!(matches!(
+        rig.master.fault(),
+        Some(MasterFault::Emcy { code: 0x8130, .. } | MasterFault::DriveLeftOperational { .. })
+    ));
+}
+
+#[test]
+fn the_safe_stop_reaches_hold_within_its_cycles() {
+    let mut rig = Rig::new(MasterConfig::default());
+    for _ in 0..5 {
+        rig.cycle([300.0, -300.0, 100.0, 100.0]);
+    }
+    rig.master.on_bus_state(BusState::Passive, rig.now);
+    let detected = rig.master.fault_cycle().unwrap();
+    let mut stop = SafeStop::new([300.0, -300.0, 100.0, 100.0], HOLD);
+    let mut stopped_at = None;
+    for cycle in detected..detected + 5 {
+        match stop.next_action() {
+            SafeAction::Setpoints(f) => {
+                let sp: CanFrame = rig.master.safe_setpoints(&f).unwrap();
+                rig.deliver(std::vec![sp]);
+                // The drives follow the ramp.
+                for (d, w) in rig.drives.iter().zip(f) {
+                    assert_eq!(d.command::<f64>(), DriveCommand::Force(w));
+                }
+            }
+            SafeAction::Stop => {
+                rig.master.shutdown(rig.now);
+                stopped_at = Some(cycle);
+            }
+            SafeAction::Done => break,
+        }
+        for _ in 0..10 {
+            rig.step_us(100);
+        }
+    }
+    assert!(stopped_at.unwrap() - detected <= SAFE_STOP_CYCLES as u64);
+    assert_eq!(rig.master.phase(), Phase::Stopped);
+    for d in &rig.drives {
+        assert_eq!(d.state(), DriveState::Stopped);
+        assert_eq!(d.command::<f64>(), DriveCommand::Hold);
+    }
+}
