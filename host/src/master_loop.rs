@@ -229,6 +229,7 @@ struct Io<'a> {
     epoch: Instant,
     report: LoopReport,
     last_sent: Option<[f64; 4]>,
+    control_error: Option<String>,
 }
 
 impl Io<'_> {
@@ -311,6 +312,7 @@ pub fn run_loop(
         epoch: Instant::now(),
         report: LoopReport::default(),
         last_sent: None,
+        control_error: None,
     };
     // Bring-up.
     let now = io.now_us();
@@ -407,7 +409,10 @@ fn safe_stop(
     let mut stop = SafeStop::new(from, to);
     let mut record = FaultRecord {
         kind: fault.kind(),
-        text: fault_text(&fault),
+        text: match (&fault, &io.control_error) {
+            (MasterFault::Control(_), Some(e)) => format!("{}: {e}", fault_text(&fault)),
+            _ => fault_text(&fault),
+        },
         detected_cycle: detected,
         safe_state_cycle: None,
         ramp_frames: 0,
@@ -545,6 +550,7 @@ fn cycles(
             Ok(sp) => sp,
             Err(e) => {
                 log::warn!("controller: {e}");
+                io.control_error = Some(e);
                 let now = io.now_us();
                 io.master.report_fault(controller.fault_kind(), now);
                 return Ok(fault_end(k));

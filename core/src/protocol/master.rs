@@ -113,7 +113,7 @@ impl Default for MasterConfig {
             boot_timeout_ms: 2000,
             sdo_timeout_ms: 100,
             state_timeout_ms: 500,
-            stale_cycles: 3,
+            stale_cycles: 5,
             error_weight: 10,
             error_limit: 50,
             flood_frames: 16,
@@ -345,6 +345,9 @@ pub struct MasterStats {
     pub emcy_warnings: u64,
     /// Most frames received in one cycle.
     pub max_frames_per_cycle: u16,
+    /// Longest run of consecutive cycles without fresh feedback of one
+    /// drive.
+    pub max_stale_run: u8,
 }
 
 /// The master state machine.
@@ -909,6 +912,7 @@ impl Master {
                 continue;
             }
             self.stale[i] = self.stale[i].saturating_add(1);
+            self.stats.max_stale_run = self.stats.max_stale_run.max(self.stale[i]);
             if self.stale[i] >= self.config.stale_cycles.max(1) {
                 let fault = MasterFault::FeedbackStale {
                     node: self.config.drives[i],

@@ -6,6 +6,7 @@
 
 pub mod candump;
 pub mod describe;
+pub mod fault_inject;
 pub mod socketcan_bus;
 pub mod stats;
 pub mod virtual_bus;
