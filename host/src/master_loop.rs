@@ -193,6 +193,9 @@ fn fault_text(f: &MasterFault) -> String {
         MasterFault::ProtocolErrors { count } => {
             format!("protocol error rate too high ({count} errors: malformed, foreign, duplicate, out of order)")
         }
+        MasterFault::MissedCycles { count } => {
+            format!("too many cycles without complete feedback ({count} missed)")
+        }
         MasterFault::BusFlood { frames } => format!("bus flooded ({frames} frames in one cycle)"),
         MasterFault::Bus { state } => match state {
             BusState::Warning => "CAN error warning".into(),

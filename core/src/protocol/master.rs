@@ -26,6 +26,9 @@
 //!      SYNC counter) for [`MasterConfig::stale_cycles`] consecutive cycles
 //!      (checked when the next SYNC is produced);
 //!    - two different feedback frames of one drive for the same SYNC;
+//!    - a rate of missed cycles (feedback incomplete when the next SYNC is
+//!      due) that exhausts the budget of [`MasterConfig::missed_weight`] /
+//!      [`MasterConfig::missed_limit`];
 //!    - a rate of protocol errors (malformed frames, unknown or foreign
 //!      identifiers, identical duplicates, out-of-order counter echoes, EMCY
 //!      warnings) that exhausts the [`ErrorBudget`] of
@@ -90,6 +93,12 @@ pub struct MasterConfig {
     pub error_weight: u16,
     /// Level of the [`ErrorBudget`] beyond which the errors are a fault.
     pub error_limit: u16,
+    /// Weight of one missed cycle (feedback incomplete at the next SYNC) in
+    /// the missed-cycle [`ErrorBudget`].
+    pub missed_weight: u16,
+    /// Level of the missed-cycle budget beyond which the misses are a
+    /// [`MasterFault::MissedCycles`].
+    pub missed_limit: u16,
     /// More frames than this received in one cycle is a flooded cycle.
     pub flood_frames: u16,
     /// This many consecutive flooded cycles are a [`MasterFault::BusFlood`].
@@ -116,6 +125,8 @@ impl Default for MasterConfig {
             stale_cycles: 5,
             error_weight: 10,
             error_limit: 50,
+            missed_weight: 4,
+            missed_limit: 40,
             flood_frames: 16,
             flood_cycles: 2,
             saturation_cycles: 20,
@@ -211,6 +222,12 @@ pub enum MasterFault {
         /// Errors counted since the start of the run.
         count: u32,
     },
+    /// Too many cycles missed their feedback (intermittently: the
+    /// consecutive case is [`MasterFault::FeedbackStale`]).
+    MissedCycles {
+        /// Missed cycles counted since the start of the run.
+        count: u32,
+    },
     /// The bus is flooded.
     BusFlood {
         /// Frames received in the last cycle.
@@ -251,6 +268,7 @@ impl MasterFault {
             MasterFault::FeedbackStale { .. } => "feedback-stale",
             MasterFault::FeedbackConflict { .. } => "feedback-conflict",
             MasterFault::ProtocolErrors { .. } => "protocol-errors",
+            MasterFault::MissedCycles { .. } => "missed-cycles",
             MasterFault::BusFlood { .. } => "bus-flood",
             MasterFault::Bus { .. } => "bus-state",
             MasterFault::Saturation { .. } => "saturation",
@@ -371,6 +389,7 @@ pub struct Master {
     previous: Option<u8>,
     stale: [u8; DRIVES],
     budget: ErrorBudget,
+    missed: ErrorBudget,
     cycle_frames: u16,
     flooded: u8,
     saturated_run: u16,
@@ -404,6 +423,7 @@ impl Master {
             previous: None,
             stale: [0; DRIVES],
             budget: ErrorBudget::new(config.error_weight, config.error_limit),
+            missed: ErrorBudget::new(config.missed_weight, config.missed_limit),
             cycle_frames: 0,
             flooded: 0,
             saturated_run: 0,
@@ -529,6 +549,7 @@ impl Master {
         self.stop_timed_out = false;
         self.stale = [0; DRIVES];
         self.budget.reset();
+        self.missed.reset();
         self.cycle_frames = 0;
         self.flooded = 0;
         self.saturated_run = 0;
@@ -895,6 +916,11 @@ impl Master {
 
     fn close_cycle(&mut self, now_us: u64) {
         self.budget.leak();
+        self.missed.leak();
+        if !self.cycle_complete() && self.missed.record() {
+            let count = self.missed.total();
+            self.raise(MasterFault::MissedCycles { count }, now_us);
+        }
         self.stats.max_frames_per_cycle = self.stats.max_frames_per_cycle.max(self.cycle_frames);
         if self.cycle_frames > self.config.flood_frames {
             self.flooded = self.flooded.saturating_add(1);

@@ -526,3 +526,35 @@ fn the_safe_stop_reaches_hold_within_its_cycles() {
         assert_eq!(d.command::<f64>(), DriveCommand::Hold);
     }
 }
+
+#[test]
+fn intermittent_missed_cycles_fault_by_rate() {
+    let cfg = MasterConfig::default();
+    // Drive 1's feedback lost in one cycle of `every`.
+    let run = |every: u64, cycles: u64| {
+        let mut rig = Rig::new(cfg);
+        for _ in 0..10 {
+            assert!(rig.cycle(HOLD));
+        }
+        let injected = rig.cycle_no() + 1;
+        rig.mutate = Some(std::boxed::Box::new(move |c, f: CanFrame| {
+            if f.raw_id() == 0x181 && c % every == 0 {
+                std::vec![]
+            } else {
+                std::vec![f]
+            }
+        }));
+        rig.run_to_fault(cycles, HOLD)
+            .map(|(f, at)| (f, at - injected))
+    };
+    // One in 5 (20 %): drains faster than it fills (weight 4).
+    assert_eq!(run(5, 2000), None);
+    // Every other cycle: the level grows by (4 - 2) per two cycles.
+    let (fault, latency) = run(2, 2000).expect("detected");
+    assert!(matches!(fault, MasterFault::MissedCycles { .. }), "{fault:?}");
+    let rate = 0.5;
+    let bound = ((cfg.missed_limit as f64 + 1.0) / (cfg.missed_weight as f64 * rate - 1.0)).ceil()
+        as u64
+        + 2;
+    assert!(latency <= bound, "{latency} > {bound}");
+}
