@@ -1,6 +1,7 @@
 //! The `host` command line. Each command group has its own module; this one
 //! only holds the top-level parser and the dispatch.
 
+pub mod campaign;
 pub mod can;
 pub mod can_shoulder;
 pub mod fk;
@@ -63,6 +64,8 @@ pub enum Command {
     Run(can_shoulder::RunArgs),
     /// Robust-stability check of computed torque (seed 001 §VI, eqs. 43-44).
     Robust(robust::RobustArgs),
+    /// Fault-injection campaign on the simulated shoulder (in-process virtual bus).
+    Campaign(campaign::CampaignArgs),
 }
 
 /// Runs a parsed command line, writing its output to `out`.
@@ -84,6 +87,7 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
         Command::Sim(a) => can_shoulder::sim(&cli.iface, &params, a, out),
         Command::Run(a) => can_shoulder::run(&cli.iface, &params, a, cli.json, out),
         Command::Robust(args) => robust::run(args, &params, cli.json, out),
+        Command::Campaign(a) => campaign::run(&params, a, cli.json, out),
         Command::Fk(cmd) => fk::run(cmd, &params, cli.json, out),
         Command::Params => {
             let text = if cli.json {
