@@ -283,9 +283,9 @@ impl<T: Real> Controller<T> {
         forces: &[T; 4],
         desired: &DesiredState<T>,
     ) -> ControlOutput<T> {
-        let predicted = self
-            .estimate
-            .map(|s| Pose::from_vector(&(s.theta + s.theta_dot * (self.params.period * self.periods()))));
+        let predicted = self.estimate.map(|s| {
+            Pose::from_vector(&(s.theta + s.theta_dot * (self.params.period * self.periods())))
+        });
         let sol = self.solve_fk(lengths, predicted.as_ref());
         let usable = matches!(sol.status, FkStatus::Ok | FkStatus::OutsideWorkspace);
         let (pose, fallback) = match (usable, predicted) {

@@ -121,8 +121,67 @@ pub enum ControlFault {
     NonFinite,
     /// A measured force is not finite or beyond 105 % of the limit.
     ForceSensor,
+    /// A leg length jumped faster than any leg can move
+    /// ([`LegRateCheck`]), or is not finite.
+    SensorJump {
+        /// Leg index 0..=3.
+        leg: u8,
+    },
     /// The controller reported a fault for another reason.
     Other,
+}
+
+/// Plausibility of the LVDT readings between two cycles: a leg cannot move
+/// faster than `max_rate` (m/s), so a change of more than
+/// `max_rate * dt + 2 * resolution` between two readings `dt` apart is a
+/// sensor fault (noise burst, loose connector, bit error that decoded),
+/// detected in the cycle of the jump.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LegRateCheck<T> {
+    /// Largest physical leg speed (m/s).
+    pub max_rate: T,
+    /// Sensor resolution (m), allowed on top.
+    pub resolution: T,
+    last: Option<[T; 4]>,
+}
+
+impl<T: Real> LegRateCheck<T> {
+    /// A check with `max_rate` (m/s) and `resolution` (m).
+    pub fn new(max_rate: T, resolution: T) -> Self {
+        LegRateCheck {
+            max_rate,
+            resolution,
+            last: None,
+        }
+    }
+
+    /// Checks `lengths` taken `dt` (s) after the previous reading; the
+    /// first reading (and the one after [`LegRateCheck::reset`]) only
+    /// checks finiteness.
+    pub fn check(&mut self, lengths: &[T; 4], dt: T) -> Result<(), ControlFault> {
+        for (i, l) in lengths.iter().enumerate() {
+            if !l.finite() {
+                self.last = None;
+                return Err(ControlFault::SensorJump { leg: i as u8 });
+            }
+        }
+        let allowed = self.max_rate * dt + self.resolution * T::c(2.0);
+        if let Some(prev) = self.last {
+            for i in 0..4 {
+                if !((lengths[i] - prev[i]).abs() <= allowed) {
+                    self.last = None;
+                    return Err(ControlFault::SensorJump { leg: i as u8 });
+                }
+            }
+        }
+        self.last = Some(*lengths);
+        Ok(())
+    }
+
+    /// Forgets the previous reading.
+    pub fn reset(&mut self) {
+        self.last = None;
+    }
 }
 
 /// Cycles of setpoint ramp in the safe stop.
@@ -236,6 +295,30 @@ mod tests {
         }
         assert!(cycles <= bound, "{cycles} > {bound}");
         assert_eq!(bound, 6);
+    }
+
+    #[test]
+    fn leg_rate_check_passes_physical_motion_and_flags_jumps() {
+        let mut c = LegRateCheck::new(0.5, 1e-6);
+        let dt = 2e-3;
+        // 0.4 m/s on every leg: fine, also over a missed cycle (2 dt).
+        let mut l = [0.28, 0.29, 0.30, 0.31];
+        assert!(c.check(&l, dt).is_ok());
+        for _ in 0..10 {
+            l = l.map(|x| x + 0.4 * dt);
+            assert!(c.check(&l, dt).is_ok());
+        }
+        l = l.map(|x| x + 0.4 * 2.0 * dt);
+        assert!(c.check(&l, 2.0 * dt).is_ok());
+        // 0.6 m/s on leg 3 is not.
+        l[2] += 0.6 * dt;
+        assert_eq!(c.check(&l, dt), Err(ControlFault::SensorJump { leg: 2 }));
+        // NaN never passes, even as the first reading.
+        c.reset();
+        assert_eq!(
+            c.check(&[0.3, f64::NAN, 0.3, 0.3], dt),
+            Err(ControlFault::SensorJump { leg: 1 })
+        );
     }
 
     #[test]

@@ -185,10 +185,16 @@ fn fault_text(f: &MasterFault) -> String {
         }
         MasterFault::Emcy { node, code } => format!("EMCY 0x{code:04X} from drive {}", node.get()),
         MasterFault::FeedbackStale { node, cycles } => {
-            format!("no fresh feedback from drive {} for {cycles} cycles", node.get())
+            format!(
+                "no fresh feedback from drive {} for {cycles} cycles",
+                node.get()
+            )
         }
         MasterFault::FeedbackConflict { node } => {
-            format!("two different feedback frames of drive {} for one SYNC", node.get())
+            format!(
+                "two different feedback frames of drive {} for one SYNC",
+                node.get()
+            )
         }
         MasterFault::ProtocolErrors { count } => {
             format!("protocol error rate too high ({count} errors: malformed, foreign, duplicate, out of order)")
@@ -212,6 +218,9 @@ fn fault_text(f: &MasterFault) -> String {
             ControlFault::Fk(s) => format!("FK not trusted ({s:?})"),
             ControlFault::NonFinite => "non-finite value in the controller".into(),
             ControlFault::ForceSensor => "force sensor fault".into(),
+            ControlFault::SensorJump { leg } => {
+                format!("leg {} length jumped faster than a leg can move", leg + 1)
+            }
             ControlFault::Other => "controller fault".into(),
         },
     }
@@ -465,14 +474,22 @@ fn safe_stop(
     } else {
         format!(
             "ramp to {} in {} cycles, NMT stop (drives hold)",
-            if hold.is_some() { "gravity hold" } else { "last setpoints" },
+            if hold.is_some() {
+                "gravity hold"
+            } else {
+                "last setpoints"
+            },
             record.ramp_frames
         )
     };
     if send_failed {
         record.safe_state_cycle = None;
     }
-    log::warn!("fault at cycle {detected}: {}; {}", record.text, record.reaction);
+    log::warn!(
+        "fault at cycle {detected}: {}; {}",
+        record.text,
+        record.reaction
+    );
     io.report.fault = Some(record);
     true
 }

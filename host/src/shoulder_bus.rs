@@ -8,7 +8,12 @@ use crate::sim_drives::Legs;
 use nalgebra::Vector3;
 use shoulder_core::control::{ControlLaw, Controller, ControllerParams, FkMethod};
 use shoulder_core::fk::FkStatus;
-use shoulder_core::safety::ControlFault;
+use shoulder_core::safety::{ControlFault, LegRateCheck};
+
+/// The fastest a leg of this machine can move (m/s): a reading that
+/// changes faster is a sensor fault ([`LegRateCheck`]). The sample
+/// trajectory needs well under 0.1 m/s.
+pub const MAX_LEG_RATE: f64 = 0.5;
 use shoulder_core::distribution::min_two_norm;
 use shoulder_core::dynamics::Dynamics;
 use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams};
@@ -105,6 +110,8 @@ pub struct Tracking {
     /// The last estimate the controller trusted (for the safe stop's hold).
     last_theta: Option<Vector3<f64>>,
     last_fault: ControlFault,
+    rate_check: LegRateCheck<f64>,
+    missed: u32,
 }
 
 impl Tracking {
@@ -127,6 +134,8 @@ impl Tracking {
             keep_log,
             last_theta: None,
             last_fault: ControlFault::Other,
+            rate_check: LegRateCheck::new(MAX_LEG_RATE, 1e-6),
+            missed: 0,
         }
     }
 
@@ -135,6 +144,16 @@ impl Tracking {
     pub fn repeat(mut self, n: u32) -> Self {
         self.repeat = n.max(1);
         self
+    }
+
+    /// The last pose estimate the controller trusted.
+    pub fn last_theta(&self) -> Option<Vector3<f64>> {
+        self.last_theta
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller<f64> {
+        &self.controller
     }
 
     /// RMS of the error norm over the cycles run (rad).
@@ -161,6 +180,12 @@ impl CycleController for Tracking {
         let end = self.trajectory.end_time();
         let lap = (t / end).floor().min(self.repeat as f64 - 1.0).max(0.0);
         let desired = self.trajectory.sample(t - lap * end);
+        let dt = self.controller.params().period * (self.missed as f64 + 1.0);
+        self.missed = 0;
+        if let Err(f) = self.rate_check.check(lengths, dt) {
+            self.last_fault = f;
+            return Err(format!("implausible leg lengths at t = {t:.3} s"));
+        }
         let out = self
             .controller
             .update(&LegLengths(*lengths), forces, &desired);
@@ -192,6 +217,7 @@ impl CycleController for Tracking {
     }
 
     fn missed_cycle(&mut self) {
+        self.missed += 1;
         self.controller.cycle_missed();
     }
 

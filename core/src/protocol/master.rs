@@ -30,8 +30,8 @@
 //!      due) that exhausts the budget of [`MasterConfig::missed_weight`] /
 //!      [`MasterConfig::missed_limit`];
 //!    - a rate of protocol errors (malformed frames, unknown or foreign
-//!      identifiers, identical duplicates, out-of-order counter echoes, EMCY
-//!      warnings) that exhausts the [`ErrorBudget`] of
+//!      identifiers, identical duplicates, counter echoes that are neither
+//!      current nor among the [`LATE_WINDOW`] before, EMCY warnings) that exhausts the [`ErrorBudget`] of
 //!      [`MasterConfig::error_weight`] / [`MasterConfig::error_limit`];
 //!    - an EMCY of class [`EmcyClass::Fault`] ([`classify_emcy`]);
 //!    - more than [`MasterConfig::flood_frames`] frames received in each of
@@ -276,6 +276,7 @@ impl MasterFault {
             MasterFault::Control(ControlFault::Fk(_)) => "fk",
             MasterFault::Control(ControlFault::NonFinite) => "control-non-finite",
             MasterFault::Control(ControlFault::ForceSensor) => "force-sensor",
+            MasterFault::Control(ControlFault::SensorJump { .. }) => "sensor-jump",
             MasterFault::Control(ControlFault::Other) => "control",
         }
     }
@@ -357,7 +358,8 @@ pub struct MasterStats {
     pub foreign: u64,
     /// Identical repeats of a feedback frame within one cycle (discarded).
     pub duplicate_feedback: u64,
-    /// Feedback whose counter is neither the current nor the previous SYNC.
+    /// Feedback whose counter is neither the current SYNC nor one of the
+    /// [`LATE_WINDOW`] before it.
     pub out_of_order: u64,
     /// EMCY of class [`EmcyClass::Warning`].
     pub emcy_warnings: u64,
@@ -386,7 +388,6 @@ pub struct Master {
     feedback: [Option<Feedback>; DRIVES],
     stats: MasterStats,
     stop_timed_out: bool,
-    previous: Option<u8>,
     stale: [u8; DRIVES],
     budget: ErrorBudget,
     missed: ErrorBudget,
@@ -397,6 +398,10 @@ pub struct Master {
 }
 
 const ALL: u8 = (1 << DRIVES) - 1;
+
+/// Feedback answering one of this many SYNCs before the current one is late
+/// (timing); any other counter is out of order (a protocol error).
+pub const LATE_WINDOW: u64 = 8;
 
 impl Master {
     /// An idle master.
@@ -420,7 +425,6 @@ impl Master {
             feedback: [None; DRIVES],
             stats: MasterStats::default(),
             stop_timed_out: false,
-            previous: None,
             stale: [0; DRIVES],
             budget: ErrorBudget::new(config.error_weight, config.error_limit),
             missed: ErrorBudget::new(config.missed_weight, config.missed_limit),
@@ -544,7 +548,6 @@ impl Master {
         self.step = (0, 0);
         self.sdo_sent_us = None;
         self.current = None;
-        self.previous = None;
         self.feedback = [None; DRIVES];
         self.stop_timed_out = false;
         self.stale = [0; DRIVES];
@@ -861,9 +864,10 @@ impl Master {
             return MasterEvent::None;
         }
         if Some(fb.counter) != self.current {
-            if self.previous.is_some() && Some(fb.counter) == self.previous {
-                // Answered the previous SYNC but missed its deadline: a
-                // timing matter, covered by the stale rule.
+            if self.is_recent(fb.counter) {
+                // Answered one of the last SYNCs but missed its deadline (a
+                // stalled node or master): a timing matter, covered by the
+                // stale and missed-cycle rules.
                 self.stats.late_feedback += 1;
             } else {
                 self.stats.out_of_order += 1;
@@ -907,11 +911,20 @@ impl Master {
             }
         }
         let s: Sync = self.counter.next_sync();
-        self.previous = self.current;
         self.current = Some(s.counter);
         self.feedback = [None; DRIVES];
         self.stats.syncs += 1;
         s.encode().ok()
+    }
+
+    /// `true` when `counter` belongs to one of the [`LATE_WINDOW`] SYNCs
+    /// before the current one (counters run 1..=240 and wrap to 1).
+    fn is_recent(&self, counter: u8) -> bool {
+        let (Some(cur), true) = (self.current, (1..=240).contains(&counter)) else {
+            return false;
+        };
+        let d = (cur as i32 - counter as i32).rem_euclid(240) as u64;
+        d >= 1 && d <= LATE_WINDOW && d < self.stats.syncs.max(1)
     }
 
     fn close_cycle(&mut self, now_us: u64) {

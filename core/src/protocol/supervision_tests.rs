@@ -551,7 +551,10 @@ fn intermittent_missed_cycles_fault_by_rate() {
     assert_eq!(run(5, 2000), None);
     // Every other cycle: the level grows by (4 - 2) per two cycles.
     let (fault, latency) = run(2, 2000).expect("detected");
-    assert!(matches!(fault, MasterFault::MissedCycles { .. }), "{fault:?}");
+    assert!(
+        matches!(fault, MasterFault::MissedCycles { .. }),
+        "{fault:?}"
+    );
     let rate = 0.5;
     let bound = ((cfg.missed_limit as f64 + 1.0) / (cfg.missed_weight as f64 * rate - 1.0)).ceil()
         as u64

@@ -649,7 +649,13 @@ mod tests {
         let mut rx = bus.endpoint();
         let specs = vec![
             spec(Direction::Tx, 1, FaultAction::Kill { node: 2 }),
-            spec(Direction::Tx, 1, FaultAction::Duplicate { frames: Match::Id(0x183) }),
+            spec(
+                Direction::Tx,
+                1,
+                FaultAction::Duplicate {
+                    frames: Match::Id(0x183),
+                },
+            ),
             spec(
                 Direction::Tx,
                 1,
@@ -699,7 +705,13 @@ mod tests {
                     by: Duration::from_millis(30),
                 },
             ),
-            spec(Direction::Rx, 1, FaultAction::Reorder { frames: Match::Id(0x700) }),
+            spec(
+                Direction::Rx,
+                1,
+                FaultAction::Reorder {
+                    frames: Match::Id(0x700),
+                },
+            ),
             spec(
                 Direction::Rx,
                 1,

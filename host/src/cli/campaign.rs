@@ -30,12 +30,14 @@ use crate::sim_drives::{run_sim, SimConfig};
 use clap::Args;
 use serde_json::json;
 use shoulder_core::control::{ControlLaw, FkMethod};
+use shoulder_core::distribution::null_vector;
 use shoulder_core::protocol::emcy::code;
 use shoulder_core::protocol::master::MasterConfig;
 use shoulder_core::protocol::message::Message;
 use shoulder_core::protocol::CanFrame;
 use shoulder_core::safety::{ControlFault, ErrorBudget, SAFE_STOP_CYCLES};
 use shoulder_core::trajectory::{Trajectory, ViaPoint};
+use shoulder_core::{kinematics, Pose};
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -80,6 +82,10 @@ pub enum ControlInjection {
     Nan,
     /// Every setpoint multiplied by this gain.
     Gain(f64),
+    /// This much internal force (N) added along the null space of `J^T`
+    /// (no net torque: the platform stays on its path while every
+    /// actuator is pushed into its limit).
+    Preload(f64),
 }
 
 /// How a scenario's detection bound is stated.
@@ -183,10 +189,15 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
     use Side::{Drives, Master};
     let stale = Bound::Cycles(m.stale_cycles as u64 + 1);
     let budget = ErrorBudget::new(m.error_weight, m.error_limit);
-    let per_cycle = budget.cycles_to_fault_at_one_per_cycle().unwrap_or(u16::MAX) as u64;
+    let per_cycle = budget
+        .cycles_to_fault_at_one_per_cycle()
+        .unwrap_or(u16::MAX) as u64;
     let errors = Bound::Cycles(per_cycle.max(m.stale_cycles as u64) + 1);
     let fk = Bound::Cycles(max_fk_failures as u64 + 2);
     let immediate = Bound::Cycles(1);
+    // A jump shows in the first cycle after it; noise of sigma 5 mm passes
+    // the 1 mm check with probability 0.11 per cycle: 5 cycles (p < 2e-5).
+    let jump = Bound::Cycles(5);
     // Every other cycle missed: (limit + 1) / (weight / 2 - 1) cycles.
     let half = (m.missed_limit as f64 + 1.0) / (m.missed_weight as f64 * 0.5 - 1.0).max(1e-9);
     let missed = Bound::Cycles(half.ceil() as u64 + 2);
@@ -204,13 +215,29 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
             "drive 1's feedback lost on the way to the master",
             Expect::Fault(&["feedback-stale"], stale),
         )
-        .bus(Master, Rx, at, FaultAction::Drop { frames: fb(1), every: 1 }),
+        .bus(
+            Master,
+            Rx,
+            at,
+            FaultAction::Drop {
+                frames: fb(1),
+                every: 1,
+            },
+        ),
         Scenario::new(
             "feedback-sporadic-loss",
             "one feedback frame of drive 2 in 10 lost",
             Expect::Completes,
         )
-        .bus(Master, Rx, at, FaultAction::Drop { frames: fb(2), every: 10 }),
+        .bus(
+            Master,
+            Rx,
+            at,
+            FaultAction::Drop {
+                frames: fb(2),
+                every: 10,
+            },
+        ),
         Scenario::new(
             "feedback-delayed",
             "drive 4's feedback 1.5 periods late (stale counter echo)",
@@ -339,7 +366,15 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
                 Bound::Millis(m.drive_master_timeout_ms as f64, 2),
             ),
         )
-        .bus(Master, Tx, at, FaultAction::Drop { frames: Match::Id(0x77F), every: 1 }),
+        .bus(
+            Master,
+            Tx,
+            at,
+            FaultAction::Drop {
+                frames: Match::Id(0x77F),
+                every: 1,
+            },
+        ),
         Scenario::new(
             "drive-heartbeat-lost",
             "drive 3's heartbeat lost (its feedback still arrives)",
@@ -348,7 +383,15 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
                 Bound::Millis(m.drive_timeout_ms as f64, 2),
             ),
         )
-        .bus(Drives, Tx, at, FaultAction::Drop { frames: Match::Id(0x703), every: 1 }),
+        .bus(
+            Drives,
+            Tx,
+            at,
+            FaultAction::Drop {
+                frames: Match::Id(0x703),
+                every: 1,
+            },
+        ),
         Scenario::new(
             "error-passive",
             "the master's CAN controller reports error passive",
@@ -378,7 +421,7 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
             "sensor-out-of-range",
             "leg 1's LVDT reads 2.0 m",
             SensorFault::OutOfRange { leg: 0, value: 2.0 },
-            Expect::Fault(&["fk"], fk),
+            Expect::Fault(&["sensor-jump", "fk"], fk),
         ),
         sensor(
             "sensor-inconsistent",
@@ -387,7 +430,7 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
                 leg: 2,
                 offset: 5e-3,
             },
-            Expect::Fault(&["fk"], fk),
+            Expect::Fault(&["sensor-jump", "fk"], fk),
         ),
         sensor(
             "sensor-stuck",
@@ -398,12 +441,12 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
         {
             let mut s = sensor(
                 "sensor-noise-burst",
-                "2 mm noise on leg 1 for 20 cycles",
+                "5 mm noise on leg 1 for 20 cycles",
                 SensorFault::Noise {
                     leg: 0,
-                    sigma: 2e-3,
+                    sigma: 5e-3,
                 },
-                Expect::Fault(&["fk"], fk),
+                Expect::Fault(&["sensor-jump", "fk"], jump),
             );
             s.sensor = s.sensor.map(|(f, _)| (f, Some(at + 20)));
             s
@@ -420,13 +463,15 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
         {
             let mut s = Scenario::new(
                 "saturation",
-                "controller gain fault: every setpoint x1000",
+                "controller fault: 1500 N internal force (null space), all legs at the limit",
+                // A saturated platform of 1 kg accelerates hard: the legs'
+                // speed limit (sensor-jump) may trip first.
                 Expect::Fault(
-                    &["saturation"],
+                    &["saturation", "sensor-jump"],
                     Bound::Cycles(m.saturation_cycles as u64 + 1),
                 ),
             );
-            s.control = Some(ControlInjection::Gain(1000.0));
+            s.control = Some(ControlInjection::Preload(1500.0));
             s
         },
         {
@@ -514,6 +559,17 @@ impl CycleController for ScenarioController {
             match self.inject {
                 Some(ControlInjection::Nan) => sp[1] = f64::NAN,
                 Some(ControlInjection::Gain(g)) => sp = sp.map(|f| f * g),
+                Some(ControlInjection::Preload(p)) => {
+                    if let Some(th) = self.inner.last_theta() {
+                        let g = self.inner.controller().model().geometry();
+                        let j = kinematics::jacobian_theta(g, &Pose::from_vector(&th));
+                        let n = null_vector(&j);
+                        let n = n / n.amax().max(1e-12);
+                        for i in 0..4 {
+                            sp[i] += p * n[i];
+                        }
+                    }
+                }
                 None => {}
             }
         }
@@ -601,7 +657,10 @@ impl Outcome {
     }
 }
 
-fn observer(mut ep: Box<dyn Transport>, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<Vec<TimedFrame>> {
+fn observer(
+    mut ep: Box<dyn Transport>,
+    stop: Arc<AtomicBool>,
+) -> std::thread::JoinHandle<Vec<TimedFrame>> {
     std::thread::spawn(move || {
         let mut v = Vec::new();
         loop {
@@ -739,7 +798,10 @@ pub fn run_one(
         let start = if fault.is_some() { at } else { u64::MAX };
         let mut legs = FaultyLegs::new(
             legs,
-            fault.unwrap_or(SensorFault::Offset { leg: 0, offset: 0.0 }),
+            fault.unwrap_or(SensorFault::Offset {
+                leg: 0,
+                offset: 0.0,
+            }),
             start,
             end,
             counter,
@@ -808,7 +870,8 @@ pub fn run_one(
 
 fn judge(s: &Scenario, report: &LoopReport, o: &mut Outcome) {
     if o.nan_sent > 0 {
-        o.failures.push(format!("{} malformed setpoint frames", o.nan_sent));
+        o.failures
+            .push(format!("{} malformed setpoint frames", o.nan_sent));
     }
     if o.limit_violations > 0 {
         o.failures
@@ -816,8 +879,9 @@ fn judge(s: &Scenario, report: &LoopReport, o: &mut Outcome) {
     }
     if let Some(d) = o.detected {
         if d < o.injected {
-            o.failures
-                .push(format!("fault before the injection (cycle {d}): false alarm"));
+            o.failures.push(format!(
+                "fault before the injection (cycle {d}): false alarm"
+            ));
         }
     }
     let safe_within = |o: &mut Outcome| match (o.detected, o.safe_state) {
@@ -842,9 +906,9 @@ fn judge(s: &Scenario, report: &LoopReport, o: &mut Outcome) {
             };
             match o.kind {
                 None => o.failures.push("not detected".into()),
-                Some(k) if !kinds.contains(&k) => {
-                    o.failures.push(format!("detected as {k}, expected {kinds:?}"))
-                }
+                Some(k) if !kinds.contains(&k) => o
+                    .failures
+                    .push(format!("detected as {k}, expected {kinds:?}")),
                 Some(_) => {}
             }
             if let (Some(l), Some(b)) = (o.latency(), o.bound) {
@@ -948,8 +1012,19 @@ pub fn run(params: &Params, args: &CampaignArgs, json: bool, out: &mut dyn Write
     } else {
         let mut t = format!(
             "{:<24} {:>4} {:>5} {:>4} {:>5} {:<22} {:<10} {:>5} {:>7} {:>7} {:>4} {:>4}  {}\n",
-            "scenario", "inj", "det", "lat", "bound", "detected as", "reaction", "safe", "maxF N",
-            "err rad", "NaN", "lim", "result"
+            "scenario",
+            "inj",
+            "det",
+            "lat",
+            "bound",
+            "detected as",
+            "reaction",
+            "safe",
+            "maxF N",
+            "err rad",
+            "NaN",
+            "lim",
+            "result"
         );
         for r in &rows {
             t += &format!(
