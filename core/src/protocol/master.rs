@@ -924,7 +924,7 @@ impl Master {
             return false;
         };
         let d = (cur as i32 - counter as i32).rem_euclid(240) as u64;
-        d >= 1 && d <= LATE_WINDOW && d < self.stats.syncs.max(1)
+        (1..=LATE_WINDOW).contains(&d) && d < self.stats.syncs.max(1)
     }
 
     fn close_cycle(&mut self, now_us: u64) {
