@@ -49,6 +49,11 @@ pub trait CycleController {
     fn hold_forces(&self) -> Option<[f64; 4]> {
         None
     }
+    /// `true` when the last update had to clip its forces at the limit
+    /// (counted by the master's sustained-saturation rule).
+    fn saturated(&self) -> bool {
+        false
+    }
     /// What kind of fault the last error of [`CycleController::update`] was.
     fn fault_kind(&self) -> ControlFault {
         ControlFault::Other
@@ -576,6 +581,9 @@ fn cycles(
                 return Ok(fault_end(k));
             }
         };
+        if controller.saturated() {
+            io.master.note_upstream_saturation();
+        }
         let now = io.now_us();
         let (frame, saturated) = match io.master.setpoints::<CanFrame, f64>(&sp, now) {
             Ok(r) => r,

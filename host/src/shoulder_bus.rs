@@ -112,6 +112,7 @@ pub struct Tracking {
     last_fault: ControlFault,
     rate_check: LegRateCheck<f64>,
     missed: u32,
+    saturated: bool,
 }
 
 impl Tracking {
@@ -136,6 +137,7 @@ impl Tracking {
             last_fault: ControlFault::Other,
             rate_check: LegRateCheck::new(MAX_LEG_RATE, 1e-6),
             missed: 0,
+            saturated: false,
         }
     }
 
@@ -201,6 +203,7 @@ impl CycleController for Tracking {
             ));
         }
         self.fk_fallbacks += out.status.fk_fallback as u64;
+        self.saturated = out.status.saturated;
         if !out.status.fk_fallback && out.estimate.theta.iter().all(|x| x.is_finite()) {
             self.last_theta = Some(out.estimate.theta);
         }
@@ -229,6 +232,10 @@ impl CycleController for Tracking {
 
     fn fault_kind(&self) -> ControlFault {
         self.last_fault
+    }
+
+    fn saturated(&self) -> bool {
+        self.saturated
     }
 }
 

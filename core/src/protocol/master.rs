@@ -394,6 +394,7 @@ pub struct Master {
     cycle_frames: u16,
     flooded: u8,
     saturated_run: u16,
+    upstream_saturated: bool,
     fault_cycle: Option<u64>,
 }
 
@@ -431,6 +432,7 @@ impl Master {
             cycle_frames: 0,
             flooded: 0,
             saturated_run: 0,
+            upstream_saturated: false,
             fault_cycle: None,
         }
     }
@@ -1011,9 +1013,10 @@ impl Master {
         if self.phase != Phase::Operational {
             return Err(EncodeError::FrameRejected);
         }
+        let upstream = core::mem::take(&mut self.upstream_saturated);
         match self.encode_setpoints(forces) {
             Ok((f, saturated)) => {
-                if saturated {
+                if saturated || upstream {
                     self.saturated_run = self.saturated_run.saturating_add(1);
                     let n = self.config.saturation_cycles;
                     if n > 0 && self.saturated_run >= n {
@@ -1031,6 +1034,14 @@ impl Master {
                 Err(e)
             }
         }
+    }
+
+    /// The application clipped this cycle's forces at the limit itself
+    /// (e.g. the force distribution found the torque infeasible): the next
+    /// [`Master::setpoints`] counts as saturated for the sustained
+    /// saturation rule.
+    pub fn note_upstream_saturation(&mut self) {
+        self.upstream_saturated = true;
     }
 
     /// A setpoint frame of the safe stop ([`crate::safety::SafeStop`]),

@@ -561,3 +561,22 @@ fn intermittent_missed_cycles_fault_by_rate() {
         + 2;
     assert!(latency <= bound, "{latency} > {bound}");
 }
+
+#[test]
+fn saturation_clipped_upstream_counts_too() {
+    let cfg = MasterConfig::default();
+    let mut rig = Rig::new(cfg);
+    assert!(rig.cycle(HOLD));
+    let injected = rig.cycle_no() + 1;
+    let mut at = None;
+    for _ in 0..100 {
+        // Within the limit as asked, but the application says it clipped.
+        rig.master.note_upstream_saturation();
+        if !rig.cycle([1200.0, -1200.0, 1200.0, -1200.0]) {
+            at = rig.master.fault_cycle();
+            break;
+        }
+    }
+    assert!(matches!(rig.master.fault(), Some(MasterFault::Saturation { .. })));
+    assert_eq!(at.unwrap() - injected + 1, cfg.saturation_cycles as u64);
+}

@@ -588,6 +588,10 @@ impl CycleController for ScenarioController {
     fn fault_kind(&self) -> ControlFault {
         self.inner.fault_kind()
     }
+
+    fn saturated(&self) -> bool {
+        self.inner.saturated()
+    }
 }
 
 /// One row of the table.
