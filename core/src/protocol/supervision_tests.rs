@@ -577,6 +577,9 @@ fn saturation_clipped_upstream_counts_too() {
             break;
         }
     }
-    assert!(matches!(rig.master.fault(), Some(MasterFault::Saturation { .. })));
+    assert!(matches!(
+        rig.master.fault(),
+        Some(MasterFault::Saturation { .. })
+    ));
     assert_eq!(at.unwrap() - injected + 1, cfg.saturation_cycles as u64);
 }
