@@ -90,6 +90,30 @@ pub struct LoopConfig {
     pub bring_up_timeout: f64,
 }
 
+/// The master configuration for a control rate: the defaults, with the
+/// stale-feedback rule at 10 ms but at least 5 cycles (a simulated drive
+/// on a loaded host is descheduled for several ms; the drives hold by
+/// themselves after 3 SYNCs without a setpoint in any case).
+pub fn master_config_for_rate(rate_hz: f64) -> MasterConfig {
+    let d = MasterConfig::default();
+    let ten_ms = (0.010 * rate_hz).ceil().clamp(0.0, 255.0) as u8;
+    MasterConfig {
+        stale_cycles: d.stale_cycles.max(ten_ms),
+        ..d
+    }
+}
+
+impl LoopConfig {
+    /// The defaults at `rate_hz` (see [`master_config_for_rate`]).
+    pub fn at_rate(rate_hz: f64) -> Self {
+        LoopConfig {
+            rate_hz,
+            master: master_config_for_rate(rate_hz),
+            ..LoopConfig::default()
+        }
+    }
+}
+
 impl Default for LoopConfig {
     fn default() -> Self {
         LoopConfig {

@@ -113,6 +113,7 @@ pub struct Tracking {
     rate_check: LegRateCheck<f64>,
     missed: u32,
     saturated: bool,
+    last_t: Option<f64>,
 }
 
 impl Tracking {
@@ -138,6 +139,7 @@ impl Tracking {
             rate_check: LegRateCheck::new(MAX_LEG_RATE, 1e-6),
             missed: 0,
             saturated: false,
+            last_t: None,
         }
     }
 
@@ -182,7 +184,12 @@ impl CycleController for Tracking {
         let end = self.trajectory.end_time();
         let lap = (t / end).floor().min(self.repeat as f64 - 1.0).max(0.0);
         let desired = self.trajectory.sample(t - lap * end);
-        let dt = self.controller.params().period * (self.missed as f64 + 1.0);
+        // The drives sampled at the SYNCs: the time between two samples is
+        // the time between their SYNCs (a stalled master sends a SYNC late
+        // without missing a cycle), at least the periods elapsed.
+        let periods = self.controller.params().period * (self.missed as f64 + 1.0);
+        let dt = self.last_t.map_or(periods, |l| (t - l).max(periods));
+        self.last_t = Some(t);
         self.missed = 0;
         if let Err(f) = self.rate_check.check(lengths, dt) {
             self.last_fault = f;

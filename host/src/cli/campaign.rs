@@ -942,10 +942,7 @@ fn judge(s: &Scenario, report: &LoopReport, o: &mut Outcome) {
 
 /// The loop configuration of the campaign at `rate_hz`.
 pub fn loop_config(rate_hz: f64) -> LoopConfig {
-    LoopConfig {
-        rate_hz,
-        ..LoopConfig::default()
-    }
+    LoopConfig::at_rate(rate_hz)
 }
 
 fn opt(v: Option<u64>) -> String {

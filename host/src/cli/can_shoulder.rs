@@ -229,10 +229,7 @@ pub fn run(
     }
     let mut tracking =
         Tracking::new(controller, trajectory, args.settle, args.csv.is_some()).repeat(args.repeat);
-    let config = LoopConfig {
-        rate_hz: args.rate,
-        ..LoopConfig::default()
-    };
+    let config = LoopConfig::at_rate(args.rate);
 
     let stop = Arc::new(AtomicBool::new(false));
     let stop_rec = Arc::new(AtomicBool::new(false));
