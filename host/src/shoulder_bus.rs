@@ -12,8 +12,10 @@ use shoulder_core::safety::{ControlFault, LegRateCheck};
 
 /// The fastest a leg of this machine can move (m/s): a reading that
 /// changes faster is a sensor fault ([`LegRateCheck`]). The sample
-/// trajectory needs well under 0.1 m/s.
-pub const MAX_LEG_RATE: f64 = 0.5;
+/// trajectory needs well under 0.1 m/s; the margin covers the simulated
+/// plant catching up after its thread was descheduled (up to 50 ms of
+/// motion in one sample, `PlantLegs::advance_to`).
+pub const MAX_LEG_RATE: f64 = 2.0;
 use shoulder_core::distribution::min_two_norm;
 use shoulder_core::dynamics::Dynamics;
 use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams};

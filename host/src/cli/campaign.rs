@@ -195,8 +195,9 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
     let errors = Bound::Cycles(per_cycle.max(m.stale_cycles as u64) + 1);
     let fk = Bound::Cycles(max_fk_failures as u64 + 2);
     let immediate = Bound::Cycles(1);
-    // A jump shows in the first cycle after it; noise of sigma 5 mm passes
-    // the 1 mm check with probability 0.11 per cycle: 5 cycles (p < 2e-5).
+    // A jump shows in the first cycle after it; noise of sigma 20 mm passes
+    // the 4 mm check (2 m/s at 500 Hz) with probability 0.11 per cycle:
+    // 5 cycles (p < 2e-5).
     let jump = Bound::Cycles(5);
     // Every other cycle missed: (limit + 1) / (weight / 2 - 1) cycles.
     let half = (m.missed_limit as f64 + 1.0) / (m.missed_weight as f64 * 0.5 - 1.0).max(1e-9);
@@ -441,10 +442,10 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
         {
             let mut s = sensor(
                 "sensor-noise-burst",
-                "5 mm noise on leg 1 for 20 cycles",
+                "20 mm noise on leg 1 for 20 cycles",
                 SensorFault::Noise {
                     leg: 0,
-                    sigma: 5e-3,
+                    sigma: 20e-3,
                 },
                 Expect::Fault(&["sensor-jump", "fk"], jump),
             );
