@@ -1,6 +1,7 @@
 //! Polynomial neural networks in the GMDH paradigm (Oh and Pedrycz 2002;
 //! seed 000 §IV.C): layers of partial descriptions (PDs), each a polynomial
-//! of two inputs, kept after pruning as a flat, topologically ordered list.
+//! of two inputs (the paper's) or three (Oh and Pedrycz's nodes with more
+//! inputs), kept after pruning as a flat, topologically ordered list.
 
 // Index loops mirror the formulas (rules, inputs, functions).
 #![allow(clippy::needless_range_loop)]
@@ -17,6 +18,9 @@ pub enum PdKind {
     Biquadratic,
     /// Biquadratic `+ c6 x1^3 + c7 x2^3 + c8 x1^2 x2 + c9 x1 x2^2` (10 terms).
     Bicubic,
+    /// Three inputs, full quadratic: `c0 + c1 x1 + c2 x2 + c3 x3 + c4 x1^2 +
+    /// c5 x2^2 + c6 x3^2 + c7 x1 x2 + c8 x1 x3 + c9 x2 x3` (10 terms).
+    Triquadratic,
 }
 
 impl PdKind {
@@ -26,11 +30,46 @@ impl PdKind {
             PdKind::Bilinear => 3,
             PdKind::Biquadratic => 6,
             PdKind::Bicubic => 10,
+            PdKind::Triquadratic => 10,
         }
     }
 
-    /// The monomials `[1, x1, x2, x1^2, x2^2, x1 x2, x1^3, x2^3, x1^2 x2,
-    /// x1 x2^2]` (the unused tail is zero for the lower kinds).
+    /// Number of inputs (2, or 3 for [`PdKind::Triquadratic`]).
+    pub const fn arity(self) -> usize {
+        match self {
+            PdKind::Triquadratic => 3,
+            _ => 2,
+        }
+    }
+
+    /// The monomials of the inputs `x` (`x[2]` unused by the two-input
+    /// kinds), in the order of the coefficients.
+    #[inline]
+    pub fn monomials_of<T: Real>(self, x: [T; 3]) -> [T; 10] {
+        match self {
+            PdKind::Triquadratic => {
+                let [a, b, c] = x;
+                [
+                    T::one(),
+                    a,
+                    b,
+                    c,
+                    a * a,
+                    b * b,
+                    c * c,
+                    a * b,
+                    a * c,
+                    b * c,
+                ]
+            }
+            _ => self.monomials(x[0], x[1]),
+        }
+    }
+
+    /// The monomials of a two-input kind `[1, x1, x2, x1^2, x2^2, x1 x2,
+    /// x1^3, x2^3, x1^2 x2, x1 x2^2]` (the unused tail is zero for the lower
+    /// kinds; a three-input kind gives its bicubic terms here, use
+    /// [`PdKind::monomials_of`]).
     #[inline]
     pub fn monomials<T: Real>(self, x1: T, x2: T) -> [T; 10] {
         let mut m = [T::zero(); 10];
@@ -57,6 +96,7 @@ impl PdKind {
             PdKind::Bilinear => "bilinear",
             PdKind::Biquadratic => "biquadratic",
             PdKind::Bicubic => "bicubic",
+            PdKind::Triquadratic => "triquadratic",
         }
     }
 }
@@ -64,12 +104,13 @@ impl PdKind {
 /// One partial description.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PdNode<T> {
-    /// Its two inputs: index `k < 4` is network input `k`, `k >= 4` the output
-    /// of node `k - 4` (always an earlier node).
-    pub inputs: [u8; 2],
+    /// Its inputs (the first [`PdKind::arity`] are used): index `k < n_in` is
+    /// network input `k`, `k >= n_in` the output of node `k - n_in` (always
+    /// an earlier node); `n_in` is 4 plus the engineered inputs.
+    pub inputs: [u8; 3],
     /// Its polynomial.
     pub kind: PdKind,
-    /// Coefficients of [`PdKind::monomials`] (unused ones zero).
+    /// Coefficients of [`PdKind::monomials_of`] (unused ones zero).
     pub coeffs: [T; 10],
 }
 
@@ -86,29 +127,67 @@ pub struct Pnn<T, const N: usize> {
     pub nodes: [PdNode<T>; N],
 }
 
-/// Evaluates a node list (the last node is the output) with `scratch` for
+/// An engineered network input: `bias + sum_i (linear_i x_i + square_i x_i^2)`
+/// of the four normalised lengths `x`. With the lengths' scaling folded in,
+/// this is any affine function of the squared leg lengths, for example the
+/// closed form's end-point coordinates `P1x, P1y, P2x, P2y` (see
+/// `docs/kinematics.md`), which are affine in `l_i^2`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Feature<T> {
+    /// Constant term.
+    pub bias: T,
+    /// Coefficients of `x_i`.
+    pub linear: [T; 4],
+    /// Coefficients of `x_i^2`.
+    pub square: [T; 4],
+}
+
+impl<T: Real> Feature<T> {
+    /// The feature's value at the normalised lengths `x`.
+    #[inline]
+    pub fn eval(&self, x: &[T; 4]) -> T {
+        let mut y = self.bias;
+        for i in 0..4 {
+            y += (self.linear[i] + self.square[i] * x[i]) * x[i];
+        }
+        y
+    }
+}
+
+/// Evaluates a node list on the four normalised lengths (node input
+/// `k < 4` is length `k`), see [`eval_nodes_on`].
+pub fn eval_nodes<T: Real>(nodes: &[PdNode<T>], x: &[T; 4], scratch: &mut [T]) -> T {
+    eval_nodes_on(nodes, x, scratch)
+}
+
+/// Evaluates a node list (the last node is the output) on the network
+/// inputs `inputs` (node input `k < inputs.len()` is `inputs[k]`, `k >=
+/// inputs.len()` the output of node `k - inputs.len()`), with `scratch` for
 /// the node outputs (`scratch.len() >= nodes.len()`; extra nodes are
 /// ignored). Nodes whose inputs are out of order read zero: a malformed
 /// network gives a finite value. No allocation, so the same code serves a
 /// fixed-size [`Pnn`] and a host's growable list.
-pub fn eval_nodes<T: Real>(nodes: &[PdNode<T>], x: &[T; 4], scratch: &mut [T]) -> T {
+pub fn eval_nodes_on<T: Real>(nodes: &[PdNode<T>], inputs: &[T], scratch: &mut [T]) -> T {
     let lim = T::c(NODE_LIMIT);
+    let n_in = inputs.len();
     let n_nodes = nodes.len().min(scratch.len());
     for n in 0..n_nodes {
         let node = &nodes[n];
         let read = |k: u8| -> T {
             let k = k as usize;
-            if k < 4 {
-                x[k]
-            } else if k - 4 < n {
-                scratch[k - 4]
+            if k < n_in {
+                inputs[k]
+            } else if k - n_in < n {
+                scratch[k - n_in]
             } else {
                 T::zero()
             }
         };
-        let m = node
-            .kind
-            .monomials(read(node.inputs[0]), read(node.inputs[1]));
+        let m = node.kind.monomials_of([
+            read(node.inputs[0]),
+            read(node.inputs[1]),
+            read(node.inputs[2]),
+        ]);
         let mut y = T::zero();
         for (c, v) in node.coeffs.iter().zip(m.iter()) {
             y += *c * *v;
@@ -139,9 +218,16 @@ impl<T: Real, const N: usize> Pnn<T, N> {
     }
 }
 
-/// Three PNNs, one per angle (each its own structure, as in seed 000).
+/// Most engineered inputs ([`Feature`]) a [`PnnFk`] uses; more are ignored.
+pub const MAX_FEATURES: usize = 8;
+
+/// Three PNNs, one per angle (each its own structure, as in seed 000), on
+/// the four lengths followed by `F` engineered inputs (`F = 0`: the paper's
+/// PNN on the lengths alone).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PnnFk<T, const NX: usize, const NY: usize, const NZ: usize> {
+pub struct PnnFk<T, const NX: usize, const NY: usize, const NZ: usize, const F: usize = 0> {
+    /// Engineered inputs, network inputs `4..4 + F`.
+    pub features: [Feature<T>; F],
     /// Network of theta_x.
     pub x: Pnn<T, NX>,
     /// Network of theta_y.
@@ -150,14 +236,37 @@ pub struct PnnFk<T, const NX: usize, const NY: usize, const NZ: usize> {
     pub z: Pnn<T, NZ>,
 }
 
-impl<T: Real, const NX: usize, const NY: usize, const NZ: usize> Network<T, 4, 3>
-    for PnnFk<T, NX, NY, NZ>
+impl<T: Real, const N: usize> Pnn<T, N> {
+    /// Evaluates the network on `inputs` (lengths then features), see
+    /// [`eval_nodes_on`].
+    pub fn eval_on(&self, inputs: &[T]) -> T {
+        let mut scratch = [T::zero(); N];
+        eval_nodes_on(&self.nodes, inputs, &mut scratch)
+    }
+}
+
+impl<T: Real, const NX: usize, const NY: usize, const NZ: usize, const F: usize> Network<T, 4, 3>
+    for PnnFk<T, NX, NY, NZ, F>
 {
     fn evaluate(&self, x: &[T; 4]) -> [T; 3] {
-        [self.x.eval(x), self.y.eval(x), self.z.eval(x)]
+        let mut inputs = [T::zero(); 4 + MAX_FEATURES];
+        inputs[..4].copy_from_slice(x);
+        let n = F.min(MAX_FEATURES);
+        for (v, f) in inputs[4..4 + n].iter_mut().zip(self.features.iter()) {
+            *v = f.eval(x);
+        }
+        let inputs = &inputs[..4 + n];
+        [
+            self.x.eval_on(inputs),
+            self.y.eval_on(inputs),
+            self.z.eval_on(inputs),
+        ]
     }
     fn parameter_count(&self) -> usize {
-        self.x.parameter_count() + self.y.parameter_count() + self.z.parameter_count()
+        self.x.parameter_count()
+            + self.y.parameter_count()
+            + self.z.parameter_count()
+            + 9 * F.min(MAX_FEATURES)
     }
 }
 
@@ -176,12 +285,12 @@ mod tests {
         let net = Pnn {
             nodes: [
                 PdNode {
-                    inputs: [0, 1],
+                    inputs: [0, 1, 0],
                     kind: PdKind::Biquadratic,
                     coeffs: c0,
                 },
                 PdNode {
-                    inputs: [4, 2],
+                    inputs: [4, 2, 0],
                     kind: PdKind::Bicubic,
                     coeffs: c1,
                 },
@@ -198,7 +307,7 @@ mod tests {
         c[6] = 1e300;
         let net = Pnn {
             nodes: [PdNode {
-                inputs: [0, 0],
+                inputs: [0, 0, 0],
                 kind: PdKind::Bicubic,
                 coeffs: c,
             }],

@@ -25,7 +25,7 @@ use crate::learned::metrics::ErrorStats;
 use crate::learned::mlp_train::MlpConfig;
 use crate::learned::model::{ActivationKind, Model, Network};
 use crate::learned::paper::{self, TrackingRow, TrainingRow};
-use crate::learned::pnn_train::{PdSchedule, PnnConfig};
+use crate::learned::pnn_train::{PdSchedule, PnnConfig, PnnInputs};
 use crate::learned::rbf_train::RbfConfig;
 use crate::learned::trajectory::{self, TrajectoryPoint};
 use crate::learned::{file, Progress};
@@ -152,6 +152,11 @@ pub struct TrainArgs {
     /// PNN: partial descriptions kept per layer (`rempd`, at most 15).
     #[arg(long, default_value_t = 14)]
     pub keep: usize,
+    /// PNN: network inputs: `lengths` (the paper's), `squared` (plus the
+    /// closed form's q_i, affine in l_i^2) or `planar` (plus its end-point
+    /// coordinates P1x, P1y, P2x, P2y).
+    #[arg(long, value_enum, default_value_t = PnnInputsArg::Lengths)]
+    pub pnn_inputs: PnnInputsArg,
     /// ANFIS: hybrid-learning epochs (the paper: 2).
     #[arg(long, default_value_t = AnfisConfig::default().epochs)]
     pub anfis_epochs: usize,
@@ -170,6 +175,28 @@ pub struct TrainArgs {
     pub seed: u64,
 }
 
+/// PNN network inputs (CLI form of [`PnnInputs`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PnnInputsArg {
+    /// The four leg lengths (the paper's inputs).
+    Lengths,
+    /// Lengths plus q_i = (lb^2 + rho^2 - l_i^2) / 2.
+    Squared,
+    /// Lengths plus the end-point coordinates P1x, P1y, P2x, P2y.
+    Planar,
+}
+
+impl PnnInputsArg {
+    /// The trainer's form.
+    pub fn to_inputs(self) -> PnnInputs {
+        match self {
+            PnnInputsArg::Lengths => PnnInputs::Lengths,
+            PnnInputsArg::Squared => PnnInputs::Squared,
+            PnnInputsArg::Planar => PnnInputs::Planar,
+        }
+    }
+}
+
 /// PNN partial-description polynomial (CLI form).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum PdArg {
@@ -181,6 +208,8 @@ pub enum PdArg {
     Bicubic,
     /// Biquadratic in the first layer, bicubic after.
     BiquadraticToBicubic,
+    /// Full quadratic of three inputs in every layer (not in the paper).
+    Triquadratic,
 }
 
 impl PdArg {
@@ -190,6 +219,7 @@ impl PdArg {
             PdArg::Biquadratic => PdSchedule::Biquadratic,
             PdArg::Bicubic => PdSchedule::Bicubic,
             PdArg::BiquadraticToBicubic => PdSchedule::BiquadraticToBicubic,
+            PdArg::Triquadratic => PdSchedule::Triquadratic,
         }
     }
 }
@@ -255,6 +285,7 @@ impl TrainArgs {
                     schedule: self.pd.schedule(),
                     layers: self.layers,
                     keep: self.keep,
+                    inputs: self.pnn_inputs.to_inputs(),
                 })
             }
             ModelKind::Anfis => {
@@ -771,6 +802,7 @@ fn sweep(
                         schedule,
                         layers,
                         keep,
+                        inputs: PnnInputs::Lengths,
                     }),
                     Some(row),
                 )?;

@@ -148,10 +148,22 @@ pub fn rust_source(model: &Model, scalar: Scalar, origin: &str) -> String {
                 vec_lit(scalar, bias)
             ),
         ),
-        Network::Pnn { nets, .. } => {
+        Network::Pnn { nets, features, .. } => {
+            let mut feat = String::from("[\n");
+            for f in features {
+                let _ = writeln!(
+                    feat,
+                    "            Feature {{ bias: {}, linear: {}, square: {} }},",
+                    scalar.lit(f.bias),
+                    vec_lit(scalar, &f.linear),
+                    vec_lit(scalar, &f.square)
+                );
+            }
+            feat.push_str("        ]");
             let kind = |k: &str| match k {
                 "bilinear" => "PdKind::Bilinear",
                 "biquadratic" => "PdKind::Biquadratic",
+                "triquadratic" => "PdKind::Triquadratic",
                 _ => "PdKind::Bicubic",
             };
             let net_lit = |nodes: &Vec<super::model::PnnNodeData>| -> String {
@@ -161,9 +173,10 @@ pub fn rust_source(model: &Model, scalar: Scalar, origin: &str) -> String {
                     c.resize(10, 0.0);
                     let _ = writeln!(
                         v,
-                        "                PdNode {{ inputs: [{}, {}], kind: {}, coeffs: {} }},",
-                        n.inputs[0],
-                        n.inputs[1],
+                        "                PdNode {{ inputs: [{}, {}, {}], kind: {}, coeffs: {} }},",
+                        n.inputs.first().copied().unwrap_or(0),
+                        n.inputs.get(1).copied().unwrap_or(0),
+                        n.inputs.get(2).copied().unwrap_or(0),
                         kind(&n.kind),
                         vec_lit(scalar, &c)
                     );
@@ -171,10 +184,16 @@ pub fn rust_source(model: &Model, scalar: Scalar, origin: &str) -> String {
                 v + "            ],\n        }"
             };
             (
-                "pnn::{PdKind, PdNode, Pnn, PnnFk}",
-                format!("PnnFk<{t}, {}, {}, {}>", nets[0].len(), nets[1].len(), nets[2].len()),
+                "pnn::{Feature, PdKind, PdNode, Pnn, PnnFk}",
                 format!(
-                    "PnnFk {{\n        x: {},\n        y: {},\n        z: {},\n    }}",
+                    "PnnFk<{t}, {}, {}, {}, {}>",
+                    nets[0].len(),
+                    nets[1].len(),
+                    nets[2].len(),
+                    features.len()
+                ),
+                format!(
+                    "PnnFk {{\n        features: {feat},\n        x: {},\n        y: {},\n        z: {},\n    }}",
                     net_lit(&nets[0]),
                     net_lit(&nets[1]),
                     net_lit(&nets[2])

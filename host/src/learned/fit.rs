@@ -205,8 +205,9 @@ pub fn fit(
         Learner::Pnn(cfg) => {
             let mut nets = Vec::new();
             let mut grown = Vec::new();
+            let features = pnn_train::features(cfg.inputs, geometry, &model.input, &train);
             for k in 0..3 {
-                let net = pnn_train::train_one(&train, &val, k, cfg);
+                let net = pnn_train::train_one(&train, &val, k, cfg, &features);
                 if net.nodes.is_empty() {
                     return Err(HostError::Other(format!(
                         "PNN of angle {k}: no partial description could be fitted"
@@ -229,13 +230,18 @@ pub fn fit(
             model.network = super::model::Network::Pnn {
                 schedule: cfg.schedule.as_str().to_string(),
                 nets,
+                features: features
+                    .iter()
+                    .map(super::model::PnnFeatureData::from_core)
+                    .collect(),
             };
             model.training.steps = grown.iter().copied().max().unwrap_or(0);
             model.training.notes = format!(
-                "GMDH PNN ({}), numl {}, rempd {}, layers grown {grown:?}, lengths visible to every layer",
+                "GMDH PNN ({}), numl {}, rempd {}, inputs {}, layers grown {grown:?}, network inputs visible to every layer",
                 cfg.schedule.as_str(),
                 cfg.layers,
-                cfg.keep
+                cfg.keep,
+                cfg.inputs.as_str()
             );
         }
         Learner::Anfis(cfg) => {

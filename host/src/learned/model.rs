@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use shoulder_core::learned::anfis::{Anfis, AnfisFk, BellMf};
 use shoulder_core::learned::mlp::{Activation, Dense, Mlp1, Mlp2};
 use shoulder_core::learned::normalize::Scaling;
-use shoulder_core::learned::pnn::{eval_nodes, PdKind, PdNode};
+use shoulder_core::learned::pnn::{eval_nodes_on, Feature, PdKind, PdNode};
 use shoulder_core::learned::rbf::Rbf;
 use shoulder_core::learned::{LearnedFk, LearnedStatus};
 use shoulder_core::Real;
@@ -93,6 +93,11 @@ pub enum Network {
         schedule: String,
         /// Per angle, the pruned nodes in evaluation order, output last.
         nets: Vec<Vec<PnnNodeData>>,
+        /// Engineered network inputs after the four lengths (empty: the
+        /// paper's PNN on the lengths alone). Node input `k < 4 +
+        /// features.len()` is network input `k`.
+        #[serde(default)]
+        features: Vec<PnnFeatureData>,
     },
     /// Three ANFIS networks (4 inputs, 3 bell functions each, 81 rules).
     Anfis {
@@ -101,13 +106,49 @@ pub enum Network {
     },
 }
 
+/// An engineered PNN input (see the core's [`Feature`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PnnFeatureData {
+    /// Constant term.
+    pub bias: f64,
+    /// Coefficients of the normalised lengths.
+    pub linear: [f64; 4],
+    /// Coefficients of their squares.
+    pub square: [f64; 4],
+}
+
+impl PnnFeatureData {
+    /// The core feature (scalar `T`).
+    pub fn to_core<T: Real>(&self) -> Feature<T> {
+        Feature {
+            bias: T::c(self.bias),
+            linear: self.linear.map(T::c),
+            square: self.square.map(T::c),
+        }
+    }
+    /// From a core feature.
+    pub fn from_core(f: &Feature<f64>) -> Self {
+        PnnFeatureData {
+            bias: f.bias,
+            linear: f.linear,
+            square: f.square,
+        }
+    }
+}
+
+/// Most engineered inputs a PNN model may have.
+pub const MAX_PNN_FEATURES: usize = 8;
+
 /// One partial description of a PNN.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PnnNodeData {
-    /// Inputs: `k < 4` is length `k`, `k >= 4` node `k - 4` (earlier).
-    pub inputs: [u8; 2],
-    /// `bilinear`, `biquadratic` or `bicubic`.
+    /// Inputs: `k < n_in` is network input `k` (the four lengths, then the
+    /// engineered features), `k >= n_in` node `k - n_in` (earlier); two,
+    /// or three for a `triquadratic` node.
+    pub inputs: Vec<u8>,
+    /// `bilinear`, `biquadratic`, `bicubic` or `triquadratic`.
     pub kind: String,
     /// Coefficients (3, 6 or 10).
     pub coeffs: Vec<f64>,
@@ -131,6 +172,7 @@ pub fn pd_kind(name: &str) -> Option<PdKind> {
         "bilinear" => Some(PdKind::Bilinear),
         "biquadratic" => Some(PdKind::Biquadratic),
         "bicubic" => Some(PdKind::Bicubic),
+        "triquadratic" => Some(PdKind::Triquadratic),
         _ => None,
     }
 }
@@ -143,8 +185,13 @@ impl PnnNodeData {
         for (c, v) in coeffs.iter_mut().zip(&self.coeffs) {
             *c = T::c(*v);
         }
+        if self.inputs.len() != kind.arity() {
+            return None;
+        }
+        let mut inputs = [0u8; 3];
+        inputs[..kind.arity()].copy_from_slice(&self.inputs);
         Some(PdNode {
-            inputs: self.inputs,
+            inputs,
             kind,
             coeffs,
         })
@@ -152,7 +199,7 @@ impl PnnNodeData {
     /// From a trained core node.
     pub fn from_core(n: &PdNode<f64>) -> Self {
         PnnNodeData {
-            inputs: n.inputs,
+            inputs: n.inputs[..n.kind.arity()].to_vec(),
             kind: n.kind.as_str().to_string(),
             coeffs: n.coeffs[..n.kind.terms()].to_vec(),
         }
@@ -313,12 +360,21 @@ impl Model {
             Network::Rbf {
                 spread, centres, ..
             } => format!("rbf 4-{}-3 spread {spread}", centres.len()),
-            Network::Pnn { schedule, nets } => format!(
-                "pnn {schedule} nodes {}",
+            Network::Pnn {
+                schedule,
+                nets,
+                features,
+            } => format!(
+                "pnn {schedule} nodes {}{}",
                 nets.iter()
                     .map(|n| n.len().to_string())
                     .collect::<Vec<_>>()
-                    .join("/")
+                    .join("/"),
+                if features.is_empty() {
+                    String::new()
+                } else {
+                    format!(" + {} engineered inputs", features.len())
+                }
             ),
             Network::Anfis { .. } => "anfis 4x3 bell, 81 rules x 3".to_string(),
         }
@@ -344,7 +400,9 @@ impl Model {
                 .map(|l| l.bias.len() * (l.weights.first().map_or(0, Vec::len) + 1))
                 .sum(),
             Network::Rbf { centres, .. } => centres.len() * 4 + centres.len() * 3 + 12 + 3 + 1,
-            Network::Pnn { nets, .. } => nets.iter().flatten().map(|n| n.coeffs.len()).sum(),
+            Network::Pnn { nets, features, .. } => {
+                nets.iter().flatten().map(|n| n.coeffs.len()).sum::<usize>() + 9 * features.len()
+            }
             Network::Anfis { nets } => nets.len() * (4 * 3 * 3 + 81 * 5),
         }
     }
@@ -423,10 +481,22 @@ impl Model {
                     return Err(bad("RBF weights must be 3 rows of one weight per centre"));
                 }
             }
-            Network::Pnn { nets, .. } => {
+            Network::Pnn { nets, features, .. } => {
                 if nets.len() != 3 {
                     return Err(bad("a PNN model has 3 networks"));
                 }
+                if features.len() > MAX_PNN_FEATURES {
+                    return Err(bad(format!(
+                        "a PNN has at most {MAX_PNN_FEATURES} engineered inputs"
+                    )));
+                }
+                if features
+                    .iter()
+                    .any(|f| !f.bias.is_finite() || !all_finite(&f.linear) || !all_finite(&f.square))
+                {
+                    return Err(bad("PNN engineered inputs must be finite"));
+                }
+                let n_in = 4 + features.len();
                 for (k, net) in nets.iter().enumerate() {
                     if net.is_empty() || net.len() > 250 {
                         return Err(bad(format!("PNN {k}: 1 to 250 nodes")));
@@ -444,7 +514,14 @@ impl Model {
                                 kind.terms()
                             )));
                         }
-                        if node.inputs.iter().any(|&i| i as usize >= 4 + n) {
+                        if node.inputs.len() != kind.arity() {
+                            return Err(bad(format!(
+                                "PNN {k} node {n}: a {} node has {} inputs",
+                                node.kind,
+                                kind.arity()
+                            )));
+                        }
+                        if node.inputs.iter().any(|&i| i as usize >= n_in + n) {
                             return Err(bad(format!(
                                 "PNN {k} node {n}: input refers to a later node"
                             )));
@@ -527,14 +604,16 @@ impl Model {
                 }
                 y
             }
-            Network::Pnn { nets, .. } => {
+            Network::Pnn { nets, features, .. } => {
                 let xa = [x[0], x[1], x[2], x[3]];
+                let mut inputs = xa.to_vec();
+                inputs.extend(features.iter().map(|f| f.to_core::<f64>().eval(&xa)));
                 let mut y = [0.0; 3];
                 for (k, net) in nets.iter().enumerate().take(3) {
                     let nodes: Vec<PdNode<f64>> =
                         net.iter().filter_map(PnnNodeData::to_core).collect();
                     let mut scratch = vec![0.0; nodes.len()];
-                    y[k] = eval_nodes(&nodes, &xa, &mut scratch);
+                    y[k] = eval_nodes_on(&nodes, &inputs, &mut scratch);
                 }
                 y
             }
@@ -560,7 +639,8 @@ impl Model {
     }
 
     /// The PNN node lists of this model in scalar `T` (evaluate with
-    /// `shoulder_core::learned::pnn::eval_nodes`).
+    /// `shoulder_core::learned::pnn::eval_nodes_on` on the lengths followed
+    /// by the features of [`Model::pnn_features`]).
     pub fn to_core_pnn<T: Real>(&self) -> Result<[Vec<PdNode<T>>; 3]> {
         match &self.network {
             Network::Pnn { nets, .. } if nets.len() == 3 => {
@@ -569,6 +649,15 @@ impl Model {
                 };
                 Ok([conv(&nets[0]), conv(&nets[1]), conv(&nets[2])])
             }
+            _ => Err(self.shape_error("a PNN")),
+        }
+    }
+
+    /// The engineered inputs of a PNN model (scalar `T`; empty for the
+    /// paper's PNN on the lengths).
+    pub fn pnn_features<T: Real>(&self) -> Result<Vec<Feature<T>>> {
+        match &self.network {
+            Network::Pnn { features, .. } => Ok(features.iter().map(|f| f.to_core()).collect()),
             _ => Err(self.shape_error("a PNN")),
         }
     }

@@ -11,8 +11,10 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::mlp_train::Problem;
+use super::model::ScalingData;
+use crate::params::GeometrySection;
 use nalgebra::{DMatrix, DVector};
-use shoulder_core::learned::pnn::{PdKind, PdNode, NODE_LIMIT};
+use shoulder_core::learned::pnn::{Feature, PdKind, PdNode, NODE_LIMIT};
 
 /// The polynomial schedule of a PNN (Table III's rows).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -25,6 +27,9 @@ pub enum PdSchedule {
     Bicubic,
     /// Biquadratic first layer, bicubic after ("Biquadratic to Bicubic").
     BiquadraticToBicubic,
+    /// Every layer a full quadratic of three inputs (Oh and Pedrycz's nodes
+    /// with more than two inputs; not a row of Table III).
+    Triquadratic,
 }
 
 impl PdSchedule {
@@ -36,6 +41,7 @@ impl PdSchedule {
             PdSchedule::Bicubic => PdKind::Bicubic,
             PdSchedule::BiquadraticToBicubic if layer == 0 => PdKind::Biquadratic,
             PdSchedule::BiquadraticToBicubic => PdKind::Bicubic,
+            PdSchedule::Triquadratic => PdKind::Triquadratic,
         }
     }
     /// Name as in Table III / the CLI.
@@ -45,6 +51,32 @@ impl PdSchedule {
             PdSchedule::Biquadratic => "biquadratic",
             PdSchedule::Bicubic => "bicubic",
             PdSchedule::BiquadraticToBicubic => "biquadratic-to-bicubic",
+            PdSchedule::Triquadratic => "triquadratic",
+        }
+    }
+}
+
+/// The network inputs a PNN's layers see.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PnnInputs {
+    /// The four normalised leg lengths (the paper's inputs).
+    #[default]
+    Lengths,
+    /// The lengths plus the four `q_i = (lb^2 + rho^2 - l_i^2) / 2` of the
+    /// closed form (affine in the squared lengths), each normalised.
+    Squared,
+    /// The lengths plus the closed form's end-point coordinates `P1x, P1y,
+    /// P2x, P2y` (each affine in two squared lengths), each normalised.
+    Planar,
+}
+
+impl PnnInputs {
+    /// Name as in the CLI / the model notes.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PnnInputs::Lengths => "lengths",
+            PnnInputs::Squared => "squared",
+            PnnInputs::Planar => "planar",
         }
     }
 }
@@ -58,6 +90,8 @@ pub struct PnnConfig {
     pub layers: usize,
     /// PDs kept per layer (`rempd`, up to 15).
     pub keep: usize,
+    /// Network inputs (besides the PDs of the previous layer).
+    pub inputs: PnnInputs,
 }
 
 impl Default for PnnConfig {
@@ -66,8 +100,84 @@ impl Default for PnnConfig {
             schedule: PdSchedule::Bicubic,
             layers: 10,
             keep: 14,
+            inputs: PnnInputs::Lengths,
         }
     }
+}
+
+/// The engineered inputs of `inputs` (empty for [`PnnInputs::Lengths`]),
+/// in normalised lengths `x` (`l_i = center_i + half_range_i x_i`), each
+/// rescaled so that the training data `train` spans `[-1, 1]`.
+pub fn features(
+    inputs: PnnInputs,
+    geometry: &GeometrySection,
+    scaling: &ScalingData,
+    train: &Problem,
+) -> Vec<Feature<f64>> {
+    // q_i = (k - l_i^2) / 2 with l_i = c_i + h_i x_i.
+    let h = geometry.lp - geometry.lk;
+    let k = geometry.lb * geometry.lb + geometry.ld * geometry.ld + h * h;
+    let q = |i: usize| -> Feature<f64> {
+        let (c, hr) = (scaling.center[i], scaling.half_range[i]);
+        let mut f = Feature {
+            bias: 0.5 * (k - c * c),
+            linear: [0.0; 4],
+            square: [0.0; 4],
+        };
+        f.linear[i] = -c * hr;
+        f.square[i] = -0.5 * hr * hr;
+        f
+    };
+    let comb = |a: (f64, usize), b: (f64, usize)| -> Feature<f64> {
+        let (fa, fb) = (q(a.1), q(b.1));
+        let mut f = Feature {
+            bias: a.0 * fa.bias + b.0 * fb.bias,
+            linear: [0.0; 4],
+            square: [0.0; 4],
+        };
+        for i in 0..4 {
+            f.linear[i] = a.0 * fa.linear[i] + b.0 * fb.linear[i];
+            f.square[i] = a.0 * fa.square[i] + b.0 * fb.square[i];
+        }
+        f
+    };
+    let (s, c) = (
+        geometry.lb * geometry.alpha.sin(),
+        geometry.lb * geometry.alpha.cos(),
+    );
+    let raw: Vec<Feature<f64>> = match inputs {
+        PnnInputs::Lengths => Vec::new(),
+        PnnInputs::Squared => (0..4).map(q).collect(),
+        PnnInputs::Planar => vec![
+            comb((0.5 / s, 0), (-0.5 / s, 1)),  // P1x = (q1 - q2) / 2s
+            comb((-0.5 / c, 0), (-0.5 / c, 1)), // P1y = -(q1 + q2) / 2c
+            comb((-0.5 / s, 2), (0.5 / s, 3)),  // P2x = (q4 - q3) / 2s
+            comb((0.5 / c, 2), (0.5 / c, 3)),   // P2y = (q3 + q4) / 2c
+        ],
+    };
+    raw.into_iter()
+        .map(|f| {
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for x in &train.x {
+                let v = f.eval(x);
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+            let (mid, half) = (0.5 * (lo + hi), (0.5 * (hi - lo)).max(1e-300));
+            Feature {
+                bias: (f.bias - mid) / half,
+                linear: f.linear.map(|v| v / half),
+                square: f.square.map(|v| v / half),
+            }
+        })
+        .collect()
+}
+
+/// The network inputs of sample `x`: the lengths, then the features.
+pub fn network_inputs(x: &[f64; 4], features: &[Feature<f64>]) -> Vec<f64> {
+    let mut v = x.to_vec();
+    v.extend(features.iter().map(|f| f.eval(x)));
+    v
 }
 
 /// One trained PNN (one angle), nodes in evaluation order, output last.
@@ -83,22 +193,21 @@ pub struct TrainedPnn {
     pub val_mse: f64,
 }
 
-/// A candidate node during growth: its input `k < 4` is length `k`, `k >= 4`
-/// the previous layer's survivor `k - 4`.
+/// A candidate node during growth: its inputs `k < n_in` are network
+/// inputs `k`, `k >= n_in` the previous layer's survivor `k - n_in` (the
+/// first `kind.arity()` are used).
 #[derive(Clone)]
 struct Candidate {
-    inputs: [usize; 2],
+    inputs: [usize; 3],
     coeffs: [f64; 10],
-    train: Vec<f64>,
-    val: Vec<f64>,
     val_mse: f64,
-    train_mse: f64,
 }
 
-/// A kept node of a layer: its two inputs (`k < 4` a length, `k >= 4` the
-/// previous layer's survivor `k - 4`), polynomial, coefficients, training
-/// and selection MSE.
-type Survivor = (usize, usize, PdKind, [f64; 10], f64, f64);
+/// A kept node of a layer: its inputs (`k < n_in` a network input, `k >=
+/// n_in` the previous layer's survivor `k - n_in`; the first
+/// `kind.arity()` used), polynomial, coefficients, training and selection
+/// MSE.
+type Survivor = ([usize; 3], PdKind, [f64; 10], f64, f64);
 
 fn clamp(y: f64) -> f64 {
     if y.is_finite() {
@@ -108,13 +217,14 @@ fn clamp(y: f64) -> f64 {
     }
 }
 
-/// Least-squares coefficients of one PD; `None` when singular.
-fn fit_pd(kind: PdKind, a: &[f64], b: &[f64], y: &[f64]) -> Option<[f64; 10]> {
+/// Least-squares coefficients of one PD on the input columns `cols`
+/// (`kind.arity()` of them); `None` when singular.
+fn fit_pd(kind: PdKind, cols: [&[f64]; 3], y: &[f64]) -> Option<[f64; 10]> {
     let t = kind.terms();
     let mut g = DMatrix::<f64>::zeros(t, t);
     let mut h = DVector::<f64>::zeros(t);
     for n in 0..y.len() {
-        let m = kind.monomials(a[n], b[n]);
+        let m = kind.monomials_of([cols[0][n], cols[1][n], cols[2][n]]);
         for i in 0..t {
             h[i] += m[i] * y[n];
             for j in 0..=i {
@@ -140,31 +250,58 @@ fn fit_pd(kind: PdKind, a: &[f64], b: &[f64], y: &[f64]) -> Option<[f64; 10]> {
     c.iter().all(|v| v.is_finite()).then_some(c)
 }
 
-fn eval_pd(kind: PdKind, c: &[f64; 10], a: &[f64], b: &[f64]) -> Vec<f64> {
-    a.iter()
-        .zip(b)
-        .map(|(&x1, &x2)| {
-            let m = kind.monomials(x1, x2);
+fn eval_pd(kind: PdKind, c: &[f64; 10], cols: [&[f64]; 3]) -> Vec<f64> {
+    (0..cols[0].len())
+        .map(|n| {
+            let m = kind.monomials_of([cols[0][n], cols[1][n], cols[2][n]]);
             clamp(m.iter().zip(c).map(|(m, c)| m * c).sum())
         })
         .collect()
+}
+
+/// Every set of `arity` distinct inputs out of `n_in`, as index triples
+/// (the third repeats the second for two-input PDs).
+fn combinations(n_in: usize, arity: usize) -> Vec<[usize; 3]> {
+    let mut v = Vec::new();
+    for i in 0..n_in {
+        for j in (i + 1)..n_in {
+            if arity == 2 {
+                v.push([i, j, j]);
+            } else {
+                for k in (j + 1)..n_in {
+                    v.push([i, j, k]);
+                }
+            }
+        }
+    }
+    v
 }
 
 fn mse(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len().max(1) as f64
 }
 
-/// Trains one PNN for output `k` (0..3) of the normalised problem.
-pub fn train_one(train: &Problem, val: &Problem, k: usize, cfg: &PnnConfig) -> TrainedPnn {
+/// Trains one PNN for output `k` (0..3) of the normalised problem; the
+/// network inputs are the four lengths then `features` (node input `k <
+/// 4 + features.len()` is network input `k`).
+pub fn train_one(
+    train: &Problem,
+    val: &Problem,
+    k: usize,
+    cfg: &PnnConfig,
+    features: &[Feature<f64>],
+) -> TrainedPnn {
     let yt: Vec<f64> = train.y.iter().map(|y| y[k]).collect();
     let yv: Vec<f64> = val.y.iter().map(|y| y[k]).collect();
+    let n_base = 4 + features.len();
     // Layer inputs: values on train and val.
-    let mut inputs_t: Vec<Vec<f64>> = (0..4)
-        .map(|i| train.x.iter().map(|x| x[i]).collect())
-        .collect();
-    let mut inputs_v: Vec<Vec<f64>> = (0..4)
-        .map(|i| val.x.iter().map(|x| x[i]).collect())
-        .collect();
+    let column = |p: &Problem, i: usize| -> Vec<f64> {
+        p.x.iter()
+            .map(|x| if i < 4 { x[i] } else { features[i - 4].eval(x) })
+            .collect()
+    };
+    let mut inputs_t: Vec<Vec<f64>> = (0..n_base).map(|i| column(train, i)).collect();
+    let mut inputs_v: Vec<Vec<f64>> = (0..n_base).map(|i| column(val, i)).collect();
     // layers[l] = survivors of layer l, as (inputs into layer l's inputs, kind, coeffs).
     let mut layers: Vec<Vec<Survivor>> = Vec::new();
     let mut best_val = f64::INFINITY;
@@ -173,25 +310,19 @@ pub fn train_one(train: &Problem, val: &Problem, k: usize, cfg: &PnnConfig) -> T
         let kind = cfg.schedule.kind(layer);
         let n_in = inputs_t.len();
         let mut cands: Vec<Candidate> = Vec::new();
-        for i in 0..n_in {
-            for j in (i + 1)..n_in {
-                let Some(c) = fit_pd(kind, &inputs_t[i], &inputs_t[j], &yt) else {
-                    continue;
-                };
-                let t = eval_pd(kind, &c, &inputs_t[i], &inputs_t[j]);
-                let v = eval_pd(kind, &c, &inputs_v[i], &inputs_v[j]);
-                let val_mse = mse(&v, &yv);
-                let train_mse = mse(&t, &yt);
-                if val_mse.is_finite() {
-                    cands.push(Candidate {
-                        inputs: [i, j],
-                        coeffs: c,
-                        train: t,
-                        val: v,
-                        val_mse,
-                        train_mse,
-                    });
-                }
+        for ix in combinations(n_in, kind.arity()) {
+            let ct = [&inputs_t[ix[0]][..], &inputs_t[ix[1]], &inputs_t[ix[2]]];
+            let cv = [&inputs_v[ix[0]][..], &inputs_v[ix[1]], &inputs_v[ix[2]]];
+            let Some(c) = fit_pd(kind, ct, &yt) else {
+                continue;
+            };
+            let val_mse = mse(&eval_pd(kind, &c, cv), &yv);
+            if val_mse.is_finite() {
+                cands.push(Candidate {
+                    inputs: ix,
+                    coeffs: c,
+                    val_mse,
+                });
             }
         }
         if cands.is_empty() {
@@ -200,19 +331,23 @@ pub fn train_one(train: &Problem, val: &Problem, k: usize, cfg: &PnnConfig) -> T
         cands.sort_by(|a, b| a.val_mse.total_cmp(&b.val_mse));
         cands.truncate(cfg.keep.max(2));
         let layer_best = cands[0].val_mse;
+        if std::env::var_os("PNN_DEBUG").is_some() {
+            eprintln!("angle {k} layer {layer}: best val {:.3e} worst kept {:.3e}", layer_best, cands.last().map_or(0.0, |c| c.val_mse));
+        }
+        let outputs: Vec<(Vec<f64>, Vec<f64>)> = cands
+            .iter()
+            .map(|c| {
+                let ix = c.inputs;
+                let ct = [&inputs_t[ix[0]][..], &inputs_t[ix[1]], &inputs_t[ix[2]]];
+                let cv = [&inputs_v[ix[0]][..], &inputs_v[ix[1]], &inputs_v[ix[2]]];
+                (eval_pd(kind, &c.coeffs, ct), eval_pd(kind, &c.coeffs, cv))
+            })
+            .collect();
         layers.push(
             cands
                 .iter()
-                .map(|c| {
-                    (
-                        c.inputs[0],
-                        c.inputs[1],
-                        kind,
-                        c.coeffs,
-                        c.train_mse,
-                        c.val_mse,
-                    )
-                })
+                .zip(&outputs)
+                .map(|(c, (t, _))| (c.inputs, kind, c.coeffs, mse(t, &yt), c.val_mse))
                 .collect(),
         );
         if layer_best < best_val {
@@ -224,13 +359,15 @@ pub fn train_one(train: &Problem, val: &Problem, k: usize, cfg: &PnnConfig) -> T
         }
         // Next layer's inputs: the four lengths (always available, the
         // "advanced" PNN structure of Oh and Pedrycz) then the survivors.
-        inputs_t.truncate(4);
-        inputs_v.truncate(4);
-        inputs_t.extend(cands.iter().map(|c| c.train.clone()));
-        inputs_v.extend(cands.iter().map(|c| c.val.clone()));
+        inputs_t.truncate(n_base);
+        inputs_v.truncate(n_base);
+        for (t, v) in outputs {
+            inputs_t.push(t);
+            inputs_v.push(v);
+        }
     }
     let layers_grown = layers.len();
-    prune(&layers, best_layer, best_val, layers_grown)
+    prune(&layers, best_layer, best_val, layers_grown, n_base)
 }
 
 /// Traces the output node (best of `best_layer`, index 0 after sorting)
@@ -240,6 +377,7 @@ fn prune(
     best_layer: usize,
     best_val: f64,
     layers_grown: usize,
+    n_base: usize,
 ) -> TrainedPnn {
     if layers.is_empty() {
         return TrainedPnn {
@@ -255,10 +393,10 @@ fn prune(
     for l in (1..=best_layer).rev() {
         let mut need: Vec<usize> = Vec::new();
         for &n in &used[l] {
-            let (a, b, ..) = layers[l][n];
-            for k in [a, b] {
-                if k >= 4 {
-                    need.push(k - 4);
+            let (ix, kind, ..) = layers[l][n];
+            for &k in &ix[..kind.arity()] {
+                if k >= n_base {
+                    need.push(k - n_base);
                 }
             }
         }
@@ -271,16 +409,19 @@ fn prune(
     let mut nodes = Vec::new();
     for l in 0..=best_layer {
         for &n in &used[l] {
-            let (a, b, kind, coeffs, ..) = layers[l][n];
+            let (ix, kind, coeffs, ..) = layers[l][n];
             let map = |k: usize| -> u8 {
-                if k < 4 {
+                if k < n_base {
                     k as u8
                 } else {
-                    flat[l - 1][k - 4].unwrap_or(0)
+                    flat[l - 1][k - n_base].unwrap_or(0)
                 }
             };
-            let inputs = [map(a), map(b)];
-            flat[l][n] = Some((4 + nodes.len()) as u8);
+            let mut inputs = [0u8; 3];
+            for (d, &k) in inputs.iter_mut().zip(&ix[..kind.arity()]) {
+                *d = map(k);
+            }
+            flat[l][n] = Some((n_base + nodes.len()) as u8);
             nodes.push(PdNode {
                 inputs,
                 kind,
@@ -337,8 +478,9 @@ mod tests {
             schedule: PdSchedule::Biquadratic,
             layers: 5,
             keep: 6,
+            inputs: PnnInputs::Lengths,
         };
-        let net = train_one(&train, &val, 0, &cfg);
+        let net = train_one(&train, &val, 0, &cfg, &[]);
         assert!(
             net.val_mse < 1e-3 * var,
             "val mse {} of variance {var}",
