@@ -122,9 +122,9 @@ impl<const IN: usize, const OUT: usize> FixedDense<IN, OUT> {
 }
 
 /// Accumulators stay below this (`2^62`, a factor 2 under `i64::MAX`).
-const ACC_LIMIT: i128 = 1i128 << 62;
+pub(crate) const ACC_LIMIT: i128 = 1i128 << 62;
 /// Stored values stay below this (`2^31 - 1`).
-const VALUE_LIMIT: i128 = i32::MAX as i128;
+pub(crate) const VALUE_LIMIT: i128 = i32::MAX as i128;
 
 fn check_layer<const IN: usize, const OUT: usize>(
     l: &FixedDense<IN, OUT>,

@@ -52,6 +52,7 @@
 pub mod anfis;
 pub mod fixed;
 pub mod fixed_anfis;
+pub mod fixed_mlp_n;
 pub mod mlp;
 pub mod normalize;
 pub mod pnn;

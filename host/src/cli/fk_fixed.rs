@@ -7,6 +7,7 @@ use crate::learned::model::{Model, Network};
 use crate::learned::trajectory::TrajectoryPoint;
 use shoulder_core::learned::fixed::{FixedLearnedFk, FixedNetwork};
 use shoulder_core::learned::fixed_anfis;
+use shoulder_core::learned::fixed_mlp_n::FixedMlpN;
 use shoulder_core::learned::{LearnedFk, Network as CoreNetwork};
 use shoulder_core::{kinematics, Geometry, LegLengths, Pose};
 
@@ -47,9 +48,43 @@ fn measure<N: CoreNetwork<f32, 4, 3>, F: FixedNetwork>(
     r
 }
 
-/// The integer path of `model` on `traj`. ANFIS models only from the CLI
-/// (their size is fixed); an MLP reaches it in firmware through
-/// `host fk export` and `shoulder_core::learned::fixed::quantize::mlp2`.
+/// Widest hidden layer the command line's integer MLP takes.
+pub const FIXED_MLP_CAP: usize = 64;
+
+/// The integer path of an MLP model (any shape up to [`FIXED_MLP_CAP`]
+/// units per hidden layer), range-proved; boxed (the capacity's arrays
+/// are 17 kB).
+pub fn fixed_mlp(model: &Model) -> Result<Box<FixedLearnedFk<FixedMlpN<FIXED_MLP_CAP>>>> {
+    let Network::Mlp { activation, layers } = &model.network else {
+        return Err(HostError::Other(format!(
+            "`{}` is not an MLP",
+            model.describe()
+        )));
+    };
+    let sizes = model.hidden_sizes();
+    if sizes.iter().any(|&h| h > FIXED_MLP_CAP) {
+        return Err(HostError::Other(format!(
+            "integer path: hidden layers of at most {FIXED_MLP_CAP} units (the model has {sizes:?})"
+        )));
+    }
+    let hidden = [sizes[0], sizes.get(1).copied().unwrap_or(0)];
+    let fail = |e| HostError::Other(format!("integer path: the model does not fit: {e:?}"));
+    let net = FixedMlpN::quantize(
+        activation.to_core(),
+        hidden,
+        1.0 + model.domain_margin,
+        |l, j, i| match i {
+            Some(i) => layers[l].weights[j][i],
+            None => layers[l].bias[j],
+        },
+    )
+    .map_err(fail)?;
+    let scalings = model.core_scalings::<f64>();
+    let fixed = shoulder_core::learned::fixed::quantize::with_scalings(&scalings, net).map_err(fail)?;
+    Ok(Box::new(fixed))
+}
+
+/// The integer path of `model` on `traj` (ANFIS and MLP models).
 pub fn fixed_point_report(
     model: &Model,
     g: &Geometry<f64>,
@@ -63,10 +98,15 @@ pub fn fixed_point_report(
                 .map_err(|e| HostError::Other(format!("integer path: the model does not fit: {e:?}")))?;
             Ok(measure(g, traj, &f32_model, &fixed))
         }
+        Network::Mlp { .. } => {
+            let fixed = fixed_mlp(model)?;
+            let f32_model = model.to_core_mlp_any::<f32>()?;
+            Ok(measure(g, traj, &f32_model, &*fixed))
+        }
         _ => Err(HostError::arg(
             "--fixed-point",
             format!(
-                "the command line runs the integer path of ANFIS models; `{}` reaches it through `host fk export` and `fixed::quantize::mlp2` in firmware",
+                "the integer path exists for MLP and ANFIS models, not `{}`",
                 model.describe()
             ),
         )),

@@ -335,6 +335,53 @@ pub struct Model {
     pub training: TrainingInfo,
 }
 
+/// A perceptron of any shape in scalar `T` (layers of `(weights, bias)`,
+/// hidden layers with `activation`, the last linear): the host's f32 path
+/// for models whose shape has no const-generic core type at hand. The
+/// arithmetic is the core `Mlp1`/`Mlp2`'s (same operations, same order).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MlpAny<T> {
+    /// Hidden transfer function.
+    pub activation: Activation,
+    /// `(weights[j][i], bias[j])` per layer.
+    pub layers: Vec<(Vec<Vec<T>>, Vec<T>)>,
+}
+
+impl<T: Real> shoulder_core::learned::Network<T, 4, 3> for MlpAny<T> {
+    fn evaluate(&self, x: &[T; 4]) -> [T; 3] {
+        let mut a: Vec<T> = x.to_vec();
+        let n = self.layers.len();
+        for (k, (w, b)) in self.layers.iter().enumerate() {
+            a = w
+                .iter()
+                .zip(b)
+                .map(|(row, b)| {
+                    let mut z = *b;
+                    for (wi, xi) in row.iter().zip(&a) {
+                        z += *wi * *xi;
+                    }
+                    if k + 1 < n {
+                        self.activation.apply(z)
+                    } else {
+                        z
+                    }
+                })
+                .collect();
+        }
+        let mut y = [T::zero(); 3];
+        for (d, v) in y.iter_mut().zip(a) {
+            *d = v;
+        }
+        y
+    }
+    fn parameter_count(&self) -> usize {
+        self.layers
+            .iter()
+            .map(|(w, b)| b.len() + w.iter().map(Vec::len).sum::<usize>())
+            .sum()
+    }
+}
+
 /// Widest layer a model file may have.
 pub const MAX_UNITS: usize = 256;
 
@@ -707,6 +754,35 @@ impl Model {
 
     fn shape_error(&self, want: &str) -> HostError {
         bad(format!("the model is `{}`, not {want}", self.describe()))
+    }
+
+    /// This model's scalings and limits around a placeholder network (for
+    /// quantisers that take the network separately).
+    pub fn core_scalings<T: Real>(&self) -> LearnedFk<T, ()> {
+        self.core_common(())
+    }
+
+    /// An MLP of any shape in scalar `T` behind the core's [`LearnedFk`]
+    /// (its normalisation and domain rules), evaluated by [`MlpAny`].
+    pub fn to_core_mlp_any<T: Real>(&self) -> Result<LearnedFk<T, MlpAny<T>>> {
+        match &self.network {
+            Network::Mlp { activation, layers } => Ok(self.core_common(MlpAny {
+                activation: activation.to_core(),
+                layers: layers
+                    .iter()
+                    .map(|l| {
+                        (
+                            l.weights
+                                .iter()
+                                .map(|r| r.iter().map(|v| T::c(*v)).collect())
+                                .collect(),
+                            l.bias.iter().map(|v| T::c(*v)).collect(),
+                        )
+                    })
+                    .collect(),
+            })),
+            _ => Err(self.shape_error("an MLP")),
+        }
     }
 
     /// The core's fixed-size one-hidden-layer MLP of this model; an error if
