@@ -6,7 +6,7 @@
 
 use shoulder_core::learned::fixed::{self, FixedLearnedFk, FixedNetwork};
 use shoulder_core::learned::fixed_anfis;
-use shoulder_core::learned::pnn::eval_nodes;
+use shoulder_core::learned::pnn::{eval_nodes, eval_nodes_on};
 use shoulder_core::learned::{LearnedFk, LearnedStatus, Network};
 use shoulder_core::LegLengths;
 use shoulder_host::learned::anfis_train::AnfisConfig;
@@ -14,8 +14,9 @@ use shoulder_host::learned::data::{DataConfig, Sample};
 use shoulder_host::learned::file;
 use shoulder_host::learned::fit::{self, Fitted, Learner};
 use shoulder_host::learned::mlp_train::MlpConfig;
-use shoulder_host::learned::model::Network as ModelNetwork;
-use shoulder_host::learned::pnn_train::{PdSchedule, PnnConfig};
+use shoulder_host::cli::fk_fixed;
+use shoulder_host::learned::model::{Network as ModelNetwork, PnnFeatureData};
+use shoulder_host::learned::pnn_train::{PdSchedule, PnnConfig, PnnInputs};
 use shoulder_host::params::GeometrySection;
 
 fn fit_with(learner: Learner, samples: usize, seed: u64) -> Fitted {
@@ -110,6 +111,7 @@ fn pnn_trains_round_trips_and_runs_in_f32() {
             schedule: PdSchedule::BiquadraticToBicubic,
             layers: 4,
             keep: 6,
+            inputs: PnnInputs::Lengths,
         }),
         2000,
         23,
@@ -146,6 +148,7 @@ fn damaged_pnn_and_anfis_models_are_rejected() {
             schedule: PdSchedule::Biquadratic,
             layers: 2,
             keep: 4,
+            inputs: PnnInputs::Lengths,
         }),
         600,
         24,
@@ -153,7 +156,21 @@ fn damaged_pnn_and_anfis_models_are_rejected() {
     let mut m = f.model.clone();
     if let ModelNetwork::Pnn { nets, .. } = &mut m.network {
         let n = nets[0].len() as u8;
-        nets[0][0].inputs = [0, 4 + n]; // a node that does not exist yet
+        nets[0][0].inputs = vec![0, 4 + n]; // a node that does not exist yet
+    }
+    assert!(m.validate().is_err());
+    let mut m = f.model.clone();
+    if let ModelNetwork::Pnn { nets, .. } = &mut m.network {
+        nets[0][0].inputs.push(1); // three inputs to a two-input node
+    }
+    assert!(m.validate().is_err());
+    let mut m = f.model.clone();
+    if let ModelNetwork::Pnn { features, .. } = &mut m.network {
+        features.push(PnnFeatureData {
+            bias: f64::NAN,
+            linear: [0.0; 4],
+            square: [0.0; 4],
+        });
     }
     assert!(m.validate().is_err());
     let mut m = f.model.clone();
@@ -197,4 +214,126 @@ fn damaged_pnn_and_anfis_models_are_rejected() {
     let mid = bad.len() / 2;
     bad[mid] ^= 0x55;
     assert!(file::from_bytes(&bad, "anfis.fkm").is_err());
+}
+
+/// The integer path of an MLP of a shape no const-generic type was written
+/// for (one hidden layer of 9), as `host fk eval --fixed-point` builds it:
+/// the range proof holds, the extreme `i32` lengths run without overflow
+/// (overflow checks are on in this profile's debug assertions), and the
+/// error on the test set is within 2 times the f32 path's.
+#[test]
+fn mlp_of_any_shape_runs_the_integer_path() {
+    let f = fit_with(
+        Learner::Mlp(MlpConfig {
+            hidden: vec![9],
+            epochs: 40,
+            seed: 6,
+            ..MlpConfig::default()
+        }),
+        600,
+        26,
+    );
+    let fx = fk_fixed::fixed_mlp(&f.model).expect("quantises");
+    assert_eq!(fx.check_ranges(), Ok(()));
+    let core32 = f.model.to_core_mlp1::<f32, 9>().expect("mlp1");
+    let (e32, efx, e_host) = compare(&f, &core32, &*fx);
+    eprintln!("mlp 4-9-3: f32 {e32:.3e} fixed {efx:.3e} f32-vs-f64 {e_host:.3e} rad");
+    assert!(e_host < 1e-5);
+    assert!(efx <= 2.0 * e32, "fixed {efx:e} vs f32 {e32:e}");
+    // The host's any-shape f32 network is the core's Mlp1 (same operations).
+    let any32 = f.model.to_core_mlp_any::<f32>().expect("mlp");
+    for s in f.data.test.iter().take(200) {
+        let l = LegLengths(s.lengths.map(|v| v as f32));
+        assert_eq!(any32.infer(&l), core32.infer(&l));
+    }
+    for v in [i32::MIN, -1, 0, 1, i32::MAX] {
+        for k in 0..4 {
+            let mut l = [280_000; 4];
+            l[k] = v;
+            let e = fx.infer(&l);
+            assert!(e.theta_urad.iter().all(|t| t.unsigned_abs() <= fx.output_limit_urad as u32));
+        }
+        let e = fx.infer(&[v; 4]);
+        assert!(e.theta_urad.iter().all(|t| t.unsigned_abs() <= fx.output_limit_urad as u32));
+    }
+    // Wider than the command line's capacity: a clear error, not a panic.
+    let mut wide = f.model.clone();
+    if let ModelNetwork::Mlp { layers, .. } = &mut wide.network {
+        layers[0].weights = vec![vec![0.0; 4]; fk_fixed::FIXED_MLP_CAP + 1];
+        layers[0].bias = vec![0.0; fk_fixed::FIXED_MLP_CAP + 1];
+        layers[1].weights = vec![vec![0.0; fk_fixed::FIXED_MLP_CAP + 1]; 3];
+    }
+    assert!(fk_fixed::fixed_mlp(&wide).is_err());
+}
+
+/// The `planar` engineered inputs are the closed form's end-point
+/// coordinates: each is an affine function of the true `P1x, P1y, P2x,
+/// P2y` of the pose (computed here from the rotation, independently of the
+/// squared-length formulas), and a PNN on them with three-input PDs trains,
+/// round-trips through the model file and runs in the core's f32 code.
+#[test]
+fn pnn_planar_inputs_are_the_end_point_coordinates() {
+    use shoulder_core::{kinematics, Pose};
+    let f = fit_with(
+        Learner::Pnn(PnnConfig {
+            schedule: PdSchedule::Triquadratic,
+            layers: 2,
+            keep: 4,
+            inputs: PnnInputs::Planar,
+        }),
+        900,
+        27,
+    );
+    let ModelNetwork::Pnn { features, .. } = &f.model.network else {
+        panic!("not a PNN");
+    };
+    assert_eq!(features.len(), 4);
+    let geo = GeometrySection::default();
+    let h = geo.lp - geo.lk;
+    let truth = |s: &Sample| -> [f64; 4] {
+        let r = kinematics::rotation(&Pose::new(s.theta[0], s.theta[1], s.theta[2]));
+        let p1 = r * nalgebra::Vector3::new(0.0, -geo.ld, h);
+        let p2 = r * nalgebra::Vector3::new(0.0, geo.ld, h);
+        [p1.x, p1.y, p2.x, p2.y]
+    };
+    let feat = |s: &Sample, k: usize| -> f64 {
+        let x = f.model.input.normalize(&s.lengths);
+        features[k]
+            .to_core::<f64>()
+            .eval(&[x[0], x[1], x[2], x[3]])
+    };
+    let (a, b) = (&f.data.train[0], &f.data.train[1]);
+    for k in 0..4 {
+        let gain = (feat(a, k) - feat(b, k)) / (truth(a)[k] - truth(b)[k]);
+        let off = feat(a, k) - gain * truth(a)[k];
+        for s in f.data.test.iter().take(100) {
+            let want = off + gain * truth(s)[k];
+            assert!((feat(s, k) - want).abs() < 1e-9, "feature {k}");
+        }
+    }
+    let bytes = file::to_bytes(&f.model).expect("serialises");
+    let back = file::from_bytes(&bytes, "pnn.fkm").expect("reads");
+    assert_eq!(back, f.model);
+    // f32 through the core's evaluator (lengths then features).
+    let nets32 = f.model.to_core_pnn::<f32>().expect("pnn");
+    let feats32 = f.model.pnn_features::<f32>().expect("features");
+    let mut worst = 0.0f64;
+    for s in &f.data.test {
+        let (host, status) = f.model.predict(&s.lengths);
+        if status != LearnedStatus::Ok {
+            continue;
+        }
+        let x = f.model.input.normalize(&s.lengths);
+        let x32 = [x[0] as f32, x[1] as f32, x[2] as f32, x[3] as f32];
+        let mut inputs = x32.to_vec();
+        inputs.extend(feats32.iter().map(|f| f.eval(&x32)));
+        for k in 0..3 {
+            let mut scratch = vec![0.0f32; nets32[k].len()];
+            let y = eval_nodes_on(&nets32[k], &inputs, &mut scratch) as f64;
+            let theta = f.model.output.center[k] + f.model.output.half_range[k] * y;
+            worst = worst.max((theta - host[k]).abs());
+        }
+    }
+    assert!(worst < 2e-5, "pnn f32 vs f64 {worst:e}");
+    assert!(f.test.all.mse.sqrt() < 0.05, "{:?}", f.test.all);
 }

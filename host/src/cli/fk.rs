@@ -59,7 +59,8 @@ pub enum FkCommand {
         /// built-in sample trajectory.
         #[arg(long, value_name = "CSV")]
         trajectory: Option<PathBuf>,
-        /// Also run the integer-only path (ANFIS models) beside the f32 one.
+        /// Also run the integer-only path (MLP and ANFIS models) beside the
+        /// f32 one.
         #[arg(long)]
         fixed_point: bool,
     },
@@ -83,6 +84,9 @@ pub enum FkCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// One table with every FK engine: accuracy, noise, time,
+    /// instructions, model size (see `scripts/fk-table.sh`).
+    Table(super::fk_table::TableArgs),
     /// Write a model as Rust source with `const` weights.
     Export {
         /// Model file.
@@ -689,6 +693,7 @@ pub fn run(
             epochs,
             seed,
         } => sweep(params, *model, *quick, *samples, *epochs, *seed, json)?,
+        FkCommand::Table(args) => super::fk_table::run(args, params, json)?,
     };
     write_out(out, &text)
 }

@@ -5,6 +5,7 @@ pub mod can;
 pub mod can_shoulder;
 pub mod fk;
 pub mod fk_fixed;
+pub mod fk_table;
 pub mod kin;
 pub mod robust;
 

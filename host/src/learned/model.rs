@@ -382,6 +382,45 @@ impl<T: Real> shoulder_core::learned::Network<T, 4, 3> for MlpAny<T> {
     }
 }
 
+/// A PNN model's three node lists and engineered inputs in scalar `T`,
+/// evaluated by the core's [`eval_nodes_on`] with a stack scratch (no
+/// allocation per call): the f32 path of a PNN of any structure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PnnAny<T> {
+    /// Engineered inputs after the four lengths.
+    pub features: Vec<Feature<T>>,
+    /// Node lists per angle.
+    pub nets: [Vec<PdNode<T>>; 3],
+}
+
+/// Scratch size of [`PnnAny`] (a model file has at most 250 nodes per net).
+const PNN_SCRATCH: usize = 256;
+
+impl<T: Real> shoulder_core::learned::Network<T, 4, 3> for PnnAny<T> {
+    fn evaluate(&self, x: &[T; 4]) -> [T; 3] {
+        let mut inputs = [T::zero(); 4 + MAX_PNN_FEATURES];
+        inputs[..4].copy_from_slice(x);
+        let n = self.features.len().min(MAX_PNN_FEATURES);
+        for (v, f) in inputs[4..4 + n].iter_mut().zip(&self.features) {
+            *v = f.eval(x);
+        }
+        let mut scratch = [T::zero(); PNN_SCRATCH];
+        let mut y = [T::zero(); 3];
+        for (d, net) in y.iter_mut().zip(&self.nets) {
+            *d = eval_nodes_on(net, &inputs[..4 + n], &mut scratch);
+        }
+        y
+    }
+    fn parameter_count(&self) -> usize {
+        self.nets
+            .iter()
+            .flatten()
+            .map(|n| n.kind.terms())
+            .sum::<usize>()
+            + 9 * self.features.len()
+    }
+}
+
 /// Widest layer a model file may have.
 pub const MAX_UNITS: usize = 256;
 
@@ -698,6 +737,14 @@ impl Model {
             }
             _ => Err(self.shape_error("a PNN")),
         }
+    }
+
+    /// The PNN of this model behind the core's [`LearnedFk`] (scalar `T`).
+    pub fn to_core_pnn_any<T: Real>(&self) -> Result<LearnedFk<T, PnnAny<T>>> {
+        Ok(self.core_common(PnnAny {
+            features: self.pnn_features()?,
+            nets: self.to_core_pnn()?,
+        }))
     }
 
     /// The engineered inputs of a PNN model (scalar `T`; empty for the
