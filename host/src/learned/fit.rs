@@ -206,8 +206,23 @@ pub fn fit(
             let mut nets = Vec::new();
             let mut grown = Vec::new();
             let features = pnn_train::features(cfg.inputs, geometry, &model.input, &train);
-            for k in 0..3 {
-                let net = pnn_train::train_one(&train, &val, k, cfg, &features);
+            // The three angles' networks are independent: one thread each.
+            let trained: Vec<Option<pnn_train::TrainedPnn>> = std::thread::scope(|s| {
+                let handles: Vec<_> = (0..3)
+                    .map(|k| {
+                        let (train, val, features) = (&train, &val, &features);
+                        s.spawn(move || pnn_train::train_one(train, val, k, cfg, features))
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| h.join().ok())
+                    .collect()
+            });
+            for (k, net) in trained.into_iter().enumerate() {
+                let net = net.ok_or_else(|| {
+                    HostError::Other(format!("PNN of angle {k}: the training thread failed"))
+                })?;
                 if net.nodes.is_empty() {
                     return Err(HostError::Other(format!(
                         "PNN of angle {k}: no partial description could be fitted"
