@@ -9,12 +9,12 @@ use shoulder_core::learned::fixed_anfis;
 use shoulder_core::learned::pnn::{eval_nodes, eval_nodes_on};
 use shoulder_core::learned::{LearnedFk, LearnedStatus, Network};
 use shoulder_core::LegLengths;
+use shoulder_host::cli::fk_fixed;
 use shoulder_host::learned::anfis_train::AnfisConfig;
 use shoulder_host::learned::data::{DataConfig, Sample};
 use shoulder_host::learned::file;
 use shoulder_host::learned::fit::{self, Fitted, Learner};
 use shoulder_host::learned::mlp_train::MlpConfig;
-use shoulder_host::cli::fk_fixed;
 use shoulder_host::learned::model::{Network as ModelNetwork, PnnFeatureData};
 use shoulder_host::learned::pnn_train::{PdSchedule, PnnConfig, PnnInputs};
 use shoulder_host::params::GeometrySection;
@@ -251,10 +251,16 @@ fn mlp_of_any_shape_runs_the_integer_path() {
             let mut l = [280_000; 4];
             l[k] = v;
             let e = fx.infer(&l);
-            assert!(e.theta_urad.iter().all(|t| t.unsigned_abs() <= fx.output_limit_urad as u32));
+            assert!(e
+                .theta_urad
+                .iter()
+                .all(|t| t.unsigned_abs() <= fx.output_limit_urad as u32));
         }
         let e = fx.infer(&[v; 4]);
-        assert!(e.theta_urad.iter().all(|t| t.unsigned_abs() <= fx.output_limit_urad as u32));
+        assert!(e
+            .theta_urad
+            .iter()
+            .all(|t| t.unsigned_abs() <= fx.output_limit_urad as u32));
     }
     // Wider than the command line's capacity: a clear error, not a panic.
     let mut wide = f.model.clone();
@@ -298,9 +304,7 @@ fn pnn_planar_inputs_are_the_end_point_coordinates() {
     };
     let feat = |s: &Sample, k: usize| -> f64 {
         let x = f.model.input.normalize(&s.lengths);
-        features[k]
-            .to_core::<f64>()
-            .eval(&[x[0], x[1], x[2], x[3]])
+        features[k].to_core::<f64>().eval(&[x[0], x[1], x[2], x[3]])
     };
     let (a, b) = (&f.data.train[0], &f.data.train[1]);
     for k in 0..4 {

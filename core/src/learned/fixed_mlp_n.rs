@@ -78,7 +78,11 @@ fn check<const W: usize>(
 impl<const CAP: usize> FixedMlpN<CAP> {
     /// A network of the given shape with every weight zero; an error if a
     /// width is 0 (first layer) or above `CAP`.
-    pub fn zeros(activation: Activation, hidden: [usize; 2], frac: u32) -> Result<Self, RangeError> {
+    pub fn zeros(
+        activation: Activation,
+        hidden: [usize; 2],
+        frac: u32,
+    ) -> Result<Self, RangeError> {
         if hidden[0] == 0 || hidden[0] > CAP || hidden[1] > CAP {
             return Err(RangeError::Layer { layer: 0 });
         }
@@ -239,7 +243,11 @@ mod tests {
         let mut r = lcg(3);
         let w: Vec<Vec<Vec<f64>>> = [(7, 4), (5, 7), (3, 5)]
             .iter()
-            .map(|&(o, i)| (0..o).map(|_| (0..=i).map(|_| 1.5 * r()).collect()).collect())
+            .map(|&(o, i)| {
+                (0..o)
+                    .map(|_| (0..=i).map(|_| 1.5 * r()).collect())
+                    .collect()
+            })
             .collect();
         let param = |l: usize, j: usize, i: Option<usize>| -> f64 {
             let row = &w[l][j];
@@ -308,10 +316,7 @@ mod tests {
     fn range_proof_rejects_what_could_overflow() {
         let mut n = FixedMlpN::<4>::zeros(Activation::Tanh, [2, 0], 24).expect("shape");
         n.w1[0] = [i32::MAX; 4];
-        assert_eq!(
-            n.check_ranges(1 << 24),
-            Err(RangeError::Layer { layer: 0 })
-        );
+        assert_eq!(n.check_ranges(1 << 24), Err(RangeError::Layer { layer: 0 }));
         assert!(FixedMlpN::<4>::zeros(Activation::Tanh, [5, 0], 24).is_err());
         assert!(FixedMlpN::<4>::zeros(Activation::Tanh, [0, 2], 24).is_err());
     }

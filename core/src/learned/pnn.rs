@@ -49,18 +49,7 @@ impl PdKind {
         match self {
             PdKind::Triquadratic => {
                 let [a, b, c] = x;
-                [
-                    T::one(),
-                    a,
-                    b,
-                    c,
-                    a * a,
-                    b * b,
-                    c * c,
-                    a * b,
-                    a * c,
-                    b * c,
-                ]
+                [T::one(), a, b, c, a * a, b * b, c * c, a * b, a * c, b * c]
             }
             _ => self.monomials(x[0], x[1]),
         }

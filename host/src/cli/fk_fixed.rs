@@ -80,7 +80,8 @@ pub fn fixed_mlp(model: &Model) -> Result<Box<FixedLearnedFk<FixedMlpN<FIXED_MLP
     )
     .map_err(fail)?;
     let scalings = model.core_scalings::<f64>();
-    let fixed = shoulder_core::learned::fixed::quantize::with_scalings(&scalings, net).map_err(fail)?;
+    let fixed =
+        shoulder_core::learned::fixed::quantize::with_scalings(&scalings, net).map_err(fail)?;
     Ok(Box::new(fixed))
 }
 
@@ -94,8 +95,9 @@ pub fn fixed_point_report(
         Network::Anfis { .. } => {
             let f32_model = model.to_core_anfis::<f32>()?;
             let f64_model = model.to_core_anfis::<f64>()?;
-            let fixed = fixed_anfis::quantize::anfis(&f64_model)
-                .map_err(|e| HostError::Other(format!("integer path: the model does not fit: {e:?}")))?;
+            let fixed = fixed_anfis::quantize::anfis(&f64_model).map_err(|e| {
+                HostError::Other(format!("integer path: the model does not fit: {e:?}"))
+            })?;
             Ok(measure(g, traj, &f32_model, &fixed))
         }
         Network::Mlp { .. } => {

@@ -148,7 +148,7 @@ fn engines(dir: &Path, params: &Params, only: Option<&str>) -> Result<Vec<Engine
     let want = |id: &str| only.map_or(true, |o| o == id);
     let mut v: Vec<Engine> = Vec::new();
     if want("closed_form") {
-        let g = g32.clone();
+        let g = g32;
         v.push(Engine {
             id: "closed_form",
             label: "closed form (f32)".into(),
@@ -161,7 +161,7 @@ fn engines(dir: &Path, params: &Params, only: Option<&str>) -> Result<Vec<Engine
         });
     }
     if want("least_squares") {
-        let g = g32.clone();
+        let g = g32;
         let mut prev = Pose::<f32>::home();
         v.push(Engine {
             id: "least_squares",
@@ -196,7 +196,8 @@ fn engines(dir: &Path, params: &Params, only: Option<&str>) -> Result<Vec<Engine
         }
         if want("mlp_fixed") {
             let run = if m.hidden_sizes() == [12, 15] {
-                let f = fixed::quantize::mlp2(&m.to_core_mlp2::<f64, 12, 15>()?).map_err(fixed_err)?;
+                let f =
+                    fixed::quantize::mlp2(&m.to_core_mlp2::<f64, 12, 15>()?).map_err(fixed_err)?;
                 integer(Box::new(f))
             } else {
                 integer(super::fk_fixed::fixed_mlp(&m)?)
@@ -212,10 +213,13 @@ fn engines(dir: &Path, params: &Params, only: Option<&str>) -> Result<Vec<Engine
         for (id, k) in [("refined_1", 1u8), ("refined_2", 2u8)] {
             if want(id) {
                 let net = mlp_f32(&m)?;
-                let g = g32.clone();
+                let g = g32;
                 v.push(Engine {
                     id,
-                    label: format!("{desc} + {k} Gauss-Newton step{} (f32)", if k > 1 { "s" } else { "" }),
+                    label: format!(
+                        "{desc} + {k} Gauss-Newton step{} (f32)",
+                        if k > 1 { "s" } else { "" }
+                    ),
                     integer: false,
                     bytes,
                     run: Box::new(move |i| match i {
@@ -380,7 +384,11 @@ fn read_instructions(path: &Path) -> Result<Vec<(String, u64)>> {
             continue;
         }
         let mut it = line.split_whitespace();
-        match (it.next(), it.next().and_then(|c| c.parse::<u64>().ok()), it.next()) {
+        match (
+            it.next(),
+            it.next().and_then(|c| c.parse::<u64>().ok()),
+            it.next(),
+        ) {
             (Some(id), Some(c), None) => v.push((id.to_string(), c)),
             _ => {
                 return Err(HostError::Other(format!(
@@ -450,8 +458,10 @@ pub fn run(args: &TableArgs, params: &Params, json: bool) -> Result<String> {
                 })
             })
             .collect();
-        return Ok(json!({ "rows": v, "noise_reps": args.noise_reps, "seed": args.seed }).to_string()
-            + "\n");
+        return Ok(
+            json!({ "rows": v, "noise_reps": args.noise_reps, "seed": args.seed }).to_string()
+                + "\n",
+        );
     }
     let mut s = String::new();
     let _ = writeln!(

@@ -214,10 +214,7 @@ pub fn fit(
                         s.spawn(move || pnn_train::train_one(train, val, k, cfg, features))
                     })
                     .collect();
-                handles
-                    .into_iter()
-                    .map(|h| h.join().ok())
-                    .collect()
+                handles.into_iter().map(|h| h.join().ok()).collect()
             });
             for (k, net) in trained.into_iter().enumerate() {
                 let net = net.ok_or_else(|| {

@@ -576,10 +576,9 @@ impl Model {
                         "a PNN has at most {MAX_PNN_FEATURES} engineered inputs"
                     )));
                 }
-                if features
-                    .iter()
-                    .any(|f| !f.bias.is_finite() || !all_finite(&f.linear) || !all_finite(&f.square))
-                {
+                if features.iter().any(|f| {
+                    !f.bias.is_finite() || !all_finite(&f.linear) || !all_finite(&f.square)
+                }) {
                     return Err(bad("PNN engineered inputs must be finite"));
                 }
                 let n_in = 4 + features.len();
