@@ -341,3 +341,184 @@ fn pnn_planar_inputs_are_the_end_point_coordinates() {
     assert!(worst < 2e-5, "pnn f32 vs f64 {worst:e}");
     assert!(f.test.all.mse.sqrt() < 0.05, "{:?}", f.test.all);
 }
+
+fn cli(args: &[&str]) -> Result<String, String> {
+    use clap::Parser;
+    let cli = shoulder_host::cli::Cli::try_parse_from(
+        std::iter::once("host").chain(args.iter().copied()),
+    )
+    .map_err(|e| e.to_string())?;
+    let mut out = Vec::new();
+    shoulder_host::cli::run(&cli, &mut out).map_err(|e| e.to_string())?;
+    Ok(String::from_utf8(out).expect("utf-8"))
+}
+
+/// `host fk table` on small models trained through the CLI: every engine
+/// has a row; the closed form is exact to f32 (independent truth: the
+/// trajectory's own angles), its 10 um noise row is the mechanism's
+/// sensitivity (between 1e-5 and 1e-3 rad RMS), sizes are 4 bytes per
+/// parameter; `--count` runs one engine; bad inputs are clear errors. Also
+/// `fk eval --fixed-point` on an MLP.
+#[test]
+fn cli_table_has_every_engine() {
+    let dir = std::env::temp_dir().join(format!("shoulder-fk-table-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp dir");
+    let d = dir.to_str().expect("utf-8 path");
+    let train = |file: &str, args: &[&str]| {
+        let out = dir.join(file);
+        let mut a = vec!["fk", "train", "--out", out.to_str().expect("path")];
+        a.extend_from_slice(args);
+        cli(&a).expect("trains");
+    };
+    train(
+        "mlp2.fkm",
+        &[
+            "--model",
+            "mlp",
+            "--hidden",
+            "4",
+            "--epochs",
+            "5",
+            "--samples",
+            "200",
+        ],
+    );
+    train(
+        "rbf.fkm",
+        &[
+            "--model",
+            "rbf",
+            "--centres",
+            "8",
+            "--candidates",
+            "60",
+            "--spread",
+            "0.5",
+            "--samples",
+            "200",
+        ],
+    );
+    train(
+        "pnn.fkm",
+        &[
+            "--model",
+            "pnn",
+            "--layers",
+            "2",
+            "--keep",
+            "3",
+            "--samples",
+            "300",
+        ],
+    );
+    train(
+        "anfis.fkm",
+        &[
+            "--model",
+            "anfis",
+            "--anfis-epochs",
+            "1",
+            "--samples",
+            "200",
+        ],
+    );
+    let v: serde_json::Value = serde_json::from_str(
+        &cli(&["fk", "table", "--models", d, "--noise-reps", "1", "--json"]).expect("table"),
+    )
+    .expect("json");
+    let rows = v["rows"].as_array().expect("rows");
+    let ids: Vec<&str> = rows.iter().filter_map(|r| r["engine"].as_str()).collect();
+    assert_eq!(
+        ids,
+        [
+            "closed_form",
+            "least_squares",
+            "mlp",
+            "mlp_fixed",
+            "refined_1",
+            "refined_2",
+            "rbf",
+            "pnn",
+            "anfis",
+            "anfis_fixed"
+        ]
+    );
+    let cf = &rows[0];
+    assert!(cf["emax"].as_f64().expect("emax") < 1e-5, "{cf}");
+    let n10 = cf["rms_noise_10um"].as_f64().expect("rms");
+    assert!((1e-5..1e-3).contains(&n10), "{cf}");
+    // Refinement improves the tiny MLP by far (Gauss-Newton from its estimate).
+    let mlp_emax = rows[2]["emax"].as_f64().expect("emax");
+    assert!(
+        rows[5]["emax"].as_f64().expect("emax") < 0.1 * mlp_emax,
+        "{}",
+        rows[5]
+    );
+    assert_eq!(rows[2]["weight_bytes"], 4 * (4 * 4 + 4 + 4 * 3 + 3));
+    assert!(rows
+        .iter()
+        .all(|r| r["ns_per_call"].as_f64().is_some_and(|t| t > 0.0)));
+    let out = cli(&[
+        "fk",
+        "table",
+        "--models",
+        d,
+        "--count",
+        "mlp_fixed",
+        "--calls",
+        "10",
+    ])
+    .expect("count");
+    assert!(out.starts_with("mlp_fixed: 10 calls"), "{out}");
+    let err = cli(&["fk", "table", "--models", d, "--count", "bogus"]).expect_err("unknown");
+    assert!(err.contains("unknown engine"), "{err}");
+    let bad = dir.join("counts.txt");
+    std::fs::write(&bad, "mlp 12\nrbf twelve\n").expect("write");
+    let err = cli(&[
+        "fk",
+        "table",
+        "--models",
+        d,
+        "--instructions",
+        bad.to_str().expect("p"),
+    ])
+    .expect_err("bad line");
+    assert!(err.contains(":2:"), "{err}");
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).expect("dir");
+    assert!(cli(&["fk", "table", "--models", empty.to_str().expect("p")]).is_err());
+    let m = dir.join("mlp2.fkm");
+    let v: serde_json::Value = serde_json::from_str(
+        cli(&[
+            "fk",
+            "eval",
+            "--model",
+            m.to_str().expect("p"),
+            "--fixed-point",
+            "--json",
+        ])
+        .expect("eval")
+        .lines()
+        .last()
+        .expect("line"),
+    )
+    .expect("json");
+    let fx = &v["fixed_point"];
+    for k in 0..3 {
+        let (a, b) = (
+            fx["emax_f32"][k].as_f64().expect("f32"),
+            fx["emax_fixed"][k].as_f64().expect("fx"),
+        );
+        assert!(b <= 2.0 * a, "{fx}");
+    }
+    let p = dir.join("pnn.fkm");
+    assert!(cli(&[
+        "fk",
+        "eval",
+        "--model",
+        p.to_str().expect("p"),
+        "--fixed-point"
+    ])
+    .is_err());
+    let _ = std::fs::remove_dir_all(&dir);
+}

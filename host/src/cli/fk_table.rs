@@ -239,17 +239,23 @@ fn engines(dir: &Path, params: &Params, only: Option<&str>) -> Result<Vec<Engine
             Network::Rbf { centres, .. } if centres.len() == 400 => {
                 learned(m.to_core_rbf::<f32, 400>()?)
             }
+            // Other sizes (no const type at hand): the host's f64 inference,
+            // labelled as such.
             _ => {
-                return Err(HostError::Other(format!(
-                    "{}: the table's RBF has 400 centres (scripts/fk-table.sh), not `{}`",
-                    dir.join("rbf.fkm").display(),
-                    m.describe()
-                )))
+                let host = m.clone();
+                Box::new(move |i: &Input| match i {
+                    Input::F32(l) => host.predict(&l.0.map(|v| v as f64)).0,
+                    Input::Um(_) => [f64::NAN; 3],
+                }) as Run
             }
+        };
+        let precision = match &m.network {
+            Network::Rbf { centres, .. } if centres.len() == 400 => "f32",
+            _ => "host f64",
         };
         v.push(Engine {
             id: "rbf",
-            label: format!("{} (f32)", m.describe()),
+            label: format!("{} ({precision})", m.describe()),
             integer: false,
             bytes: 4 * m.parameter_count(),
             run,
