@@ -262,8 +262,8 @@ fn engines(dir: &Path, params: &Params, only: Option<&str>) -> Result<Vec<Engine
         });
     }
     for (id, file, what) in [
-        ("pnn", "pnn.fkm", "paper's inputs"),
-        ("pnn_improved", "pnn_improved.fkm", "engineered inputs"),
+        ("pnn", "pnn.fkm", "paper's inputs, "),
+        ("pnn_improved", "pnn_improved.fkm", ""),
     ] {
         if !want(id) || (id == "pnn_improved" && !dir.join(file).exists() && only.is_none()) {
             continue;
@@ -276,7 +276,7 @@ fn engines(dir: &Path, params: &Params, only: Option<&str>) -> Result<Vec<Engine
         };
         v.push(Engine {
             id,
-            label: format!("{} ({what}, f32)", m.describe()),
+            label: format!("{} ({what}f32)", m.describe()),
             integer: false,
             bytes: 4 * m.parameter_count() + nodes,
             run: learned(m.to_core_pnn_any::<f32>()?),
