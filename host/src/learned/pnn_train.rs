@@ -331,13 +331,10 @@ pub fn train_one(
         cands.sort_by(|a, b| a.val_mse.total_cmp(&b.val_mse));
         cands.truncate(cfg.keep.max(2));
         let layer_best = cands[0].val_mse;
-        if std::env::var_os("PNN_DEBUG").is_some() {
-            eprintln!(
-                "angle {k} layer {layer}: best val {:.3e} worst kept {:.3e}",
-                layer_best,
-                cands.last().map_or(0.0, |c| c.val_mse)
-            );
-        }
+        log::debug!(
+            "pnn angle {k} layer {layer}: best selection mse {layer_best:.3e}, worst kept {:.3e}",
+            cands.last().map_or(0.0, |c| c.val_mse)
+        );
         let outputs: Vec<(Vec<f64>, Vec<f64>)> = cands
             .iter()
             .map(|c| {
