@@ -55,11 +55,12 @@ impl PlantLegs {
 
 impl Legs for PlantLegs {
     fn advance_to(&mut self, t: f64, commands: &[f64; 4]) {
-        let steps = ((t - self.plant.state().time) / self.dt).floor();
+        // The caller's time is a multiple of the step computed in floating
+        // point: round, don't truncate 0.9999999 steps to none.
+        let steps = ((t - self.plant.state().time) / self.dt + 1e-6).floor();
         if steps >= 1.0 {
-            // Cap a stall (a descheduled thread) at 50 ms of simulated time
-            // per call: the plant then lags the wall clock instead of
-            // integrating a huge step.
+            // Cap a stall at 50 ms of simulated time per call (the sim loop
+            // asks for one step at a time; this guards other callers).
             let n = steps.min(0.05 / self.dt) as u32;
             self.plant.advance(&ForceSetpoints(*commands), n);
             let th = self.theta();

@@ -7,7 +7,7 @@
 //! hydraulic axis with blocked valve ports does.
 
 use crate::can::{Received, Transport};
-use crate::error::Result;
+use crate::error::{HostError, Result};
 use shoulder_core::protocol::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample};
 use shoulder_core::protocol::{CanFrame, NodeId};
 use std::time::{Duration, Instant};
@@ -45,6 +45,9 @@ pub struct HoldLaw {
     pub stiffness: f64,
     /// Damping (N s/m).
     pub damping: f64,
+    /// Time constant of the low-pass on the differentiated leg length the
+    /// damping acts on (s).
+    pub rate_filter: f64,
 }
 
 impl Default for HoldLaw {
@@ -52,6 +55,7 @@ impl Default for HoldLaw {
         HoldLaw {
             stiffness: 1.0e3,
             damping: 20.0,
+            rate_filter: 1e-3,
         }
     }
 }
@@ -59,9 +63,22 @@ impl Default for HoldLaw {
 /// Simulation options.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimConfig {
-    /// Plant step in real time (s): the plant is brought up to the wall
-    /// clock at least this often.
-    pub tick: f64,
+    /// Plant step (s): the plant is integrated in steps of this size and
+    /// every drive's command (a setpoint, or its hold law) is evaluated once
+    /// per step, as a drive's local force loop would. Default 1e-4 s, the
+    /// plant's default integration step (`[plant] dt`).
+    pub step: f64,
+    /// At most this many plant steps between two reads of the bus: a plant
+    /// that fell behind the wall clock catches up in bounded batches, and
+    /// the bus is drained between them. Default 10 (1 ms of plant time).
+    pub max_batch: u32,
+    /// The plant may lag the wall clock by at most this much (s). When the
+    /// machine cannot integrate in real time (a descheduled thread, an
+    /// emulated CPU), the lag beyond this bound is dropped: the plant
+    /// slips, i.e. its time falls behind the wall clock, instead of
+    /// integrating a long stretch without reading the bus. Every slip is
+    /// counted in [`SimReport`]. Default 20 ms.
+    pub max_lag: f64,
     /// Stop after this long (s); `None`: until the bus closes.
     pub duration: Option<f64>,
     /// Hold law.
@@ -73,7 +90,9 @@ pub struct SimConfig {
 impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
-            tick: 2e-4,
+            step: 1e-4,
+            max_batch: 10,
+            max_lag: 0.02,
             duration: None,
             hold: HoldLaw::default(),
             force_limit: 1200.0,
@@ -81,18 +100,67 @@ impl Default for SimConfig {
     }
 }
 
+impl SimConfig {
+    /// Checks every value (a clear message naming the field).
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if !(self.step.is_finite() && (1e-6..=1e-2).contains(&self.step)) {
+            return Err(format!(
+                "plant step {} s is not in [1e-6, 1e-2] s",
+                self.step
+            ));
+        }
+        if !(1..=10_000).contains(&self.max_batch) {
+            return Err(format!("max_batch {} is not in 1..=10000", self.max_batch));
+        }
+        if !(self.max_lag.is_finite() && self.max_lag >= self.step && self.max_lag <= 1.0) {
+            return Err(format!("max_lag {} s is not in [step, 1] s", self.max_lag));
+        }
+        if let Some(d) = self.duration {
+            if !(d.is_finite() && d > 0.0) {
+                return Err(format!("duration {d} s is not positive"));
+            }
+        }
+        let h = &self.hold;
+        if !(h.stiffness.is_finite()
+            && h.stiffness >= 0.0
+            && h.damping.is_finite()
+            && h.damping >= 0.0
+            && h.rate_filter.is_finite()
+            && h.rate_filter >= 0.0)
+        {
+            return Err("hold law gains must be finite and not negative".into());
+        }
+        if !(self.force_limit.is_finite() && self.force_limit > 0.0) {
+            return Err(format!(
+                "force limit {} N is not positive",
+                self.force_limit
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// What the simulation did.
 #[derive(Debug, Clone, Default)]
 pub struct SimReport {
-    /// Simulated (= real) time (s).
+    /// Wall time of the simulation (s).
     pub seconds: f64,
+    /// Plant steps integrated.
+    pub steps: u64,
+    /// Plant time dropped because the plant could not keep up with the
+    /// wall clock (s); 0 when it kept real time throughout.
+    pub slipped_s: f64,
+    /// Times the plant slipped.
+    pub slips: u64,
+    /// Largest lag of the plant behind the wall clock before a catch-up (s).
+    pub max_lag_s: f64,
     /// Frames received.
     pub frames_in: u64,
     /// Frames sent.
     pub frames_out: u64,
     /// Frames for a drive that did not decode.
     pub decode_errors: u64,
-    /// Drive-cycles spent holding while operational.
+    /// Drive-steps spent holding (one per drive per plant step).
     pub hold_ticks: u64,
     /// Final leg lengths.
     pub lengths: [f64; 4],
@@ -103,14 +171,62 @@ struct Drive {
     hold_at: Option<(f64, f64)>,
 }
 
+/// The sensors as the drives see them now, and the leg rates their hold
+/// law damps with (filtered differences of the LVDT readings).
+struct Readings {
+    lengths: [f64; 4],
+    forces: [f64; 4],
+    rates: [f64; 4],
+}
+
+/// Feeds one received frame to every drive and sends their answers; a new
+/// setpoint takes effect at the next plant step.
+fn deliver(
+    drives: &mut [Drive],
+    bus: &mut dyn Transport,
+    frame: &CanFrame,
+    now_us: u64,
+    s: &Readings,
+    report: &mut SimReport,
+) -> Result<()> {
+    report.frames_in += 1;
+    for (i, d) in drives.iter_mut().enumerate() {
+        let sample = DriveSample {
+            position_m: s.lengths[i],
+            force_n: s.forces[i],
+        };
+        let r = d.node.on_frame(frame, now_us, &sample);
+        if r.error.is_some() {
+            report.decode_errors += 1;
+        }
+        for g in &r.frames {
+            bus.send(g)?;
+            report.frames_out += 1;
+        }
+    }
+    Ok(())
+}
+
 /// Runs four drives (nodes 1..=4) around `legs` until `config.duration`
 /// passes or `stop()` says so.
+///
+/// Each pass of the loop drains the bus without waiting (every frame is
+/// handled as soon as it is seen, with the sensors of the latest plant
+/// step), polls the drives (heartbeats, timeouts), then integrates the
+/// plant up to the wall clock in at most [`SimConfig::max_batch`] steps,
+/// evaluating every drive's command at each step. Once the plant has caught
+/// up, it waits on the bus until the next step is due. A plant that lags
+/// more than [`SimConfig::max_lag`] slips (see there). A plant that
+/// diverges (non-finite state) ends the simulation with an error.
 pub fn run_sim(
     bus: &mut dyn Transport,
     legs: &mut dyn Legs,
     config: &SimConfig,
     mut stop: impl FnMut() -> bool,
 ) -> Result<SimReport> {
+    config
+        .validate()
+        .map_err(|e| HostError::Other(format!("simulation: {e}")))?;
     let mut drives: Vec<Drive> = (1..=4u8)
         .filter_map(NodeId::new)
         .map(|n| Drive {
@@ -119,92 +235,123 @@ pub fn run_sim(
         })
         .collect();
     let mut report = SimReport::default();
-    let epoch = Instant::now();
-    let tick = Duration::from_secs_f64(config.tick.clamp(1e-5, 1e-2));
-    let (mut lengths, _) = legs.sensors();
-    let mut prev_lengths = lengths;
-    let mut rates = [0.0f64; 4];
-    let mut last_t = 0.0;
+    let h = config.step;
+    // Low-pass of the differentiated LVDT: alpha = h / (tau + h).
+    let alpha = h / (config.hold.rate_filter + h);
+    let (lengths, forces) = legs.sensors();
+    let mut s = Readings {
+        lengths,
+        forces,
+        rates: [0.0; 4],
+    };
     let mut commands = [0.0f64; 4];
+    let mut slipped = 0.0f64;
+    let epoch = Instant::now();
     loop {
-        let t = epoch.elapsed().as_secs_f64();
-        if config.duration.is_some_and(|d| t >= d) || stop() || !legs.healthy() {
+        let wall = epoch.elapsed().as_secs_f64();
+        if config.duration.is_some_and(|d| wall >= d) || stop() {
             break;
         }
-        let now_us = (t * 1e6) as u64;
-        // Plant up to now, then the drives' commands for the next tick.
-        legs.advance_to(t, &commands);
-        let (l, forces) = legs.sensors();
-        lengths = l;
-        let dt = t - last_t;
-        if dt > 0.0 {
-            for i in 0..4 {
-                let raw = (lengths[i] - prev_lengths[i]) / dt;
-                rates[i] = 0.7 * rates[i] + 0.3 * raw;
+        if !legs.healthy() {
+            return Err(HostError::Other(format!(
+                "simulation: the plant diverged at t = {:.4} s (plant time); stopped",
+                report.steps as f64 * h
+            )));
+        }
+        // The bus first, without waiting.
+        while let Some(r) = bus.recv(Duration::ZERO)? {
+            match r {
+                Received::Frame(f) => {
+                    let now_us = epoch.elapsed().as_micros() as u64;
+                    deliver(&mut drives, bus, &f.frame, now_us, &s, &mut report)?;
+                }
+                Received::Error(_, c) => log::warn!("sim: {c}"),
             }
         }
-        prev_lengths = lengths;
-        last_t = t;
-        let hold = legs.hold_forces();
-        for (i, d) in drives.iter_mut().enumerate() {
+        let now_us = epoch.elapsed().as_micros() as u64;
+        for d in drives.iter_mut() {
             for f in d.node.poll::<CanFrame>(now_us) {
                 bus.send(&f)?;
                 report.frames_out += 1;
             }
-            commands[i] = match d.node.command::<f64>() {
-                DriveCommand::Force(f) => {
-                    d.hold_at = None;
-                    f
-                }
-                DriveCommand::Hold => {
-                    let (l0, mut f0) = *d.hold_at.get_or_insert((lengths[i], forces[i]));
-                    if let Some(h) = hold {
-                        f0 = h[i];
-                    }
-                    report.hold_ticks += 1;
-                    (f0 - config.hold.stiffness * (lengths[i] - l0)
-                        - config.hold.damping * rates[i])
-                        .clamp(-config.force_limit, config.force_limit)
-                }
-            };
         }
-        // Frames until the next tick.
-        let next = epoch + Duration::from_secs_f64(t) + tick;
-        loop {
-            let now = Instant::now();
-            if now >= next {
-                break;
+        // The plant up to the wall clock, in a bounded batch of steps.
+        let target = epoch.elapsed().as_secs_f64() - slipped;
+        let mut lag = target - report.steps as f64 * h;
+        if lag > config.max_lag {
+            if report.slips == 0 {
+                log::warn!(
+                    "sim: the plant cannot keep up with the wall clock ({:.1} ms behind); \
+                     it slips",
+                    lag * 1e3
+                );
             }
-            match bus.recv(next - now)? {
-                Some(Received::Frame(f)) => {
-                    report.frames_in += 1;
-                    let now_us = epoch.elapsed().as_micros() as u64;
-                    for (i, d) in drives.iter_mut().enumerate() {
-                        let sample = DriveSample {
-                            position_m: lengths[i],
-                            force_n: forces[i],
-                        };
-                        let r = d.node.on_frame(&f.frame, now_us, &sample);
-                        if r.error.is_some() {
-                            report.decode_errors += 1;
-                        }
-                        for g in &r.frames {
-                            bus.send(g)?;
-                            report.frames_out += 1;
-                        }
-                        // A new setpoint applies at once.
-                        if let DriveCommand::Force(x) = d.node.command::<f64>() {
-                            commands[i] = x;
-                            d.hold_at = None;
-                        }
+            slipped += lag - config.max_lag;
+            report.slips += 1;
+            lag = config.max_lag;
+        }
+        report.max_lag_s = report.max_lag_s.max(lag);
+        let due = ((lag / h).floor().max(0.0) as u64).min(config.max_batch as u64);
+        for _ in 0..due {
+            step_drives(&mut drives, legs, config, &s, &mut commands, &mut report);
+            report.steps += 1;
+            legs.advance_to(report.steps as f64 * h, &commands);
+            let (l, f) = legs.sensors();
+            for ((rate, new), old) in s.rates.iter_mut().zip(&l).zip(&s.lengths) {
+                *rate += alpha * ((new - old) / h - *rate);
+            }
+            s.lengths = l;
+            s.forces = f;
+        }
+        // Caught up: wait on the bus until the next step is due.
+        let next = (report.steps + 1) as f64 * h + slipped;
+        let wait = next - epoch.elapsed().as_secs_f64();
+        if wait > 0.0 {
+            let wait = Duration::from_secs_f64(wait.min(1e-3));
+            if let Some(r) = bus.recv(wait)? {
+                match r {
+                    Received::Frame(f) => {
+                        let now_us = epoch.elapsed().as_micros() as u64;
+                        deliver(&mut drives, bus, &f.frame, now_us, &s, &mut report)?;
                     }
+                    Received::Error(_, c) => log::warn!("sim: {c}"),
                 }
-                Some(Received::Error(_, c)) => log::warn!("sim: {c}"),
-                None => {}
             }
         }
     }
     report.seconds = epoch.elapsed().as_secs_f64();
-    report.lengths = lengths;
+    report.slipped_s = slipped;
+    report.lengths = s.lengths;
     Ok(report)
+}
+
+/// Every drive's command for the next plant step: its setpoint, or its
+/// hold law at the current readings.
+fn step_drives(
+    drives: &mut [Drive],
+    legs: &dyn Legs,
+    config: &SimConfig,
+    s: &Readings,
+    commands: &mut [f64; 4],
+    report: &mut SimReport,
+) {
+    let mut gravity: Option<Option<[f64; 4]>> = None;
+    for (i, d) in drives.iter_mut().enumerate() {
+        commands[i] = match d.node.command::<f64>() {
+            DriveCommand::Force(f) => {
+                d.hold_at = None;
+                f
+            }
+            DriveCommand::Hold => {
+                let (l0, mut f0) = *d.hold_at.get_or_insert((s.lengths[i], s.forces[i]));
+                if let Some(g) = *gravity.get_or_insert_with(|| legs.hold_forces()) {
+                    f0 = g[i];
+                }
+                report.hold_ticks += 1;
+                (f0 - config.hold.stiffness * (s.lengths[i] - l0)
+                    - config.hold.damping * s.rates[i])
+                    .clamp(-config.force_limit, config.force_limit)
+            }
+        };
+    }
 }

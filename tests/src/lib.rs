@@ -1,6 +1,7 @@
 //! Shared helpers of the integration tests: seeded pose sampling and noise.
 
 pub mod candump;
+pub mod dbc;
 #[cfg(feature = "vcan_tests")]
 pub mod vcan;
 

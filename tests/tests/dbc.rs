@@ -1,11 +1,12 @@
 //! `can/shoulder.dbc` and the core's codec agree, signal by signal.
 //!
 //! The DBC is parsed with the `can-dbc` crate; frames are packed and
-//! unpacked here by a generic DBC signal codec (little-endian bit fields,
-//! two's complement, `physical = raw * factor + offset`) written from the
-//! DBC semantics, independent of the core's codec.
+//! unpacked by a generic DBC signal codec (little-endian bit fields, two's
+//! complement, `physical = raw * factor + offset`; `shoulder_tests::dbc`,
+//! and the packer below) written from the DBC semantics, independent of the
+//! core's codec.
 
-use can_dbc::{ByteOrder, Dbc, Message as DbcMessage, MessageId, ValueType};
+use can_dbc::{Dbc, Message as DbcMessage, MessageId, ValueType};
 use embedded_can::Frame;
 use rand::Rng;
 use shoulder_core::protocol::cob_id::{self, CobId};
@@ -16,6 +17,7 @@ use shoulder_core::protocol::pdo::{self, Feedback, RawSetpoints};
 use shoulder_core::protocol::sdo::{ObjectAddress, SdoData, SdoRequest, SdoResponse};
 use shoulder_core::protocol::sync::Sync;
 use shoulder_core::protocol::{CanFrame, DecodeError, Malformed, Message, NodeId, MASTER_NODE_ID};
+use shoulder_tests::dbc::{unpack, unpack_raw};
 use shoulder_tests::rng;
 
 fn dbc_text() -> String {
@@ -38,31 +40,6 @@ fn message(dbc: &Dbc, id: u16) -> &DbcMessage {
         .iter()
         .find(|m| *m.id() == MessageId::Standard(id))
         .unwrap_or_else(|| panic!("DBC has no message 0x{id:03X}"))
-}
-
-/// The raw value of a DBC signal in `data` (little-endian bit numbering).
-fn unpack_raw(s: &can_dbc::Signal, data: &[u8]) -> i64 {
-    assert_eq!(*s.byte_order(), ByteOrder::LittleEndian, "{}", s.name());
-    let mut buf = [0u8; 8];
-    buf[..data.len()].copy_from_slice(data);
-    let word = u64::from_le_bytes(buf);
-    let mask = if s.size == 64 {
-        u64::MAX
-    } else {
-        (1u64 << s.size) - 1
-    };
-    let v = (word >> s.start_bit) & mask;
-    match s.value_type() {
-        ValueType::Unsigned => v as i64,
-        ValueType::Signed => {
-            let sign = 1u64 << (s.size - 1);
-            ((v ^ sign) as i64) - sign as i64
-        }
-    }
-}
-
-fn unpack(s: &can_dbc::Signal, data: &[u8]) -> f64 {
-    unpack_raw(s, data) as f64 * s.factor + s.offset
 }
 
 /// Packs physical values (by signal name) into a frame payload.

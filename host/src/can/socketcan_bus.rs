@@ -3,6 +3,13 @@
 //! visible (as a received [`BusCondition::BusOff`] and as
 //! [`BusError::BusOff`] on send until the controller restarts).
 //!
+//! The socket is non-blocking; a receive with a timeout waits in `ppoll(2)`
+//! (nanosecond timeout, high-resolution timer), not with `SO_RCVTIMEO`,
+//! which the kernel rounds up to whole jiffies (4 ms at Debian's HZ=250):
+//! a real-time loop that waits 200 µs for a frame would sleep 4 ms, and a
+//! zero timeout would mean "block forever". `recv(Duration::ZERO)` returns
+//! at once.
+//!
 //! A kernel without CAN support (no `AF_CAN`, as on this project's build
 //! machine and CI) fails at [`SocketCanBus::open`] with a clear error.
 
@@ -11,15 +18,18 @@ use shoulder_core::protocol::CanFrame;
 use socketcan::errors::ControllerProblem;
 use socketcan::{CanError, CanFilter, CanSocket, Socket, SocketOptions};
 use std::io::ErrorKind;
+use std::os::fd::AsRawFd;
 use std::time::{Duration, Instant, UNIX_EPOCH};
 
 /// An open SocketCAN raw socket.
 pub struct SocketCanBus {
     socket: CanSocket,
     iface: String,
-    timeout: Option<Duration>,
     bus_off: bool,
 }
+
+/// How long `send` retries a full TX queue before it reports the error.
+const WRITE_TIMEOUT: Duration = Duration::from_millis(100);
 
 /// `errno` of "address family not supported".
 const EAFNOSUPPORT: i32 = 97;
@@ -45,7 +55,8 @@ fn open_error(iface: &str, e: &std::io::Error) -> BusError {
 }
 
 impl SocketCanBus {
-    /// Opens `iface` with error frames enabled and a 100 ms write timeout.
+    /// Opens `iface` with error frames enabled, non-blocking, and a 100 ms
+    /// write timeout.
     pub fn open(iface: &str) -> Result<Self, BusError> {
         let socket = CanSocket::open(iface).map_err(|e| open_error(iface, &e))?;
         let io = |source| BusError::Io {
@@ -59,13 +70,10 @@ impl SocketCanBus {
         // Found by the VM test of sim + run; verified in the VM with
         // `host monitor` decoding frames sent by cansend.
         socket.set_recv_timestamp(true).map_err(io)?;
-        socket
-            .set_write_timeout(Duration::from_millis(100))
-            .map_err(io)?;
+        socket.set_nonblocking(true).map_err(io)?;
         Ok(SocketCanBus {
             socket,
             iface: iface.to_string(),
-            timeout: None,
             bus_off: false,
         })
     }
@@ -75,6 +83,31 @@ impl SocketCanBus {
             iface: self.iface.clone(),
             source,
         }
+    }
+
+    /// Waits until the socket is readable or `timeout` passed (either is
+    /// fine: the caller reads and looks at the clock); an interrupted wait
+    /// returns early.
+    fn wait_readable(&self, timeout: Duration) -> Result<(), BusError> {
+        let mut fd = libc::pollfd {
+            fd: self.socket.as_raw_fd(),
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: one valid pollfd for the socket this struct owns, a valid
+        // timespec, no signal mask; ppoll writes only `fd.revents`.
+        let r = unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
+        if r < 0 {
+            let e = std::io::Error::last_os_error();
+            if e.kind() != ErrorKind::Interrupted {
+                return Err(self.io(e));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -110,14 +143,15 @@ impl Transport for SocketCanBus {
                 "frame not representable",
             )));
         };
-        // A full TX queue answers ENOBUFS at once: retry for up to 10 ms.
+        // A full TX queue answers ENOBUFS (or EAGAIN: the socket is
+        // non-blocking) at once: retry for up to WRITE_TIMEOUT.
         let start = Instant::now();
         loop {
             match self.socket.write_frame(&f) {
                 Ok(()) => return Ok(()),
                 Err(e)
-                    if e.raw_os_error() == Some(ENOBUFS)
-                        && start.elapsed() < Duration::from_millis(10) =>
+                    if (e.raw_os_error() == Some(ENOBUFS) || e.kind() == ErrorKind::WouldBlock)
+                        && start.elapsed() < WRITE_TIMEOUT =>
                 {
                     std::thread::sleep(Duration::from_micros(100));
                 }
@@ -132,19 +166,20 @@ impl Transport for SocketCanBus {
     }
 
     fn recv(&mut self, timeout: Duration) -> Result<Option<Received>, BusError> {
-        let timeout = timeout.max(Duration::from_micros(1));
-        if self.timeout != Some(timeout) {
-            self.socket
-                .set_read_timeout(timeout)
-                .map_err(|e| self.io(e))?;
-            self.timeout = Some(timeout);
-        }
-        let (frame, t) = match self.socket.read_frame_with_timestamp() {
-            Ok(x) => x,
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
-                return Ok(None)
+        let deadline = Instant::now() + timeout;
+        let (frame, t) = loop {
+            match self.socket.read_frame_with_timestamp() {
+                Ok(x) => break x,
+                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+                    let left = deadline.saturating_duration_since(Instant::now());
+                    if left.is_zero() {
+                        return Ok(None);
+                    }
+                    self.wait_readable(left)?;
+                }
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(e) => return Err(self.io(e)),
             }
-            Err(e) => return Err(self.io(e)),
         };
         let time = t.duration_since(UNIX_EPOCH).unwrap_or_default();
         Ok(Some(match frame {

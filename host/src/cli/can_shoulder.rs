@@ -10,7 +10,13 @@
 //! "cycles", "missed_cycles", "late_feedback", "late_syncs", "malformed",
 //! "latency_us": {"p50", "p99", "max"}, "max_error_rad", "rms_error_rad",
 //! "max_force_n", "saturated", "fk_fallbacks", "stopped_early",
-//! "stop_confirmed", "bus_errors"}`.
+//! "stop_confirmed", "bus_errors", "captured_frames"}`.
+//!
+//! `sim` runs until `--duration` passes or it gets SIGINT/SIGTERM (Ctrl-C),
+//! then prints its report (`--json`: one object `{"seconds", "steps",
+//! "step_s", "max_lag_ms", "slipped_s", "slips", "frames_in", "frames_out",
+//! "decode_errors", "hold_steps", "theta_rad", "lengths_m"}`; the "waiting
+//! for the master" notice then goes to stderr).
 
 use super::write_out;
 use crate::can::candump::format_line;
@@ -36,9 +42,10 @@ pub struct SimArgs {
     /// Stop after this many seconds (default: run until interrupted).
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
-    /// Plant update period in real time (µs).
-    #[arg(long, default_value_t = 200)]
-    pub tick_us: u32,
+    /// The plant may lag the wall clock by at most this much before it
+    /// slips (its time falls behind; counted in the report).
+    #[arg(long, value_name = "MS", default_value_t = 20.0)]
+    pub max_lag_ms: f64,
 }
 
 /// Control law.
@@ -103,21 +110,21 @@ fn model(params: &Params) -> Result<ShoulderModel> {
     ShoulderModel::from_params(params)
 }
 
-fn sim_config(tick_us: u32) -> Result<SimConfig> {
-    if !(10..=10_000).contains(&tick_us) {
-        return Err(HostError::arg("--tick-us", "must be 10..=10000 µs"));
-    }
-    Ok(SimConfig {
-        tick: tick_us as f64 * 1e-6,
+/// The simulation of `model`: the plant step is the model's integration
+/// step (`[plant] dt`), the force limit its drives'.
+pub(crate) fn sim_config(model: &ShoulderModel) -> SimConfig {
+    SimConfig {
+        step: model.plant.dt,
+        force_limit: model.plant.force_limit,
         ..SimConfig::default()
-    })
+    }
 }
 
 fn sim_on(
     bus: &mut dyn Transport,
     model: &ShoulderModel,
     config: &SimConfig,
-    stop: &AtomicBool,
+    stop: &dyn Fn() -> bool,
 ) -> Result<(SimReport, PlantLegs)> {
     let start = model
         .sample_trajectory()
@@ -125,12 +132,18 @@ fn sim_on(
         .sample(0.0)
         .theta;
     let mut legs = PlantLegs::new(model.dynamics, model.plant, start).map_err(HostError::Other)?;
-    let r = run_sim(bus, &mut legs, config, || stop.load(Ordering::Relaxed))?;
+    let r = run_sim(bus, &mut legs, config, stop)?;
     Ok((r, legs))
 }
 
 /// `sim`.
-pub fn sim(iface: &str, params: &Params, args: &SimArgs, out: &mut dyn Write) -> Result<()> {
+pub fn sim(
+    iface: &str,
+    params: &Params,
+    args: &SimArgs,
+    json: bool,
+    out: &mut dyn Write,
+) -> Result<()> {
     if iface == VIRTUAL {
         return Err(HostError::arg(
             "--iface",
@@ -139,8 +152,11 @@ pub fn sim(iface: &str, params: &Params, args: &SimArgs, out: &mut dyn Write) ->
         ));
     }
     let model = model(params)?;
-    let mut config = sim_config(args.tick_us)?;
-    config.force_limit = model.plant.force_limit;
+    let mut config = sim_config(&model);
+    if !(args.max_lag_ms.is_finite() && args.max_lag_ms > 0.0 && args.max_lag_ms <= 1000.0) {
+        return Err(HostError::arg("--max-lag-ms", "must be in (0, 1000] ms"));
+    }
+    config.max_lag = (args.max_lag_ms * 1e-3).max(config.step);
     config.duration = match args.duration {
         None => None,
         Some(d) if d.is_finite() && d > 0.0 => Some(d),
@@ -151,21 +167,72 @@ pub fn sim(iface: &str, params: &Params, args: &SimArgs, out: &mut dyn Write) ->
             ))
         }
     };
+    config.validate().map_err(HostError::Other)?;
     let mut bus = crate::can::open(iface)?;
-    write_out(
-        out,
-        &format!("sim: four drives (nodes 1-4) on {iface}, waiting for the master\n"),
-    )?;
+    let ready = format!("sim: four drives (nodes 1-4) on {iface}, waiting for the master\n");
+    if json {
+        // stdout carries the one JSON object; the notice goes to stderr.
+        eprint!("{ready}");
+    } else {
+        write_out(out, &ready)?;
+    }
     let stop = AtomicBool::new(false);
-    let (r, legs) = sim_on(bus.as_mut(), &model, &config, &stop)?;
+    stop_on_signals();
+    let (r, legs) = sim_on(bus.as_mut(), &model, &config, &|| {
+        stop.load(Ordering::Relaxed) || INTERRUPTED.load(Ordering::Relaxed)
+    })?;
     let th = legs.theta();
+    if json {
+        let v = json!({
+            "seconds": r.seconds, "steps": r.steps, "step_s": config.step,
+            "max_lag_ms": r.max_lag_s * 1e3, "slipped_s": r.slipped_s, "slips": r.slips,
+            "frames_in": r.frames_in, "frames_out": r.frames_out,
+            "decode_errors": r.decode_errors, "hold_steps": r.hold_ticks,
+            "theta_rad": [th[0], th[1], th[2]], "lengths_m": r.lengths,
+        });
+        return write_out(out, &(v.to_string() + "\n"));
+    }
     write_out(
         out,
         &format!(
-            "sim: {:.1} s, {} frames in, {} out, {} decode errors; final angles {:.4} {:.4} {:.4} rad\n",
-            r.seconds, r.frames_in, r.frames_out, r.decode_errors, th[0], th[1], th[2]
+            "sim: {:.1} s, {} frames in, {} out, {} decode errors; {} plant steps, max lag {:.1} ms, \
+             slipped {:.3} s ({} times); final angles {:.4} {:.4} {:.4} rad\n",
+            r.seconds,
+            r.frames_in,
+            r.frames_out,
+            r.decode_errors,
+            r.steps,
+            r.max_lag_s * 1e3,
+            r.slipped_s,
+            r.slips,
+            th[0],
+            th[1],
+            th[2]
         ),
     )
+}
+
+/// Set by SIGINT / SIGTERM: `sim` then stops and prints its report.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    INTERRUPTED.store(true, Ordering::Relaxed);
+}
+
+/// Ctrl-C (or SIGTERM) ends `sim` with its report; a second one kills it
+/// (`SA_RESETHAND`).
+fn stop_on_signals() {
+    for sig in [libc::SIGINT, libc::SIGTERM] {
+        // SAFETY: a zeroed sigaction is valid; the handler only stores to
+        // an atomic, which is async-signal-safe.
+        unsafe {
+            let mut sa: libc::sigaction = std::mem::zeroed();
+            sa.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+            sa.sa_flags = libc::SA_RESETHAND;
+            libc::sigemptyset(&mut sa.sa_mask);
+            libc::sigaction(sig, &sa, std::ptr::null_mut());
+        }
+    }
 }
 
 fn recorder(
@@ -245,11 +312,10 @@ pub fn run(
         let mut sim_ep = bus.endpoint();
         let s = stop.clone();
         let m = ShoulderModel::from_params(params)?;
-        let tick = SimConfig {
-            force_limit: model.plant.force_limit,
-            ..SimConfig::default()
-        };
-        let sim = std::thread::spawn(move || sim_on(&mut sim_ep, &m, &tick, &s));
+        let cfg = sim_config(&m);
+        let sim = std::thread::spawn(move || {
+            sim_on(&mut sim_ep, &m, &cfg, &|| s.load(Ordering::Relaxed))
+        });
         let mut ep = bus.endpoint();
         let report = run_loop(&mut ep, &mut tracking, &config);
         (report, Some(sim), rec)

@@ -81,7 +81,7 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
         Command::Scan(a) => can::scan(crate::can::open(&cli.iface)?.as_mut(), a, cli.json, out),
         Command::Decode(a) => can::decode(a, cli.json, out),
         Command::Busload(a) => can::busload(a, cli.json, out),
-        Command::Sim(a) => can_shoulder::sim(&cli.iface, &params, a, out),
+        Command::Sim(a) => can_shoulder::sim(&cli.iface, &params, a, cli.json, out),
         Command::Run(a) => can_shoulder::run(&cli.iface, &params, a, cli.json, out),
         Command::Robust(args) => robust::run(args, &params, cli.json, out),
         Command::Fk(cmd) => fk::run(cmd, &params, cli.json, out),

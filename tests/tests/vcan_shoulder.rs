@@ -12,34 +12,39 @@
 //!   communication, the four boot-ups, an SDO answer from each drive, NMT
 //!   start (all nodes), an Operational heartbeat from each of the drives
 //!   1..4, then the first SYNC;
-//! - every logged frame decodes through the core's protocol decoder
-//!   (`shoulder_core::protocol::message::Message::decode`), and the SYNC
-//!   counters run 1, 2, .., 240, 1, .. without a gap (no frame lost by
-//!   the kernel, vcan or candump);
+//! - every logged frame is a message of `can/shoulder.dbc` with its length
+//!   and every signal in its range, decoded by the tests' own DBC decoder
+//!   (`shoulder_tests::dbc`, over the `can-dbc` parse, not the core's
+//!   codec); by the DBC's values the SYNC counters run 1, 2, .., 240, 1, ..
+//!   without a gap (no frame lost by the kernel, vcan or candump) and a
+//!   feedback frame echoes the last SYNC's counter except in missed cycles;
+//!   the frames also decode through the core's decoder, which the bring-up
+//!   checks below use;
 //! - the log's SYNC count is the cycle count the rate and the trajectory's
 //!   length give, and the setpoint frames are the cycles not missed;
 //! - the summary's tracking error is within the bounds of the virtual-bus
 //!   run (`host/tests/can_shoulder.rs`), relaxed for TCG (see
-//!   [`MAX_ERROR_RAD`]).
+//!   [`MAX_ERROR_RAD`]);
+//! - the sim, stopped with SIGTERM as Ctrl-C would, reports that its plant
+//!   kept real time (at most [`MAX_SLIP_S`] dropped) and no decode error.
 #![cfg(feature = "vcan_tests")]
 
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Read};
 use std::process::{Child, Command, Stdio};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use shoulder_core::protocol::message::Message;
 use shoulder_core::protocol::nmt::{NmtCommand, NmtState};
 use shoulder_tests::candump::LogRecord;
+use shoulder_tests::dbc;
 use shoulder_tests::vcan::{to_socketcan, workspace_bin, Candump, Vcan};
 
 /// Control rate inside the emulated VM (the design's 1 kHz is not
 /// realistic under TCG; the virtual-bus test uses 500 Hz in debug).
 const RATE_HZ: f64 = 250.0;
-/// Plant period of the sim (µs; default 200). Under TCG one plant step of
-/// the debug build takes longer than 200 µs, and the sim only receives in
-/// what is left of its tick: at 200 µs it never reads a frame (measured:
-/// "0 frames in"). 2 ms leaves room, half the 4 ms control period.
-const SIM_TICK_US: &str = "500";
+/// The sim's plant may drop at most this much time (s) in the run because
+/// it could not keep up with the wall clock under emulation.
+const MAX_SLIP_S: f64 = 0.5;
 /// Sample trajectory (8 s) plus the default settle time (0.5 s).
 const RUN_S: f64 = 8.5;
 /// Tracking bounds. The virtual-bus run (host/tests/can_shoulder.rs) asserts
@@ -78,23 +83,26 @@ fn sim_and_run_as_two_processes_over_vcan() {
     let host = workspace_bin("host");
     let dump = Candump::start(bus.name(), &[]);
 
-    // The simulated shoulder; --duration is only a backstop, it is killed.
+    // The simulated shoulder, as a user starts it in the first terminal;
+    // --duration is only a backstop: it is stopped with SIGTERM.
     let mut sim = KillOnDrop(
         Command::new(&host)
-            .args(["--iface", bus.name(), "sim", "--duration", "300"])
-            .args(["--tick-us", SIM_TICK_US])
+            .args(["--iface", bus.name(), "--json", "sim", "--duration", "300"])
             .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
+            .stderr(Stdio::piped())
             .spawn()
             .expect("start host sim"),
     );
-    // It prints one line once its drives listen on the bus.
+    // It says on stderr once its drives listen on the bus.
+    let mut sim_err = BufReader::new(sim.0.stderr.take().expect("piped stderr"));
     let mut line = String::new();
-    BufReader::new(sim.0.stdout.take().expect("piped stdout"))
-        .read_line(&mut line)
-        .expect("read sim output");
-    assert!(line.contains("waiting for the master"), "sim said: {line:?}");
+    sim_err.read_line(&mut line).expect("read sim output");
+    assert!(
+        line.contains("waiting for the master"),
+        "sim said: {line:?}"
+    );
 
+    // The controller, as in the second terminal.
     let t_run = Instant::now();
     let rate = RATE_HZ.to_string();
     let out = Command::new(&host)
@@ -103,8 +111,30 @@ fn sim_and_run_as_two_processes_over_vcan() {
         .expect("start host run");
     let run_s = t_run.elapsed().as_secs_f64();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    // The sim has no end of its own: stop it, then the recording.
-    drop(sim);
+    // The sim has no end of its own: Ctrl-C (SIGTERM here) makes it report.
+    let pid = sim.0.id().to_string();
+    let killed = Command::new("kill").args(["-TERM", &pid]).status();
+    assert!(killed.is_ok_and(|s| s.success()), "kill -TERM {pid}");
+    let t_kill = Instant::now();
+    let sim_status = loop {
+        if let Some(s) = sim.0.try_wait().expect("wait for sim") {
+            break s;
+        }
+        assert!(
+            t_kill.elapsed() < Duration::from_secs(20),
+            "sim did not stop on SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut sim_out = String::new();
+    sim.0
+        .stdout
+        .take()
+        .expect("piped stdout")
+        .read_to_string(&mut sim_out)
+        .expect("sim stdout");
+    let mut rest = String::new();
+    let _ = sim_err.read_to_string(&mut rest);
     let lines = dump.stop();
     assert!(
         out.status.success(),
@@ -114,6 +144,8 @@ fn sim_and_run_as_two_processes_over_vcan() {
         lines.len(),
         lines[..lines.len().min(40)].join("\n")
     );
+    assert!(sim_status.success(), "sim: {sim_status}: {sim_out}{rest}");
+    let sv: serde_json::Value = serde_json::from_str(sim_out.trim()).expect("sim --json");
     let records = Candump::parse(&lines);
 
     let v: serde_json::Value = serde_json::from_str(stdout.trim()).expect("run --json");
@@ -123,27 +155,54 @@ fn sim_and_run_as_two_processes_over_vcan() {
     let max_err = num("max_error_rad");
     let rms = num("rms_error_rad");
 
-    // Every frame known to the core's decoder.
+    // Every frame known to the DBC (independent decoder) and to the core.
+    let dbc_file = dbc::load();
     let mut log = Vec::with_capacity(records.len());
+    let mut by_dbc = Vec::with_capacity(records.len());
     for r in records {
         assert_eq!(r.iface, bus.name());
+        assert!(!r.frame.remote && !r.frame.error, "frame {:?}", r.frame);
+        let d = dbc::decode(&dbc_file, r.frame.id, r.frame.extended, &r.frame.data)
+            .unwrap_or_else(|e| panic!("frame at {} against the DBC: {e}", r.time));
+        by_dbc.push(d);
         let m = Message::decode(&to_socketcan(&r.frame))
-            .unwrap_or_else(|e| panic!("frame {} does not decode: {e:?}", r.frame));
+            .unwrap_or_else(|e| panic!("frame {:?} does not decode: {e:?}", r.frame));
         log.push((r, m));
+    }
+    // By the DBC's values: SYNC counters continuous, feedback echoes.
+    let mut last_sync: Option<f64> = None;
+    let (mut dbc_syncs, mut stale_echoes) = (0u64, 0u64);
+    for d in &by_dbc {
+        if d.name == "SYNC" {
+            let c = d.get("SYNC_Counter").expect("SYNC_Counter");
+            if let Some(p) = last_sync {
+                let want = if p >= 240.0 { 1.0 } else { p + 1.0 };
+                assert_eq!(c, want, "SYNC counter {c} after {p} (DBC)");
+            }
+            last_sync = Some(c);
+            dbc_syncs += 1;
+        } else if let Some(n) = d.name.strip_prefix("Feedback_") {
+            let c = d.get(&format!("Counter{n}")).expect("feedback counter");
+            if Some(c) != last_sync {
+                stale_echoes += 1;
+            }
+        }
     }
 
     // The bring-up, in order.
-    let reset = position(&log, 0, |m| {
-        matches!(m, Message::Nmt(n) if n.command == NmtCommand::ResetCommunication && n.target.is_none())
-    });
-    let start = position(&log, reset, |m| {
-        matches!(m, Message::Nmt(n) if n.command == NmtCommand::Start && n.target.is_none())
-    });
+    let reset = position(
+        &log,
+        0,
+        |m| matches!(m, Message::Nmt(n) if n.command == NmtCommand::ResetCommunication && n.target.is_none()),
+    );
+    let start = position(
+        &log,
+        reset,
+        |m| matches!(m, Message::Nmt(n) if n.command == NmtCommand::Start && n.target.is_none()),
+    );
     let first_sync = position(&log, 0, |m| matches!(m, Message::Sync(_)));
     for node in 1..=4u8 {
-        let is = |m: &Message, s: NmtState| {
-            matches!(m, Message::Heartbeat(h) if h.node.get() == node && h.state == s)
-        };
+        let is = |m: &Message, s: NmtState| matches!(m, Message::Heartbeat(h) if h.node.get() == node && h.state == s);
         let boot = position(&log, reset, |m| is(m, NmtState::BootUp));
         let sdo = position(
             &log,
@@ -172,6 +231,13 @@ fn sim_and_run_as_two_processes_over_vcan() {
     }
     let expect_cycles = (RUN_S * RATE_HZ).ceil() as u64;
     assert_eq!(syncs.len() as u64, expect_cycles, "SYNCs in the log");
+    assert_eq!(dbc_syncs, expect_cycles, "SYNCs by the DBC");
+    // A feedback answering an older SYNC arrived after the next SYNC: its
+    // cycle missed the deadline.
+    assert!(
+        stale_echoes <= 4 * missed,
+        "{stale_echoes} stale feedback echoes, {missed} missed cycles"
+    );
     assert_eq!(cycles, expect_cycles, "cycles in the summary");
     let span = syncs.last().expect("syncs").0 - syncs[0].0;
     let want_span = (expect_cycles - 1) as f64 / RATE_HZ;
@@ -197,7 +263,7 @@ fn sim_and_run_as_two_processes_over_vcan() {
         "vcan shoulder at {RATE_HZ} Hz: run {run_s:.1} s (test {:.1} s); {} frames logged: \
          {} SYNC, {setpoints} setpoints, feedback {feedback:?}, {emcy} EMCY; cycles {cycles} \
          missed {missed} late SYNCs {}; tracking max {max_err:.3e} rad RMS {rms:.3e} rad; \
-         latency {}; bring-up {} s; max force {} N",
+         latency {}; bring-up {} s; max force {} N; {stale_echoes} stale echoes; sim {sv}",
         t_test.elapsed().as_secs_f64(),
         log.len(),
         syncs.len(),
@@ -211,6 +277,9 @@ fn sim_and_run_as_two_processes_over_vcan() {
     assert_eq!(v["stop_confirmed"], serde_json::Value::Bool(true), "{v}");
     assert_eq!(num("malformed"), 0.0);
     assert_eq!(emcy, 0, "EMCY frames during the run");
+    let snum = |k: &str| sv[k].as_f64().unwrap_or_else(|| panic!("{k} in {sv}"));
+    assert_eq!(snum("decode_errors"), 0.0, "sim decode errors: {sv}");
+    assert!(snum("slipped_s") <= MAX_SLIP_S, "sim plant slipped: {sv}");
     assert!(
         (missed as f64) <= MISSED_FRACTION * cycles as f64,
         "missed {missed} of {cycles}"
@@ -219,12 +288,16 @@ fn sim_and_run_as_two_processes_over_vcan() {
     assert!(rms < RMS_ERROR_RAD, "RMS error {rms} rad");
     assert!(num("max_force_n") <= 1200.0);
     // The safe stop is on the bus: NMT stop, then Stopped heartbeats.
-    let stop = position(&log, first_sync, |m| {
-        matches!(m, Message::Nmt(n) if n.command == NmtCommand::Stop && n.target.is_none())
-    });
+    let stop = position(
+        &log,
+        first_sync,
+        |m| matches!(m, Message::Nmt(n) if n.command == NmtCommand::Stop && n.target.is_none()),
+    );
     for node in 1..=4u8 {
-        position(&log, stop, |m| {
-            matches!(m, Message::Heartbeat(h) if h.node.get() == node && h.state == NmtState::Stopped)
-        });
+        position(
+            &log,
+            stop,
+            |m| matches!(m, Message::Heartbeat(h) if h.node.get() == node && h.state == NmtState::Stopped),
+        );
     }
 }
