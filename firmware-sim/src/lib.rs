@@ -13,8 +13,10 @@
 //!   measured.
 //!
 //! [`run`] is the loop; [`Summary`] the figures of a run; [`write_csv`] the
-//! time series; [`plots`] the figures.
+//! time series; [`plots`] the figures. [`can_node`] runs the same
+//! controller as the controller node on a CAN bus (`firmware-sim can`).
 
+pub mod can_node;
 pub mod plots;
 
 use serde::Serialize;
@@ -135,7 +137,7 @@ pub struct TimingStats {
 }
 
 impl TimingStats {
-    fn of(values: &mut [f64]) -> Self {
+    pub(crate) fn of(values: &mut [f64]) -> Self {
         if values.is_empty() {
             return TimingStats::default();
         }
@@ -207,6 +209,42 @@ pub struct Summary {
 }
 
 impl Summary {
+    /// The tracking and force figures of `samples` (the error is
+    /// `desired - actual` of each sample, the applied forces its measured
+    /// ones) for `setup`; the timing fields are zero, for the caller to
+    /// fill.
+    pub fn of_samples(setup: &Setup, samples: &[Sample]) -> Summary {
+        let mut acc = Accumulator::default();
+        for s in samples {
+            acc.add(s, &s.forces);
+        }
+        Summary {
+            controller: setup.controller.law.as_str(),
+            fk: setup.controller.fk.as_str(),
+            precision: setup.precision,
+            rate_hz: 1.0 / setup.controller.period,
+            model_error: setup.model_error,
+            realtime: setup.realtime,
+            cycles: samples.len() as u64,
+            sim_time_s: 0.0,
+            wall_time_s: 0.0,
+            speed_factor: 0.0,
+            cpu_time_s: None,
+            speed_factor_cpu: None,
+            max_error_rad: acc.max_e,
+            rms_error_rad: acc.rms(),
+            max_setpoint_n: acc.max_sp,
+            max_force_n: acc.max_f,
+            saturation_count: acc.saturations,
+            fk_fallbacks: acc.fallbacks,
+            faults: 0,
+            left_workspace: false,
+            compute: TimingStats::default(),
+            jitter: TimingStats::default(),
+            deadline_misses: 0,
+        }
+    }
+
     /// Largest of the three per-angle maximum errors (rad).
     pub fn max_error(&self) -> f64 {
         self.max_error_rad.iter().fold(0.0, |m: f64, e| m.max(*e))
@@ -275,6 +313,39 @@ impl Summary {
     }
 }
 
+/// The tracking and force figures of a run, accumulated cycle by cycle
+/// (shared by the lockstep/real-time loop and the loop on a CAN bus).
+#[derive(Debug, Clone, Default)]
+struct Accumulator {
+    max_e: [f64; 3],
+    sum_e2: [f64; 3],
+    n: u64,
+    max_sp: f64,
+    max_f: f64,
+    saturations: u64,
+    fallbacks: u64,
+}
+
+impl Accumulator {
+    /// Adds one cycle; `applied` are the forces the drives applied.
+    fn add(&mut self, s: &Sample, applied: &[f64; 4]) {
+        for ((m, sq), e) in self.max_e.iter_mut().zip(&mut self.sum_e2).zip(s.error()) {
+            *m = m.max(e.abs());
+            *sq += e * e;
+        }
+        self.n += 1;
+        self.max_sp = s.setpoints.iter().fold(self.max_sp, |m, f| m.max(f.abs()));
+        self.max_f = applied.iter().fold(self.max_f, |m, f| m.max(f.abs()));
+        self.saturations += s.saturated as u64;
+        self.fallbacks += s.fk_fallback as u64;
+    }
+
+    fn rms(&self) -> [f64; 3] {
+        let n = self.n.max(1) as f64;
+        self.sum_e2.map(|s| (s / n).sqrt())
+    }
+}
+
 fn convert_params<T: Real>(p: &ControllerParams<f64>) -> ControllerParams<T> {
     let v = |x: &nalgebra::Vector3<f64>| nalgebra::Vector3::new(T::c(x.x), T::c(x.y), T::c(x.z));
     ControllerParams {
@@ -338,7 +409,7 @@ fn to_t<T: Real>(x: &[f64; 3]) -> nalgebra::Vector3<T> {
     nalgebra::Vector3::new(T::c(x[0]), T::c(x[1]), T::c(x[2]))
 }
 
-fn desired_t<T: Real>(d: &DesiredState<f64>) -> DesiredState<T> {
+pub(crate) fn desired_t<T: Real>(d: &DesiredState<f64>) -> DesiredState<T> {
     DesiredState {
         theta: to_t(&d.theta.into()),
         theta_dot: to_t(&d.theta_dot.into()),
@@ -382,11 +453,8 @@ fn run_in<T: Real>(
     let mut plant = build_plant(setup, start.theta.into())?;
     let mut readings = plant.read_sensors();
     let cycles = (setup.duration / period).round() as u64;
-    let mut max_e = [0.0f64; 3];
-    let mut sum_e2 = [0.0f64; 3];
-    let mut max_sp: f64 = 0.0;
-    let mut max_f: f64 = 0.0;
-    let (mut saturations, mut fallbacks, mut faults, mut misses) = (0u64, 0u64, 0u64, 0u64);
+    let mut acc = Accumulator::default();
+    let (mut faults, mut misses) = (0u64, 0u64);
     let mut compute = Vec::with_capacity(cycles as usize);
     let mut jitter = Vec::new();
     let cpu0 = thread_cpu_time();
@@ -433,15 +501,7 @@ fn run_in<T: Real>(
             saturated: out.status.saturated,
             fk_fallback: out.status.fk_fallback,
         };
-        let e = sample.error();
-        for i in 0..3 {
-            max_e[i] = max_e[i].max(e[i].abs());
-            sum_e2[i] += e[i] * e[i];
-        }
-        max_sp = max_sp.max(setpoints.max_abs());
-        max_f = truth.forces.iter().fold(max_f, |m, f| m.max(f.abs()));
-        saturations += out.status.saturated as u64;
-        fallbacks += out.status.fk_fallback as u64;
+        acc.add(&sample, &truth.forces);
         faults += out.status.fault as u64;
         record(&sample);
         readings = plant.advance(&setpoints, substeps);
@@ -452,7 +512,6 @@ fn run_in<T: Real>(
         _ => None,
     };
     let sim = cycles as f64 * period;
-    let n = cycles.max(1) as f64;
     Ok(Summary {
         controller: setup.controller.law.as_str(),
         fk: setup.controller.fk.as_str(),
@@ -470,12 +529,12 @@ fn run_in<T: Real>(
         },
         cpu_time_s: cpu,
         speed_factor_cpu: cpu.map(|c| sim / c),
-        max_error_rad: max_e,
-        rms_error_rad: sum_e2.map(|s| (s / n).sqrt()),
-        max_setpoint_n: max_sp,
-        max_force_n: max_f,
-        saturation_count: saturations,
-        fk_fallbacks: fallbacks,
+        max_error_rad: acc.max_e,
+        rms_error_rad: acc.rms(),
+        max_setpoint_n: acc.max_sp,
+        max_force_n: acc.max_f,
+        saturation_count: acc.saturations,
+        fk_fallbacks: acc.fallbacks,
         faults,
         left_workspace: plant.flags().left_workspace,
         compute: TimingStats::of(&mut compute),
@@ -487,7 +546,7 @@ fn run_in<T: Real>(
 /// CPU time (user + system) of the calling thread (s), from
 /// `/proc/thread-self/stat` (Linux, 100 Hz clock ticks, so +-10 ms);
 /// `None` elsewhere.
-fn thread_cpu_time() -> Option<f64> {
+pub(crate) fn thread_cpu_time() -> Option<f64> {
     let text = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
     let rest = &text[text.rfind(')')? + 1..];
     let fields: Vec<&str> = rest.split_whitespace().collect();

@@ -1,9 +1,14 @@
-//! `firmware-sim run`: the closed-loop simulation. See the library docs.
+//! `firmware-sim run`: the closed-loop simulation; `firmware-sim can`: the
+//! same controller as the controller node on a CAN bus. See the library docs.
 
 use clap::{Parser, Subcommand, ValueEnum};
-use firmware_sim::{Precision, Sample, Setup, SimError, Summary};
+use firmware_sim::{can_node, Precision, Sample, Setup, SimError, Summary};
 use shoulder_core::control::{ControlLaw, FkMethod};
 use shoulder_core::{trajectory, Geometry};
+use shoulder_host::can::virtual_bus::VirtualBus;
+use shoulder_host::can::VIRTUAL;
+use shoulder_host::cli::can_shoulder::VirtualSim;
+use shoulder_host::master_loop::LoopConfig;
 use shoulder_host::Params;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -23,6 +28,11 @@ struct Cli {
 enum Command {
     /// Closed-loop run on a trajectory; writes summary, time series, plots.
     Run(RunArgs),
+    /// The same controller as the controller node on a CAN bus (the MCU on
+    /// the bus): NMT bring-up, SYNC, feedback, setpoints, safe stop, against
+    /// `host --iface IFACE sim` (or the in-process simulated shoulder with
+    /// `--iface virtual`); writes the same summary, time series, plots.
+    Can(CanArgs),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -52,6 +62,38 @@ struct RunArgs {
     /// Control law.
     #[arg(long, value_enum, default_value_t = LawArg::Ct)]
     controller: LawArg,
+    /// Pace by the wall clock and measure jitter and deadline misses.
+    #[arg(long)]
+    realtime: bool,
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum BusLawArg {
+    /// Computed torque (seed 001 eq. (18)).
+    Ct,
+    /// PD with the same gains.
+    Pd,
+}
+
+#[derive(Debug, clap::Args)]
+struct CanArgs {
+    /// CAN interface: `virtual` (in-process bus with the simulated shoulder
+    /// on it) or a SocketCAN interface such as vcan0 (start
+    /// `host --iface vcan0 sim` first).
+    #[arg(long, default_value = "virtual")]
+    iface: String,
+    /// Control law.
+    #[arg(long, value_enum, default_value_t = BusLawArg::Ct)]
+    controller: BusLawArg,
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+/// Options shared by `run` and `can`.
+#[derive(Debug, clap::Args)]
+struct CommonArgs {
     /// FK engine in the loop.
     #[arg(long, value_enum, default_value_t = FkArg::ClosedForm)]
     fk: FkArg,
@@ -62,9 +104,6 @@ struct RunArgs {
     /// Control rate (Hz); default from the parameter file (1000).
     #[arg(long)]
     rate: Option<f64>,
-    /// Pace by the wall clock and measure jitter and deadline misses.
-    #[arg(long)]
-    realtime: bool,
     /// Relative error of the controller's masses and inertias (0.2 = +20 %).
     #[arg(long, allow_hyphen_values = true)]
     uncertainty: Option<f64>,
@@ -97,6 +136,7 @@ fn run(cli: &Cli) -> Result<(), String> {
     let params = Params::load_or_default(cli.params.as_deref()).map_err(|e| e.to_string())?;
     match &cli.command {
         Command::Run(args) => run_closed_loop(&params, args).map_err(|e| e.to_string()),
+        Command::Can(args) => run_on_can(&params, args).map_err(|e| e.to_string()),
     }
 }
 
@@ -111,7 +151,16 @@ fn rms_norm(s: &Summary) -> f64 {
     s.rms_error_rad.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 
-fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
+/// What `run` and `can` build from the common options: the trajectory, the
+/// controller settings (law still to choose), the model error, the duration.
+struct Common {
+    traj: trajectory::Trajectory<f64>,
+    controller: shoulder_core::ControllerParams<f64>,
+    model_error: f64,
+    duration: f64,
+}
+
+fn common(params: &Params, args: &CommonArgs) -> Result<Common, SimError> {
     let geometry = Geometry::<f64>::new(&params.geometry.to_core())
         .map_err(|e| SimError::Config(e.to_string()))?;
     let traj = if args.trajectory == "sample" {
@@ -143,12 +192,35 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
     if !(duration.is_finite() && duration > 0.0 && duration <= 3600.0) {
         return Err(SimError::Config("--duration must be in (0, 3600] s".into()));
     }
+    std::fs::create_dir_all(&args.out).map_err(|e| io_err(&args.out, e))?;
+    Ok(Common {
+        traj,
+        controller,
+        model_error,
+        duration,
+    })
+}
+
+fn precision(p: PrecisionArg) -> Precision {
+    match p {
+        PrecisionArg::F32 => Precision::F32,
+        PrecisionArg::F64 => Precision::F64,
+    }
+}
+
+fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
+    let Common {
+        traj,
+        controller,
+        model_error,
+        duration,
+    } = common(params, &args.common)?;
     let laws: Vec<ControlLaw> = match args.controller {
         LawArg::Ct => vec![ControlLaw::ComputedTorque],
         LawArg::Pd => vec![ControlLaw::Pd],
         LawArg::Both => vec![ControlLaw::ComputedTorque, ControlLaw::Pd],
     };
-    std::fs::create_dir_all(&args.out).map_err(|e| io_err(&args.out, e))?;
+    let args_out = &args.common.out;
     let mut runs: Vec<(Summary, Vec<Sample>)> = Vec::new();
     for law in laws {
         let setup = Setup {
@@ -157,10 +229,7 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
             model_error,
             plant: params.plant_params(),
             controller: shoulder_core::ControllerParams { law, ..controller },
-            precision: match args.precision {
-                PrecisionArg::F32 => Precision::F32,
-                PrecisionArg::F64 => Precision::F64,
-            },
+            precision: precision(args.common.precision),
             realtime: args.realtime,
             duration,
         };
@@ -168,14 +237,14 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
         let summary = firmware_sim::run(&setup, &traj, &mut |s| samples.push(*s))?;
         print!("{}", summary.to_text());
         let name = law.as_str();
-        let csv = args.out.join(format!("timeseries_{name}.csv"));
+        let csv = args_out.join(format!("timeseries_{name}.csv"));
         firmware_sim::write_csv(&csv, &samples)?;
-        let json = args.out.join(format!("summary_{name}.json"));
+        let json = args_out.join(format!("summary_{name}.json"));
         let text = serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n";
         std::fs::write(&json, text).map_err(|e| io_err(&json, e))?;
         runs.push((summary, samples));
     }
-    if !args.no_plots {
+    if !args.common.no_plots {
         let titled: Vec<(String, &[Sample])> = runs
             .iter()
             .map(|(s, x)| {
@@ -190,7 +259,7 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
                 )
             })
             .collect();
-        firmware_sim::plots::write(&args.out, "closed_loop", &titled)?;
+        firmware_sim::plots::write(args_out, "closed_loop", &titled)?;
     }
     if runs.len() == 2 {
         let (ct, pd) = (&runs[0].0, &runs[1].0);
@@ -200,6 +269,120 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
             rms_norm(pd) / rms_norm(ct)
         );
     }
-    println!("wrote {}", args.out.display());
+    println!("wrote {}", args_out.display());
+    Ok(())
+}
+
+fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
+    let c = common(params, &args.common)?;
+    let law = match args.controller {
+        BusLawArg::Ct => ControlLaw::ComputedTorque,
+        BusLawArg::Pd => ControlLaw::Pd,
+    };
+    let setup = Setup {
+        geometry: params.geometry.to_core(),
+        dynamics: params.dynamics.to_core(),
+        model_error: c.model_error,
+        plant: params.plant_params(),
+        controller: shoulder_core::ControllerParams {
+            law,
+            ..c.controller
+        },
+        precision: precision(args.common.precision),
+        realtime: true,
+        duration: c.duration,
+    };
+    let host_err = |e: shoulder_host::HostError| SimError::Config(e.to_string());
+    let config = LoopConfig::default();
+    let (run, plant) = if args.iface == VIRTUAL {
+        let bus = VirtualBus::new();
+        let sim = VirtualSim::start(&bus, params).map_err(host_err)?;
+        let mut ep = bus.endpoint();
+        let run = can_node::run_on_bus(&setup, &c.traj, &mut ep, &config);
+        let (sim_report, legs) = sim.stop().map_err(host_err)?;
+        (run?, Some((sim_report, legs.theta())))
+    } else {
+        let mut bus =
+            shoulder_host::can::open(&args.iface).map_err(|e| SimError::Config(e.to_string()))?;
+        (
+            can_node::run_on_bus(&setup, &c.traj, bus.as_mut(), &config)?,
+            None,
+        )
+    };
+    let s = &run.summary;
+    let r = &run.report;
+    print!("{}", s.to_text());
+    let us = |p: f64| r.latency_quantile(p).map_or("-".into(), |v| v.to_string());
+    println!(
+        "  CAN {}: bring-up {:.3} s; missed cycles {}, late feedback {}, late SYNCs {}, \
+         malformed {}; SYNC-to-setpoint p50 {} us, p99 {} us, max {} us",
+        args.iface,
+        r.bring_up_s,
+        r.missed_cycles,
+        r.late_feedback,
+        r.late_syncs,
+        r.malformed,
+        us(0.5),
+        us(0.99),
+        us(1.0)
+    );
+    println!(
+        "  tracking is the FK estimate vs desired (the controller sees only the bus); {}; {}",
+        match &r.stopped_early {
+            Some(why) => format!("stopped early: {why}"),
+            None => "completed".into(),
+        },
+        if r.stop_timed_out {
+            "safe stop NOT confirmed by every drive"
+        } else {
+            "safe stop confirmed by all drives"
+        }
+    );
+    if let Some((sr, th)) = &plant {
+        let end = c.traj.sample(c.traj.end_time()).theta;
+        println!(
+            "  plant (true): final angles {:.4} {:.4} {:.4} rad, trajectory end {:.4} {:.4} {:.4} rad; \
+             slipped {:.3} s",
+            th[0], th[1], th[2], end[0], end[1], end[2], sr.slipped_s
+        );
+    }
+    let out = &args.common.out;
+    let name = law.as_str();
+    firmware_sim::write_csv(
+        &out.join(format!("timeseries_can_{name}.csv")),
+        &run.samples,
+    )?;
+    let bus = serde_json::json!({
+        "iface": args.iface, "bring_up_s": r.bring_up_s, "cycles": r.cycles,
+        "missed_cycles": r.missed_cycles, "late_feedback": r.late_feedback,
+        "late_syncs": r.late_syncs, "malformed": r.malformed,
+        "latency_us": {"p50": r.latency_quantile(0.5), "p99": r.latency_quantile(0.99),
+                       "max": r.latency_quantile(1.0)},
+        "stopped_early": r.stopped_early, "stop_confirmed": !r.stop_timed_out,
+        "plant_final_theta_rad": plant.as_ref().map(|(_, th)| [th[0], th[1], th[2]]),
+    });
+    let json = out.join(format!("summary_can_{name}.json"));
+    let text = serde_json::to_string_pretty(&serde_json::json!({"summary": s, "bus": bus}))
+        .unwrap_or_default()
+        + "\n";
+    std::fs::write(&json, text).map_err(|e| io_err(&json, e))?;
+    if !args.common.no_plots {
+        let title = format!(
+            "{} over CAN ({}), FK estimate",
+            if law == ControlLaw::Pd {
+                "PD"
+            } else {
+                "computed torque"
+            },
+            args.iface
+        );
+        firmware_sim::plots::write(out, "closed_loop_can", &[(title, run.samples.as_slice())])?;
+    }
+    println!("wrote {}", out.display());
+    if r.stopped_early.is_some() || r.stop_timed_out {
+        return Err(SimError::Config(
+            "the run on the bus did not complete cleanly (see above)".into(),
+        ));
+    }
     Ok(())
 }

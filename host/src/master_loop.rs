@@ -74,6 +74,8 @@ pub struct LoopReport {
     pub late_syncs: u64,
     /// SYNC-sent to setpoint-sent times (µs), one per completed cycle.
     pub latency_us: Vec<u32>,
+    /// How late each SYNC went out after its due time (µs), one per cycle.
+    pub sync_late_us: Vec<u32>,
     /// Largest setpoint magnitude sent (N).
     pub max_force: f64,
     /// Setpoints saturated at the force limit.
@@ -280,6 +282,12 @@ fn cycles(
         };
         let t_sync = Instant::now();
         io.send(&sync)?;
+        io.report.sync_late_us.push(
+            t_sync
+                .saturating_duration_since(due)
+                .as_micros()
+                .min(u32::MAX as u128) as u32,
+        );
         io.report.cycles += 1;
         while !io.master.cycle_complete() {
             let el = t_sync.elapsed();

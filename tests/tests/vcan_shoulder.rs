@@ -45,6 +45,12 @@ const RATE_HZ: f64 = 250.0;
 /// The sim's plant may drop at most this much time (s) in the run because
 /// it could not keep up with the wall clock under emulation.
 const MAX_SLIP_S: f64 = 0.5;
+/// The plant's integration step in the VM (`[plant] dt`; default 1e-4 s).
+/// Measured in the VM (debug build, sim alone, 3 s): at 1e-4 s the plant
+/// integrates 4 500 steps/s of the 10 000 real time needs and slips 1.6 s;
+/// at 5e-4 s it keeps real time (10 ms slipped once at start). RK4 with the
+/// 3 ms force lag is stable and accurate at 0.5 ms, 8 steps per 4 ms cycle.
+const PLANT_DT: &str = "5e-4";
 /// Sample trajectory (8 s) plus the default settle time (0.5 s).
 const RUN_S: f64 = 8.5;
 /// Tracking bounds. The virtual-bus run (host/tests/can_shoulder.rs) asserts
@@ -81,13 +87,17 @@ fn sim_and_run_as_two_processes_over_vcan() {
     let t_test = Instant::now();
     let bus = Vcan::new("sh");
     let host = workspace_bin("host");
+    let params = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("vcan_shoulder.toml");
+    std::fs::write(&params, format!("[plant]\ndt = {PLANT_DT}\n")).expect("write params");
+    let params = params.to_str().expect("utf-8 path");
     let dump = Candump::start(bus.name(), &[]);
 
     // The simulated shoulder, as a user starts it in the first terminal;
     // --duration is only a backstop: it is stopped with SIGTERM.
     let mut sim = KillOnDrop(
         Command::new(&host)
-            .args(["--iface", bus.name(), "--json", "sim", "--duration", "300"])
+            .args(["--params", params, "--iface", bus.name(), "--json", "sim"])
+            .args(["--duration", "300"])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -106,7 +116,8 @@ fn sim_and_run_as_two_processes_over_vcan() {
     let t_run = Instant::now();
     let rate = RATE_HZ.to_string();
     let out = Command::new(&host)
-        .args(["--iface", bus.name(), "--json", "run", "--rate", &rate])
+        .args(["--params", params, "--iface", bus.name(), "--json", "run"])
+        .args(["--rate", &rate])
         .output()
         .expect("start host run");
     let run_s = t_run.elapsed().as_secs_f64();

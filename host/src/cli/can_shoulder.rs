@@ -235,6 +235,38 @@ fn stop_on_signals() {
     }
 }
 
+/// The simulated shoulder on an in-process [`VirtualBus`], in a thread of
+/// its own: what `host --iface virtual run` (and `firmware-sim can --iface
+/// virtual`) drive.
+pub struct VirtualSim {
+    stop: Arc<AtomicBool>,
+    thread: std::thread::JoinHandle<Result<(SimReport, PlantLegs)>>,
+}
+
+impl VirtualSim {
+    /// Four drives around the plant of `params` on `bus`, at the sample
+    /// trajectory's start.
+    pub fn start(bus: &VirtualBus, params: &Params) -> Result<VirtualSim> {
+        let model = ShoulderModel::from_params(params)?;
+        let config = sim_config(&model);
+        let stop = Arc::new(AtomicBool::new(false));
+        let s = stop.clone();
+        let mut ep = bus.endpoint();
+        let thread = std::thread::spawn(move || {
+            sim_on(&mut ep, &model, &config, &|| s.load(Ordering::Relaxed))
+        });
+        Ok(VirtualSim { stop, thread })
+    }
+
+    /// Stops the simulation: its report and the plant (true state).
+    pub fn stop(self) -> Result<(SimReport, PlantLegs)> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread
+            .join()
+            .map_err(|_| HostError::Other("simulation thread panicked".into()))?
+    }
+}
+
 fn recorder(
     mut ep: Box<dyn Transport>,
     path: PathBuf,
@@ -301,7 +333,6 @@ pub fn run(
         ..LoopConfig::default()
     };
 
-    let stop = Arc::new(AtomicBool::new(false));
     let stop_rec = Arc::new(AtomicBool::new(false));
     let (report, sim_thread, rec) = if iface == VIRTUAL {
         let bus = VirtualBus::new();
@@ -309,13 +340,7 @@ pub fn run(
             .capture
             .clone()
             .map(|p| recorder(Box::new(bus.endpoint()), p, stop_rec.clone()));
-        let mut sim_ep = bus.endpoint();
-        let s = stop.clone();
-        let m = ShoulderModel::from_params(params)?;
-        let cfg = sim_config(&m);
-        let sim = std::thread::spawn(move || {
-            sim_on(&mut sim_ep, &m, &cfg, &|| s.load(Ordering::Relaxed))
-        });
+        let sim = VirtualSim::start(&bus, params)?;
         let mut ep = bus.endpoint();
         let report = run_loop(&mut ep, &mut tracking, &config);
         (report, Some(sim), rec)
@@ -331,8 +356,7 @@ pub fn run(
         };
         (run_loop(bus.as_mut(), &mut tracking, &config), None, rec)
     };
-    stop.store(true, Ordering::Relaxed);
-    let sim_result = sim_thread.map(|h| h.join());
+    let sim_result = sim_thread.map(VirtualSim::stop);
     // Let the recorder see the last frames.
     std::thread::sleep(Duration::from_millis(50));
     stop_rec.store(true, Ordering::Relaxed);
@@ -342,12 +366,8 @@ pub fn run(
         None => None,
     };
     let report = report?;
-    match sim_result {
-        Some(Ok(r)) => {
-            r?;
-        }
-        Some(Err(_)) => return Err(HostError::Other("simulation thread panicked".into())),
-        None => {}
+    if let Some(r) = sim_result {
+        r?;
     }
     if let Some(path) = &args.csv {
         write_csv(path, &tracking)?;

@@ -1,0 +1,157 @@
+//! The firmware's controller as the controller node on a CAN bus
+//! (`firmware-sim can`): the core's [`Master`](shoulder_core::protocol::master::Master)
+//! (bring-up, SYNC, setpoints, safe stop; run by the host's real-time loop
+//! [`shoulder_host::master_loop::run_loop`]) around the same
+//! [`Controller`] in the same scalar as `firmware-sim run`
+//! ([`build_controller`]), fed only with what the drives report over the
+//! bus.
+//!
+//! Over the bus the controller sees the drives' feedback, not the plant:
+//! the tracking error of this mode is the FK estimate against the desired
+//! angles (the [`Sample::actual`] of its samples is the estimate), as in
+//! `host run`.
+
+use crate::{build_controller, desired_t, Precision, Sample, Setup, SimError, Summary};
+use crate::{thread_cpu_time, TimingStats};
+use shoulder_core::trajectory::Trajectory;
+use shoulder_core::{Controller, LegLengths, Real};
+use shoulder_host::can::Transport;
+use shoulder_host::master_loop::{run_loop, CycleController, LoopConfig, LoopReport};
+use std::time::Instant;
+
+/// The controller of a [`Setup`] as a [`CycleController`] of the master
+/// loop, recording one [`Sample`] per completed cycle.
+pub struct BusController<T: Real> {
+    controller: Controller<T>,
+    trajectory: Trajectory<f64>,
+    duration: f64,
+    /// One per completed cycle.
+    pub samples: Vec<Sample>,
+    /// Cycles in which the controller reported a fault.
+    pub faults: u64,
+}
+
+impl<T: Real> BusController<T> {
+    /// The controller of `setup` tracking `trajectory` for `setup.duration`.
+    pub fn new(setup: &Setup, trajectory: &Trajectory<f64>) -> Result<Self, SimError> {
+        Ok(BusController {
+            controller: build_controller::<T>(setup)?,
+            trajectory: trajectory.clone(),
+            duration: setup.duration,
+            samples: Vec::with_capacity((setup.duration / setup.controller.period) as usize + 1),
+            faults: 0,
+        })
+    }
+}
+
+impl<T: Real> CycleController for BusController<T> {
+    fn duration(&self) -> f64 {
+        self.duration
+    }
+
+    fn update(
+        &mut self,
+        t: f64,
+        lengths: &[f64; 4],
+        forces: &[f64; 4],
+    ) -> Result<[f64; 4], String> {
+        let desired = self.trajectory.sample(self.trajectory.start_time() + t);
+        let l = LegLengths(lengths.map(T::c));
+        let f = forces.map(T::c);
+        let d = desired_t::<T>(&desired);
+        let c0 = Instant::now();
+        let out = self.controller.update(&l, &f, &d);
+        let compute_us = c0.elapsed().as_secs_f64() * 1e6;
+        if out.status.fault {
+            self.faults += 1;
+            return Err(format!(
+                "controller fault at t = {t:.3} s (FK {:?}, fallback {})",
+                out.status.fk, out.status.fk_fallback
+            ));
+        }
+        let setpoints = out.setpoints.0.map(|x| x.to_f64());
+        let estimate: [f64; 3] = out.estimate.theta.map(|x| x.to_f64()).into();
+        self.samples.push(Sample {
+            t,
+            desired: desired.theta.into(),
+            actual: estimate,
+            estimate,
+            lengths: *lengths,
+            setpoints,
+            forces: *forces,
+            compute_us,
+            saturated: out.status.saturated,
+            fk_fallback: out.status.fk_fallback,
+        });
+        Ok(setpoints)
+    }
+}
+
+/// What a run on the bus gives: the firmware-sim summary (real time; its
+/// jitter is the SYNC's lateness, its deadline misses the cycles whose
+/// feedback missed the deadline), the loop's report, the samples.
+pub struct BusRun {
+    /// The summary, as `firmware-sim run --realtime` prints it.
+    pub summary: Summary,
+    /// The master loop's figures (bring-up, latency, missed cycles, ...).
+    pub report: LoopReport,
+    /// One per completed cycle.
+    pub samples: Vec<Sample>,
+}
+
+/// Runs the controller of `setup` as the controller node on `bus` at the
+/// setup's control rate.
+pub fn run_on_bus(
+    setup: &Setup,
+    trajectory: &Trajectory<f64>,
+    bus: &mut dyn Transport,
+    config: &LoopConfig,
+) -> Result<BusRun, SimError> {
+    match setup.precision {
+        Precision::F32 => run_in::<f32>(setup, trajectory, bus, config),
+        Precision::F64 => run_in::<f64>(setup, trajectory, bus, config),
+    }
+}
+
+fn run_in<T: Real>(
+    setup: &Setup,
+    trajectory: &Trajectory<f64>,
+    bus: &mut dyn Transport,
+    config: &LoopConfig,
+) -> Result<BusRun, SimError> {
+    let mut ctl = BusController::<T>::new(setup, trajectory)?;
+    let config = LoopConfig {
+        rate_hz: 1.0 / setup.controller.period,
+        ..*config
+    };
+    let cpu0 = thread_cpu_time();
+    let wall0 = Instant::now();
+    let report = run_loop(bus, &mut ctl, &config).map_err(|e| SimError::Config(e.to_string()))?;
+    let wall = wall0.elapsed().as_secs_f64();
+    let cpu = match (cpu0, thread_cpu_time()) {
+        (Some(a), Some(b)) if b > a => Some(b - a),
+        _ => None,
+    };
+    let samples = std::mem::take(&mut ctl.samples);
+    let mut compute: Vec<f64> = samples.iter().map(|s| s.compute_us).collect();
+    let mut jitter: Vec<f64> = report.sync_late_us.iter().map(|&x| x as f64).collect();
+    let period = setup.controller.period;
+    let sim = report.cycles as f64 * period;
+    let mut summary = Summary::of_samples(setup, &samples);
+    summary.realtime = true;
+    summary.cycles = report.cycles;
+    summary.sim_time_s = sim;
+    summary.wall_time_s = wall;
+    summary.speed_factor = if wall > 0.0 { sim / wall } else { 0.0 };
+    summary.cpu_time_s = cpu;
+    summary.speed_factor_cpu = cpu.map(|c| sim / c);
+    summary.faults = ctl.faults;
+    summary.compute = TimingStats::of(&mut compute);
+    summary.jitter = TimingStats::of(&mut jitter);
+    summary.deadline_misses = report.missed_cycles;
+    Ok(BusRun {
+        summary,
+        report,
+        samples,
+    })
+}
