@@ -296,7 +296,7 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
     let config = LoopConfig::default();
     let (run, plant) = if args.iface == VIRTUAL {
         let bus = VirtualBus::new();
-        let sim = VirtualSim::start(&bus, params).map_err(host_err)?;
+        let sim = VirtualSim::start(&bus, params, None).map_err(host_err)?;
         let mut ep = bus.endpoint();
         let run = can_node::run_on_bus(&setup, &c.traj, &mut ep, &config);
         let (sim_report, legs) = sim.stop().map_err(host_err)?;

@@ -12,6 +12,7 @@ pub mod error;
 pub mod learned;
 pub mod master_loop;
 pub mod params;
+pub mod rt;
 pub mod shoulder_bus;
 pub mod sim_drives;
 

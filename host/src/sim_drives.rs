@@ -292,16 +292,26 @@ pub fn run_sim(
         }
         report.max_lag_s = report.max_lag_s.max(lag);
         let due = ((lag / h).floor().max(0.0) as u64).min(config.max_batch as u64);
-        for _ in 0..due {
-            step_drives(&mut drives, legs, config, &s, &mut commands, &mut report);
+        // The sensors are read after every step while a drive holds (its
+        // law needs them), else once at the end of the batch.
+        let mut unread = 0u32;
+        for j in 0..due {
+            let holding = step_drives(&mut drives, legs, config, &s, &mut commands, &mut report);
             report.steps += 1;
+            unread += 1;
             legs.advance_to(report.steps as f64 * h, &commands);
-            let (l, f) = legs.sensors();
-            for ((rate, new), old) in s.rates.iter_mut().zip(&l).zip(&s.lengths) {
-                *rate += alpha * ((new - old) / h - *rate);
+            if holding || j + 1 == due {
+                let (l, f) = legs.sensors();
+                // `unread` steps of the low-pass at once.
+                let a = 1.0 - (1.0 - alpha).powi(unread as i32);
+                let span = unread as f64 * h;
+                for ((rate, new), old) in s.rates.iter_mut().zip(&l).zip(&s.lengths) {
+                    *rate += a * ((new - old) / span - *rate);
+                }
+                s.lengths = l;
+                s.forces = f;
+                unread = 0;
             }
-            s.lengths = l;
-            s.forces = f;
         }
         // Caught up: wait on the bus until the next step is due.
         let next = (report.steps + 1) as f64 * h + slipped;
@@ -326,7 +336,7 @@ pub fn run_sim(
 }
 
 /// Every drive's command for the next plant step: its setpoint, or its
-/// hold law at the current readings.
+/// hold law at the current readings. `true` when a drive holds.
 fn step_drives(
     drives: &mut [Drive],
     legs: &dyn Legs,
@@ -334,8 +344,9 @@ fn step_drives(
     s: &Readings,
     commands: &mut [f64; 4],
     report: &mut SimReport,
-) {
+) -> bool {
     let mut gravity: Option<Option<[f64; 4]>> = None;
+    let mut holding = false;
     for (i, d) in drives.iter_mut().enumerate() {
         commands[i] = match d.node.command::<f64>() {
             DriveCommand::Force(f) => {
@@ -348,10 +359,12 @@ fn step_drives(
                     f0 = g[i];
                 }
                 report.hold_ticks += 1;
+                holding = true;
                 (f0 - config.hold.stiffness * (s.lengths[i] - l0)
                     - config.hold.damping * s.rates[i])
                     .clamp(-config.force_limit, config.force_limit)
             }
         };
     }
+    holding
 }

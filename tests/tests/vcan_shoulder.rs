@@ -46,11 +46,14 @@ const RATE_HZ: f64 = 250.0;
 /// it could not keep up with the wall clock under emulation.
 const MAX_SLIP_S: f64 = 0.5;
 /// The plant's integration step in the VM (`[plant] dt`; default 1e-4 s).
-/// Measured in the VM (debug build, sim alone, 3 s): at 1e-4 s the plant
-/// integrates 4 500 steps/s of the 10 000 real time needs and slips 1.6 s;
-/// at 5e-4 s it keeps real time (10 ms slipped once at start). RK4 with the
-/// 3 ms force lag is stable and accurate at 0.5 ms, 8 steps per 4 ms cycle.
-const PLANT_DT: &str = "5e-4";
+/// Measured in the VM (debug build, sim alone, holding, 3 s, host load
+/// ~8): at 1e-4 s the plant integrates 4 500 steps/s of the 10 000 real
+/// time needs and slips 1.6 s; at 5e-4 s it keeps up alone, but not beside
+/// `host run` and candump on the two emulated CPUs (it slipped seconds,
+/// and a plant that runs slower than the controller's clock destabilises
+/// the loop). 1 ms: 4 steps per 4 ms control cycle; RK4 with the 3 ms
+/// force lag is stable there (h / lag = 0.33).
+const PLANT_DT: &str = "1e-3";
 /// Sample trajectory (8 s) plus the default settle time (0.5 s).
 const RUN_S: f64 = 8.5;
 /// Tracking bounds. The virtual-bus run (host/tests/can_shoulder.rs) asserts
@@ -155,7 +158,10 @@ fn sim_and_run_as_two_processes_over_vcan() {
         lines.len(),
         lines[..lines.len().min(40)].join("\n")
     );
-    assert!(sim_status.success(), "sim: {sim_status}: {sim_out}{rest}");
+    assert!(
+        sim_status.success(),
+        "sim: {sim_status}: {sim_out}{rest}\nrun: {stdout}"
+    );
     let sv: serde_json::Value = serde_json::from_str(sim_out.trim()).expect("sim --json");
     let records = Candump::parse(&lines);
 

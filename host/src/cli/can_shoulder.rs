@@ -46,6 +46,10 @@ pub struct SimArgs {
     /// slips (its time falls behind; counted in the report).
     #[arg(long, value_name = "MS", default_value_t = 20.0)]
     pub max_lag_ms: f64,
+    /// Run the simulation thread with the Linux SCHED_FIFO policy at this
+    /// priority (1-99; root or CAP_SYS_NICE), ahead of normal threads.
+    #[arg(long, value_name = "PRIO")]
+    pub rt_priority: Option<u8>,
 }
 
 /// Control law.
@@ -90,6 +94,11 @@ pub struct RunArgs {
     /// Record every frame of the run as a candump -L log.
     #[arg(long, value_name = "FILE")]
     pub capture: Option<PathBuf>,
+    /// Run the control loop (and, with `--iface virtual`, the simulation)
+    /// with the Linux SCHED_FIFO policy at this priority (1-99; root or
+    /// CAP_SYS_NICE), ahead of normal threads.
+    #[arg(long, value_name = "PRIO")]
+    pub rt_priority: Option<u8>,
 }
 
 fn law_name(l: Law) -> &'static str {
@@ -176,6 +185,7 @@ pub fn sim(
     } else {
         write_out(out, &ready)?;
     }
+    crate::rt::configure(args.rt_priority).map_err(|e| HostError::arg("--rt-priority", e))?;
     let stop = AtomicBool::new(false);
     stop_on_signals();
     let (r, legs) = sim_on(bus.as_mut(), &model, &config, &|| {
@@ -245,14 +255,16 @@ pub struct VirtualSim {
 
 impl VirtualSim {
     /// Four drives around the plant of `params` on `bus`, at the sample
-    /// trajectory's start.
-    pub fn start(bus: &VirtualBus, params: &Params) -> Result<VirtualSim> {
+    /// trajectory's start; the thread runs with SCHED_FIFO at
+    /// `rt_priority` if given ([`crate::rt::configure`]).
+    pub fn start(bus: &VirtualBus, params: &Params, rt_priority: Option<u8>) -> Result<VirtualSim> {
         let model = ShoulderModel::from_params(params)?;
         let config = sim_config(&model);
         let stop = Arc::new(AtomicBool::new(false));
         let s = stop.clone();
         let mut ep = bus.endpoint();
         let thread = std::thread::spawn(move || {
+            crate::rt::configure(rt_priority).map_err(|e| HostError::arg("--rt-priority", e))?;
             sim_on(&mut ep, &model, &config, &|| s.load(Ordering::Relaxed))
         });
         Ok(VirtualSim { stop, thread })
@@ -333,6 +345,7 @@ pub fn run(
         ..LoopConfig::default()
     };
 
+    crate::rt::configure(args.rt_priority).map_err(|e| HostError::arg("--rt-priority", e))?;
     let stop_rec = Arc::new(AtomicBool::new(false));
     let (report, sim_thread, rec) = if iface == VIRTUAL {
         let bus = VirtualBus::new();
@@ -340,7 +353,7 @@ pub fn run(
             .capture
             .clone()
             .map(|p| recorder(Box::new(bus.endpoint()), p, stop_rec.clone()));
-        let sim = VirtualSim::start(&bus, params)?;
+        let sim = VirtualSim::start(&bus, params, args.rt_priority)?;
         let mut ep = bus.endpoint();
         let report = run_loop(&mut ep, &mut tracking, &config);
         (report, Some(sim), rec)
@@ -411,7 +424,7 @@ fn summary(
             "saturated": r.saturated, "fk_fallbacks": t.fk_fallbacks,
             "stopped_early": r.stopped_early, "stop_confirmed": !r.stop_timed_out,
             "bus_errors": r.bus_errors.iter().map(|c| c.to_string()).collect::<Vec<_>>(),
-            "captured_frames": captured,
+            "captured_frames": captured, "rt_priority": args.rt_priority,
         });
         return write_out(out, &(v.to_string() + "\n"));
     }
