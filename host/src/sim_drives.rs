@@ -70,7 +70,10 @@ pub struct SimConfig {
     pub step: f64,
     /// At most this many plant steps between two reads of the bus: a plant
     /// that fell behind the wall clock catches up in bounded batches, and
-    /// the bus is drained between them. Default 10 (1 ms of plant time).
+    /// the bus is drained between them. Default 1: a SYNC waits at most one
+    /// plant step for its answer (measured in the VM under TCG, where one
+    /// step of the debug build takes ~0.2 ms: with 10 the answers missed
+    /// the master's deadline in 207 of 283 cycles).
     pub max_batch: u32,
     /// The plant may lag the wall clock by at most this much (s). When the
     /// machine cannot integrate in real time (a descheduled thread, an
@@ -91,7 +94,7 @@ impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
             step: 1e-4,
-            max_batch: 10,
+            max_batch: 1,
             max_lag: 0.02,
             duration: None,
             hold: HoldLaw::default(),
