@@ -295,6 +295,21 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
     let host_err = |e: shoulder_host::HostError| SimError::Config(e.to_string());
     let config = LoopConfig::default();
     let (run, plant) = if args.iface == VIRTUAL {
+        // The in-process shoulder starts where `host sim` does.
+        let geometry = Geometry::<f64>::new(&params.geometry.to_core())
+            .map_err(|e| SimError::Config(e.to_string()))?;
+        let home = trajectory::sample(&geometry)
+            .map_err(|e| SimError::Config(format!("sample trajectory: {e}")))?
+            .sample(0.0)
+            .theta;
+        let first = c.traj.sample(c.traj.start_time()).theta;
+        if (first - home).amax() > 1e-6 {
+            return Err(SimError::Config(format!(
+                "--trajectory must start where the simulated shoulder starts ({:.4} {:.4} {:.4} rad, \
+                 the sample trajectory's start)",
+                home[0], home[1], home[2]
+            )));
+        }
         let bus = VirtualBus::new();
         let sim = VirtualSim::start(&bus, params, None).map_err(host_err)?;
         let mut ep = bus.endpoint();

@@ -86,6 +86,9 @@ fn position(log: &[(LogRecord, Message)], from: usize, pred: impl Fn(&Message) -
 }
 
 #[test]
+#[ignore = "fails under TCG on a loaded host: feedback answers take 2-8 ms per hop in the \
+            guest, 70-90 % of cycles miss, the loop goes unstable (docs/vcan-vm.md); run it \
+            with `scripts/vcan-tests.sh --ignored sim_and_run`"]
 fn sim_and_run_as_two_processes_over_vcan() {
     let t_test = Instant::now();
     let bus = Vcan::new("sh");

@@ -255,8 +255,9 @@ pub struct VirtualSim {
 
 impl VirtualSim {
     /// Four drives around the plant of `params` on `bus`, at the sample
-    /// trajectory's start; the thread runs with SCHED_FIFO at
-    /// `rt_priority` if given ([`crate::rt::configure`]).
+    /// trajectory's start; with `rt_priority` the thread runs with
+    /// SCHED_FIFO one level below it ([`crate::rt::configure`]), so that the
+    /// controller at `rt_priority` preempts a catching-up plant.
     pub fn start(bus: &VirtualBus, params: &Params, rt_priority: Option<u8>) -> Result<VirtualSim> {
         let model = ShoulderModel::from_params(params)?;
         let config = sim_config(&model);
@@ -264,7 +265,8 @@ impl VirtualSim {
         let s = stop.clone();
         let mut ep = bus.endpoint();
         let thread = std::thread::spawn(move || {
-            crate::rt::configure(rt_priority).map_err(|e| HostError::arg("--rt-priority", e))?;
+            let below = rt_priority.map(|p| p.saturating_sub(1).max(1));
+            crate::rt::configure(below).map_err(|e| HostError::arg("--rt-priority", e))?;
             sim_on(&mut ep, &model, &config, &|| s.load(Ordering::Relaxed))
         });
         Ok(VirtualSim { stop, thread })
