@@ -70,11 +70,14 @@ pub struct SimConfig {
     pub step: f64,
     /// At most this many plant steps between two reads of the bus: a plant
     /// that fell behind the wall clock catches up in bounded batches, and
-    /// the bus is drained between them. Default 1: a SYNC waits at most one
-    /// plant step for its answer (measured in the VM under TCG, where one
-    /// step of the debug build takes ~0.2 ms: with 10 the answers missed
-    /// the master's deadline in 207 of 283 cycles).
+    /// the bus is drained between them. Default 100.
     pub max_batch: u32,
+    /// A batch also ends once it has taken this long (s), so that a frame
+    /// waits at most about this long (or one step, if a step takes longer)
+    /// for its answer. Default 200 µs (under TCG one step of the debug
+    /// build takes ~0.2 ms: with batches of 10 steps the answers missed the
+    /// master's deadline in 207 of 283 cycles).
+    pub batch_time: f64,
     /// The plant may lag the wall clock by at most this much (s). When the
     /// machine cannot integrate in real time (a descheduled thread, an
     /// emulated CPU), the lag beyond this bound is dropped: the plant
@@ -94,7 +97,8 @@ impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
             step: 1e-4,
-            max_batch: 1,
+            max_batch: 100,
+            batch_time: 2e-4,
             max_lag: 0.02,
             duration: None,
             hold: HoldLaw::default(),
@@ -110,6 +114,12 @@ impl SimConfig {
             return Err(format!(
                 "plant step {} s is not in [1e-6, 1e-2] s",
                 self.step
+            ));
+        }
+        if !(self.batch_time.is_finite() && self.batch_time > 0.0 && self.batch_time <= 0.1) {
+            return Err(format!(
+                "batch_time {} s is not in (0, 0.1] s",
+                self.batch_time
             ));
         }
         if !(1..=10_000).contains(&self.max_batch) {
@@ -210,17 +220,96 @@ fn deliver(
     Ok(())
 }
 
+/// The plant side of the simulation: the plant's progress against the
+/// wall clock and the drives' commands on it.
+struct PlantClock {
+    epoch: Instant,
+    h: f64,
+    alpha: f64,
+    slipped: f64,
+    commands: [f64; 4],
+    s: Readings,
+}
+
+impl PlantClock {
+    /// Integrates the plant up to the wall clock, at most
+    /// [`SimConfig::max_batch`] steps and about [`SimConfig::batch_time`];
+    /// every drive's command is evaluated at every step. A lag beyond
+    /// [`SimConfig::max_lag`] slips. `true` when caught up.
+    fn catch_up(
+        &mut self,
+        drives: &mut [Drive],
+        legs: &mut dyn Legs,
+        config: &SimConfig,
+        report: &mut SimReport,
+    ) -> bool {
+        let h = self.h;
+        let target = self.epoch.elapsed().as_secs_f64() - self.slipped;
+        let mut lag = target - report.steps as f64 * h;
+        if lag > config.max_lag {
+            if report.slips == 0 {
+                log::warn!(
+                    "sim: the plant cannot keep up with the wall clock ({:.1} ms behind); \
+                     it slips",
+                    lag * 1e3
+                );
+            }
+            self.slipped += lag - config.max_lag;
+            report.slips += 1;
+            lag = config.max_lag;
+        }
+        report.max_lag_s = report.max_lag_s.max(lag);
+        let due = (lag / h).floor().max(0.0) as u64;
+        let batch = due.min(config.max_batch as u64);
+        // The sensors are read after every step while a drive holds (its
+        // law needs them), else once at the end of the batch.
+        let mut unread = 0u32;
+        let batch_start = Instant::now();
+        let mut done = 0;
+        while done < batch {
+            done += 1;
+            let last = done == batch || batch_start.elapsed().as_secs_f64() >= config.batch_time;
+            let holding = step_drives(drives, legs, config, &self.s, &mut self.commands, report);
+            report.steps += 1;
+            unread += 1;
+            legs.advance_to(report.steps as f64 * h, &self.commands);
+            if holding || last {
+                let (l, f) = legs.sensors();
+                // `unread` steps of the low-pass at once.
+                let a = 1.0 - (1.0 - self.alpha).powi(unread as i32);
+                let span = unread as f64 * h;
+                for ((rate, new), old) in self.s.rates.iter_mut().zip(&l).zip(&self.s.lengths) {
+                    *rate += a * ((new - old) / span - *rate);
+                }
+                self.s.lengths = l;
+                self.s.forces = f;
+                unread = 0;
+            }
+            if last {
+                break;
+            }
+        }
+        done == due
+    }
+
+    fn now_us(&self) -> u64 {
+        self.epoch.elapsed().as_micros() as u64
+    }
+}
+
 /// Runs four drives (nodes 1..=4) around `legs` until `config.duration`
 /// passes or `stop()` says so.
 ///
-/// Each pass of the loop drains the bus without waiting (every frame is
-/// handled as soon as it is seen, with the sensors of the latest plant
-/// step), polls the drives (heartbeats, timeouts), then integrates the
-/// plant up to the wall clock in at most [`SimConfig::max_batch`] steps,
-/// evaluating every drive's command at each step. Once the plant has caught
-/// up, it waits on the bus until the next step is due. A plant that lags
-/// more than [`SimConfig::max_lag`] slips (see there). A plant that
-/// diverges (non-finite state) ends the simulation with an error.
+/// The plant is integrated in steps of [`SimConfig::step`] with every
+/// drive's command (setpoint or hold law) evaluated at every step; since the
+/// commands change only when a frame arrives, the steps need not be paced
+/// by the wall clock: the plant is brought up to the wall clock before
+/// every received frame is handled (so a SYNC is answered with the sensors
+/// of now) and at least every millisecond otherwise, in bounded batches
+/// ([`SimConfig::max_batch`], [`SimConfig::batch_time`]) between which the
+/// bus is drained without waiting. A plant that lags more than
+/// [`SimConfig::max_lag`] slips (see there). A plant that diverges
+/// (non-finite state) ends the simulation with an error.
 pub fn run_sim(
     bus: &mut dyn Transport,
     legs: &mut dyn Legs,
@@ -239,102 +328,65 @@ pub fn run_sim(
         .collect();
     let mut report = SimReport::default();
     let h = config.step;
-    // Low-pass of the differentiated LVDT: alpha = h / (tau + h).
-    let alpha = h / (config.hold.rate_filter + h);
     let (lengths, forces) = legs.sensors();
-    let mut s = Readings {
-        lengths,
-        forces,
-        rates: [0.0; 4],
+    let mut pc = PlantClock {
+        epoch: Instant::now(),
+        h,
+        // Low-pass of the differentiated LVDT: alpha = h / (tau + h).
+        alpha: h / (config.hold.rate_filter + h),
+        slipped: 0.0,
+        commands: [0.0; 4],
+        s: Readings {
+            lengths,
+            forces,
+            rates: [0.0; 4],
+        },
     };
-    let mut commands = [0.0f64; 4];
-    let mut slipped = 0.0f64;
-    let epoch = Instant::now();
+    let mut wait = Duration::ZERO;
     loop {
-        let wall = epoch.elapsed().as_secs_f64();
+        let wall = pc.epoch.elapsed().as_secs_f64();
         if config.duration.is_some_and(|d| wall >= d) || stop() {
             break;
         }
         if !legs.healthy() {
             return Err(HostError::Other(format!(
-                "simulation: the plant diverged at t = {:.4} s (plant time); stopped",
-                report.steps as f64 * h
+                "simulation: the plant diverged at t = {:.4} s (plant time, {:.3} s slipped); \
+                 stopped",
+                report.steps as f64 * h,
+                pc.slipped
             )));
         }
-        // The bus first, without waiting.
-        while let Some(r) = bus.recv(Duration::ZERO)? {
+        // The bus: wait only when the plant is up to date.
+        while let Some(r) = bus.recv(wait)? {
+            wait = Duration::ZERO;
             match r {
                 Received::Frame(f) => {
-                    let now_us = epoch.elapsed().as_micros() as u64;
-                    deliver(&mut drives, bus, &f.frame, now_us, &s, &mut report)?;
+                    pc.catch_up(&mut drives, legs, config, &mut report);
+                    let now_us = pc.now_us();
+                    deliver(&mut drives, bus, &f.frame, now_us, &pc.s, &mut report)?;
                 }
                 Received::Error(_, c) => log::warn!("sim: {c}"),
             }
         }
-        let now_us = epoch.elapsed().as_micros() as u64;
+        let now_us = pc.now_us();
         for d in drives.iter_mut() {
             for f in d.node.poll::<CanFrame>(now_us) {
                 bus.send(&f)?;
                 report.frames_out += 1;
             }
         }
-        // The plant up to the wall clock, in a bounded batch of steps.
-        let target = epoch.elapsed().as_secs_f64() - slipped;
-        let mut lag = target - report.steps as f64 * h;
-        if lag > config.max_lag {
-            if report.slips == 0 {
-                log::warn!(
-                    "sim: the plant cannot keep up with the wall clock ({:.1} ms behind); \
-                     it slips",
-                    lag * 1e3
-                );
-            }
-            slipped += lag - config.max_lag;
-            report.slips += 1;
-            lag = config.max_lag;
-        }
-        report.max_lag_s = report.max_lag_s.max(lag);
-        let due = ((lag / h).floor().max(0.0) as u64).min(config.max_batch as u64);
-        // The sensors are read after every step while a drive holds (its
-        // law needs them), else once at the end of the batch.
-        let mut unread = 0u32;
-        for j in 0..due {
-            let holding = step_drives(&mut drives, legs, config, &s, &mut commands, &mut report);
-            report.steps += 1;
-            unread += 1;
-            legs.advance_to(report.steps as f64 * h, &commands);
-            if holding || j + 1 == due {
-                let (l, f) = legs.sensors();
-                // `unread` steps of the low-pass at once.
-                let a = 1.0 - (1.0 - alpha).powi(unread as i32);
-                let span = unread as f64 * h;
-                for ((rate, new), old) in s.rates.iter_mut().zip(&l).zip(&s.lengths) {
-                    *rate += a * ((new - old) / span - *rate);
-                }
-                s.lengths = l;
-                s.forces = f;
-                unread = 0;
-            }
-        }
-        // Caught up: wait on the bus until the next step is due.
-        let next = (report.steps + 1) as f64 * h + slipped;
-        let wait = next - epoch.elapsed().as_secs_f64();
-        if wait > 0.0 {
-            let wait = Duration::from_secs_f64(wait.min(1e-3));
-            if let Some(r) = bus.recv(wait)? {
-                match r {
-                    Received::Frame(f) => {
-                        let now_us = epoch.elapsed().as_micros() as u64;
-                        deliver(&mut drives, bus, &f.frame, now_us, &s, &mut report)?;
-                    }
-                    Received::Error(_, c) => log::warn!("sim: {c}"),
-                }
-            }
-        }
+        let caught_up = pc.catch_up(&mut drives, legs, config, &mut report);
+        // Caught up: wait for a frame for up to 1 ms (the plant is brought
+        // up to date when one comes), else read the bus and go on at once.
+        wait = if caught_up {
+            Duration::from_millis(1)
+        } else {
+            Duration::ZERO
+        };
     }
-    report.seconds = epoch.elapsed().as_secs_f64();
-    report.slipped_s = slipped;
-    report.lengths = s.lengths;
+    report.seconds = pc.epoch.elapsed().as_secs_f64();
+    report.slipped_s = pc.slipped;
+    report.lengths = pc.s.lengths;
     Ok(report)
 }
 

@@ -137,11 +137,12 @@ fn bring_up_track_and_stop_over_the_virtual_bus() {
     // Amplitudes are 10..40 mm; an open loop drifts by tens of mm.
     assert!(
         ctl.max_error < 3e-3,
-        "tracking error {} (missed {}, late syncs {}, hold ticks {})",
+        "tracking error {} (missed {}, late syncs {}, hold ticks {}, sim slipped {} s)",
         ctl.max_error,
         report.missed_cycles,
         report.late_syncs,
-        sim.hold_ticks
+        sim.hold_ticks,
+        sim.slipped_s
     );
     // The capture: every frame decodes; SYNC counters continuous.
     let mut stats = shoulder_host::can::stats::TrafficStats::default();
