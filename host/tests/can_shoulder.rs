@@ -87,12 +87,15 @@ fn sim_and_run_track_the_sample_trajectory_over_the_virtual_bus() {
 #[test]
 fn run_and_sim_reject_bad_arguments_with_one_line() {
     let exe = env!("CARGO_BIN_EXE_host");
-    let cases: [&[&str]; 5] = [
+    let cases: [&[&str]; 8] = [
         &["--iface", "virtual", "sim"],
         &["--iface", "virtual", "run", "--rate", "0"],
         &["--iface", "virtual", "run", "--rate", "nan"],
         &["--iface", "virtual", "run", "--repeat", "0"],
         &["--iface", "shoulder-none0", "run"],
+        &["--iface", "shoulder-none0", "sim", "--max-lag-ms", "0"],
+        &["--iface", "shoulder-none0", "sim", "--duration", "0"],
+        &["--iface", "virtual", "run", "--rt-priority", "0"],
     ];
     for args in cases {
         let out = std::process::Command::new(exe).args(args).output().unwrap();
