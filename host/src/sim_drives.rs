@@ -78,6 +78,11 @@ pub struct SimConfig {
     /// build takes ~0.2 ms: with batches of 10 steps the answers missed the
     /// master's deadline in 207 of 283 cycles).
     pub batch_time: f64,
+    /// Once caught up, wait this long (s) for a frame before bringing the
+    /// plant up to date again: the plant is then at most about this far
+    /// behind when a SYNC arrives, which bounds the catch-up before the
+    /// answer. Default 200 µs.
+    pub idle_wait: f64,
     /// The plant may lag the wall clock by at most this much (s). When the
     /// machine cannot integrate in real time (a descheduled thread, an
     /// emulated CPU), the lag beyond this bound is dropped: the plant
@@ -99,6 +104,7 @@ impl Default for SimConfig {
             step: 1e-4,
             max_batch: 100,
             batch_time: 2e-4,
+            idle_wait: 2e-4,
             max_lag: 0.02,
             duration: None,
             hold: HoldLaw::default(),
@@ -120,6 +126,12 @@ impl SimConfig {
             return Err(format!(
                 "batch_time {} s is not in (0, 0.1] s",
                 self.batch_time
+            ));
+        }
+        if !(self.idle_wait.is_finite() && self.idle_wait > 0.0 && self.idle_wait <= 0.1) {
+            return Err(format!(
+                "idle_wait {} s is not in (0, 0.1] s",
+                self.idle_wait
             ));
         }
         if !(1..=10_000).contains(&self.max_batch) {
@@ -305,7 +317,7 @@ impl PlantClock {
 /// commands change only when a frame arrives, the steps need not be paced
 /// by the wall clock: the plant is brought up to the wall clock before
 /// every received frame is handled (so a SYNC is answered with the sensors
-/// of now) and at least every millisecond otherwise, in bounded batches
+/// of now) and at least every [`SimConfig::idle_wait`] otherwise, in bounded batches
 /// ([`SimConfig::max_batch`], [`SimConfig::batch_time`]) between which the
 /// bus is drained without waiting. A plant that lags more than
 /// [`SimConfig::max_lag`] slips (see there). A plant that diverges
@@ -376,10 +388,10 @@ pub fn run_sim(
             }
         }
         let caught_up = pc.catch_up(&mut drives, legs, config, &mut report);
-        // Caught up: wait for a frame for up to 1 ms (the plant is brought
-        // up to date when one comes), else read the bus and go on at once.
+        // Caught up: wait for a frame for up to `idle_wait` (the plant is
+        // brought up to date when one comes), else read the bus and go on.
         wait = if caught_up {
-            Duration::from_millis(1)
+            Duration::from_secs_f64(config.idle_wait)
         } else {
             Duration::ZERO
         };
