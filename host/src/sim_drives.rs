@@ -7,7 +7,7 @@
 //! hydraulic axis with blocked valve ports does.
 
 use crate::can::{Received, Transport};
-use crate::error::Result;
+use crate::error::{HostError, Result};
 use shoulder_core::protocol::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample};
 use shoulder_core::protocol::{CanFrame, NodeId};
 use std::time::{Duration, Instant};
@@ -45,6 +45,9 @@ pub struct HoldLaw {
     pub stiffness: f64,
     /// Damping (N s/m).
     pub damping: f64,
+    /// Time constant of the low-pass on the differentiated leg length the
+    /// damping acts on (s).
+    pub rate_filter: f64,
 }
 
 impl Default for HoldLaw {
@@ -52,6 +55,7 @@ impl Default for HoldLaw {
         HoldLaw {
             stiffness: 1.0e3,
             damping: 20.0,
+            rate_filter: 1e-3,
         }
     }
 }
@@ -59,9 +63,33 @@ impl Default for HoldLaw {
 /// Simulation options.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimConfig {
-    /// Plant step in real time (s): the plant is brought up to the wall
-    /// clock at least this often.
-    pub tick: f64,
+    /// Plant step (s): the plant is integrated in steps of this size and
+    /// every drive's command (a setpoint, or its hold law) is evaluated once
+    /// per step, as a drive's local force loop would. Default 1e-4 s, the
+    /// plant's default integration step (`[plant] dt`).
+    pub step: f64,
+    /// At most this many plant steps between two reads of the bus: a plant
+    /// that fell behind the wall clock catches up in bounded batches, and
+    /// the bus is drained between them. Default 100.
+    pub max_batch: u32,
+    /// A batch also ends once it has taken this long (s), so that a frame
+    /// waits at most about this long (or one step, if a step takes longer)
+    /// for its answer. Default 200 µs (under TCG one step of the debug
+    /// build takes ~0.2 ms: with batches of 10 steps the answers missed the
+    /// master's deadline in 207 of 283 cycles).
+    pub batch_time: f64,
+    /// Once caught up, wait this long (s) for a frame before bringing the
+    /// plant up to date again: the plant is then at most about this far
+    /// behind when a SYNC arrives, which bounds the catch-up before the
+    /// answer. Default 200 µs.
+    pub idle_wait: f64,
+    /// The plant may lag the wall clock by at most this much (s). When the
+    /// machine cannot integrate in real time (a descheduled thread, an
+    /// emulated CPU), the lag beyond this bound is dropped: the plant
+    /// slips, i.e. its time falls behind the wall clock, instead of
+    /// integrating a long stretch without reading the bus. Every slip is
+    /// counted in [`SimReport`]. Default 20 ms.
+    pub max_lag: f64,
     /// Stop after this long (s); `None`: until the bus closes.
     pub duration: Option<f64>,
     /// Hold law.
@@ -73,7 +101,11 @@ pub struct SimConfig {
 impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
-            tick: 2e-4,
+            step: 1e-4,
+            max_batch: 100,
+            batch_time: 2e-4,
+            idle_wait: 2e-4,
+            max_lag: 0.02,
             duration: None,
             hold: HoldLaw::default(),
             force_limit: 1200.0,
@@ -81,18 +113,79 @@ impl Default for SimConfig {
     }
 }
 
+impl SimConfig {
+    /// Checks every value (a clear message naming the field).
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if !(self.step.is_finite() && (1e-6..=1e-2).contains(&self.step)) {
+            return Err(format!(
+                "plant step {} s is not in [1e-6, 1e-2] s",
+                self.step
+            ));
+        }
+        if !(self.batch_time.is_finite() && self.batch_time > 0.0 && self.batch_time <= 0.1) {
+            return Err(format!(
+                "batch_time {} s is not in (0, 0.1] s",
+                self.batch_time
+            ));
+        }
+        if !(self.idle_wait.is_finite() && self.idle_wait > 0.0 && self.idle_wait <= 0.1) {
+            return Err(format!(
+                "idle_wait {} s is not in (0, 0.1] s",
+                self.idle_wait
+            ));
+        }
+        if !(1..=10_000).contains(&self.max_batch) {
+            return Err(format!("max_batch {} is not in 1..=10000", self.max_batch));
+        }
+        if !(self.max_lag.is_finite() && self.max_lag >= self.step && self.max_lag <= 1.0) {
+            return Err(format!("max_lag {} s is not in [step, 1] s", self.max_lag));
+        }
+        if let Some(d) = self.duration {
+            if !(d.is_finite() && d > 0.0) {
+                return Err(format!("duration {d} s is not positive"));
+            }
+        }
+        let h = &self.hold;
+        if !(h.stiffness.is_finite()
+            && h.stiffness >= 0.0
+            && h.damping.is_finite()
+            && h.damping >= 0.0
+            && h.rate_filter.is_finite()
+            && h.rate_filter >= 0.0)
+        {
+            return Err("hold law gains must be finite and not negative".into());
+        }
+        if !(self.force_limit.is_finite() && self.force_limit > 0.0) {
+            return Err(format!(
+                "force limit {} N is not positive",
+                self.force_limit
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// What the simulation did.
 #[derive(Debug, Clone, Default)]
 pub struct SimReport {
-    /// Simulated (= real) time (s).
+    /// Wall time of the simulation (s).
     pub seconds: f64,
+    /// Plant steps integrated.
+    pub steps: u64,
+    /// Plant time dropped because the plant could not keep up with the
+    /// wall clock (s); 0 when it kept real time throughout.
+    pub slipped_s: f64,
+    /// Times the plant slipped.
+    pub slips: u64,
+    /// Largest lag of the plant behind the wall clock before a catch-up (s).
+    pub max_lag_s: f64,
     /// Frames received.
     pub frames_in: u64,
     /// Frames sent.
     pub frames_out: u64,
     /// Frames for a drive that did not decode.
     pub decode_errors: u64,
-    /// Drive-cycles spent holding while operational.
+    /// Drive-steps spent holding (one per drive per plant step).
     pub hold_ticks: u64,
     /// Final leg lengths.
     pub lengths: [f64; 4],
@@ -103,14 +196,141 @@ struct Drive {
     hold_at: Option<(f64, f64)>,
 }
 
+/// The sensors as the drives see them now, and the leg rates their hold
+/// law damps with (filtered differences of the LVDT readings).
+struct Readings {
+    lengths: [f64; 4],
+    forces: [f64; 4],
+    rates: [f64; 4],
+}
+
+/// Feeds one received frame to every drive and sends their answers; a new
+/// setpoint takes effect at the next plant step.
+fn deliver(
+    drives: &mut [Drive],
+    bus: &mut dyn Transport,
+    frame: &CanFrame,
+    now_us: u64,
+    s: &Readings,
+    report: &mut SimReport,
+) -> Result<()> {
+    report.frames_in += 1;
+    for (i, d) in drives.iter_mut().enumerate() {
+        let sample = DriveSample {
+            position_m: s.lengths[i],
+            force_n: s.forces[i],
+        };
+        let r = d.node.on_frame(frame, now_us, &sample);
+        if r.error.is_some() {
+            report.decode_errors += 1;
+        }
+        for g in &r.frames {
+            bus.send(g)?;
+            report.frames_out += 1;
+        }
+    }
+    Ok(())
+}
+
+/// The plant side of the simulation: the plant's progress against the
+/// wall clock and the drives' commands on it.
+struct PlantClock {
+    epoch: Instant,
+    h: f64,
+    alpha: f64,
+    slipped: f64,
+    commands: [f64; 4],
+    s: Readings,
+}
+
+impl PlantClock {
+    /// Integrates the plant up to the wall clock, at most
+    /// [`SimConfig::max_batch`] steps and about [`SimConfig::batch_time`];
+    /// every drive's command is evaluated at every step. A lag beyond
+    /// [`SimConfig::max_lag`] slips. `true` when caught up.
+    fn catch_up(
+        &mut self,
+        drives: &mut [Drive],
+        legs: &mut dyn Legs,
+        config: &SimConfig,
+        report: &mut SimReport,
+    ) -> bool {
+        let h = self.h;
+        let target = self.epoch.elapsed().as_secs_f64() - self.slipped;
+        let mut lag = target - report.steps as f64 * h;
+        if lag > config.max_lag {
+            if report.slips == 0 {
+                log::warn!(
+                    "sim: the plant cannot keep up with the wall clock ({:.1} ms behind); \
+                     it slips",
+                    lag * 1e3
+                );
+            }
+            self.slipped += lag - config.max_lag;
+            report.slips += 1;
+            lag = config.max_lag;
+        }
+        report.max_lag_s = report.max_lag_s.max(lag);
+        let due = (lag / h).floor().max(0.0) as u64;
+        let batch = due.min(config.max_batch as u64);
+        // The sensors are read after every step while a drive holds (its
+        // law needs them), else once at the end of the batch.
+        let mut unread = 0u32;
+        let batch_start = Instant::now();
+        let mut done = 0;
+        while done < batch {
+            done += 1;
+            let last = done == batch || batch_start.elapsed().as_secs_f64() >= config.batch_time;
+            let holding = step_drives(drives, legs, config, &self.s, &mut self.commands, report);
+            report.steps += 1;
+            unread += 1;
+            legs.advance_to(report.steps as f64 * h, &self.commands);
+            if holding || last {
+                let (l, f) = legs.sensors();
+                // `unread` steps of the low-pass at once.
+                let a = 1.0 - (1.0 - self.alpha).powi(unread as i32);
+                let span = unread as f64 * h;
+                for ((rate, new), old) in self.s.rates.iter_mut().zip(&l).zip(&self.s.lengths) {
+                    *rate += a * ((new - old) / span - *rate);
+                }
+                self.s.lengths = l;
+                self.s.forces = f;
+                unread = 0;
+            }
+            if last {
+                break;
+            }
+        }
+        done == due
+    }
+
+    fn now_us(&self) -> u64 {
+        self.epoch.elapsed().as_micros() as u64
+    }
+}
+
 /// Runs four drives (nodes 1..=4) around `legs` until `config.duration`
 /// passes or `stop()` says so.
+///
+/// The plant is integrated in steps of [`SimConfig::step`] with every
+/// drive's command (setpoint or hold law) evaluated at every step; since the
+/// commands change only when a frame arrives, the steps need not be paced
+/// by the wall clock: the plant is brought up to the wall clock before
+/// every received frame is handled (so a SYNC is answered with the sensors
+/// of now) and at least every [`SimConfig::idle_wait`] otherwise, in bounded batches
+/// ([`SimConfig::max_batch`], [`SimConfig::batch_time`]) between which the
+/// bus is drained without waiting. A plant that lags more than
+/// [`SimConfig::max_lag`] slips (see there). A plant that diverges
+/// (non-finite state) ends the simulation with an error.
 pub fn run_sim(
     bus: &mut dyn Transport,
     legs: &mut dyn Legs,
     config: &SimConfig,
     mut stop: impl FnMut() -> bool,
 ) -> Result<SimReport> {
+    config
+        .validate()
+        .map_err(|e| HostError::Other(format!("simulation: {e}")))?;
     let mut drives: Vec<Drive> = (1..=4u8)
         .filter_map(NodeId::new)
         .map(|n| Drive {
@@ -119,92 +339,99 @@ pub fn run_sim(
         })
         .collect();
     let mut report = SimReport::default();
-    let epoch = Instant::now();
-    let tick = Duration::from_secs_f64(config.tick.clamp(1e-5, 1e-2));
-    let (mut lengths, _) = legs.sensors();
-    let mut prev_lengths = lengths;
-    let mut rates = [0.0f64; 4];
-    let mut last_t = 0.0;
-    let mut commands = [0.0f64; 4];
+    let h = config.step;
+    let (lengths, forces) = legs.sensors();
+    let mut pc = PlantClock {
+        epoch: Instant::now(),
+        h,
+        // Low-pass of the differentiated LVDT: alpha = h / (tau + h).
+        alpha: h / (config.hold.rate_filter + h),
+        slipped: 0.0,
+        commands: [0.0; 4],
+        s: Readings {
+            lengths,
+            forces,
+            rates: [0.0; 4],
+        },
+    };
+    let mut wait = Duration::ZERO;
     loop {
-        let t = epoch.elapsed().as_secs_f64();
-        if config.duration.is_some_and(|d| t >= d) || stop() || !legs.healthy() {
+        let wall = pc.epoch.elapsed().as_secs_f64();
+        if config.duration.is_some_and(|d| wall >= d) || stop() {
             break;
         }
-        let now_us = (t * 1e6) as u64;
-        // Plant up to now, then the drives' commands for the next tick.
-        legs.advance_to(t, &commands);
-        let (l, forces) = legs.sensors();
-        lengths = l;
-        let dt = t - last_t;
-        if dt > 0.0 {
-            for i in 0..4 {
-                let raw = (lengths[i] - prev_lengths[i]) / dt;
-                rates[i] = 0.7 * rates[i] + 0.3 * raw;
+        if !legs.healthy() {
+            return Err(HostError::Other(format!(
+                "simulation: the plant diverged at t = {:.4} s (plant time, {:.3} s slipped); \
+                 stopped",
+                report.steps as f64 * h,
+                pc.slipped
+            )));
+        }
+        // The bus: wait only when the plant is up to date.
+        while let Some(r) = bus.recv(wait)? {
+            wait = Duration::ZERO;
+            match r {
+                Received::Frame(f) => {
+                    pc.catch_up(&mut drives, legs, config, &mut report);
+                    let now_us = pc.now_us();
+                    deliver(&mut drives, bus, &f.frame, now_us, &pc.s, &mut report)?;
+                }
+                Received::Error(_, c) => log::warn!("sim: {c}"),
             }
         }
-        prev_lengths = lengths;
-        last_t = t;
-        let hold = legs.hold_forces();
-        for (i, d) in drives.iter_mut().enumerate() {
+        let now_us = pc.now_us();
+        for d in drives.iter_mut() {
             for f in d.node.poll::<CanFrame>(now_us) {
                 bus.send(&f)?;
                 report.frames_out += 1;
             }
-            commands[i] = match d.node.command::<f64>() {
-                DriveCommand::Force(f) => {
-                    d.hold_at = None;
-                    f
-                }
-                DriveCommand::Hold => {
-                    let (l0, mut f0) = *d.hold_at.get_or_insert((lengths[i], forces[i]));
-                    if let Some(h) = hold {
-                        f0 = h[i];
-                    }
-                    report.hold_ticks += 1;
-                    (f0 - config.hold.stiffness * (lengths[i] - l0)
-                        - config.hold.damping * rates[i])
-                        .clamp(-config.force_limit, config.force_limit)
-                }
-            };
         }
-        // Frames until the next tick.
-        let next = epoch + Duration::from_secs_f64(t) + tick;
-        loop {
-            let now = Instant::now();
-            if now >= next {
-                break;
-            }
-            match bus.recv(next - now)? {
-                Some(Received::Frame(f)) => {
-                    report.frames_in += 1;
-                    let now_us = epoch.elapsed().as_micros() as u64;
-                    for (i, d) in drives.iter_mut().enumerate() {
-                        let sample = DriveSample {
-                            position_m: lengths[i],
-                            force_n: forces[i],
-                        };
-                        let r = d.node.on_frame(&f.frame, now_us, &sample);
-                        if r.error.is_some() {
-                            report.decode_errors += 1;
-                        }
-                        for g in &r.frames {
-                            bus.send(g)?;
-                            report.frames_out += 1;
-                        }
-                        // A new setpoint applies at once.
-                        if let DriveCommand::Force(x) = d.node.command::<f64>() {
-                            commands[i] = x;
-                            d.hold_at = None;
-                        }
-                    }
-                }
-                Some(Received::Error(_, c)) => log::warn!("sim: {c}"),
-                None => {}
-            }
-        }
+        let caught_up = pc.catch_up(&mut drives, legs, config, &mut report);
+        // Caught up: wait for a frame for up to `idle_wait` (the plant is
+        // brought up to date when one comes), else read the bus and go on.
+        wait = if caught_up {
+            Duration::from_secs_f64(config.idle_wait)
+        } else {
+            Duration::ZERO
+        };
     }
-    report.seconds = epoch.elapsed().as_secs_f64();
-    report.lengths = lengths;
+    report.seconds = pc.epoch.elapsed().as_secs_f64();
+    report.slipped_s = pc.slipped;
+    report.lengths = pc.s.lengths;
     Ok(report)
+}
+
+/// Every drive's command for the next plant step: its setpoint, or its
+/// hold law at the current readings. `true` when a drive holds.
+fn step_drives(
+    drives: &mut [Drive],
+    legs: &dyn Legs,
+    config: &SimConfig,
+    s: &Readings,
+    commands: &mut [f64; 4],
+    report: &mut SimReport,
+) -> bool {
+    let mut gravity: Option<Option<[f64; 4]>> = None;
+    let mut holding = false;
+    for (i, d) in drives.iter_mut().enumerate() {
+        commands[i] = match d.node.command::<f64>() {
+            DriveCommand::Force(f) => {
+                d.hold_at = None;
+                f
+            }
+            DriveCommand::Hold => {
+                let (l0, mut f0) = *d.hold_at.get_or_insert((s.lengths[i], s.forces[i]));
+                if let Some(g) = *gravity.get_or_insert_with(|| legs.hold_forces()) {
+                    f0 = g[i];
+                }
+                report.hold_ticks += 1;
+                holding = true;
+                (f0 - config.hold.stiffness * (s.lengths[i] - l0)
+                    - config.hold.damping * s.rates[i])
+                    .clamp(-config.force_limit, config.force_limit)
+            }
+        };
+    }
+    holding
 }
