@@ -9,6 +9,7 @@
 pub mod can;
 pub mod cli;
 pub mod error;
+pub mod files;
 pub mod learned;
 pub mod master_loop;
 pub mod params;

@@ -261,10 +261,7 @@ pub struct Params {
 impl Params {
     /// Reads and validates a parameter file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| HostError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = crate::files::read_text(path, "parameter file", crate::files::PARAMS_MAX_BYTES)?;
         Self::parse(&text, path)
     }
 

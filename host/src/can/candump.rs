@@ -225,6 +225,22 @@ pub fn parse_log(text: &str) -> Result<Vec<LogEntry>, LogError> {
     Ok(out)
 }
 
+/// Reads a candump log file: the whole file is checked before any frame is
+/// used (a bad line anywhere is an error naming the file and the line, and
+/// nothing is replayed or decoded), and a file without frames is an error.
+pub fn read_log(path: &std::path::Path) -> crate::error::Result<Vec<LogEntry>> {
+    use crate::error::HostError;
+    let text = crate::files::read_text(path, "candump log", crate::files::LOG_MAX_BYTES)?;
+    let log = parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", path.display())))?;
+    if log.is_empty() {
+        return Err(HostError::Other(format!(
+            "{}: no frames (an empty candump -L log)",
+            path.display()
+        )));
+    }
+    Ok(log)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -11,7 +11,7 @@
 //! "stale_feedback", "syncs", "per_node": {"1": count, ...}}`.
 
 use super::write_out;
-use crate::can::candump::{format_line, parse_frame, parse_log};
+use crate::can::candump::{format_line, parse_frame};
 use crate::can::describe::describe;
 use crate::can::stats::TrafficStats;
 use crate::can::{now, BusCondition, Filter, Received, TimedFrame, Transport};
@@ -214,12 +214,7 @@ pub fn replay(bus: &mut dyn Transport, args: &ReplayArgs, out: &mut dyn Write) -
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         return Err(HostError::arg("--speed", "must be a non-negative number"));
     }
-    let text = std::fs::read_to_string(&args.file).map_err(|source| HostError::Io {
-        path: args.file.clone(),
-        source,
-    })?;
-    let log =
-        parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", args.file.display())))?;
+    let log = crate::can::candump::read_log(&args.file)?;
     let Some(first) = log.first() else {
         return write_out(out, "replayed 0 frames\n");
     };
@@ -377,12 +372,7 @@ pub fn scan(
 /// Decodes a candump log offline: every frame (unless `--summary`), then
 /// the summary and the continuity checks.
 pub fn decode(args: &DecodeArgs, json: bool, out: &mut dyn Write) -> Result<()> {
-    let text = std::fs::read_to_string(&args.file).map_err(|source| HostError::Io {
-        path: args.file.clone(),
-        source,
-    })?;
-    let log =
-        parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", args.file.display())))?;
+    let log = crate::can::candump::read_log(&args.file)?;
     let mut stats = TrafficStats::default();
     let t0 = log.first().map(|e| e.frame.time).unwrap_or_default();
     let mut body = String::new();
@@ -426,11 +416,7 @@ pub fn decode(args: &DecodeArgs, json: bool, out: &mut dyn Write) -> Result<()> 
 
 /// The frames of a log as timed frames (for tests and tools).
 pub fn load_log(path: &std::path::Path) -> Result<Vec<TimedFrame>> {
-    let text = std::fs::read_to_string(path).map_err(|source| HostError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let log = parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", path.display())))?;
+    let log = crate::can::candump::read_log(path)?;
     Ok(log.into_iter().map(|e| e.frame).collect())
 }
 

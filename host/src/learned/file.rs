@@ -120,10 +120,7 @@ pub fn save(model: &Model, path: &Path) -> Result<()> {
 
 /// Reads a model file.
 pub fn load(path: &Path) -> Result<Model> {
-    let bytes = std::fs::read(path).map_err(|source| HostError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = crate::files::read_bytes(path, "model file", crate::files::MODEL_MAX_BYTES)?;
     from_bytes(&bytes, &path.display().to_string())
 }
 

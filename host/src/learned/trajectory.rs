@@ -95,10 +95,11 @@ pub fn parse_csv(text: &str, origin: &str) -> Result<Vec<TrajectoryPoint>> {
 
 /// Reads a CSV trajectory file.
 pub fn load_csv(path: &std::path::Path) -> Result<Vec<TrajectoryPoint>> {
-    let text = std::fs::read_to_string(path).map_err(|source| HostError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = crate::files::read_text(
+        path,
+        "trajectory CSV",
+        crate::files::TRAJECTORY_MAX_BYTES,
+    )?;
     parse_csv(&text, &path.display().to_string())
 }
 

@@ -1,0 +1,85 @@
+//! Reading the files the host takes from outside (parameter, model,
+//! trajectory and candump log files) with the same guards everywhere: a
+//! size limit per kind of file (so that `/dev/zero` or a wrong multi-GB file
+//! is an error, not an out-of-memory kill) and a clear message for bytes
+//! that are not UTF-8 text, naming the file, the line and the byte offset.
+
+use crate::error::{HostError, Result};
+use std::io::Read;
+use std::path::Path;
+
+/// Largest parameter file (1 MiB; the defaults are under 2 KiB).
+pub const PARAMS_MAX_BYTES: u64 = 1 << 20;
+/// Largest model file (64 MiB; the largest model of the paper is ~100 KiB).
+pub const MODEL_MAX_BYTES: u64 = 64 << 20;
+/// Largest trajectory CSV (256 MiB, some 5 million samples).
+pub const TRAJECTORY_MAX_BYTES: u64 = 256 << 20;
+/// Largest candump log (512 MiB, some 10 million frames).
+pub const LOG_MAX_BYTES: u64 = 512 << 20;
+
+/// Reads at most `limit` bytes of `path`; a longer file is an error naming
+/// `what` it should have been.
+pub fn read_bytes(path: &Path, what: &str, limit: u64) -> Result<Vec<u8>> {
+    let io = |source| HostError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    let mut bytes = Vec::new();
+    // `take` rather than the metadata length: special files (/dev/zero, a
+    // pipe) report 0 and never end.
+    file.take(limit + 1).read_to_end(&mut bytes).map_err(io)?;
+    if bytes.len() as u64 > limit {
+        return Err(HostError::Other(format!(
+            "{}: too large for a {what} (more than {} bytes)",
+            path.display(),
+            limit
+        )));
+    }
+    Ok(bytes)
+}
+
+/// Checks that `bytes` are UTF-8 text; the error names the file, the line
+/// and the offset of the first bad byte.
+pub fn utf8(bytes: Vec<u8>, origin: &str, what: &str) -> Result<String> {
+    String::from_utf8(bytes).map_err(|e| {
+        let at = e.utf8_error().valid_up_to();
+        let line = 1 + e.as_bytes()[..at].iter().filter(|&&b| b == b'\n').count();
+        HostError::Other(format!(
+            "{origin}:{line}: not UTF-8 text (bad byte 0x{:02x} at offset {at}): not a {what}?",
+            e.as_bytes()[at]
+        ))
+    })
+}
+
+/// [`read_bytes`] then [`utf8`].
+pub fn read_text(path: &Path, what: &str, limit: u64) -> Result<String> {
+    let bytes = read_bytes(path, what, limit)?;
+    utf8(bytes, &path.display().to_string(), what)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utf8_errors_name_line_and_offset() {
+        let e = utf8(b"ab\ncd\n\xffx".to_vec(), "f.toml", "parameter file")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "f.toml:3: not UTF-8 text (bad byte 0xff at offset 6): not a parameter file?"
+        );
+        assert_eq!(utf8(b"ok".to_vec(), "f", "x").unwrap(), "ok");
+    }
+
+    #[test]
+    fn special_files_hit_the_limit() {
+        let e = read_bytes(Path::new("/dev/zero"), "model file", 1000).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "/dev/zero: too large for a model file (more than 1000 bytes)"
+        );
+    }
+}
