@@ -267,6 +267,14 @@ impl Params {
 
     /// Parses and validates parameter text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &Path) -> Result<Self> {
+        // A 0-byte file is a failed copy far more often than a wish for the
+        // defaults (which leaving out --params gives).
+        if text.trim().is_empty() {
+            return Err(HostError::ParamValue {
+                path: origin.to_path_buf(),
+                message: "empty parameter file (leave out --params for the defaults)".into(),
+            });
+        }
         let params: Params = toml::from_str(text).map_err(|e| HostError::ParamSyntax {
             path: origin.to_path_buf(),
             message: one_line(&e.to_string()),
@@ -303,6 +311,7 @@ impl Params {
         }
         let g = Geometry::<f64>::new(&self.geometry.to_core())
             .map_err(|e| bad(format!("[geometry] {e}")))?;
+        check_leg_range(&g).map_err(bad)?;
         Dynamics::new(g, &self.dynamics.to_core()).map_err(|e| bad(format!("[dynamics] {e}")))?;
         self.plant_params()
             .validate()
@@ -405,6 +414,35 @@ impl Params {
              # Every key is optional and defaults to the value shown.\n\n{body}"
         )
     }
+}
+
+/// The leg lengths at the home pose and at the corners of the workspace must
+/// fit the feedback position signal of the CAN layout (0 to 1.048575 m): a
+/// geometry beyond it is not a machine this bus can run.
+fn check_leg_range(g: &Geometry<f64>) -> std::result::Result<(), String> {
+    use shoulder_core::kinematics::{inverse_kinematics, Pose};
+    use shoulder_core::protocol::pdo::{POSITION_FACTOR_M, POSITION_RAW_MAX};
+    let max = POSITION_RAW_MAX as f64 * POSITION_FACTOR_M;
+    let w = g.workspace_limit();
+    let mut poses = vec![Pose::home()];
+    for k in 0..8 {
+        let s = |bit: u32| if k & (1 << bit) != 0 { w } else { -w };
+        poses.push(Pose::new(s(0), s(1), s(2)));
+    }
+    for p in poses {
+        let l = inverse_kinematics(g, &p);
+        if let Some(x) =
+            l.0.iter()
+                .find(|x| !(x.is_finite() && **x > 0.0 && **x <= max))
+        {
+            return Err(format!(
+                "[geometry] a leg length of {x:.6} m (pose {:.3} {:.3} {:.3} rad) is outside \
+                 the CAN feedback position range (0, {max}] m",
+                p.theta_x, p.theta_y, p.theta_z
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The first line of a (possibly multi-line) message, trimmed.

@@ -211,18 +211,35 @@ pub fn dump(bus: &mut dyn Transport, args: &DumpArgs, out: &mut dyn Write) -> Re
 
 /// Sends a log's frames with their original spacing.
 pub fn replay(bus: &mut dyn Transport, args: &ReplayArgs, out: &mut dyn Write) -> Result<()> {
+    let log = load_replay(args)?;
+    replay_log(bus, &log, args.speed, out)
+}
+
+/// Checks the `replay` arguments and reads the whole log: done before any
+/// interface is opened, so that a bad log sends nothing.
+pub fn load_replay(args: &ReplayArgs) -> Result<Vec<crate::can::candump::LogEntry>> {
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         return Err(HostError::arg("--speed", "must be a non-negative number"));
     }
-    let log = crate::can::candump::read_log(&args.file)?;
+    crate::can::candump::read_log(&args.file)
+}
+
+/// Sends checked log entries with their original spacing divided by `speed`
+/// (0 = as fast as possible).
+pub fn replay_log(
+    bus: &mut dyn Transport,
+    log: &[crate::can::candump::LogEntry],
+    speed: f64,
+    out: &mut dyn Write,
+) -> Result<()> {
     let Some(first) = log.first() else {
         return write_out(out, "replayed 0 frames\n");
     };
     let t0 = first.frame.time;
     let start = Instant::now();
-    for e in &log {
-        if args.speed > 0.0 {
-            let due = e.frame.time.saturating_sub(t0).div_f64(args.speed);
+    for e in log {
+        if speed > 0.0 {
+            let due = e.frame.time.saturating_sub(t0).div_f64(speed);
             let el = start.elapsed();
             if due > el {
                 std::thread::sleep(due - el);

@@ -72,7 +72,11 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
         Command::Kin(cmd) => kin::run(cmd, &params, cli.json, out),
         Command::Monitor(a) => can::monitor(crate::can::open(&cli.iface)?.as_mut(), a, out),
         Command::Dump(a) => can::dump(crate::can::open(&cli.iface)?.as_mut(), a, out),
-        Command::Replay(a) => can::replay(crate::can::open(&cli.iface)?.as_mut(), a, out),
+        Command::Replay(a) => {
+            // The whole log is checked before the interface is opened.
+            let log = can::load_replay(a)?;
+            can::replay_log(crate::can::open(&cli.iface)?.as_mut(), &log, a.speed, out)
+        }
         Command::Send(a) => {
             let frame = can::parse_send(a)?;
             crate::can::open(&cli.iface)?.send(&frame)?;

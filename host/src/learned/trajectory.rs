@@ -95,11 +95,7 @@ pub fn parse_csv(text: &str, origin: &str) -> Result<Vec<TrajectoryPoint>> {
 
 /// Reads a CSV trajectory file.
 pub fn load_csv(path: &std::path::Path) -> Result<Vec<TrajectoryPoint>> {
-    let text = crate::files::read_text(
-        path,
-        "trajectory CSV",
-        crate::files::TRAJECTORY_MAX_BYTES,
-    )?;
+    let text = crate::files::read_text(path, "trajectory CSV", crate::files::TRAJECTORY_MAX_BYTES)?;
     parse_csv(&text, &path.display().to_string())
 }
 
