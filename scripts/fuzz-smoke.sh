@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Short fuzz run of every cargo-fuzz target on its checked-in seed corpus
+# (docs/fuzzing.md). Installs nightly and cargo-fuzz when missing. Fails on
+# the first crash; the crashing input is left in fuzz/artifacts/<target>/.
+#
+#   FUZZ_SECONDS=15 scripts/fuzz-smoke.sh     # per target (default 15)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+secs=${FUZZ_SECONDS:-15}
+
+if ! rustup run nightly rustc --version >/dev/null 2>&1; then
+    rustup toolchain install nightly --profile minimal
+fi
+if ! cargo +nightly fuzz --version >/dev/null 2>&1; then
+    cargo install cargo-fuzz --locked
+fi
+
+cd fuzz
+# Overflow checks and debug assertions on (-a); no sanitizer (-s none): the
+# code under test is safe Rust (core forbids unsafe_code), so ASan would
+# only halve the speed.
+flags=(-s none -a)
+cargo +nightly fuzz build "${flags[@]}"
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+for t in $(cargo +nightly fuzz list); do
+    mkdir -p "$work/$t"
+    echo "--- fuzz $t (${secs} s)"
+    # New inputs go to the scratch corpus; the seeds are only read.
+    cargo +nightly fuzz run "${flags[@]}" "$t" "$work/$t" "corpus/$t" -- \
+        -max_total_time="$secs" -timeout=5 -print_final_stats=1 2>&1 |
+        grep -E '^(#[0-9]+ +DONE|Done |stat::average_exec|==|thread|panicked|SUMMARY|Test unit)' || true
+    # grep hides the verbose log; the exit status is the fuzzer's.
+    [ "${PIPESTATUS[0]}" -eq 0 ] || { echo "fuzz $t: crash (fuzz/artifacts/$t/)"; exit 1; }
+done
