@@ -27,9 +27,12 @@ for t in $(cargo +nightly fuzz list); do
     mkdir -p "$work/$t"
     echo "--- fuzz $t (${secs} s)"
     # New inputs go to the scratch corpus; the seeds are only read.
-    cargo +nightly fuzz run "${flags[@]}" "$t" "$work/$t" "corpus/$t" -- \
-        -max_total_time="$secs" -timeout=5 -print_final_stats=1 2>&1 |
-        grep -E '^(#[0-9]+ +DONE|Done |stat::average_exec|==|thread|panicked|SUMMARY|Test unit)' || true
-    # grep hides the verbose log; the exit status is the fuzzer's.
-    [ "${PIPESTATUS[0]}" -eq 0 ] || { echo "fuzz $t: crash (fuzz/artifacts/$t/)"; exit 1; }
+    if cargo +nightly fuzz run "${flags[@]}" "$t" "$work/$t" "corpus/$t" -- \
+        -max_total_time="$secs" -timeout=5 -print_final_stats=1 >"$work/$t.log" 2>&1; then
+        grep -E '^(#[0-9]+ +DONE|stat::average_exec)' "$work/$t.log" || true
+    else
+        tail -n 40 "$work/$t.log"
+        echo "fuzz $t: crash (the input is in fuzz/artifacts/$t/)"
+        exit 1
+    fi
 done
