@@ -4,6 +4,7 @@
 # the first crash; the crashing input is left in fuzz/artifacts/<target>/.
 #
 #   FUZZ_SECONDS=15 scripts/fuzz-smoke.sh     # per target (default 15)
+#   FUZZ_TARGET_DIR=DIR                        # cargo target dir (default fuzz/target)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs=${FUZZ_SECONDS:-15}
@@ -16,10 +17,15 @@ if ! cargo +nightly fuzz --version >/dev/null 2>&1; then
 fi
 
 cd fuzz
-# Overflow checks and debug assertions on (-a); no sanitizer (-s none): the
+# The dev profile (debug assertions and overflow checks on) builds in about
+# half the CPU time of --release, which matters more than speed for a 15 s
+# smoke; the long runs use `-s none -a` (release). No sanitizer (-s none): the
 # code under test is safe Rust (core forbids unsafe_code), so ASan would
 # only halve the speed.
-flags=(-s none -a)
+flags=(-s none --dev)
+if [ -n "${FUZZ_TARGET_DIR:-}" ]; then
+    flags+=(--target-dir "$FUZZ_TARGET_DIR")
+fi
 cargo +nightly fuzz build "${flags[@]}"
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
