@@ -31,7 +31,10 @@ fuzz_target!(|data: &[u8]| {
         Err(e) => {
             let msg = e.to_string();
             assert!(msg.starts_with("line "), "{msg}");
-            assert!(!msg.contains('\n'), "multi-line error: {msg}");
+            assert!(
+                !msg.chars().any(char::is_control),
+                "control character in the error: {msg:?}"
+            );
         }
     }
 });

@@ -48,7 +48,10 @@ fuzz_target!(|data: &[u8]| {
                 msg.contains("fuzz.model"),
                 "error does not name the file: {msg}"
             );
-            assert!(!msg.contains('\n'), "multi-line error: {msg}");
+            assert!(
+                !msg.chars().any(char::is_control),
+                "control character in the error: {msg:?}"
+            );
         }
     }
 });

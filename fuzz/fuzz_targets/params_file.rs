@@ -28,7 +28,10 @@ fuzz_target!(|data: &[u8]| {
                 msg.contains("fuzz.toml"),
                 "error does not name the file: {msg}"
             );
-            assert!(!msg.contains('\n'), "multi-line error: {msg}");
+            assert!(
+                !msg.chars().any(char::is_control),
+                "control character in the error: {msg:?}"
+            );
         }
     }
 });

@@ -17,6 +17,20 @@ pub const TRAJECTORY_MAX_BYTES: u64 = 256 << 20;
 /// Largest candump log (512 MiB, some 10 million frames).
 pub const LOG_MAX_BYTES: u64 = 512 << 20;
 
+/// `s` with every control character escaped (`\n`, `\u{1b}`, ...): error
+/// messages quote the input, and a newline or a terminal escape sequence in
+/// a damaged file must not turn the one-line error into several lines or
+/// into commands to the terminal.
+pub fn printable(s: &str) -> String {
+    s.chars()
+        .flat_map(|c| {
+            let esc = c.is_control().then(|| c.escape_default());
+            let plain = (!c.is_control()).then_some(c);
+            esc.into_iter().flatten().chain(plain)
+        })
+        .collect()
+}
+
 /// Reads at most `limit` bytes of `path`; a longer file is an error naming
 /// `what` it should have been.
 pub fn read_bytes(path: &Path, what: &str, limit: u64) -> Result<Vec<u8>> {
@@ -72,6 +86,12 @@ mod tests {
             "f.toml:3: not UTF-8 text (bad byte 0xff at offset 6): not a parameter file?"
         );
         assert_eq!(utf8(b"ok".to_vec(), "f", "x").unwrap(), "ok");
+    }
+
+    #[test]
+    fn printable_escapes_control_characters_only() {
+        assert_eq!(printable("a\nb\r\u{1b}[31mé\t"), "a\\nb\\r\\u{1b}[31mé\\t");
+        assert_eq!(printable("plain `text` 1.5"), "plain `text` 1.5");
     }
 
     #[test]

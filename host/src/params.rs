@@ -277,7 +277,7 @@ impl Params {
         }
         let params: Params = toml::from_str(text).map_err(|e| HostError::ParamSyntax {
             path: origin.to_path_buf(),
-            message: one_line(&e.to_string()),
+            message: crate::files::printable(&one_line(&e.to_string())),
         })?;
         params.validate(origin)?;
         Ok(params)

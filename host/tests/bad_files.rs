@@ -750,3 +750,44 @@ fn a_bad_log_is_refused_before_the_bus_is_opened() {
     refused(&out, &p);
     assert!(out.stdout.is_empty());
 }
+
+// ------------------------------------------------ fuzzer finds, kept here
+
+/// `model_file` fuzz crash 4454c013: an unknown JSON field whose name holds
+/// a newline made serde's message (which quotes the name) two lines long.
+#[test]
+fn fuzz_model_unknown_field_with_a_newline_is_one_line() {
+    let input = include_bytes!("fuzz_regressions/model_file-crash-4454c013");
+    // Odd first byte: the target wrapped the rest in a correct header.
+    assert_eq!(input[0] % 2, 1);
+    let d = Dir::new();
+    let p = d.write("m.model", &with_header(&input[1..]));
+    let e = bad(
+        model_file::load(&p),
+        &p,
+        &["schema", "unknown field `c\\nter`"],
+    );
+    assert!(!e.contains('\r'));
+}
+
+/// The same for the other loaders that quote the file: control characters
+/// (a terminal escape, a carriage return) are escaped in the message.
+#[test]
+fn errors_escape_control_characters_of_the_file() {
+    let d = Dir::new();
+    let p = d.write("t.csv", format!("{CSV}0.03,\u{1b}[2J,0\r,0\n").as_bytes());
+    let e = bad(trajectory::load_csv(&p), &p, &[":5:", "\\u{1b}[2J"]);
+    assert!(!e.contains('\u{1b}') && !e.contains('\r'), "{e}");
+    let p = d.write("t.csv", b"t,theta_x\x1b[31m,theta_y,theta_z\n0,0,0,0\n");
+    let e = bad(trajectory::load_csv(&p), &p, &[":1:"]);
+    assert!(!e.contains('\u{1b}'), "{e}");
+    let p = d.write("p.toml", b"[plant]\nforce_limit = \"\x1b[31m\"\n");
+    let e = bad(Params::load(&p), &p, &[]);
+    assert!(!e.contains('\u{1b}'), "{e}");
+    let p = d.write(
+        "l.log",
+        format!("{LOG}(1.0) vc\u{1b}an0 080#0\n").as_bytes(),
+    );
+    let e = bad(candump::read_log(&p), &p, &["line 4"]);
+    assert!(!e.contains('\u{1b}'), "{e}");
+}

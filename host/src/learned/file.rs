@@ -53,7 +53,8 @@ pub fn to_bytes(model: &Model) -> Result<Vec<u8>> {
 
 /// Parses file bytes; `origin` names the file in errors.
 pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<Model> {
-    let err = |m: String| HostError::Other(format!("{origin}: {m}"));
+    // Messages quote the file (serde names an unknown field as written).
+    let err = |m: String| HostError::Other(format!("{origin}: {}", crate::files::printable(&m)));
     let nl = bytes
         .iter()
         .position(|&b| b == b'\n')

@@ -33,7 +33,10 @@ pub fn builtin() -> Vec<TrajectoryPoint> {
 
 /// Parses CSV text; `origin` names it in errors.
 pub fn parse_csv(text: &str, origin: &str) -> Result<Vec<TrajectoryPoint>> {
-    let err = |line: usize, m: String| HostError::Other(format!("{origin}:{line}: {m}"));
+    // Messages quote fields of the file: control characters are escaped.
+    let err = |line: usize, m: String| {
+        HostError::Other(format!("{origin}:{line}: {}", crate::files::printable(&m)))
+    };
     let mut lines = text
         .lines()
         .enumerate()
