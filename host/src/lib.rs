@@ -13,6 +13,7 @@ pub mod files;
 pub mod learned;
 pub mod master_loop;
 pub mod params;
+pub mod rt;
 pub mod shoulder_bus;
 pub mod sim_drives;
 

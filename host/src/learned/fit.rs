@@ -205,8 +205,21 @@ pub fn fit(
         Learner::Pnn(cfg) => {
             let mut nets = Vec::new();
             let mut grown = Vec::new();
-            for k in 0..3 {
-                let net = pnn_train::train_one(&train, &val, k, cfg);
+            let features = pnn_train::features(cfg.inputs, geometry, &model.input, &train);
+            // The three angles' networks are independent: one thread each.
+            let trained: Vec<Option<pnn_train::TrainedPnn>> = std::thread::scope(|s| {
+                let handles: Vec<_> = (0..3)
+                    .map(|k| {
+                        let (train, val, features) = (&train, &val, &features);
+                        s.spawn(move || pnn_train::train_one(train, val, k, cfg, features))
+                    })
+                    .collect();
+                handles.into_iter().map(|h| h.join().ok()).collect()
+            });
+            for (k, net) in trained.into_iter().enumerate() {
+                let net = net.ok_or_else(|| {
+                    HostError::Other(format!("PNN of angle {k}: the training thread failed"))
+                })?;
                 if net.nodes.is_empty() {
                     return Err(HostError::Other(format!(
                         "PNN of angle {k}: no partial description could be fitted"
@@ -229,13 +242,18 @@ pub fn fit(
             model.network = super::model::Network::Pnn {
                 schedule: cfg.schedule.as_str().to_string(),
                 nets,
+                features: features
+                    .iter()
+                    .map(super::model::PnnFeatureData::from_core)
+                    .collect(),
             };
             model.training.steps = grown.iter().copied().max().unwrap_or(0);
             model.training.notes = format!(
-                "GMDH PNN ({}), numl {}, rempd {}, layers grown {grown:?}, lengths visible to every layer",
+                "GMDH PNN ({}), numl {}, rempd {}, inputs {}, layers grown {grown:?}, network inputs visible to every layer",
                 cfg.schedule.as_str(),
                 cfg.layers,
-                cfg.keep
+                cfg.keep,
+                cfg.inputs.as_str()
             );
         }
         Learner::Anfis(cfg) => {
