@@ -33,7 +33,10 @@ pub fn builtin() -> Vec<TrajectoryPoint> {
 
 /// Parses CSV text; `origin` names it in errors.
 pub fn parse_csv(text: &str, origin: &str) -> Result<Vec<TrajectoryPoint>> {
-    let err = |line: usize, m: String| HostError::Other(format!("{origin}:{line}: {m}"));
+    // Messages quote fields of the file: control characters are escaped.
+    let err = |line: usize, m: String| {
+        HostError::Other(format!("{origin}:{line}: {}", crate::files::printable(&m)))
+    };
     let mut lines = text
         .lines()
         .enumerate()
@@ -95,10 +98,7 @@ pub fn parse_csv(text: &str, origin: &str) -> Result<Vec<TrajectoryPoint>> {
 
 /// Reads a CSV trajectory file.
 pub fn load_csv(path: &std::path::Path) -> Result<Vec<TrajectoryPoint>> {
-    let text = std::fs::read_to_string(path).map_err(|source| HostError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = crate::files::read_text(path, "trajectory CSV", crate::files::TRAJECTORY_MAX_BYTES)?;
     parse_csv(&text, &path.display().to_string())
 }
 
