@@ -82,10 +82,16 @@ impl Rig {
         }
     }
 
-    /// Delivers one frame to every node (a node's own frames included: it
-    /// must ignore them).
+    /// Delivers one frame to every node (a drive's own frames included: it
+    /// must ignore them; the master's own are not delivered back to it, as
+    /// on a bus without loopback, where the master counts them as foreign).
     fn deliver(&mut self, f: &CanFrame) {
-        let _ = self.master.on_frame(f, self.now);
+        let id = f.raw_id();
+        let from_master =
+            matches!(id, 0x000 | 0x080 | 0x200 | 0x77F) || (0x601..=0x67F).contains(&id);
+        if !from_master {
+            let _ = self.master.on_frame(f, self.now);
+        }
         for i in 0..self.drives.len() {
             let r = self.drives[i].on_frame(f, self.now, &self.sample);
             for g in r.frames {
@@ -123,7 +129,7 @@ impl Rig {
 
     fn setpoints(&mut self, forces: [f64; 4]) {
         let phase = self.master.phase();
-        match self.master.setpoints::<CanFrame, f64>(&forces) {
+        match self.master.setpoints::<CanFrame, f64>(&forces, self.now) {
             Ok((f, saturated)) => {
                 assert_eq!(phase, Phase::Operational, "setpoints outside Operational");
                 assert!(
@@ -245,7 +251,7 @@ fuzz_target!(|data: &[u8]| {
                 }
             }
             9 => {
-                if let Some(f) = rig.master.sync::<CanFrame>() {
+                if let Some(f) = rig.master.sync::<CanFrame>(rig.now) {
                     rig.send(f);
                 }
             }
@@ -292,7 +298,10 @@ fuzz_target!(|data: &[u8]| {
         rig.invariants();
         if stopped {
             // After shutdown no setpoint is ever made again (until begin).
-            assert!(rig.master.setpoints::<CanFrame, f64>(&[0.0; 4]).is_err());
+            assert!(rig
+                .master
+                .setpoints::<CanFrame, f64>(&[0.0; 4], rig.now)
+                .is_err());
         }
         if trace {
             eprintln!(

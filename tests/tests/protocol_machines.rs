@@ -116,6 +116,15 @@ const SAMPLE: DriveSample<f64> = DriveSample {
     force_n: 10.0,
 };
 
+/// Whether the master itself sends frames with this id (NMT, SYNC, the
+/// setpoint RPDO, SDO requests, its heartbeat): on a real bus it does not
+/// receive its own frames (no loopback), so the rig does not deliver them
+/// back to it.
+fn from_master(f: &CanFrame) -> bool {
+    let id = f.raw_id();
+    matches!(id, 0x000 | 0x080 | 0x200 | 0x77F) || (0x601..=0x67F).contains(&id)
+}
+
 /// One SDO request to a booted drive, its single response.
 fn sdo(d: &mut DriveNode, req: SdoRequest, now: u64) -> SdoResponse {
     let me = d.node();
@@ -311,7 +320,9 @@ impl Bus {
             self.master_hb_at = Some(self.now);
         }
         let before = self.master.phase();
-        let _ = self.master.on_frame(f, self.now);
+        if !from_master(f) {
+            let _ = self.master.on_frame(f, self.now);
+        }
         prop_assert!(
             legal_phase_step(before, self.master.phase()),
             "master {:?} -> {:?} on {:?}",
@@ -362,7 +373,7 @@ impl Bus {
 
     fn setpoints(&mut self, forces: [f64; 4]) -> Result<(), TestCaseError> {
         let phase = self.master.phase();
-        match self.master.setpoints::<CanFrame, f64>(&forces) {
+        match self.master.setpoints::<CanFrame, f64>(&forces, self.now) {
             Ok((f, _)) => {
                 prop_assert_eq!(phase, Phase::Operational);
                 prop_assert!(!self.stopped, "a setpoint frame after shutdown");
@@ -418,7 +429,7 @@ impl Bus {
             }
             Act::Inject(f) => self.deliver(f)?,
             Act::Sync => {
-                if let Some(f) = self.master.sync::<CanFrame>() {
+                if let Some(f) = self.master.sync::<CanFrame>(self.now) {
                     self.send(f)?;
                 }
             }
@@ -448,7 +459,7 @@ impl Bus {
         self.invariants()
     }
 
-    fn invariants(&self) -> Result<(), TestCaseError> {
+    fn invariants(&mut self) -> Result<(), TestCaseError> {
         for d in &self.drives {
             let limit = d.force_limit::<f64>();
             if let DriveCommand::Force(x) = d.command::<f64>() {
@@ -465,7 +476,10 @@ impl Bus {
         prop_assert!(s.complete_cycles <= s.syncs, "{:?}", s);
         prop_assert!(s.missing_feedback <= 4 * s.syncs, "{:?}", s);
         if self.stopped {
-            prop_assert!(self.master.setpoints::<CanFrame, f64>(&[0.0; 4]).is_err());
+            prop_assert!(self
+                .master
+                .setpoints::<CanFrame, f64>(&[0.0; 4], self.now)
+                .is_err());
         }
         Ok(())
     }
@@ -640,9 +654,11 @@ proptest! {
         prop_assert!(left > due && left <= due + poll_us, "held at {} us, due {} us", left, due);
     }
 
+    // Fewer cycles than `MasterConfig::saturation_cycles` (20): forces up
+    // to 3000 N saturate, and 20 saturated cycles in a row are a fault.
     #[test]
     fn a_lossless_bus_completes_every_cycle_and_drives_follow_the_limit(
-        cycles in proptest::collection::vec(proptest::array::uniform4(-3000.0f64..3000.0), 1..40),
+        cycles in proptest::collection::vec(proptest::array::uniform4(-3000.0f64..3000.0), 1..20),
         dt in 200u64..1000,
     ) {
         let mut bus = Bus::new();
@@ -650,10 +666,12 @@ proptest! {
         let s0 = bus.master.stats();
         let lim = bus.master.force_limit::<f64>();
         for forces in &cycles {
-            let sync = bus.master.sync::<CanFrame>().unwrap();
+            let sync = bus.master.sync::<CanFrame>(bus.now);
+            prop_assert!(sync.is_some(), "no SYNC: {:?}", bus.master.phase());
+            let Some(sync) = sync else { break };
             bus.send(sync)?;
             bus.step(dt / 2)?;
-            prop_assert!(bus.master.cycle_complete());
+            prop_assert!(bus.master.cycle_complete(), "{:?} {:?}", bus.master.phase(), bus.master.stats());
             bus.setpoints(*forces)?;
             bus.step(dt / 2)?;
             for (d, want) in bus.drives.iter().zip(forces) {
