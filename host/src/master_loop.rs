@@ -13,6 +13,7 @@
 
 use crate::can::{BusCondition, Received, Transport};
 use crate::error::{HostError, Result};
+use crate::rt::SimClock;
 use shoulder_core::protocol::master::{Master, MasterConfig, MasterFault, Phase};
 use shoulder_core::protocol::CanFrame;
 use std::time::{Duration, Instant};
@@ -44,6 +45,12 @@ pub struct LoopConfig {
     pub master: MasterConfig,
     /// Time allowed for bring-up (s).
     pub bring_up_timeout: f64,
+    /// Simulated time per wall time (0 < S <= 1, `--time-scale`): the
+    /// SYNC period in wall time is `1 / rate_hz / S`, every time given to
+    /// the master (heartbeats, timeouts, SDO, bring-up, stop deadline) and
+    /// to the controller is simulated time ([`SimClock`]); the controller's
+    /// dt stays `1 / rate_hz`. The drives must run at the same scale.
+    pub time_scale: f64,
 }
 
 impl Default for LoopConfig {
@@ -53,6 +60,7 @@ impl Default for LoopConfig {
             feedback_deadline: 0.8,
             master: MasterConfig::default(),
             bring_up_timeout: 5.0,
+            time_scale: 1.0,
         }
     }
 }
@@ -60,7 +68,7 @@ impl Default for LoopConfig {
 /// What happened in a run.
 #[derive(Debug, Clone, Default)]
 pub struct LoopReport {
-    /// Bring-up time (s).
+    /// Bring-up time (s, simulated).
     pub bring_up_s: f64,
     /// Cycles run (SYNCs sent).
     pub cycles: u64,
@@ -72,9 +80,9 @@ pub struct LoopReport {
     pub malformed: u64,
     /// Cycles whose SYNC went out more than half a period late.
     pub late_syncs: u64,
-    /// SYNC-sent to setpoint-sent times (µs), one per completed cycle.
+    /// SYNC-sent to setpoint-sent times (µs, wall time), one per completed cycle.
     pub latency_us: Vec<u32>,
-    /// How late each SYNC went out after its due time (µs), one per cycle.
+    /// How late each SYNC went out after its due time (µs, wall time), one per cycle.
     pub sync_late_us: Vec<u32>,
     /// Largest setpoint magnitude sent (N).
     pub max_force: f64,
@@ -147,13 +155,13 @@ fn fault_text(f: &MasterFault) -> String {
 struct Io<'a> {
     bus: &'a mut dyn Transport,
     master: Master,
-    epoch: Instant,
+    clock: SimClock,
     report: LoopReport,
 }
 
 impl Io<'_> {
     fn now_us(&self) -> u64 {
-        self.epoch.elapsed().as_micros() as u64
+        self.clock.now_us()
     }
 
     fn send(&mut self, f: &CanFrame) -> Result<()> {
@@ -211,13 +219,15 @@ pub fn run_loop(
     let mut io = Io {
         bus,
         master: Master::new(config.master),
-        epoch: Instant::now(),
+        clock: SimClock::start(config.time_scale).map_err(|e| HostError::arg("--time-scale", e))?,
         report: LoopReport::default(),
     };
     // Bring-up.
     let now = io.now_us();
     io.master.begin(now);
-    let deadline = Instant::now() + Duration::from_secs_f64(config.bring_up_timeout);
+    let deadline = io
+        .clock
+        .instant_of(io.clock.now_s() + config.bring_up_timeout);
     loop {
         io.poll()?;
         if let Some(f) = io.fault() {
@@ -231,14 +241,14 @@ pub fn run_loop(
         }
         while io.pump(Duration::from_micros(500))? {}
     }
-    io.report.bring_up_s = io.epoch.elapsed().as_secs_f64();
+    io.report.bring_up_s = io.clock.now_s();
     log::info!("bring-up done in {:.3} s", io.report.bring_up_s);
 
     let result = cycles(&mut io, controller, config);
     // Safe stop, whatever happened.
     let now = io.now_us();
     io.master.shutdown(now);
-    let stop_deadline = Instant::now() + Duration::from_secs(2);
+    let stop_deadline = io.clock.instant_of(io.clock.now_s() + 2.0);
     while !matches!(io.master.phase(), Phase::Stopped) && Instant::now() < stop_deadline {
         io.poll()?;
         while io.pump(Duration::from_micros(500))? {}
@@ -258,7 +268,8 @@ fn cycles(
     controller: &mut dyn CycleController,
     config: &LoopConfig,
 ) -> Result<()> {
-    let period = Duration::from_secs_f64(1.0 / config.rate_hz);
+    // Wall time from here on; simulated time only through `io.clock`.
+    let period = io.clock.wall(1.0 / config.rate_hz);
     let deadline = period.mul_f64(config.feedback_deadline.clamp(0.1, 0.95));
     let n = (controller.duration() * config.rate_hz).ceil().max(0.0) as u64;
     let start = Instant::now() + period;
@@ -309,7 +320,7 @@ fn cycles(
             }
         }
         // The drives sampled at the SYNC: evaluate the controller there.
-        let t = t_sync.saturating_duration_since(start).as_secs_f64();
+        let t = io.clock.at(t_sync) - io.clock.at(start);
         let sp = controller
             .update(t, &lengths, &forces)
             .map_err(HostError::Other)?;

@@ -53,3 +53,70 @@ pub fn configure(fifo: Option<u8>) -> Result<RtStatus, String> {
         fifo_priority: Some(priority),
     })
 }
+
+/// The simulated clock of `host sim` and `host run`: simulated time =
+/// `scale` x the wall time since `epoch`. With `scale` < 1 (`--time-scale`)
+/// both processes run the same physics and protocol slower than real time,
+/// for machines (emulators) that cannot keep up; both sides of a bus must
+/// use the same scale. Every clock read of the two loops goes through one
+/// of these, so nothing is scaled twice or forgotten.
+#[derive(Debug, Clone, Copy)]
+pub struct SimClock {
+    epoch: std::time::Instant,
+    scale: f64,
+}
+
+impl SimClock {
+    /// A clock at simulated time 0 now, running at `scale` (0 < scale <= 1).
+    pub fn start(scale: f64) -> std::result::Result<SimClock, String> {
+        check_time_scale(scale)?;
+        Ok(SimClock {
+            epoch: std::time::Instant::now(),
+            scale,
+        })
+    }
+
+    /// Simulated seconds per wall second.
+    pub fn scale(&self) -> f64 {
+        self.scale
+    }
+
+    /// Simulated time at the wall instant `at` (s; 0 before the epoch).
+    pub fn at(&self, at: std::time::Instant) -> f64 {
+        at.saturating_duration_since(self.epoch).as_secs_f64() * self.scale
+    }
+
+    /// Simulated time now (s).
+    pub fn now_s(&self) -> f64 {
+        self.at(std::time::Instant::now())
+    }
+
+    /// Simulated time now (µs), for the protocol state machines.
+    pub fn now_us(&self) -> u64 {
+        (self.now_s() * 1e6) as u64
+    }
+
+    /// The wall time a simulated span `sim_s` (s, >= 0) takes.
+    pub fn wall(&self, sim_s: f64) -> std::time::Duration {
+        std::time::Duration::from_secs_f64((sim_s / self.scale).max(0.0))
+    }
+
+    /// The wall instant at which the simulated time is `sim_s` (s).
+    pub fn instant_of(&self, sim_s: f64) -> std::time::Instant {
+        self.epoch + self.wall(sim_s)
+    }
+
+    /// Wall time since the epoch (s).
+    pub fn wall_elapsed_s(&self) -> f64 {
+        self.epoch.elapsed().as_secs_f64()
+    }
+}
+
+/// Checks a time scale: a number in (0, 1].
+pub fn check_time_scale(scale: f64) -> std::result::Result<(), String> {
+    if scale.is_finite() && scale > 0.0 && scale <= 1.0 {
+        Ok(())
+    } else {
+        Err(format!("time scale {scale} is not a number in (0, 1]"))
+    }
+}

@@ -8,6 +8,7 @@
 
 use crate::can::{Received, Transport};
 use crate::error::{HostError, Result};
+use crate::rt::SimClock;
 use shoulder_core::protocol::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample};
 use shoulder_core::protocol::{CanFrame, NodeId};
 use std::time::{Duration, Instant};
@@ -83,15 +84,22 @@ pub struct SimConfig {
     /// behind when a SYNC arrives, which bounds the catch-up before the
     /// answer. Default 200 µs.
     pub idle_wait: f64,
-    /// The plant may lag the wall clock by at most this much (s). When the
+    /// The plant may lag the (scaled) wall clock by at most this much (s, simulated). When the
     /// machine cannot integrate in real time (a descheduled thread, an
     /// emulated CPU), the lag beyond this bound is dropped: the plant
     /// slips, i.e. its time falls behind the wall clock, instead of
     /// integrating a long stretch without reading the bus. Every slip is
     /// counted in [`SimReport`]. Default 20 ms.
     pub max_lag: f64,
-    /// Stop after this long (s); `None`: until the bus closes.
+    /// Stop after this long (s, simulated); `None`: until `stop()`.
     pub duration: Option<f64>,
+    /// Simulated time per wall time (0 < S <= 1, `--time-scale`): the
+    /// plant advances to S x the elapsed wall time, the drives get
+    /// simulated time, `max_lag` and the slips are simulated time
+    /// ([`SimClock`]); `batch_time` and `idle_wait` are wall time (they
+    /// budget the machine, not the physics). The master must run at the
+    /// same scale (its heartbeat consumer trips otherwise). Default 1.
+    pub time_scale: f64,
     /// Hold law.
     pub hold: HoldLaw,
     /// Force limit of the plant's drives (N).
@@ -107,6 +115,7 @@ impl Default for SimConfig {
             idle_wait: 2e-4,
             max_lag: 0.02,
             duration: None,
+            time_scale: 1.0,
             hold: HoldLaw::default(),
             force_limit: 1200.0,
         }
@@ -140,6 +149,7 @@ impl SimConfig {
         if !(self.max_lag.is_finite() && self.max_lag >= self.step && self.max_lag <= 1.0) {
             return Err(format!("max_lag {} s is not in [step, 1] s", self.max_lag));
         }
+        crate::rt::check_time_scale(self.time_scale)?;
         if let Some(d) = self.duration {
             if !(d.is_finite() && d > 0.0) {
                 return Err(format!("duration {d} s is not positive"));
@@ -168,16 +178,17 @@ impl SimConfig {
 /// What the simulation did.
 #[derive(Debug, Clone, Default)]
 pub struct SimReport {
-    /// Wall time of the simulation (s).
+    /// Wall time of the simulation (s; simulated time is this x the time
+    /// scale, less what slipped).
     pub seconds: f64,
     /// Plant steps integrated.
     pub steps: u64,
     /// Plant time dropped because the plant could not keep up with the
-    /// wall clock (s); 0 when it kept real time throughout.
+    /// (scaled) wall clock (s, simulated); 0 when it kept real time throughout.
     pub slipped_s: f64,
     /// Times the plant slipped.
     pub slips: u64,
-    /// Largest lag of the plant behind the wall clock before a catch-up (s).
+    /// Largest lag of the plant behind the (scaled) wall clock before a catch-up (s, simulated).
     pub max_lag_s: f64,
     /// Frames received.
     pub frames_in: u64,
@@ -235,7 +246,7 @@ fn deliver(
 /// The plant side of the simulation: the plant's progress against the
 /// wall clock and the drives' commands on it.
 struct PlantClock {
-    epoch: Instant,
+    clock: SimClock,
     h: f64,
     alpha: f64,
     slipped: f64,
@@ -256,7 +267,7 @@ impl PlantClock {
         report: &mut SimReport,
     ) -> bool {
         let h = self.h;
-        let target = self.epoch.elapsed().as_secs_f64() - self.slipped;
+        let target = self.clock.now_s() - self.slipped;
         let mut lag = target - report.steps as f64 * h;
         if lag > config.max_lag {
             if report.slips == 0 {
@@ -305,7 +316,7 @@ impl PlantClock {
     }
 
     fn now_us(&self) -> u64 {
-        self.epoch.elapsed().as_micros() as u64
+        self.clock.now_us()
     }
 }
 
@@ -342,7 +353,7 @@ pub fn run_sim(
     let h = config.step;
     let (lengths, forces) = legs.sensors();
     let mut pc = PlantClock {
-        epoch: Instant::now(),
+        clock: SimClock::start(config.time_scale).map_err(HostError::Other)?,
         h,
         // Low-pass of the differentiated LVDT: alpha = h / (tau + h).
         alpha: h / (config.hold.rate_filter + h),
@@ -356,8 +367,7 @@ pub fn run_sim(
     };
     let mut wait = Duration::ZERO;
     loop {
-        let wall = pc.epoch.elapsed().as_secs_f64();
-        if config.duration.is_some_and(|d| wall >= d) || stop() {
+        if config.duration.is_some_and(|d| pc.clock.now_s() >= d) || stop() {
             break;
         }
         if !legs.healthy() {
@@ -396,7 +406,7 @@ pub fn run_sim(
             Duration::ZERO
         };
     }
-    report.seconds = pc.epoch.elapsed().as_secs_f64();
+    report.seconds = pc.clock.wall_elapsed_s();
     report.slipped_s = pc.slipped;
     report.lengths = pc.s.lengths;
     Ok(report)

@@ -42,6 +42,19 @@ use shoulder_tests::vcan::{to_socketcan, workspace_bin, Candump, Vcan};
 /// Control rate inside the emulated VM (the design's 1 kHz is not
 /// realistic under TCG; the virtual-bus test uses 500 Hz in debug).
 const RATE_HZ: f64 = 250.0;
+/// Simulated time per wall time (`--time-scale`, given to both processes):
+/// in real time the guest's processes stall for milliseconds and 70-90 % of
+/// the cycles miss (docs/vcan-vm.md); at this scale a 4 ms control period
+/// takes 16 ms of wall time. `SHOULDER_VCAN_TIME_SCALE` overrides it (for
+/// measuring; the VM passes `SHOULDER_*` through).
+const TIME_SCALE: f64 = 0.25;
+
+fn time_scale() -> f64 {
+    std::env::var("SHOULDER_VCAN_TIME_SCALE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(TIME_SCALE)
+}
 /// The sim's plant may drop at most this much time (s) in the run because
 /// it could not keep up with the wall clock under emulation.
 const MAX_SLIP_S: f64 = 0.5;
@@ -86,11 +99,10 @@ fn position(log: &[(LogRecord, Message)], from: usize, pred: impl Fn(&Message) -
 }
 
 #[test]
-#[ignore = "fails under TCG on a loaded host: feedback answers take 2-8 ms per hop in the \
-            guest, 70-90 % of cycles miss, the loop goes unstable (docs/vcan-vm.md); run it \
-            with `scripts/vcan-tests.sh --ignored sim_and_run`"]
 fn sim_and_run_as_two_processes_over_vcan() {
     let t_test = Instant::now();
+    let scale = time_scale();
+    let ts = scale.to_string();
     let bus = Vcan::new("sh");
     let host = workspace_bin("host");
     let params = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("vcan_shoulder.toml");
@@ -103,7 +115,7 @@ fn sim_and_run_as_two_processes_over_vcan() {
     let mut sim = KillOnDrop(
         Command::new(&host)
             .args(["--params", params, "--iface", bus.name(), "--json", "sim"])
-            .args(["--duration", "300"])
+            .args(["--duration", "300", "--time-scale", &ts])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -123,7 +135,7 @@ fn sim_and_run_as_two_processes_over_vcan() {
     let rate = RATE_HZ.to_string();
     let out = Command::new(&host)
         .args(["--params", params, "--iface", bus.name(), "--json", "run"])
-        .args(["--rate", &rate])
+        .args(["--rate", &rate, "--time-scale", &ts])
         .output()
         .expect("start host run");
     let run_s = t_run.elapsed().as_secs_f64();
@@ -260,7 +272,8 @@ fn sim_and_run_as_two_processes_over_vcan() {
     );
     assert_eq!(cycles, expect_cycles, "cycles in the summary");
     let span = syncs.last().expect("syncs").0 - syncs[0].0;
-    let want_span = (expect_cycles - 1) as f64 / RATE_HZ;
+    // candump's times are wall time: the schedule is stretched by 1 / S.
+    let want_span = (expect_cycles - 1) as f64 / RATE_HZ / scale;
     // SYNCs are due on an absolute schedule: late ones catch up, so the
     // span is the schedule's within the lateness of the last one.
     assert!(
@@ -280,7 +293,7 @@ fn sim_and_run_as_two_processes_over_vcan() {
     let emcy = count(&|m| matches!(m, Message::Emcy(_)));
 
     eprintln!(
-        "vcan shoulder at {RATE_HZ} Hz: run {run_s:.1} s (test {:.1} s); {} frames logged: \
+        "vcan shoulder at {RATE_HZ} Hz, time scale {scale}: run {run_s:.1} s (test {:.1} s); {} frames logged: \
          {} SYNC, {setpoints} setpoints, feedback {feedback:?}, {emcy} EMCY; cycles {cycles} \
          missed {missed} late SYNCs {}; tracking max {max_err:.3e} rad RMS {rms:.3e} rad; \
          latency {}; bring-up {} s; max force {} N; {stale_echoes} stale echoes; sim {sv}",

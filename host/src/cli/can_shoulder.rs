@@ -10,12 +10,23 @@
 //! "cycles", "missed_cycles", "late_feedback", "late_syncs", "malformed",
 //! "latency_us": {"p50", "p99", "max"}, "max_error_rad", "rms_error_rad",
 //! "max_force_n", "saturated", "fk_fallbacks", "stopped_early",
-//! "stop_confirmed", "bus_errors", "captured_frames"}`.
+//! "stop_confirmed", "bus_errors", "captured_frames", "rt_priority",
+//! "time_scale"}`.
+//!
+//! `--time-scale S` (both commands, 0 < S <= 1, default 1): simulated time
+//! is S x wall time ([`crate::rt::SimClock`]), for machines that cannot keep
+//! up in real time (emulators). `run` then sends SYNC every `1 / rate / S`
+//! wall seconds, gives the master and the controller simulated time (the
+//! controller's dt stays `1 / rate`); `sim` integrates the plant to S x the
+//! elapsed wall time and gives the drives simulated time. Give both the
+//! same S: otherwise heartbeats and setpoint timeouts trip. Durations,
+//! `--max-lag-ms`, `bring_up_s`, slips are simulated time; latencies and
+//! `seconds` are wall time.
 //!
 //! `sim` runs until `--duration` passes or it gets SIGINT/SIGTERM (Ctrl-C),
 //! then prints its report (`--json`: one object `{"seconds", "steps",
 //! "step_s", "max_lag_ms", "slipped_s", "slips", "frames_in", "frames_out",
-//! "decode_errors", "hold_steps", "theta_rad", "lengths_m"}`; the "waiting
+//! "decode_errors", "hold_steps", "theta_rad", "lengths_m", "time_scale"}`; the "waiting
 //! for the master" notice then goes to stderr).
 
 use super::write_out;
@@ -39,9 +50,15 @@ use std::time::Duration;
 /// `sim` options.
 #[derive(Debug, Clone, Args)]
 pub struct SimArgs {
-    /// Stop after this many seconds (default: run until interrupted).
+    /// Stop after this many (simulated) seconds (default: run until
+    /// interrupted).
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
+    /// Simulated time per wall time, 0 < S <= 1: run the same physics and
+    /// protocol S times slower than real time (slow machines, emulators).
+    /// `sim` and `run` must be given the same S.
+    #[arg(long, value_name = "S", default_value_t = 1.0)]
+    pub time_scale: f64,
     /// The plant may lag the wall clock by at most this much before it
     /// slips (its time falls behind; counted in the report).
     #[arg(long, value_name = "MS", default_value_t = 20.0)]
@@ -99,6 +116,11 @@ pub struct RunArgs {
     /// CAP_SYS_NICE), ahead of normal threads.
     #[arg(long, value_name = "PRIO")]
     pub rt_priority: Option<u8>,
+    /// Simulated time per wall time, 0 < S <= 1: run the same physics and
+    /// protocol S times slower than real time (slow machines, emulators).
+    /// `sim` and `run` must be given the same S.
+    #[arg(long, value_name = "S", default_value_t = 1.0)]
+    pub time_scale: f64,
 }
 
 fn law_name(l: Law) -> &'static str {
@@ -145,6 +167,17 @@ fn sim_on(
     Ok((r, legs))
 }
 
+/// `--time-scale`: a number in (0, 1].
+fn time_scale(s: f64) -> Result<f64> {
+    crate::rt::check_time_scale(s).map_err(|_| {
+        HostError::arg(
+            "--time-scale",
+            "must be a number in (0, 1] (simulated per wall time)",
+        )
+    })?;
+    Ok(s)
+}
+
 /// `sim`.
 pub fn sim(
     iface: &str,
@@ -160,8 +193,10 @@ pub fn sim(
              simulated shoulder itself; for two processes use a vcan interface",
         ));
     }
+    let time_scale = time_scale(args.time_scale)?;
     let model = model(params)?;
     let mut config = sim_config(&model);
+    config.time_scale = time_scale;
     if !(args.max_lag_ms.is_finite() && args.max_lag_ms > 0.0 && args.max_lag_ms <= 1000.0) {
         return Err(HostError::arg("--max-lag-ms", "must be in (0, 1000] ms"));
     }
@@ -199,6 +234,7 @@ pub fn sim(
             "frames_in": r.frames_in, "frames_out": r.frames_out,
             "decode_errors": r.decode_errors, "hold_steps": r.hold_ticks,
             "theta_rad": [th[0], th[1], th[2]], "lengths_m": r.lengths,
+            "time_scale": config.time_scale,
         });
         return write_out(out, &(v.to_string() + "\n"));
     }
@@ -259,8 +295,21 @@ impl VirtualSim {
     /// SCHED_FIFO one level below it ([`crate::rt::configure`]), so that the
     /// controller at `rt_priority` preempts a catching-up plant.
     pub fn start(bus: &VirtualBus, params: &Params, rt_priority: Option<u8>) -> Result<VirtualSim> {
+        Self::start_scaled(bus, params, rt_priority, 1.0)
+    }
+
+    /// [`VirtualSim::start`] at a time scale (simulated per wall time,
+    /// 0 < S <= 1; [`crate::rt::SimClock`]): the master must use the same.
+    pub fn start_scaled(
+        bus: &VirtualBus,
+        params: &Params,
+        rt_priority: Option<u8>,
+        time_scale: f64,
+    ) -> Result<VirtualSim> {
         let model = ShoulderModel::from_params(params)?;
-        let config = sim_config(&model);
+        let mut config = sim_config(&model);
+        config.time_scale = time_scale;
+        config.validate().map_err(HostError::Other)?;
         let stop = Arc::new(AtomicBool::new(false));
         let s = stop.clone();
         let mut ep = bus.endpoint();
@@ -324,6 +373,7 @@ pub fn run(
     if !(args.settle.is_finite() && (0.0..=60.0).contains(&args.settle)) {
         return Err(HostError::arg("--settle", "must be 0..=60 s"));
     }
+    let time_scale = time_scale(args.time_scale)?;
     let model = model(params)?;
     let law = match args.law {
         Law::Ct => ControlLaw::ComputedTorque,
@@ -344,6 +394,7 @@ pub fn run(
         Tracking::new(controller, trajectory, args.settle, args.csv.is_some()).repeat(args.repeat);
     let config = LoopConfig {
         rate_hz: args.rate,
+        time_scale,
         ..LoopConfig::default()
     };
 
@@ -355,7 +406,7 @@ pub fn run(
             .capture
             .clone()
             .map(|p| recorder(Box::new(bus.endpoint()), p, stop_rec.clone()));
-        let sim = VirtualSim::start(&bus, params, args.rt_priority)?;
+        let sim = VirtualSim::start_scaled(&bus, params, args.rt_priority, time_scale)?;
         let mut ep = bus.endpoint();
         let report = run_loop(&mut ep, &mut tracking, &config);
         (report, Some(sim), rec)
@@ -427,6 +478,7 @@ fn summary(
             "stopped_early": r.stopped_early, "stop_confirmed": !r.stop_timed_out,
             "bus_errors": r.bus_errors.iter().map(|c| c.to_string()).collect::<Vec<_>>(),
             "captured_frames": captured, "rt_priority": args.rt_priority,
+            "time_scale": args.time_scale,
         });
         return write_out(out, &(v.to_string() + "\n"));
     }
