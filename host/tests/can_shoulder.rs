@@ -12,6 +12,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 fn track(rate: f64, law: ControlLaw, fk: FkMethod) {
+    track_scaled(rate, law, fk, 1.0)
+}
+
+/// `scale`: `--time-scale` of both sides (simulated per wall time).
+fn track_scaled(rate: f64, law: ControlLaw, fk: FkMethod, scale: f64) {
     let model = ShoulderModel::from_params(&shoulder_host::Params::default()).unwrap();
     let traj = model.sample_trajectory().unwrap();
     let bus = VirtualBus::new();
@@ -23,7 +28,11 @@ fn track(rate: f64, law: ControlLaw, fk: FkMethod) {
     let start = traj.sample(0.0).theta;
     let sim = std::thread::spawn(move || {
         let mut legs = PlantLegs::new(dynamics, plant, start).unwrap();
-        let r = run_sim(&mut sim_ep, &mut legs, &SimConfig::default(), || {
+        let config = SimConfig {
+            time_scale: scale,
+            ..SimConfig::default()
+        };
+        let r = run_sim(&mut sim_ep, &mut legs, &config, || {
             s.load(Ordering::Relaxed)
         })
         .unwrap();
@@ -38,14 +47,24 @@ fn track(rate: f64, law: ControlLaw, fk: FkMethod) {
     );
     let cfg = LoopConfig {
         rate_hz: rate,
+        time_scale: scale,
         ..LoopConfig::default()
     };
+    let t0 = std::time::Instant::now();
     let report = run_loop(&mut ep, &mut ctl, &cfg).unwrap();
+    let wall = t0.elapsed().as_secs_f64();
     stop.store(true, Ordering::Relaxed);
     let (sim, theta_end, max_angle) = sim.join().unwrap();
     let rms = ctl.rms_error(report.cycles);
+    // The run took the trajectory's simulated length / S of wall time (an
+    // independent check that the scale was applied, and only once).
+    let sim_s = traj.end_time() + 0.5;
+    assert!(
+        wall > sim_s / scale && wall < sim_s / scale + 2.0,
+        "wall {wall:.2} s for {sim_s} s simulated at scale {scale}"
+    );
     eprintln!(
-        "{rate} Hz {law:?} {fk:?}: cycles {} missed {} late syncs {} max error {:.2e} rad rms {:.2e} latency p50 {:?} p99 {:?} us, max force {:.0} N",
+        "scale {scale}: {rate} Hz {law:?} {fk:?}: cycles {} missed {} late syncs {} max error {:.2e} rad rms {:.2e} latency p50 {:?} p99 {:?} us, max force {:.0} N",
         report.cycles,
         report.missed_cycles,
         report.late_syncs,
@@ -85,9 +104,16 @@ fn sim_and_run_track_the_sample_trajectory_over_the_virtual_bus() {
 }
 
 #[test]
+fn sim_and_run_at_half_speed_track_as_well_as_in_real_time() {
+    // The same bounds as in real time (above): the physics and the
+    // controller's dt are those of real time, only the wall clock is slower.
+    track_scaled(500.0, ControlLaw::ComputedTorque, FkMethod::ClosedForm, 0.5);
+}
+
+#[test]
 fn run_and_sim_reject_bad_arguments_with_one_line() {
     let exe = env!("CARGO_BIN_EXE_host");
-    let cases: [&[&str]; 8] = [
+    let cases: [&[&str]; 16] = [
         &["--iface", "virtual", "sim"],
         &["--iface", "virtual", "run", "--rate", "0"],
         &["--iface", "virtual", "run", "--rate", "nan"],
@@ -96,6 +122,14 @@ fn run_and_sim_reject_bad_arguments_with_one_line() {
         &["--iface", "shoulder-none0", "sim", "--max-lag-ms", "0"],
         &["--iface", "shoulder-none0", "sim", "--duration", "0"],
         &["--iface", "virtual", "run", "--rt-priority", "0"],
+        &["--iface", "virtual", "run", "--time-scale", "0"],
+        &["--iface", "virtual", "run", "--time-scale", "nan"],
+        &["--iface", "virtual", "run", "--time-scale", "1.5"],
+        &["--iface", "virtual", "run", "--time-scale=-0.5"],
+        &["--iface", "shoulder-none0", "sim", "--time-scale", "0"],
+        &["--iface", "shoulder-none0", "sim", "--time-scale", "NaN"],
+        &["--iface", "shoulder-none0", "sim", "--time-scale", "inf"],
+        &["--iface", "shoulder-none0", "sim", "--time-scale=-1"],
     ];
     for args in cases {
         let out = std::process::Command::new(exe).args(args).output().unwrap();
@@ -103,5 +137,8 @@ fn run_and_sim_reject_bad_arguments_with_one_line() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.starts_with("error: "), "{args:?}: {err}");
         assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        if args.iter().any(|a| a.starts_with("--time-scale")) {
+            assert!(err.contains("--time-scale"), "{args:?}: {err}");
+        }
     }
 }
