@@ -7,6 +7,15 @@ use crate::params::Params;
 use crate::sim_drives::Legs;
 use nalgebra::Vector3;
 use shoulder_core::control::{ControlLaw, Controller, ControllerParams, FkMethod};
+use shoulder_core::fk::FkStatus;
+use shoulder_core::safety::{ControlFault, LegRateCheck};
+
+/// The fastest a leg of this machine can move (m/s): a reading that
+/// changes faster is a sensor fault ([`LegRateCheck`]). The sample
+/// trajectory needs well under 0.1 m/s; the margin covers the simulated
+/// plant catching up after its thread was descheduled (up to 50 ms of
+/// motion in one sample, `PlantLegs::advance_to`).
+pub const MAX_LEG_RATE: f64 = 2.0;
 use shoulder_core::distribution::min_two_norm;
 use shoulder_core::dynamics::Dynamics;
 use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams};
@@ -101,6 +110,13 @@ pub struct Tracking {
     /// Cycles where FK fell back to the prediction.
     pub fk_fallbacks: u64,
     keep_log: bool,
+    /// The last estimate the controller trusted (for the safe stop's hold).
+    last_theta: Option<Vector3<f64>>,
+    last_fault: ControlFault,
+    rate_check: LegRateCheck<f64>,
+    missed: u32,
+    saturated: bool,
+    last_t: Option<f64>,
 }
 
 impl Tracking {
@@ -121,6 +137,12 @@ impl Tracking {
             sq_error: 0.0,
             fk_fallbacks: 0,
             keep_log,
+            last_theta: None,
+            last_fault: ControlFault::Other,
+            rate_check: LegRateCheck::new(MAX_LEG_RATE, 1e-6),
+            missed: 0,
+            saturated: false,
+            last_t: None,
         }
     }
 
@@ -129,6 +151,16 @@ impl Tracking {
     pub fn repeat(mut self, n: u32) -> Self {
         self.repeat = n.max(1);
         self
+    }
+
+    /// The last pose estimate the controller trusted.
+    pub fn last_theta(&self) -> Option<Vector3<f64>> {
+        self.last_theta
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller<f64> {
+        &self.controller
     }
 
     /// RMS of the error norm over the cycles run (rad).
@@ -155,16 +187,36 @@ impl CycleController for Tracking {
         let end = self.trajectory.end_time();
         let lap = (t / end).floor().min(self.repeat as f64 - 1.0).max(0.0);
         let desired = self.trajectory.sample(t - lap * end);
+        // The drives sampled at the SYNCs: the time between two samples is
+        // the time between their SYNCs (a stalled master sends a SYNC late
+        // without missing a cycle), at least the periods elapsed.
+        let periods = self.controller.params().period * (self.missed as f64 + 1.0);
+        let dt = self.last_t.map_or(periods, |l| (t - l).max(periods));
+        self.last_t = Some(t);
+        self.missed = 0;
+        if let Err(f) = self.rate_check.check(lengths, dt) {
+            self.last_fault = f;
+            return Err(format!("implausible leg lengths at t = {t:.3} s"));
+        }
         let out = self
             .controller
             .update(&LegLengths(*lengths), forces, &desired);
         if out.status.fault {
+            self.last_fault = if out.status.fk != FkStatus::Ok && out.status.fk_fallback {
+                ControlFault::Fk(out.status.fk)
+            } else {
+                ControlFault::NonFinite
+            };
             return Err(format!(
                 "controller fault at t = {t:.3} s (FK {:?}, fallback {})",
                 out.status.fk, out.status.fk_fallback
             ));
         }
         self.fk_fallbacks += out.status.fk_fallback as u64;
+        self.saturated = out.status.saturated;
+        if !out.status.fk_fallback && out.estimate.theta.iter().all(|x| x.is_finite()) {
+            self.last_theta = Some(out.estimate.theta);
+        }
         let e = desired.theta - out.estimate.theta;
         self.max_error = e.iter().fold(self.max_error, |m, x| m.max(x.abs()));
         self.sq_error += e.norm_squared();
@@ -175,6 +227,25 @@ impl CycleController for Tracking {
                 .push((t, [d[0], d[1], d[2]], [s[0], s[1], s[2]], out.setpoints.0));
         }
         Ok(out.setpoints.0)
+    }
+
+    fn missed_cycle(&mut self) {
+        self.missed += 1;
+        self.controller.cycle_missed();
+    }
+
+    fn hold_forces(&self) -> Option<[f64; 4]> {
+        let theta = self.last_theta?;
+        let f = gravity_hold(self.controller.model(), &theta);
+        f.iter().all(|x| x.is_finite()).then_some(f)
+    }
+
+    fn fault_kind(&self) -> ControlFault {
+        self.last_fault
+    }
+
+    fn saturated(&self) -> bool {
+        self.saturated
     }
 }
 

@@ -11,7 +11,7 @@
 //! "stale_feedback", "syncs", "per_node": {"1": count, ...}}`.
 
 use super::write_out;
-use crate::can::candump::{format_line, parse_frame, parse_log};
+use crate::can::candump::{format_line, parse_frame};
 use crate::can::describe::describe;
 use crate::can::stats::TrafficStats;
 use crate::can::{now, BusCondition, Filter, Received, TimedFrame, Transport};
@@ -211,23 +211,35 @@ pub fn dump(bus: &mut dyn Transport, args: &DumpArgs, out: &mut dyn Write) -> Re
 
 /// Sends a log's frames with their original spacing.
 pub fn replay(bus: &mut dyn Transport, args: &ReplayArgs, out: &mut dyn Write) -> Result<()> {
+    let log = load_replay(args)?;
+    replay_log(bus, &log, args.speed, out)
+}
+
+/// Checks the `replay` arguments and reads the whole log: done before any
+/// interface is opened, so that a bad log sends nothing.
+pub fn load_replay(args: &ReplayArgs) -> Result<Vec<crate::can::candump::LogEntry>> {
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         return Err(HostError::arg("--speed", "must be a non-negative number"));
     }
-    let text = std::fs::read_to_string(&args.file).map_err(|source| HostError::Io {
-        path: args.file.clone(),
-        source,
-    })?;
-    let log =
-        parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", args.file.display())))?;
+    crate::can::candump::read_log(&args.file)
+}
+
+/// Sends checked log entries with their original spacing divided by `speed`
+/// (0 = as fast as possible).
+pub fn replay_log(
+    bus: &mut dyn Transport,
+    log: &[crate::can::candump::LogEntry],
+    speed: f64,
+    out: &mut dyn Write,
+) -> Result<()> {
     let Some(first) = log.first() else {
         return write_out(out, "replayed 0 frames\n");
     };
     let t0 = first.frame.time;
     let start = Instant::now();
-    for e in &log {
-        if args.speed > 0.0 {
-            let due = e.frame.time.saturating_sub(t0).div_f64(args.speed);
+    for e in log {
+        if speed > 0.0 {
+            let due = e.frame.time.saturating_sub(t0).div_f64(speed);
             let el = start.elapsed();
             if due > el {
                 std::thread::sleep(due - el);
@@ -377,12 +389,7 @@ pub fn scan(
 /// Decodes a candump log offline: every frame (unless `--summary`), then
 /// the summary and the continuity checks.
 pub fn decode(args: &DecodeArgs, json: bool, out: &mut dyn Write) -> Result<()> {
-    let text = std::fs::read_to_string(&args.file).map_err(|source| HostError::Io {
-        path: args.file.clone(),
-        source,
-    })?;
-    let log =
-        parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", args.file.display())))?;
+    let log = crate::can::candump::read_log(&args.file)?;
     let mut stats = TrafficStats::default();
     let t0 = log.first().map(|e| e.frame.time).unwrap_or_default();
     let mut body = String::new();
@@ -426,11 +433,7 @@ pub fn decode(args: &DecodeArgs, json: bool, out: &mut dyn Write) -> Result<()> 
 
 /// The frames of a log as timed frames (for tests and tools).
 pub fn load_log(path: &std::path::Path) -> Result<Vec<TimedFrame>> {
-    let text = std::fs::read_to_string(path).map_err(|source| HostError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let log = parse_log(&text).map_err(|e| HostError::Other(format!("{}: {e}", path.display())))?;
+    let log = crate::can::candump::read_log(path)?;
     Ok(log.into_iter().map(|e| e.frame).collect())
 }
 

@@ -393,9 +393,8 @@ pub fn run(
     let mut tracking =
         Tracking::new(controller, trajectory, args.settle, args.csv.is_some()).repeat(args.repeat);
     let config = LoopConfig {
-        rate_hz: args.rate,
         time_scale,
-        ..LoopConfig::default()
+        ..LoopConfig::at_rate(args.rate)
     };
 
     crate::rt::configure(args.rt_priority).map_err(|e| HostError::arg("--rt-priority", e))?;

@@ -53,7 +53,8 @@ pub fn to_bytes(model: &Model) -> Result<Vec<u8>> {
 
 /// Parses file bytes; `origin` names the file in errors.
 pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<Model> {
-    let err = |m: String| HostError::Other(format!("{origin}: {m}"));
+    // Messages quote the file (serde names an unknown field as written).
+    let err = |m: String| HostError::Other(format!("{origin}: {}", crate::files::printable(&m)));
     let nl = bytes
         .iter()
         .position(|&b| b == b'\n')
@@ -120,10 +121,7 @@ pub fn save(model: &Model, path: &Path) -> Result<()> {
 
 /// Reads a model file.
 pub fn load(path: &Path) -> Result<Model> {
-    let bytes = std::fs::read(path).map_err(|source| HostError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = crate::files::read_bytes(path, "model file", crate::files::MODEL_MAX_BYTES)?;
     from_bytes(&bytes, &path.display().to_string())
 }
 
