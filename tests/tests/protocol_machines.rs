@@ -362,7 +362,7 @@ impl Bus {
 
     fn setpoints(&mut self, forces: [f64; 4]) -> Result<(), TestCaseError> {
         let phase = self.master.phase();
-        match self.master.setpoints::<CanFrame, f64>(&forces) {
+        match self.master.setpoints::<CanFrame, f64>(&forces, self.now) {
             Ok((f, _)) => {
                 prop_assert_eq!(phase, Phase::Operational);
                 prop_assert!(!self.stopped, "a setpoint frame after shutdown");
@@ -418,7 +418,7 @@ impl Bus {
             }
             Act::Inject(f) => self.deliver(f)?,
             Act::Sync => {
-                if let Some(f) = self.master.sync::<CanFrame>() {
+                if let Some(f) = self.master.sync::<CanFrame>(self.now) {
                     self.send(f)?;
                 }
             }
@@ -465,7 +465,11 @@ impl Bus {
         prop_assert!(s.complete_cycles <= s.syncs, "{:?}", s);
         prop_assert!(s.missing_feedback <= 4 * s.syncs, "{:?}", s);
         if self.stopped {
-            prop_assert!(self.master.setpoints::<CanFrame, f64>(&[0.0; 4]).is_err());
+            prop_assert!(self
+                .master
+                .clone()
+                .setpoints::<CanFrame, f64>(&[0.0; 4], self.now)
+                .is_err());
         }
         Ok(())
     }
@@ -650,7 +654,7 @@ proptest! {
         let s0 = bus.master.stats();
         let lim = bus.master.force_limit::<f64>();
         for forces in &cycles {
-            let sync = bus.master.sync::<CanFrame>().unwrap();
+            let sync = bus.master.sync::<CanFrame>(bus.now).unwrap();
             bus.send(sync)?;
             bus.step(dt / 2)?;
             prop_assert!(bus.master.cycle_complete());
