@@ -12,9 +12,10 @@
 //! controller dt, a 4x slower wall clock). In real time the guest's
 //! processes stall for milliseconds, 70-90 % of the cycles missed and the
 //! loop went unstable; 0.5 still failed (129 of the first 185 cycles
-//! missed, plant diverged). Measured at 0.25 (host load 6-7, debug build):
-//! 102 of 2125 cycles missed, tracking max 6.9e-3 rad / RMS 1.35e-3 rad, no
-//! slip, 35 s run; passed in every run made (3 of 3, docs/vcan-vm.md).
+//! missed, plant diverged). Measured at 0.25 (host load 6-7, debug build),
+//! 3 runs, 3 passed: 102 and 190 of 2125 cycles missed, tracking max
+//! 6.9e-3 / 1.5e-2 rad, RMS 1.35e-3 / 1.54e-3 rad (figures of two runs; the
+//! first was not printed), no slip, 35 s run (docs/vcan-vm.md).
 //!
 //! Checked against truth independent of the run's own report:
 //! - the bring-up order of CiA 301 as candump saw it: NMT reset
