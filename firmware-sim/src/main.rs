@@ -293,7 +293,7 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
         duration: c.duration,
     };
     let host_err = |e: shoulder_host::HostError| SimError::Config(e.to_string());
-    let config = LoopConfig::default();
+    let config = LoopConfig::default().with_force_limit(setup.plant.force_limit);
     let (run, plant) = if args.iface == VIRTUAL {
         // The in-process shoulder starts where `host sim` does.
         let geometry = Geometry::<f64>::new(&params.geometry.to_core())

@@ -25,6 +25,7 @@ use crate::can::{BusCondition, BusError, Received, Transport};
 use crate::error::{HostError, Result};
 use crate::rt::SimClock;
 use shoulder_core::protocol::master::{BusState, Master, MasterConfig, MasterFault, Phase};
+use shoulder_core::protocol::pdo;
 use shoulder_core::protocol::CanFrame;
 use shoulder_core::safety::{ControlFault, SafeAction, SafeStop};
 use std::time::{Duration, Instant};
@@ -118,6 +119,22 @@ impl LoopConfig {
             master: master_config_for_rate(rate_hz),
             ..LoopConfig::default()
         }
+    }
+
+    /// The same, with the drives' force limit (object `0x2000`, written at
+    /// bring-up, and the master's own saturation) set to `limit_n` (N),
+    /// rounded down to the 0.1 N step and clamped to the protocol's range
+    /// (a non-finite or negative limit gives 0 N: nothing is commanded).
+    pub fn with_force_limit(mut self, limit_n: f64) -> Self {
+        let raw = if limit_n.is_finite() {
+            (limit_n * 10.0)
+                .floor()
+                .clamp(0.0, f64::from(pdo::FORCE_RAW_MAX))
+        } else {
+            0.0
+        };
+        self.master.force_limit_raw = raw as u16;
+        self
     }
 }
 

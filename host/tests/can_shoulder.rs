@@ -56,6 +56,7 @@ fn track_scaled(rate: f64, law: ControlLaw, fk: FkMethod, scale: f64) {
     stop.store(true, Ordering::Relaxed);
     let (sim, theta_end, max_angle) = sim.join().unwrap();
     let rms = ctl.rms_error(report.cycles);
+    assert_eq!(report.stopped_early, None, "the run stopped early");
     // The run took the trajectory's simulated length / S of wall time (an
     // independent check that the scale was applied, and only once).
     let sim_s = traj.end_time() + 0.5;
@@ -74,7 +75,6 @@ fn track_scaled(rate: f64, law: ControlLaw, fk: FkMethod, scale: f64) {
         report.latency_quantile(0.99),
         report.max_force
     );
-    assert_eq!(report.stopped_early, None);
     assert!(!report.stop_timed_out);
     assert_eq!(report.malformed + sim.decode_errors, 0);
     // Real time in a debug build on a shared, loaded 2-core machine: cycles
@@ -141,4 +141,39 @@ fn run_and_sim_reject_bad_arguments_with_one_line() {
             assert!(err.contains("--time-scale"), "{args:?}: {err}");
         }
     }
+}
+
+/// The parameter file's drive force limit is the limit on the bus (the
+/// master writes it to the drives at bring-up and saturates at it), and a
+/// run that ends in a safe stop on a fault fails for the shell. A 2 N limit
+/// is below the forces that hold the platform against gravity, so the
+/// setpoints saturate and the sustained-saturation rule stops the run.
+#[test]
+fn a_run_stopped_by_a_fault_exits_non_zero_and_keeps_the_file_limit() {
+    let exe = env!("CARGO_BIN_EXE_host");
+    let dir = std::env::temp_dir().join(format!("shoulder-lowlimit-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let params = dir.join("low.toml");
+    std::fs::write(&params, "[plant]\nforce_limit = 2.0\n").unwrap();
+    let out = std::process::Command::new(exe)
+        .arg("--params")
+        .arg(&params)
+        .args(["--iface", "virtual", "--json", "run", "--rate", "500"])
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stdout}\n{stderr}");
+    assert!(
+        stderr.starts_with("error: run stopped early") && stderr.lines().count() == 1,
+        "{stderr}"
+    );
+    let v: serde_json::Value = serde_json::from_str(&stdout).expect("the JSON summary is written");
+    assert!(v["stopped_early"].is_string(), "{v}");
+    let max = v["max_force_n"].as_f64().expect("max_force_n");
+    assert!(
+        max > 0.0 && max <= 2.0,
+        "max force {max} N beyond the 2 N limit"
+    );
 }

@@ -394,7 +394,7 @@ pub fn run(
         Tracking::new(controller, trajectory, args.settle, args.csv.is_some()).repeat(args.repeat);
     let config = LoopConfig {
         time_scale,
-        ..LoopConfig::at_rate(args.rate)
+        ..LoopConfig::at_rate(args.rate).with_force_limit(model.plant.force_limit)
     };
 
     crate::rt::configure(args.rt_priority).map_err(|e| HostError::arg("--rt-priority", e))?;
@@ -437,7 +437,15 @@ pub fn run(
     if let Some(path) = &args.csv {
         write_csv(path, &tracking)?;
     }
-    summary(args, &report, &tracking, captured, json, out)
+    summary(args, &report, &tracking, captured, json, out)?;
+    // The summary (and CSV) are written either way; a run that ended in a
+    // safe stop on a fault is a failure for the shell (exit code 1).
+    match &report.stopped_early {
+        Some(why) => Err(HostError::Other(format!(
+            "run stopped early (safe stop): {why}"
+        ))),
+        None => Ok(()),
+    }
 }
 
 fn write_csv(path: &PathBuf, t: &Tracking) -> Result<()> {
