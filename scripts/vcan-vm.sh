@@ -103,11 +103,11 @@ ensure_tools() {
 kernel_package() {
     local pkg
     pkg=$(apt-cache depends linux-image-amd64 2>/dev/null \
-        | awk '/Depends: linux-image-[0-9]/ {print $2; exit}') || true
+        | awk '!found && /Depends: linux-image-[0-9]/ {print $2; found = 1}') || true
     if [ -z "$pkg" ]; then
         apt_update_once
         pkg=$(apt-cache depends linux-image-amd64 \
-            | awk '/Depends: linux-image-[0-9]/ {print $2; exit}')
+            | awk '!found && /Depends: linux-image-[0-9]/ {print $2; found = 1}')
     fi
     [ -n "$pkg" ] || die "cannot resolve the kernel package of linux-image-amd64"
     printf '%s\n' "$pkg"
@@ -171,7 +171,9 @@ extract_vmlinux() {
 
 # Path of a shared library as the host's loader finds it.
 lib_path() {
-    ldconfig -p | awk -v n="$1" '$1 == n && /x86-64/ {print $NF; exit}'
+    # awk reads all of its input: an early `exit` would leave ldconfig to
+    # die of SIGPIPE, which pipefail turns into a failure of the script.
+    ldconfig -p | awk -v n="$1" '!found && $1 == n && /x86-64/ {print $NF; found = 1}'
 }
 
 # Check that a dynamically linked binary finds all its libraries in the
