@@ -387,13 +387,7 @@ mod tests {
     ) -> crate::learned::LearnedFk<f64, crate::learned::mlp::Mlp2<f64, 4, 12, 15, 3>> {
         use crate::learned::mlp::{Dense, Mlp2};
         use crate::learned::normalize::Scaling;
-        let mut s = seed;
-        let mut next = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
+        let mut next = crate::learned::test_uniform(seed);
         fn dense<const IN: usize, const OUT: usize>(
             next: &mut impl FnMut() -> f64,
             scale: f64,

@@ -344,13 +344,7 @@ mod tests {
     }
 
     fn random_anfis(seed: u64) -> LearnedFk<f64, AnfisFk<f64>> {
-        let mut s = seed;
-        let mut next = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
+        let mut next = crate::learned::test_uniform(seed);
         let mut nets = [Anfis::<f64, 4, 3, 81> {
             mfs: [[BellMf {
                 a: 0.5,

@@ -226,21 +226,11 @@ mod tests {
     use crate::learned::fixed::FixedDense;
     use crate::learned::fixed::FixedMlp2;
 
-    fn lcg(seed: u64) -> impl FnMut() -> f64 {
-        let mut s = seed;
-        move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        }
-    }
-
     /// A 4-7-5-3 network through the runtime-shaped type and through the
     /// const-generic `FixedMlp2` (independent code): bit-identical outputs.
     #[test]
     fn runtime_shaped_matches_const_generic_bit_for_bit() {
-        let mut r = lcg(3);
+        let mut r = crate::learned::test_uniform(3);
         let w: Vec<Vec<Vec<f64>>> = [(7, 4), (5, 7), (3, 5)]
             .iter()
             .map(|&(o, i)| {

@@ -324,13 +324,7 @@ mod tests {
     /// of the training SSE (consequents held fixed).
     #[test]
     fn premise_gradient_matches_finite_differences() {
-        let mut rng = 99u64;
-        let mut next = || {
-            rng = rng
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((rng >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
+        let mut next = crate::learned::test_uniform(99);
         let mut p = Problem {
             x: Vec::new(),
             y: Vec::new(),
@@ -380,13 +374,7 @@ mod tests {
     /// network learns a smooth map of 4 inputs well.
     #[test]
     fn hybrid_learning_reduces_the_error() {
-        let mut rng = 7u64;
-        let mut next = || {
-            rng = rng
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((rng >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
+        let mut next = crate::learned::test_uniform(7);
         let mut make = |n: usize| {
             let mut p = Problem {
                 x: Vec::new(),

@@ -452,13 +452,7 @@ mod tests {
     /// (so pruning and re-indexing lost nothing).
     #[test]
     fn learns_a_composed_polynomial_and_prunes_consistently() {
-        let mut rng = 12345u64;
-        let mut next = || {
-            rng = rng
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((rng >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
+        let mut next = crate::learned::test_uniform(12345);
         let mut make = |n: usize| {
             let mut p = Problem {
                 x: Vec::new(),
