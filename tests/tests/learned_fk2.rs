@@ -112,6 +112,7 @@ fn pnn_trains_round_trips_and_runs_in_f32() {
             layers: 4,
             keep: 6,
             inputs: PnnInputs::Lengths,
+            screen: None,
         }),
         2000,
         23,
@@ -149,6 +150,7 @@ fn damaged_pnn_and_anfis_models_are_rejected() {
             layers: 2,
             keep: 4,
             inputs: PnnInputs::Lengths,
+            screen: None,
         }),
         600,
         24,
@@ -286,6 +288,7 @@ fn pnn_planar_inputs_are_the_end_point_coordinates() {
             layers: 2,
             keep: 4,
             inputs: PnnInputs::Planar,
+            screen: None,
         }),
         900,
         27,
@@ -521,4 +524,106 @@ fn cli_table_has_every_engine() {
     ])
     .is_err());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Worst |prediction - truth| over the built-in sample trajectory (exact
+/// lengths from the IK; truth: the trajectory's own angles).
+fn trajectory_emax(f: &Fitted) -> f64 {
+    use shoulder_core::{kinematics, Geometry, Pose};
+    let g = Geometry::<f64>::default();
+    let mut worst = 0.0f64;
+    for p in shoulder_host::learned::trajectory::builtin() {
+        let pose = Pose::new(p.theta[0], p.theta[1], p.theta[2]);
+        let lengths = kinematics::inverse_kinematics(&g, &pose).0;
+        let (est, _) = f.model.predict(&lengths);
+        for k in 0..3 {
+            worst = worst.max((est[k] - p.theta[k]).abs());
+        }
+    }
+    worst
+}
+
+/// The `rotation` engineered inputs are the rotation entries `R12, R13,
+/// R22, R23` the closed form solves for: each is an affine function of the
+/// true entry (computed here from the pose's rotation matrix, independently
+/// of the squared-length formulas). A PNN of three-input cubic PDs on them,
+/// with candidate screening, is several times more accurate on the sample
+/// trajectory than the paper's structure (two-input PDs on the lengths) of
+/// the same size and data, and runs in the core's f32 code.
+#[test]
+fn pnn_rotation_inputs_and_tricubic_pds_beat_the_paper_structure() {
+    use shoulder_core::{kinematics, Pose};
+    let cfg = |schedule, inputs, screen| {
+        Learner::Pnn(PnnConfig {
+            schedule,
+            layers: 5,
+            keep: 8,
+            inputs,
+            screen,
+        })
+    };
+    let improved = fit_with(
+        cfg(PdSchedule::Tricubic, PnnInputs::Rotation, Some(800)),
+        3000,
+        29,
+    );
+    let paper = fit_with(
+        cfg(PdSchedule::BiquadraticToBicubic, PnnInputs::Lengths, None),
+        3000,
+        29,
+    );
+    let ModelNetwork::Pnn { features, .. } = &improved.model.network else {
+        panic!("not a PNN");
+    };
+    assert_eq!(features.len(), 4);
+    let truth = |s: &Sample| -> [f64; 4] {
+        let r = kinematics::rotation(&Pose::new(s.theta[0], s.theta[1], s.theta[2]));
+        [r[(0, 1)], r[(0, 2)], r[(1, 1)], r[(1, 2)]]
+    };
+    let feat = |s: &Sample, k: usize| -> f64 {
+        let x = improved.model.input.normalize(&s.lengths);
+        features[k].to_core::<f64>().eval(&[x[0], x[1], x[2], x[3]])
+    };
+    let (a, b) = (&improved.data.train[0], &improved.data.train[1]);
+    for k in 0..4 {
+        let gain = (feat(a, k) - feat(b, k)) / (truth(a)[k] - truth(b)[k]);
+        let off = feat(a, k) - gain * truth(a)[k];
+        for s in improved.data.test.iter().take(100) {
+            let want = off + gain * truth(s)[k];
+            assert!((feat(s, k) - want).abs() < 1e-9, "feature {k}");
+        }
+    }
+    let (e_improved, e_paper) = (trajectory_emax(&improved), trajectory_emax(&paper));
+    eprintln!(
+        "trajectory emax: tricubic on rotation {e_improved:.3e}, paper structure {e_paper:.3e} rad"
+    );
+    assert!(e_improved < 5e-3, "{e_improved:e}");
+    assert!(e_improved < 0.25 * e_paper, "{e_improved:e} vs {e_paper:e}");
+    // f32 through the core's evaluator against the host's f64.
+    let nets32 = improved.model.to_core_pnn::<f32>().expect("pnn");
+    let feats32 = improved.model.pnn_features::<f32>().expect("features");
+    let mut worst = 0.0f64;
+    for s in &improved.data.test {
+        let (host, status) = improved.model.predict(&s.lengths);
+        if status != LearnedStatus::Ok {
+            continue;
+        }
+        let x = improved.model.input.normalize(&s.lengths);
+        let x32 = [x[0] as f32, x[1] as f32, x[2] as f32, x[3] as f32];
+        let mut inputs = x32.to_vec();
+        inputs.extend(feats32.iter().map(|f| f.eval(&x32)));
+        for k in 0..3 {
+            let mut scratch = vec![0.0f32; nets32[k].len()];
+            let y = eval_nodes_on(&nets32[k], &inputs, &mut scratch) as f64;
+            let theta = improved.model.output.center[k] + improved.model.output.half_range[k] * y;
+            worst = worst.max((theta - host[k]).abs());
+        }
+    }
+    // Cubics of cubics amplify f32 round-off more than the paper's PDs
+    // (measured 3.9e-5 rad at the test set's corners): the bound is a
+    // fourteenth of the accuracy goal (1.4e-3 rad).
+    assert!(worst < 1e-4, "tricubic pnn f32 vs f64 {worst:e}");
+    let bytes = file::to_bytes(&improved.model).expect("serialises");
+    let back = file::from_bytes(&bytes, "pnn.fkm").expect("reads");
+    assert_eq!(back, improved.model);
 }

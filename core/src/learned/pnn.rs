@@ -21,7 +21,14 @@ pub enum PdKind {
     /// Three inputs, full quadratic: `c0 + c1 x1 + c2 x2 + c3 x3 + c4 x1^2 +
     /// c5 x2^2 + c6 x3^2 + c7 x1 x2 + c8 x1 x3 + c9 x2 x3` (10 terms).
     Triquadratic,
+    /// Three inputs, full cubic: the triquadratic terms `+ c10 x1^3 + c11
+    /// x2^3 + c12 x3^3 + c13 x1^2 x2 + c14 x1^2 x3 + c15 x1 x2^2 + c16 x2^2 x3
+    /// + c17 x1 x3^2 + c18 x2 x3^2 + c19 x1 x2 x3` (20 terms).
+    Tricubic,
 }
+
+/// Most coefficients of a partial description (a [`PdKind::Tricubic`]).
+pub const PD_TERMS: usize = 20;
 
 impl PdKind {
     /// Number of coefficients.
@@ -31,13 +38,15 @@ impl PdKind {
             PdKind::Biquadratic => 6,
             PdKind::Bicubic => 10,
             PdKind::Triquadratic => 10,
+            PdKind::Tricubic => 20,
         }
     }
 
-    /// Number of inputs (2, or 3 for [`PdKind::Triquadratic`]).
+    /// Number of inputs (2, or 3 for [`PdKind::Triquadratic`] and
+    /// [`PdKind::Tricubic`]).
     pub const fn arity(self) -> usize {
         match self {
-            PdKind::Triquadratic => 3,
+            PdKind::Triquadratic | PdKind::Tricubic => 3,
             _ => 2,
         }
     }
@@ -45,11 +54,29 @@ impl PdKind {
     /// The monomials of the inputs `x` (`x[2]` unused by the two-input
     /// kinds), in the order of the coefficients.
     #[inline]
-    pub fn monomials_of<T: Real>(self, x: [T; 3]) -> [T; 10] {
+    pub fn monomials_of<T: Real>(self, x: [T; 3]) -> [T; PD_TERMS] {
         match self {
-            PdKind::Triquadratic => {
+            PdKind::Triquadratic | PdKind::Tricubic => {
                 let [a, b, c] = x;
-                [T::one(), a, b, c, a * a, b * b, c * c, a * b, a * c, b * c]
+                let mut m = [T::zero(); PD_TERMS];
+                let (aa, bb, cc) = (a * a, b * b, c * c);
+                let (ab, ac, bc) = (a * b, a * c, b * c);
+                m[..10].copy_from_slice(&[T::one(), a, b, c, aa, bb, cc, ab, ac, bc]);
+                if self == PdKind::Tricubic {
+                    m[10..].copy_from_slice(&[
+                        aa * a,
+                        bb * b,
+                        cc * c,
+                        aa * b,
+                        aa * c,
+                        ab * b,
+                        bb * c,
+                        ac * c,
+                        bc * c,
+                        ab * c,
+                    ]);
+                }
+                m
             }
             _ => self.monomials(x[0], x[1]),
         }
@@ -60,8 +87,8 @@ impl PdKind {
     /// kinds; a three-input kind gives its bicubic terms here, use
     /// [`PdKind::monomials_of`]).
     #[inline]
-    pub fn monomials<T: Real>(self, x1: T, x2: T) -> [T; 10] {
-        let mut m = [T::zero(); 10];
+    pub fn monomials<T: Real>(self, x1: T, x2: T) -> [T; PD_TERMS] {
+        let mut m = [T::zero(); PD_TERMS];
         m[0] = T::one();
         m[1] = x1;
         m[2] = x2;
@@ -71,6 +98,7 @@ impl PdKind {
             m[5] = x1 * x2;
         }
         if self.terms() >= 10 {
+            // (the three-input kinds' cubic terms are in `monomials_of`)
             m[6] = m[3] * x1;
             m[7] = m[4] * x2;
             m[8] = m[3] * x2;
@@ -86,6 +114,7 @@ impl PdKind {
             PdKind::Biquadratic => "biquadratic",
             PdKind::Bicubic => "bicubic",
             PdKind::Triquadratic => "triquadratic",
+            PdKind::Tricubic => "tricubic",
         }
     }
 }
@@ -100,7 +129,7 @@ pub struct PdNode<T> {
     /// Its polynomial.
     pub kind: PdKind,
     /// Coefficients of [`PdKind::monomials_of`] (unused ones zero).
-    pub coeffs: [T; 10],
+    pub coeffs: [T; PD_TERMS],
 }
 
 /// Bound on every node output (normalised units): a polynomial of a
@@ -178,7 +207,8 @@ pub fn eval_nodes_on<T: Real>(nodes: &[PdNode<T>], inputs: &[T], scratch: &mut [
             read(node.inputs[2]),
         ]);
         let mut y = T::zero();
-        for (c, v) in node.coeffs.iter().zip(m.iter()) {
+        let t = node.kind.terms();
+        for (c, v) in node.coeffs[..t].iter().zip(m[..t].iter()) {
             y += *c * *v;
         }
         scratch[n] = if y.finite() {
@@ -266,9 +296,9 @@ mod tests {
     #[test]
     fn two_layer_network_composes() {
         // node0 = x0 * x1 (biquadratic), node1 = node0 + x2^3 (bicubic).
-        let mut c0 = [0.0f64; 10];
+        let mut c0 = [0.0f64; PD_TERMS];
         c0[5] = 1.0;
-        let mut c1 = [0.0f64; 10];
+        let mut c1 = [0.0f64; PD_TERMS];
         c1[1] = 1.0;
         c1[7] = 1.0;
         let net = Pnn {
@@ -292,7 +322,7 @@ mod tests {
 
     #[test]
     fn outputs_are_clamped_and_finite() {
-        let mut c = [0.0f64; 10];
+        let mut c = [0.0f64; PD_TERMS];
         c[6] = 1e300;
         let net = Pnn {
             nodes: [PdNode {
@@ -303,5 +333,72 @@ mod tests {
         };
         assert_eq!(net.eval(&[1.0, 0.0, 0.0, 0.0]), NODE_LIMIT);
         assert_eq!(net.eval(&[f64::MAX, 0.0, 0.0, 0.0]), 0.0);
+    }
+
+    /// A tricubic node is the full cubic of its three inputs: with
+    /// coefficients `1..=20` it equals the polynomial written out term by
+    /// term in the documented order, and its 20 monomials are linearly
+    /// independent (no term is missing or doubled: their matrix over 20
+    /// random points has full rank).
+    #[test]
+    fn tricubic_is_the_full_cubic_of_three_inputs() {
+        let mut c = [0.0f64; PD_TERMS];
+        for (i, v) in c.iter_mut().enumerate() {
+            *v = (i + 1) as f64;
+        }
+        let net = Pnn {
+            nodes: [PdNode {
+                inputs: [1, 3, 2],
+                kind: PdKind::Tricubic,
+                coeffs: c,
+            }],
+        };
+        let x = [0.9, 0.3, -0.7, 0.45];
+        let (a, b, d) = (x[1], x[3], x[2]);
+        let want = 1.0
+            + 2.0 * a
+            + 3.0 * b
+            + 4.0 * d
+            + 5.0 * a * a
+            + 6.0 * b * b
+            + 7.0 * d * d
+            + 8.0 * a * b
+            + 9.0 * a * d
+            + 10.0 * b * d
+            + 11.0 * a * a * a
+            + 12.0 * b * b * b
+            + 13.0 * d * d * d
+            + 14.0 * a * a * b
+            + 15.0 * a * a * d
+            + 16.0 * a * b * b
+            + 17.0 * b * b * d
+            + 18.0 * a * d * d
+            + 19.0 * b * d * d
+            + 20.0 * a * b * d;
+        let got = net.eval(&x);
+        // The clamp would hide the value: check the raw polynomial first.
+        let raw: f64 = PdKind::Tricubic
+            .monomials_of([a, b, d])
+            .iter()
+            .zip(&c)
+            .map(|(m, c)| m * c)
+            .sum();
+        assert!((raw - want).abs() < 1e-12, "{raw} vs {want}");
+        assert!((got - want.clamp(-NODE_LIMIT, NODE_LIMIT)).abs() < 1e-12);
+        let mut next = super::super::test_uniform(7);
+        let mut m = nalgebra::SMatrix::<f64, 20, 20>::zeros();
+        for r in 0..20 {
+            let row = PdKind::Tricubic.monomials_of([next(), next(), next()]);
+            for (j, v) in row.iter().enumerate() {
+                m[(r, j)] = *v;
+            }
+        }
+        let sv = m.singular_values();
+        let (hi, lo) = (sv.max(), sv.min());
+        assert!(lo > 1e-9 * hi, "rank-deficient: {lo} of {hi}");
+        assert_eq!(
+            (PdKind::Tricubic.terms(), PdKind::Tricubic.arity()),
+            (20, 3)
+        );
     }
 }

@@ -158,9 +158,15 @@ pub struct TrainArgs {
     pub keep: usize,
     /// PNN: network inputs: `lengths` (the paper's), `squared` (plus the
     /// closed form's q_i, affine in l_i^2) or `planar` (plus its end-point
-    /// coordinates P1x, P1y, P2x, P2y).
+    /// coordinates P1x, P1y, P2x, P2y) or `rotation` (plus the rotation
+    /// entries R12, R13, R22, R23 the closed form solves for).
     #[arg(long, value_enum, default_value_t = PnnInputsArg::Lengths)]
     pub pnn_inputs: PnnInputsArg,
+    /// PNN: fit every candidate PD on this many training samples first and
+    /// refit only the best 2 x rempd on all of them (faster; default: every
+    /// candidate on all samples, as in the paper).
+    #[arg(long, value_name = "SAMPLES")]
+    pub pnn_screen: Option<usize>,
     /// ANFIS: hybrid-learning epochs (the paper: 2).
     #[arg(long, default_value_t = AnfisConfig::default().epochs)]
     pub anfis_epochs: usize,
@@ -188,6 +194,8 @@ pub enum PnnInputsArg {
     Squared,
     /// Lengths plus the end-point coordinates P1x, P1y, P2x, P2y.
     Planar,
+    /// Lengths plus the rotation entries R12, R13, R22, R23.
+    Rotation,
 }
 
 impl PnnInputsArg {
@@ -197,6 +205,7 @@ impl PnnInputsArg {
             PnnInputsArg::Lengths => PnnInputs::Lengths,
             PnnInputsArg::Squared => PnnInputs::Squared,
             PnnInputsArg::Planar => PnnInputs::Planar,
+            PnnInputsArg::Rotation => PnnInputs::Rotation,
         }
     }
 }
@@ -214,6 +223,8 @@ pub enum PdArg {
     BiquadraticToBicubic,
     /// Full quadratic of three inputs in every layer (not in the paper).
     Triquadratic,
+    /// Full cubic of three inputs in every layer (not in the paper).
+    Tricubic,
 }
 
 impl PdArg {
@@ -224,6 +235,7 @@ impl PdArg {
             PdArg::Bicubic => PdSchedule::Bicubic,
             PdArg::BiquadraticToBicubic => PdSchedule::BiquadraticToBicubic,
             PdArg::Triquadratic => PdSchedule::Triquadratic,
+            PdArg::Tricubic => PdSchedule::Tricubic,
         }
     }
 }
@@ -290,6 +302,7 @@ impl TrainArgs {
                     layers: self.layers,
                     keep: self.keep,
                     inputs: self.pnn_inputs.to_inputs(),
+                    screen: self.pnn_screen,
                 })
             }
             ModelKind::Anfis => {
@@ -808,6 +821,7 @@ fn sweep(
                         layers,
                         keep,
                         inputs: PnnInputs::Lengths,
+                        screen: None,
                     }),
                     Some(row),
                 )?;

@@ -164,13 +164,14 @@ pub fn rust_source(model: &Model, scalar: Scalar, origin: &str) -> String {
                 "bilinear" => "PdKind::Bilinear",
                 "biquadratic" => "PdKind::Biquadratic",
                 "triquadratic" => "PdKind::Triquadratic",
+                "tricubic" => "PdKind::Tricubic",
                 _ => "PdKind::Bicubic",
             };
             let net_lit = |nodes: &Vec<super::model::PnnNodeData>| -> String {
                 let mut v = String::from("Pnn {\n            nodes: [\n");
                 for n in nodes {
                     let mut c = n.coeffs.clone();
-                    c.resize(10, 0.0);
+                    c.resize(shoulder_core::learned::pnn::PD_TERMS, 0.0);
                     let _ = writeln!(
                         v,
                         "                PdNode {{ inputs: [{}, {}, {}], kind: {}, coeffs: {} }},",

@@ -173,6 +173,7 @@ pub fn pd_kind(name: &str) -> Option<PdKind> {
         "biquadratic" => Some(PdKind::Biquadratic),
         "bicubic" => Some(PdKind::Bicubic),
         "triquadratic" => Some(PdKind::Triquadratic),
+        "tricubic" => Some(PdKind::Tricubic),
         _ => None,
     }
 }
@@ -181,7 +182,7 @@ impl PnnNodeData {
     /// The core node (in scalar `T`); `None` for an unknown kind.
     pub fn to_core<T: Real>(&self) -> Option<PdNode<T>> {
         let kind = pd_kind(&self.kind)?;
-        let mut coeffs = [T::zero(); 10];
+        let mut coeffs = [T::zero(); shoulder_core::learned::pnn::PD_TERMS];
         for (c, v) in coeffs.iter_mut().zip(&self.coeffs) {
             *c = T::c(*v);
         }

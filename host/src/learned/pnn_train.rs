@@ -14,7 +14,7 @@ use super::mlp_train::Problem;
 use super::model::ScalingData;
 use crate::params::GeometrySection;
 use nalgebra::{DMatrix, DVector};
-use shoulder_core::learned::pnn::{Feature, PdKind, PdNode, NODE_LIMIT};
+use shoulder_core::learned::pnn::{Feature, PdKind, PdNode, NODE_LIMIT, PD_TERMS};
 
 /// The polynomial schedule of a PNN (Table III's rows).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -30,6 +30,8 @@ pub enum PdSchedule {
     /// Every layer a full quadratic of three inputs (Oh and Pedrycz's nodes
     /// with more than two inputs; not a row of Table III).
     Triquadratic,
+    /// Every layer a full cubic of three inputs (not a row of Table III).
+    Tricubic,
 }
 
 impl PdSchedule {
@@ -42,6 +44,7 @@ impl PdSchedule {
             PdSchedule::BiquadraticToBicubic if layer == 0 => PdKind::Biquadratic,
             PdSchedule::BiquadraticToBicubic => PdKind::Bicubic,
             PdSchedule::Triquadratic => PdKind::Triquadratic,
+            PdSchedule::Tricubic => PdKind::Tricubic,
         }
     }
     /// Name as in Table III / the CLI.
@@ -52,6 +55,7 @@ impl PdSchedule {
             PdSchedule::Bicubic => "bicubic",
             PdSchedule::BiquadraticToBicubic => "biquadratic-to-bicubic",
             PdSchedule::Triquadratic => "triquadratic",
+            PdSchedule::Tricubic => "tricubic",
         }
     }
 }
@@ -68,6 +72,10 @@ pub enum PnnInputs {
     /// The lengths plus the closed form's end-point coordinates `P1x, P1y,
     /// P2x, P2y` (each affine in two squared lengths), each normalised.
     Planar,
+    /// The lengths plus the four rotation-matrix entries `R12, R13, R22,
+    /// R23` the closed form solves for (each affine in all four squared
+    /// lengths; docs/kinematics.md), each normalised.
+    Rotation,
 }
 
 impl PnnInputs {
@@ -77,6 +85,7 @@ impl PnnInputs {
             PnnInputs::Lengths => "lengths",
             PnnInputs::Squared => "squared",
             PnnInputs::Planar => "planar",
+            PnnInputs::Rotation => "rotation",
         }
     }
 }
@@ -92,6 +101,12 @@ pub struct PnnConfig {
     pub keep: usize,
     /// Network inputs (besides the PDs of the previous layer).
     pub inputs: PnnInputs,
+    /// Screening: when `Some(n)` and the training set is larger, every
+    /// candidate PD is first fitted on `n` evenly spaced training samples;
+    /// the `2 rempd` with the lowest selection error are refitted on the
+    /// whole training set and ranked again. `None`: every candidate on the
+    /// whole set (the paper's procedure).
+    pub screen: Option<usize>,
 }
 
 impl Default for PnnConfig {
@@ -101,6 +116,7 @@ impl Default for PnnConfig {
             layers: 10,
             keep: 14,
             inputs: PnnInputs::Lengths,
+            screen: None,
         }
     }
 }
@@ -128,16 +144,20 @@ pub fn features(
         f.square[i] = -0.5 * hr * hr;
         f
     };
-    let comb = |a: (f64, usize), b: (f64, usize)| -> Feature<f64> {
-        let (fa, fb) = (q(a.1), q(b.1));
+    // sum_j w_j q_j, for the weights w.
+    let comb = |w: [f64; 4]| -> Feature<f64> {
         let mut f = Feature {
-            bias: a.0 * fa.bias + b.0 * fb.bias,
+            bias: 0.0,
             linear: [0.0; 4],
             square: [0.0; 4],
         };
-        for i in 0..4 {
-            f.linear[i] = a.0 * fa.linear[i] + b.0 * fb.linear[i];
-            f.square[i] = a.0 * fa.square[i] + b.0 * fb.square[i];
+        for (j, &wj) in w.iter().enumerate() {
+            let fq = q(j);
+            f.bias += wj * fq.bias;
+            for i in 0..4 {
+                f.linear[i] += wj * fq.linear[i];
+                f.square[i] += wj * fq.square[i];
+            }
         }
         f
     };
@@ -149,11 +169,24 @@ pub fn features(
         PnnInputs::Lengths => Vec::new(),
         PnnInputs::Squared => (0..4).map(q).collect(),
         PnnInputs::Planar => vec![
-            comb((0.5 / s, 0), (-0.5 / s, 1)),  // P1x = (q1 - q2) / 2s
-            comb((-0.5 / c, 0), (-0.5 / c, 1)), // P1y = -(q1 + q2) / 2c
-            comb((-0.5 / s, 2), (0.5 / s, 3)),  // P2x = (q4 - q3) / 2s
-            comb((0.5 / c, 2), (0.5 / c, 3)),   // P2y = (q3 + q4) / 2c
+            comb([0.5 / s, -0.5 / s, 0.0, 0.0]),  // P1x = (q1 - q2) / 2s
+            comb([-0.5 / c, -0.5 / c, 0.0, 0.0]), // P1y = -(q1 + q2) / 2c
+            comb([0.0, 0.0, -0.5 / s, 0.5 / s]),  // P2x = (q4 - q3) / 2s
+            comb([0.0, 0.0, 0.5 / c, 0.5 / c]),   // P2y = (q3 + q4) / 2c
         ],
+        // With P1 = R (0, -ld, h) and P2 = R (0, ld, h):
+        // R12 = (P2x - P1x) / 2ld, R13 = (P1x + P2x) / 2h,
+        // R22 = (P2y - P1y) / 2ld, R23 = (P1y + P2y) / 2h.
+        PnnInputs::Rotation => {
+            let (a, b) = (0.25 / (s * geometry.ld), 0.25 / (c * geometry.ld));
+            let (d, e) = (0.25 / (s * h), 0.25 / (c * h));
+            vec![
+                comb([-a, a, -a, a]), // R12
+                comb([d, -d, -d, d]), // R13
+                comb([b, b, b, b]),   // R22
+                comb([-e, -e, e, e]), // R23
+            ]
+        }
     };
     raw.into_iter()
         .map(|f| {
@@ -199,7 +232,7 @@ pub struct TrainedPnn {
 #[derive(Clone)]
 struct Candidate {
     inputs: [usize; 3],
-    coeffs: [f64; 10],
+    coeffs: [f64; PD_TERMS],
     val_mse: f64,
 }
 
@@ -207,7 +240,7 @@ struct Candidate {
 /// n_in` the previous layer's survivor `k - n_in`; the first
 /// `kind.arity()` used), polynomial, coefficients, training and selection
 /// MSE.
-type Survivor = ([usize; 3], PdKind, [f64; 10], f64, f64);
+type Survivor = ([usize; 3], PdKind, [f64; PD_TERMS], f64, f64);
 
 fn clamp(y: f64) -> f64 {
     if y.is_finite() {
@@ -219,38 +252,34 @@ fn clamp(y: f64) -> f64 {
 
 /// Least-squares coefficients of one PD on the input columns `cols`
 /// (`kind.arity()` of them); `None` when singular.
-fn fit_pd(kind: PdKind, cols: [&[f64]; 3], y: &[f64]) -> Option<[f64; 10]> {
+fn fit_pd(kind: PdKind, cols: [&[f64]; 3], y: &[f64]) -> Option<[f64; PD_TERMS]> {
     let t = kind.terms();
-    let mut g = DMatrix::<f64>::zeros(t, t);
-    let mut h = DVector::<f64>::zeros(t);
-    for n in 0..y.len() {
-        let m = kind.monomials_of([cols[0][n], cols[1][n], cols[2][n]]);
-        for i in 0..t {
-            h[i] += m[i] * y[n];
-            for j in 0..=i {
-                g[(i, j)] += m[i] * m[j];
-            }
-        }
+    // Design matrix (samples x terms), then the normal equations by a
+    // blocked matrix product (nalgebra's gemm; a scalar loop over the
+    // samples was several times slower for the 20-term PDs).
+    let rows = y.len();
+    let mut mt = DMatrix::<f64>::zeros(t, rows);
+    for n in 0..rows {
+        let mono = kind.monomials_of([cols[0][n], cols[1][n], cols[2][n]]);
+        mt.column_mut(n).copy_from_slice(&mono[..t]);
     }
-    for i in 0..t {
-        for j in 0..i {
-            g[(j, i)] = g[(i, j)];
-        }
-    }
+    let m = mt.transpose();
+    let mut g = &mt * &m;
+    let h = &mt * DVector::<f64>::from_column_slice(y);
     // A whisper of ridge keeps collinear pairs (x with itself) solvable.
     let ridge = 1e-12 * (0..t).map(|i| g[(i, i)]).sum::<f64>() / t as f64;
     for i in 0..t {
         g[(i, i)] += ridge;
     }
     let sol = g.cholesky()?.solve(&h);
-    let mut c = [0.0; 10];
+    let mut c = [0.0; PD_TERMS];
     for i in 0..t {
         c[i] = sol[i];
     }
     c.iter().all(|v| v.is_finite()).then_some(c)
 }
 
-fn eval_pd(kind: PdKind, c: &[f64; 10], cols: [&[f64]; 3]) -> Vec<f64> {
+fn eval_pd(kind: PdKind, c: &[f64; PD_TERMS], cols: [&[f64]; 3]) -> Vec<f64> {
     (0..cols[0].len())
         .map(|n| {
             let m = kind.monomials_of([cols[0][n], cols[1][n], cols[2][n]]);
@@ -309,22 +338,47 @@ pub fn train_one(
     for layer in 0..cfg.layers.max(1) {
         let kind = cfg.schedule.kind(layer);
         let n_in = inputs_t.len();
-        let mut cands: Vec<Candidate> = Vec::new();
-        for ix in combinations(n_in, kind.arity()) {
-            let ct = [&inputs_t[ix[0]][..], &inputs_t[ix[1]], &inputs_t[ix[2]]];
+        // Screening subset (evenly spaced rows of the training set).
+        let screen_rows: Option<Vec<usize>> = cfg
+            .screen
+            .filter(|&n| n >= 4 * kind.terms() && n < yt.len())
+            .map(|n| (0..n).map(|i| i * yt.len() / n).collect());
+        let pick = |v: &[f64], rows: &[usize]| -> Vec<f64> { rows.iter().map(|&r| v[r]).collect() };
+        let (screen_t, screen_y): (Vec<Vec<f64>>, Vec<f64>) = match &screen_rows {
+            Some(rows) => (
+                inputs_t.iter().map(|c| pick(c, rows)).collect(),
+                pick(&yt, rows),
+            ),
+            None => (Vec::new(), Vec::new()),
+        };
+        let fit_on = |ix: [usize; 3], sample_t: &[Vec<f64>], y: &[f64]| -> Option<Candidate> {
+            let ct = [&sample_t[ix[0]][..], &sample_t[ix[1]], &sample_t[ix[2]]];
             let cv = [&inputs_v[ix[0]][..], &inputs_v[ix[1]], &inputs_v[ix[2]]];
-            let Some(c) = fit_pd(kind, ct, &yt) else {
-                continue;
-            };
+            let c = fit_pd(kind, ct, y)?;
             let val_mse = mse(&eval_pd(kind, &c, cv), &yv);
-            if val_mse.is_finite() {
-                cands.push(Candidate {
-                    inputs: ix,
-                    coeffs: c,
-                    val_mse,
-                });
-            }
-        }
+            val_mse.is_finite().then_some(Candidate {
+                inputs: ix,
+                coeffs: c,
+                val_mse,
+            })
+        };
+        let all = combinations(n_in, kind.arity());
+        let mut cands: Vec<Candidate> = if screen_rows.is_some() {
+            let mut screened: Vec<Candidate> = all
+                .iter()
+                .filter_map(|&ix| fit_on(ix, &screen_t, &screen_y))
+                .collect();
+            screened.sort_by(|a, b| a.val_mse.total_cmp(&b.val_mse));
+            screened
+                .iter()
+                .take(2 * cfg.keep.max(2))
+                .filter_map(|c| fit_on(c.inputs, &inputs_t, &yt))
+                .collect()
+        } else {
+            all.iter()
+                .filter_map(|&ix| fit_on(ix, &inputs_t, &yt))
+                .collect()
+        };
         if cands.is_empty() {
             break;
         }
@@ -474,6 +528,7 @@ mod tests {
             layers: 5,
             keep: 6,
             inputs: PnnInputs::Lengths,
+            screen: None,
         };
         let net = train_one(&train, &val, 0, &cfg, &[]);
         assert!(
@@ -493,5 +548,48 @@ mod tests {
             net.val_mse
         );
         assert!(net.layers_grown >= 2);
+    }
+
+    /// A cubic of three of the four inputs: one tricubic layer fits it to
+    /// round-off, with or without screening (a subset of exact data gives
+    /// the same exact fit), while the paper's two-input bicubic PDs cannot
+    /// in one layer (the target couples three inputs).
+    #[test]
+    fn tricubic_fits_a_cubic_of_three_inputs_with_and_without_screening() {
+        let mut next = crate::learned::test_uniform(777);
+        let mut make = |n: usize| {
+            let mut p = Problem {
+                x: Vec::new(),
+                y: Vec::new(),
+            };
+            for _ in 0..n {
+                let x = [next(), next(), next(), next()];
+                let (a, b, c) = (x[0], x[1], x[3]);
+                let y = 0.1 + 0.3 * a - 0.2 * b * c + 0.25 * a * b * c - 0.15 * c * c * c
+                    + 0.1 * a * a * b;
+                p.x.push(x);
+                p.y.push([y, 0.0, 0.0]);
+            }
+            p
+        };
+        let (train, val) = (make(1500), make(400));
+        let var = val.y.iter().map(|y| y[0] * y[0]).sum::<f64>() / val.y.len() as f64;
+        let cfg = |schedule, screen| PnnConfig {
+            schedule,
+            layers: 1,
+            keep: 4,
+            inputs: PnnInputs::Lengths,
+            screen,
+        };
+        for screen in [None, Some(200)] {
+            let net = train_one(&train, &val, 0, &cfg(PdSchedule::Tricubic, screen), &[]);
+            assert!(net.val_mse < 1e-20 * var, "{screen:?}: {}", net.val_mse);
+            let node = net.nodes.last().expect("a node");
+            let mut used = node.inputs;
+            used.sort_unstable();
+            assert_eq!(used, [0, 1, 3]);
+        }
+        let net = train_one(&train, &val, 0, &cfg(PdSchedule::Bicubic, None), &[]);
+        assert!(net.val_mse > 1e-3 * var, "{}", net.val_mse);
     }
 }
