@@ -20,6 +20,15 @@ use std::path::PathBuf;
 #[path = "../src/generated/tiny_mlp2.rs"]
 mod tiny_mlp2;
 
+// A three-input cubic PNN on the rotation-entry inputs (engineered
+// features), exported the same way: `PnnFk` with features must compile.
+#[rustfmt::skip]
+#[path = "../src/generated/tiny_pnn.rs"]
+mod tiny_pnn;
+
+const TINY_PNN_MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/tiny_pnn.fkm");
+const TINY_PNN_RUST: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/src/generated/tiny_pnn.rs");
+
 const TINY_MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/tiny_mlp2.fkm");
 const TINY_RUST: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/src/generated/tiny_mlp2.rs");
 
@@ -243,6 +252,35 @@ fn exported_rust_source_is_current_and_matches_the_model_file() {
         "exported const model vs file model: {worst:e} rad"
     );
     assert_eq!(tiny_mlp2::MODEL.parameter_count(), model.parameter_count());
+}
+
+/// The exported tricubic PNN with engineered inputs is current, compiles,
+/// and its constants give the model file's answers over the workspace.
+#[test]
+fn exported_pnn_with_features_is_current_and_matches_the_model_file() {
+    let bytes = std::fs::read(TINY_PNN_MODEL).unwrap();
+    let src = export::rust_source_of_file(&bytes, "tiny_pnn.fkm", Scalar::F32).unwrap();
+    let checked_in = std::fs::read_to_string(TINY_PNN_RUST).unwrap();
+    assert_eq!(
+        src, checked_in,
+        "tests/src/generated/tiny_pnn.rs is stale: regenerate it with \
+         `host fk export --model tests/data/tiny_pnn.fkm --rust tests/src/generated/tiny_pnn.rs`"
+    );
+    let model = file::from_bytes(&bytes, "tiny_pnn").unwrap();
+    let g = Geometry::<f64>::default();
+    let mut rng = shoulder_tests::rng(98);
+    let mut worst = 0.0f64;
+    for _ in 0..300 {
+        let pose = shoulder_tests::random_pose(&mut rng, &g, 1.0);
+        let l = kinematics::inverse_kinematics(&g, &pose).0;
+        let (host, _) = model.predict(&l);
+        let est = tiny_pnn::MODEL.infer(&LegLengths(l.map(|v| v as f32)));
+        for (c, h) in est.pose.to_array().iter().zip(&host) {
+            worst = worst.max((*c as f64 - h).abs());
+        }
+    }
+    assert!(worst < 1e-5, "exported const PNN vs file model: {worst:e} rad");
+    assert_eq!(tiny_pnn::MODEL.parameter_count(), model.parameter_count());
 }
 
 fn cli(args: &[&str]) -> Result<String, String> {
