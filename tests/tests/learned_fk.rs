@@ -279,7 +279,10 @@ fn exported_pnn_with_features_is_current_and_matches_the_model_file() {
             worst = worst.max((*c as f64 - h).abs());
         }
     }
-    assert!(worst < 1e-5, "exported const PNN vs file model: {worst:e} rad");
+    assert!(
+        worst < 1e-5,
+        "exported const PNN vs file model: {worst:e} rad"
+    );
     assert_eq!(tiny_pnn::MODEL.parameter_count(), model.parameter_count());
 }
 
