@@ -18,7 +18,7 @@ train() { # FILE ARGS...
 train mlp2.fkm --model mlp --hidden 12,15 --epochs 300
 train rbf.fkm --model rbf --centres 400 --samples 4000 --candidates 2000 --spread 0.3,0.5,0.8
 train pnn.fkm --model pnn --samples 15000 --pd biquadratic-to-bicubic --layers 10 --keep 14
-train pnn_improved.fkm --model pnn --samples 15000 --pd tricubic --pnn-inputs rotation --pnn-screen 2000 --layers 10 --keep 14
+train pnn_improved.fkm --model pnn --samples 15000 --pd tricubic --pnn-inputs rotation --pnn-screen 2000 --layers 15 --keep 14
 train anfis.fkm --model anfis --samples 2143
 counts="$dir/instructions.txt"
 if [ -z "${NO_CALLGRIND:-}" ]; then

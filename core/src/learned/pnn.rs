@@ -107,6 +107,49 @@ impl PdKind {
         m
     }
 
+    /// The polynomial with coefficients `c` (in the order of
+    /// [`PdKind::monomials_of`]) at the inputs `x`, written out per kind
+    /// (no monomial array: the paper's two-input kinds cost only their own
+    /// terms).
+    #[inline]
+    pub fn evaluate<T: Real>(self, c: &[T; PD_TERMS], x: [T; 3]) -> T {
+        let [a, b, d] = x;
+        match self {
+            PdKind::Bilinear => c[0] + c[1] * a + c[2] * b,
+            PdKind::Biquadratic | PdKind::Bicubic => {
+                let (aa, bb) = (a * a, b * b);
+                let q = c[0] + c[1] * a + c[2] * b + c[3] * aa + c[4] * bb + c[5] * a * b;
+                if self == PdKind::Bicubic {
+                    q + (c[6] * a + c[8] * b) * aa + (c[7] * b + c[9] * a) * bb
+                } else {
+                    q
+                }
+            }
+            PdKind::Triquadratic | PdKind::Tricubic => {
+                let (aa, bb, dd) = (a * a, b * b, d * d);
+                let (ab, ad, bd) = (a * b, a * d, b * d);
+                let q = c[0]
+                    + c[1] * a
+                    + c[2] * b
+                    + c[3] * d
+                    + c[4] * aa
+                    + c[5] * bb
+                    + c[6] * dd
+                    + c[7] * ab
+                    + c[8] * ad
+                    + c[9] * bd;
+                if self == PdKind::Tricubic {
+                    q + (c[10] * a + c[13] * b + c[14] * d) * aa
+                        + (c[11] * b + c[15] * a + c[16] * d) * bb
+                        + (c[12] * d + c[17] * a + c[18] * b) * dd
+                        + c[19] * ab * d
+                } else {
+                    q
+                }
+            }
+        }
+    }
+
     /// A short machine-readable name.
     pub fn as_str(self) -> &'static str {
         match self {
@@ -201,16 +244,14 @@ pub fn eval_nodes_on<T: Real>(nodes: &[PdNode<T>], inputs: &[T], scratch: &mut [
                 T::zero()
             }
         };
-        let m = node.kind.monomials_of([
-            read(node.inputs[0]),
-            read(node.inputs[1]),
-            read(node.inputs[2]),
-        ]);
-        let mut y = T::zero();
-        let t = node.kind.terms();
-        for (c, v) in node.coeffs[..t].iter().zip(m[..t].iter()) {
-            y += *c * *v;
-        }
+        let y = node.kind.evaluate(
+            &node.coeffs,
+            [
+                read(node.inputs[0]),
+                read(node.inputs[1]),
+                read(node.inputs[2]),
+            ],
+        );
         scratch[n] = if y.finite() {
             y.max(-lim).min(lim)
         } else {
@@ -400,5 +441,41 @@ mod tests {
             (PdKind::Tricubic.terms(), PdKind::Tricubic.arity()),
             (20, 3)
         );
+    }
+
+    /// The written-out polynomial of every kind equals the sum of its
+    /// coefficients times [`PdKind::monomials_of`] (two separate codings of
+    /// the same terms), at random inputs and coefficients.
+    #[test]
+    fn evaluate_matches_the_monomials_for_every_kind() {
+        let mut next = super::super::test_uniform(11);
+        let kinds = [
+            PdKind::Bilinear,
+            PdKind::Biquadratic,
+            PdKind::Bicubic,
+            PdKind::Triquadratic,
+            PdKind::Tricubic,
+        ];
+        for kind in kinds {
+            for _ in 0..200 {
+                let mut c = [0.0f64; PD_TERMS];
+                for v in c.iter_mut().take(kind.terms()) {
+                    *v = next();
+                }
+                let x = [next(), next(), next()];
+                let want: f64 = kind
+                    .monomials_of(x)
+                    .iter()
+                    .zip(&c)
+                    .map(|(m, c)| m * c)
+                    .sum();
+                let got = kind.evaluate(&c, x);
+                assert!(
+                    (got - want).abs() < 1e-13,
+                    "{}: {got} vs {want}",
+                    kind.as_str()
+                );
+            }
+        }
     }
 }
