@@ -111,6 +111,17 @@ pub fn master_config_for_rate(rate_hz: f64) -> MasterConfig {
     }
 }
 
+/// The communication cycle period (`0x1006`, µs, simulated time) of a loop
+/// at `rate_hz`; 0 (no SYNC supervision by the drives) for a rate that is
+/// not a positive number.
+pub fn cycle_period_us(rate_hz: f64) -> u32 {
+    if rate_hz.is_finite() && rate_hz > 0.0 {
+        (1e6 / rate_hz).round().clamp(1.0, f64::from(u32::MAX)) as u32
+    } else {
+        0
+    }
+}
+
 impl LoopConfig {
     /// The defaults at `rate_hz` (see [`master_config_for_rate`]).
     pub fn at_rate(rate_hz: f64) -> Self {
@@ -376,7 +387,11 @@ pub fn run_loop(
     }
     let mut io = Io {
         bus,
-        master: Master::new(config.master),
+        // The drives supervise the SYNC at this loop's period (0x1006).
+        master: Master::new(MasterConfig {
+            cycle_period_us: cycle_period_us(config.rate_hz),
+            ..config.master
+        }),
         clock: SimClock::start(config.time_scale).map_err(|e| HostError::arg("--time-scale", e))?,
         report: LoopReport::default(),
         last_sent: None,

@@ -543,6 +543,7 @@ proptest! {
         consumer_ms in any::<u16>(),
         top in any::<u8>(),
         short in 1usize..=3,
+        cycle_us in any::<u32>(),
     ) {
         let mut d = drive(3);
         let _ = d.poll::<CanFrame>(0);
@@ -555,6 +556,14 @@ proptest! {
         prop_assert_eq!(sdo(&mut d, SdoRequest::Download(a, SdoData::u16(period)), 1), SdoResponse::Download(a));
         prop_assert_eq!(up(&mut d, a), period as u32);
         prop_assert_eq!(d.heartbeat_ms(), period);
+        // 0x1006 communication cycle period: any u32 (0: SYNC not
+        // supervised); the SYNC-loss time is 4 periods, at least 10 ms.
+        let a = ObjectAddress::new(0x1006, 0);
+        prop_assert_eq!(up(&mut d, a), 0);
+        prop_assert_eq!(sdo(&mut d, SdoRequest::Download(a, SdoData::u32(cycle_us)), 6), SdoResponse::Download(a));
+        prop_assert_eq!(up(&mut d, a), cycle_us);
+        let want = (cycle_us > 0).then(|| (4 * cycle_us as u64).max(10_000));
+        prop_assert_eq!(d.sync_timeout_us(), want);
         // 0x2000 force limit: up to FORCE_RAW_MAX, else a range abort.
         let a = ObjectAddress::new(0x2000, 0);
         let before = up(&mut d, a);

@@ -15,7 +15,12 @@
 //! The drive follows a force setpoint only while Operational, with the
 //! master's heartbeat alive and a setpoint received within the last
 //! [`DriveConfig::setpoint_timeout_syncs`] SYNCs; otherwise it commands
-//! [`DriveCommand::Hold`] (the valve holds the leg where it is). A lost master
+//! [`DriveCommand::Hold`] (the valve holds the leg where it is). When the
+//! master has written the communication cycle period (`0x1006`), the drive
+//! also supervises the SYNC itself: a setpoint is dropped (hold) when no
+//! SYNC came for [`DriveNode::sync_timeout_us`], so a master that falls
+//! silent (bus-off, crash) does not leave the last force applied until the
+//! heartbeat consumer notices (150 ms). A lost master
 //! heartbeat sends EMCY `0x8130` and puts the drive into Pre-operational
 //! (the CiA 301 default of object `0x1029`).
 
@@ -71,6 +76,10 @@ pub struct DriveConfig {
     pub force_limit_raw: u16,
     /// Hold when this many SYNCs pass without a setpoint.
     pub setpoint_timeout_syncs: u8,
+    /// Least SYNC-loss time before a hold (µs), whatever the cycle period
+    /// (a Linux master on a loaded host is late by several ms now and
+    /// then; see [`DriveNode::sync_timeout_us`]).
+    pub sync_timeout_min_us: u32,
 }
 
 impl DriveConfig {
@@ -90,6 +99,7 @@ impl DriveConfig {
             master_timeout_ms: 150,
             force_limit_raw: 12_000,
             setpoint_timeout_syncs: 3,
+            sync_timeout_min_us: 10_000,
         }
     }
 }
@@ -170,6 +180,9 @@ pub struct DriveNode {
     error_register: u8,
     emcy_pending: Option<(u16, u8)>,
     last_sync: Option<u8>,
+    cycle_period_us: u32,
+    last_sync_us: Option<u64>,
+    sync_losses: u32,
 }
 
 fn push<F>(out: &mut Outbox<F>, frame: Option<F>) {
@@ -195,7 +208,27 @@ impl DriveNode {
             error_register: 0,
             emcy_pending: None,
             last_sync: None,
+            cycle_period_us: 0,
+            last_sync_us: None,
+            sync_losses: 0,
         }
+    }
+
+    /// How long without a SYNC drops the setpoint (µs): the SYNCs of the
+    /// setpoint timeout plus one, at the communication cycle period
+    /// (`0x1006`), but at least [`DriveConfig::sync_timeout_min_us`];
+    /// `None` while the period is 0 (not supervised, the power-on value).
+    pub fn sync_timeout_us(&self) -> Option<u64> {
+        (self.cycle_period_us > 0).then(|| {
+            (u64::from(self.config.setpoint_timeout_syncs) + 1)
+                .saturating_mul(u64::from(self.cycle_period_us))
+                .max(u64::from(self.config.sync_timeout_min_us))
+        })
+    }
+
+    /// How many times a setpoint was dropped because the SYNC stopped.
+    pub fn sync_losses(&self) -> u32 {
+        self.sync_losses
     }
 
     /// The node id.
@@ -302,6 +335,15 @@ impl DriveNode {
                 push(&mut out, self.heartbeat());
             }
         }
+        if let (Some(timeout), Some(last), Some(_)) =
+            (self.sync_timeout_us(), self.last_sync_us, self.setpoint_raw)
+        {
+            if now_us.saturating_sub(last) > timeout {
+                self.setpoint_raw = None;
+                self.limited = false;
+                self.sync_losses = self.sync_losses.saturating_add(1);
+            }
+        }
         if let Some((c, reg)) = self.emcy_pending.take() {
             self.error_register |= reg;
             push(&mut out, self.emcy(c));
@@ -336,7 +378,7 @@ impl DriveNode {
             CobId::Heartbeat(n) if n == self.config.master => Heartbeat::decode(n, frame)
                 .map(|hb| self.on_master_heartbeat(&hb, now_us, &mut r.frames)),
             CobId::Sync if self.state == DriveState::Operational => {
-                Sync::decode(frame).map(|s| self.on_sync(s.counter, sample, &mut r.frames))
+                Sync::decode(frame).map(|s| self.on_sync(s.counter, now_us, sample, &mut r.frames))
             }
             CobId::Setpoints if self.state == DriveState::Operational => {
                 match RawSetpoints::decode(frame) {
@@ -404,6 +446,9 @@ impl DriveNode {
                 self.consumer_timeout_ms = self.config.master_timeout_ms;
                 self.error_register &= !register::COMMUNICATION;
                 self.last_sync = None;
+                // The communication area (0x1000-0x1FFF) to power-on values.
+                self.cycle_period_us = 0;
+                self.last_sync_us = None;
                 self.state = DriveState::Initialising;
                 // Boot-up at once, then Pre-operational.
                 out.extend(self.poll::<F>(now_us));
@@ -436,10 +481,12 @@ impl DriveNode {
     fn on_sync<F: embedded_can::Frame, T: Real>(
         &mut self,
         counter: u8,
+        now_us: u64,
         sample: &DriveSample<T>,
         out: &mut Outbox<F>,
     ) {
         self.last_sync = Some(counter);
+        self.last_sync_us = Some(now_us);
         if self.setpoint_raw.is_some() {
             self.syncs_without_setpoint = self.syncs_without_setpoint.saturating_add(1);
             if self.syncs_without_setpoint > self.config.setpoint_timeout_syncs {
@@ -482,6 +529,7 @@ impl DriveNode {
         Ok(match (a.index, a.sub) {
             (0x1000, 0) => SdoData::u32(DEVICE_TYPE),
             (0x1001, 0) => SdoData::u8(self.error_register),
+            (0x1006, 0) => SdoData::u32(self.cycle_period_us),
             (0x1016, 0) => SdoData::u8(1),
             (0x1016, 1) => {
                 SdoData::u32(((self.consumer.node.get() as u32) << 16) | self.consumer_ms() as u32)
@@ -496,7 +544,7 @@ impl DriveNode {
             (0x2001, 0) => SdoData::u8(2),
             (0x2001, 1) => SdoData::u32((pdo::FORCE_FACTOR_N * 1000.0) as u32),
             (0x2001, 2) => SdoData::u32((pdo::POSITION_FACTOR_M * 1e9) as u32),
-            (0x1000 | 0x1001 | 0x1017 | 0x2000, _) | (0x1016 | 0x1018 | 0x2001, _) => {
+            (0x1000 | 0x1001 | 0x1006 | 0x1017 | 0x2000, _) | (0x1016 | 0x1018 | 0x2001, _) => {
                 return Err(abort::NO_SUBINDEX)
             }
             _ => return Err(abort::NO_OBJECT),
@@ -516,6 +564,10 @@ impl DriveNode {
             }
         };
         match (a.index, a.sub) {
+            (0x1006, 0) => {
+                need(4)?;
+                self.cycle_period_us = d.as_u32();
+            }
             (0x1017, 0) => {
                 need(2)?;
                 self.producer.set_period(d.as_u32() as u16, now_us);

@@ -14,7 +14,8 @@
 //! 2. *Configuring*: per drive, expedited SDO: read the identity (vendor,
 //!    product, serial), read and check the PDO scales (`0x2001`), write the
 //!    heartbeat period (`0x1017`), the master-heartbeat consumer time
-//!    (`0x1016:01`) and the force limit (`0x2000`). One request at a time,
+//!    (`0x1016:01`), the force limit (`0x2000`) and the communication cycle
+//!    period (`0x1006`). One request at a time,
 //!    each with [`MasterConfig::sdo_timeout_ms`].
 //! 3. *Starting*: NMT start to all; wait for every drive's Operational
 //!    heartbeat.
@@ -80,6 +81,11 @@ pub struct MasterConfig {
     /// Force limit written to the drives and applied to the setpoints
     /// (0.1 N per bit).
     pub force_limit_raw: u16,
+    /// Communication cycle period written to the drives (`0x1006`, µs):
+    /// with it the drives drop a setpoint when the SYNC stops
+    /// ([`super::drive::DriveNode::sync_timeout_us`]); 0: they do not
+    /// supervise the SYNC.
+    pub cycle_period_us: u32,
     /// How long to wait for the boot-up messages (ms).
     pub boot_timeout_ms: u32,
     /// How long to wait for one SDO response (ms).
@@ -119,6 +125,7 @@ impl Default for MasterConfig {
             drive_master_timeout_ms: 150,
             drive_timeout_ms: 300,
             force_limit_raw: 12_000,
+            cycle_period_us: 0,
             boot_timeout_ms: 2000,
             sdo_timeout_ms: 100,
             state_timeout_ms: 500,
@@ -321,7 +328,7 @@ pub enum MasterEvent {
 }
 
 /// The configuration steps of one drive, in order.
-const STEPS: [Step; 8] = [
+const STEPS: [Step; 9] = [
     Step::Read(object::VENDOR_ID),
     Step::Read(object::PRODUCT_CODE),
     Step::Read(object::SERIAL),
@@ -330,6 +337,7 @@ const STEPS: [Step; 8] = [
     Step::WriteHeartbeat,
     Step::WriteConsumer,
     Step::WriteForceLimit,
+    Step::WriteCyclePeriod,
 ];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -338,6 +346,7 @@ enum Step {
     WriteHeartbeat,
     WriteConsumer,
     WriteForceLimit,
+    WriteCyclePeriod,
 }
 
 /// Counters of the cyclic exchange.
@@ -596,6 +605,10 @@ impl Master {
             Step::WriteForceLimit => SdoRequest::Download(
                 object::FORCE_LIMIT,
                 SdoData::u16(self.config.force_limit_raw.min(pdo::FORCE_RAW_MAX as u16)),
+            ),
+            Step::WriteCyclePeriod => SdoRequest::Download(
+                object::CYCLE_PERIOD,
+                SdoData::u32(self.config.cycle_period_us),
             ),
         };
         Some((node, req))

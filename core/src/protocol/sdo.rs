@@ -30,6 +30,9 @@ pub mod object {
     pub const REVISION: ObjectAddress = ObjectAddress::new(0x1018, 3);
     /// `0x1018:04` identity: serial number (u32, read-only).
     pub const SERIAL: ObjectAddress = ObjectAddress::new(0x1018, 4);
+    /// `0x1006:00` communication cycle period, µs (u32; 0: the drive does
+    /// not supervise the SYNC).
+    pub const CYCLE_PERIOD: ObjectAddress = ObjectAddress::new(0x1006, 0);
     /// `0x2000:00` force limit, 0.1 N per bit (u16, 0..=20000).
     pub const FORCE_LIMIT: ObjectAddress = ObjectAddress::new(0x2000, 0);
     /// `0x2001:01` PDO force scale: mN per bit (u32, read-only, 100).

@@ -583,3 +583,103 @@ fn saturation_clipped_upstream_counts_too() {
     ));
     assert_eq!(at.unwrap() - injected + 1, cfg.saturation_cycles as u64);
 }
+
+/// Cycles, then the master falls silent (no SYNC, no setpoint, no
+/// heartbeat: bus-off or a crash); the drives are polled every 100 µs.
+/// Returns the time (µs after the last SYNC) at which every drive holds.
+fn hold_time_after_silence(rig: &mut Rig) -> Option<u64> {
+    for _ in 0..50 {
+        assert!(rig.cycle(HOLD));
+    }
+    assert!(rig
+        .drives
+        .iter()
+        .all(|d| matches!(d.command::<f64>(), DriveCommand::Force(_))));
+    // The last cycle's SYNC went out 1 ms before `now` (10 polls of 100 µs).
+    let last_sync = rig.now - 1000;
+    for _ in 0..5000 {
+        rig.now += 100;
+        for d in &mut rig.drives {
+            let _ = d.poll::<CanFrame>(rig.now);
+        }
+        if rig
+            .drives
+            .iter()
+            .all(|d| d.command::<f64>() == DriveCommand::Hold)
+        {
+            return Some(rig.now - last_sync);
+        }
+    }
+    None
+}
+
+/// With the communication cycle period written at bring-up (`0x1006`), a
+/// silent master leaves the drives applying the last setpoint for no longer
+/// than `DriveNode::sync_timeout_us` (here the 10 ms floor: 4 cycles of
+/// 1 ms are less), not the 150 ms of the heartbeat consumer; without it
+/// (period 0) they hold only when the consumer times out, which is what
+/// the watchdog fixes (so this test can fail).
+#[test]
+fn drives_hold_when_the_sync_stops() {
+    let cfg = MasterConfig {
+        cycle_period_us: 1000,
+        ..MasterConfig::default()
+    };
+    let mut rig = Rig::new(cfg);
+    let floor = DriveConfig::new(n(1)).sync_timeout_min_us as u64;
+    for d in &rig.drives {
+        assert_eq!(d.sync_timeout_us(), Some(floor.max(4 * 1000)));
+    }
+    let held = hold_time_after_silence(&mut rig).expect("drives hold");
+    let timeout = floor.max(4 * 1000);
+    assert!(
+        held > timeout && held <= timeout + 100,
+        "held after {held} us"
+    );
+    assert!(rig.drives.iter().all(|d| d.sync_losses() == 1));
+    // Still Operational: a hold, not a state change (the master, when it
+    // comes back, sends the next SYNC and setpoint and the drive follows).
+    assert!(rig
+        .drives
+        .iter()
+        .all(|d| d.state() == DriveState::Operational));
+
+    let mut rig = Rig::new(MasterConfig::default());
+    assert_eq!(rig.drives[0].sync_timeout_us(), None);
+    let held = hold_time_after_silence(&mut rig).expect("consumer timeout");
+    let consumer_us = MasterConfig::default().drive_master_timeout_ms as u64 * 1000;
+    assert!(
+        held > 100_000 && held <= consumer_us + 1000,
+        "held after {held} us"
+    );
+}
+
+/// The period written at bring-up is readable in `0x1006`, a slow loop
+/// (100 Hz) gets 4 of its periods, and a reset communication returns the
+/// drive to no supervision (the communication area's power-on value).
+#[test]
+fn the_cycle_period_is_written_at_bring_up_and_reset_with_communication() {
+    use super::nmt::{Nmt, NmtCommand};
+    let cfg = MasterConfig {
+        cycle_period_us: 10_000,
+        ..MasterConfig::default()
+    };
+    let mut rig = Rig::new(cfg);
+    for d in &rig.drives {
+        assert_eq!(d.sync_timeout_us(), Some(40_000));
+    }
+    let reset = Nmt {
+        command: NmtCommand::ResetCommunication,
+        target: None,
+    };
+    let f: CanFrame = reset.encode().unwrap();
+    let s = DriveSample {
+        position_m: 0.28,
+        force_n: 0.0,
+    };
+    let now = rig.now;
+    for d in &mut rig.drives {
+        let _ = d.on_frame(&f, now, &s);
+        assert_eq!(d.sync_timeout_us(), None);
+    }
+}

@@ -144,7 +144,9 @@ fn bring_up_configures_every_drive_and_goes_operational() {
         .iter()
         .filter(|m| matches!(m, Message::SdoRequest(..)))
         .count();
-    assert_eq!(sdo, 32);
+    // Per drive: 5 reads (vendor, product, serial, two scales) and 4
+    // writes (heartbeat period, consumer, force limit, cycle period).
+    assert_eq!(sdo, 4 * (5 + 4));
 }
 
 #[test]
