@@ -11,6 +11,7 @@ pub mod cli;
 pub mod error;
 pub mod files;
 pub mod learned;
+pub mod lockstep;
 pub mod master_loop;
 pub mod params;
 pub mod rt;

@@ -28,7 +28,7 @@ use shoulder_core::protocol::master::{BusState, Master, MasterConfig, MasterFaul
 use shoulder_core::protocol::pdo;
 use shoulder_core::protocol::CanFrame;
 use shoulder_core::safety::{ControlFault, SafeAction, SafeStop};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// What the control loop computes each cycle.
 pub trait CycleController {
@@ -365,19 +365,46 @@ impl Io<'_> {
 
 /// Brings the drives up, runs `controller` at `config.rate_hz`, stops the
 /// drives. Bring-up failures are errors; faults during the run end it early
-/// (reported in [`LoopReport::stopped_early`]) after a safe stop.
+/// (reported in [`LoopReport::stopped_early`]) after a safe stop. Real
+/// time, at `config.time_scale`.
 pub fn run_loop(
     bus: &mut dyn Transport,
     controller: &mut dyn CycleController,
     config: &LoopConfig,
 ) -> Result<LoopReport> {
+    let clock =
+        SimClock::start(config.time_scale).map_err(|e| HostError::arg("--time-scale", e))?;
+    run_loop_with_clock(bus, controller, config, clock)
+}
+
+/// [`run_loop`] on `clock`: every time the loop reads or waits for is that
+/// clock's simulated time. With a lockstep clock ([`SimClock::manual`]) the
+/// transport advances the time while the loop waits in a receive
+/// (`crate::lockstep::LockstepBus`): the same loop, the same frames, in
+/// simulated time. The clock's scale must be `config.time_scale`.
+pub fn run_loop_with_clock(
+    bus: &mut dyn Transport,
+    controller: &mut dyn CycleController,
+    config: &LoopConfig,
+    clock: SimClock,
+) -> Result<LoopReport> {
     if !(config.rate_hz.is_finite() && config.rate_hz > 0.0 && config.rate_hz <= 2000.0) {
         return Err(HostError::arg("--rate", "must be a number in (0, 2000] Hz"));
+    }
+    if clock.scale() != config.time_scale {
+        return Err(HostError::arg(
+            "--time-scale",
+            format!(
+                "the clock runs at {} but the loop is configured for {}",
+                clock.scale(),
+                config.time_scale
+            ),
+        ));
     }
     let mut io = Io {
         bus,
         master: Master::new(config.master),
-        clock: SimClock::start(config.time_scale).map_err(|e| HostError::arg("--time-scale", e))?,
+        clock,
         report: LoopReport::default(),
         last_sent: None,
         control_error: None,
@@ -385,9 +412,7 @@ pub fn run_loop(
     // Bring-up.
     let now = io.now_us();
     io.master.begin(now);
-    let deadline = io
-        .clock
-        .instant_of(io.clock.now_s() + config.bring_up_timeout);
+    let deadline = io.clock.now_s() + config.bring_up_timeout;
     loop {
         io.poll()?;
         if let Some(f) = io.fault() {
@@ -396,10 +421,11 @@ pub fn run_loop(
         if io.master.phase() == Phase::Operational {
             break;
         }
-        if Instant::now() > deadline {
+        if io.clock.now_s() > deadline {
             return Err(HostError::Other("bring-up timed out".into()));
         }
-        while io.pump(Duration::from_micros(500))? {}
+        let wait = io.clock.wall(500e-6);
+        while io.pump(wait)? {}
     }
     io.report.bring_up_s = io.clock.now_s();
     log::info!("bring-up done in {:.3} s", io.report.bring_up_s);
@@ -413,7 +439,7 @@ pub fn run_loop(
     if slot_next.is_none() && io.master.fault().is_some() {
         // A fault found while the cycle failed for another reason (e.g.
         // the bus-off send error): react the same way.
-        slot_next = Some((Instant::now(), io.master.stats().syncs));
+        slot_next = Some((io.clock.now_s(), io.master.stats().syncs));
     }
     let stop_sent = match slot_next {
         Some((next, cycle)) => safe_stop(&mut io, controller, config, next, cycle),
@@ -424,12 +450,13 @@ pub fn run_loop(
         let now = io.now_us();
         io.master.shutdown(now);
     }
-    let stop_deadline = io.clock.instant_of(io.clock.now_s() + 2.0);
-    while !matches!(io.master.phase(), Phase::Stopped) && Instant::now() < stop_deadline {
+    let stop_deadline = io.clock.now_s() + 2.0;
+    let wait = io.clock.wall(500e-6);
+    while !matches!(io.master.phase(), Phase::Stopped) && io.clock.now_s() < stop_deadline {
         // Sending may fail (bus-off): keep listening until the deadline.
         let _ = io.poll();
-        match io.pump(Duration::from_micros(500)) {
-            Ok(true) => while let Ok(true) = io.pump(Duration::from_micros(500)) {},
+        match io.pump(wait) {
+            Ok(true) => while let Ok(true) = io.pump(wait) {},
             Ok(false) => {}
             Err(_) => break,
         }
@@ -454,8 +481,8 @@ enum CyclesEnd {
     /// All cycles run.
     Done,
     /// The master is in [`Phase::Fault`]; it is now cycle `cycle`, the next
-    /// cycle slot starts at `next_slot`.
-    Fault { next_slot: Instant, cycle: u64 },
+    /// cycle slot starts at `next_slot` (s, simulated).
+    Fault { next_slot: f64, cycle: u64 },
 }
 
 /// The safe stop after a fault: ramp, then NMT stop, one action per cycle
@@ -464,14 +491,14 @@ fn safe_stop(
     io: &mut Io<'_>,
     controller: &dyn CycleController,
     config: &LoopConfig,
-    mut next: Instant,
+    mut next: f64,
     mut cycle: u64,
 ) -> bool {
     let Some(fault) = io.master.fault() else {
         return false;
     };
     let detected = io.master.fault_cycle().unwrap_or(io.master.stats().syncs);
-    let period = io.clock.wall(1.0 / config.rate_hz);
+    let period = 1.0 / config.rate_hz;
     let hold = controller.hold_forces();
     let last = io.last_sent;
     let from = last.or(hold).unwrap_or([0.0; 4]);
@@ -492,7 +519,7 @@ fn safe_stop(
     let mut first = true;
     loop {
         if !first {
-            while let Some(left) = next.checked_duration_since(Instant::now()) {
+            while let Some(left) = io.clock.until(next) {
                 if io.pump(left).is_err() {
                     break;
                 }
@@ -557,23 +584,28 @@ fn cycles(
     controller: &mut dyn CycleController,
     config: &LoopConfig,
 ) -> Result<CyclesEnd> {
-    // Wall time from here on; simulated time only through `io.clock`.
-    let period = io.clock.wall(1.0 / config.rate_hz);
-    let deadline = period.mul_f64(config.feedback_deadline.clamp(0.1, 0.95));
+    // Simulated time (s) from here on, read and waited for through
+    // `io.clock` only.
+    let period = 1.0 / config.rate_hz;
+    let deadline = period * config.feedback_deadline.clamp(0.1, 0.95);
     let n = (controller.duration() * config.rate_hz).ceil().max(0.0) as u64;
-    let start = Instant::now() + period;
+    let start = io.clock.now_s() + period;
     // Found in slot k (cycle k + 1, its SYNC sent or due).
     let fault_end = |k: u64| CyclesEnd::Fault {
-        next_slot: start + period * (k as u32 + 1),
+        next_slot: start + period * (k + 1) as f64,
         cycle: k + 1,
     };
+    // Simulated to wall µs (the latency and lateness figures are wall time
+    // in real time; in lockstep they are simulated time, 0 but for waits).
+    let scale = io.clock.scale();
+    let us = |sim_s: f64| (sim_s.max(0.0) / scale * 1e6).min(u32::MAX as f64) as u32;
     for k in 0..n {
-        let due = start + period * k as u32;
+        let due = start + period * k as f64;
         // Wait for the cycle, receiving meanwhile. No busy wait: the SYNC
         // jitters by the timer slack (tens of µs), and the drives sample at
         // the SYNC they receive, so the controller sees the true time. A
         // fault found meanwhile is reacted to at once.
-        while let Some(left) = due.checked_duration_since(Instant::now()) {
+        while let Some(left) = io.clock.until(due) {
             io.pump(left)?;
             if io.master.fault().is_some() {
                 // Still in cycle k (slot k - 1).
@@ -587,7 +619,7 @@ fn cycles(
         if io.master.fault().is_some() {
             return Ok(fault_end(k));
         }
-        if Instant::now().duration_since(due) > period / 2 {
+        if io.clock.now_s() - due > period / 2.0 {
             io.report.late_syncs += 1;
         }
         let now = io.now_us();
@@ -597,21 +629,18 @@ fn cycles(
             }
             return Err(HostError::Other("master left operational".into()));
         };
-        let t_sync = Instant::now();
+        let t_sync = io.clock.now_s();
         io.send(&sync)?;
-        io.report.sync_late_us.push(
-            t_sync
-                .saturating_duration_since(due)
-                .as_micros()
-                .min(u32::MAX as u128) as u32,
-        );
+        io.report.sync_late_us.push(us(t_sync - due));
         io.report.cycles += 1;
         while !io.master.cycle_complete() {
-            let el = t_sync.elapsed();
-            if el >= deadline || io.master.fault().is_some() {
+            let Some(left) = io.clock.until(t_sync + deadline) else {
+                break;
+            };
+            if io.master.fault().is_some() {
                 break;
             }
-            io.pump(deadline - el)?;
+            io.pump(left)?;
         }
         if io.master.fault().is_some() {
             return Ok(fault_end(k));
@@ -630,7 +659,7 @@ fn cycles(
             }
         }
         // The drives sampled at the SYNC: evaluate the controller there.
-        let t = io.clock.at(t_sync) - io.clock.at(start);
+        let t = t_sync - start;
         let sp = match controller.update(t, &lengths, &forces) {
             Ok(sp) => sp,
             Err(e) => {
@@ -657,9 +686,8 @@ fn cycles(
         };
         io.send(&frame)?;
         io.note_sent(&sp);
-        io.report
-            .latency_us
-            .push(t_sync.elapsed().as_micros().min(u32::MAX as u128) as u32);
+        let latency = us(io.clock.now_s() - t_sync);
+        io.report.latency_us.push(latency);
         io.report.saturated += saturated as u64;
         if io.master.fault().is_some() {
             // Sustained saturation: this cycle's (limited) frame went out.

@@ -54,16 +54,51 @@ pub fn configure(fifo: Option<u8>) -> Result<RtStatus, String> {
     })
 }
 
-/// The simulated clock of `host sim` and `host run`: simulated time =
-/// `scale` x the wall time since `epoch`. With `scale` < 1 (`--time-scale`)
-/// both processes run the same physics and protocol slower than real time,
-/// for machines (emulators) that cannot keep up; both sides of a bus must
-/// use the same scale. Every clock read of the two loops goes through one
-/// of these, so nothing is scaled twice or forgotten.
-#[derive(Debug, Clone, Copy)]
+/// The simulated clock of `host sim` and `host run`. Real time: simulated
+/// time = `scale` x the wall time since `epoch`. With `scale` < 1
+/// (`--time-scale`) both processes run the same physics and protocol slower
+/// than real time, for machines (emulators) that cannot keep up; both sides
+/// of a bus must use the same scale. Lockstep ([`SimClock::manual`]):
+/// simulated time is a [`ManualClock`] that only moves when the lockstep
+/// driver advances it (`crate::lockstep`), whatever the machine's load.
+/// Every clock read of the master loop and of the simulated drives goes
+/// through one of these, so nothing is scaled twice or forgotten.
+#[derive(Debug, Clone)]
 pub struct SimClock {
-    epoch: std::time::Instant,
+    source: Source,
     scale: f64,
+    /// Wall instant of the start (for [`SimClock::wall_elapsed_s`]).
+    epoch: std::time::Instant,
+}
+
+#[derive(Debug, Clone)]
+enum Source {
+    Wall,
+    Manual(ManualClock),
+}
+
+/// Simulated time advanced explicitly (ns since the start), shared by the
+/// clones of a lockstep run's clocks.
+#[derive(Debug, Clone, Default)]
+pub struct ManualClock {
+    ns: std::sync::Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl ManualClock {
+    /// A clock at 0.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Simulated time (ns).
+    pub fn now_ns(&self) -> u64 {
+        self.ns.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// Moves the time to `ns`; never backwards (an earlier `ns` is ignored).
+    pub fn advance_to_ns(&self, ns: u64) {
+        self.ns.fetch_max(ns, std::sync::atomic::Ordering::Relaxed);
+    }
 }
 
 impl SimClock {
@@ -71,42 +106,77 @@ impl SimClock {
     pub fn start(scale: f64) -> std::result::Result<SimClock, String> {
         check_time_scale(scale)?;
         Ok(SimClock {
-            epoch: std::time::Instant::now(),
+            source: Source::Wall,
             scale,
+            epoch: std::time::Instant::now(),
         })
     }
 
-    /// Simulated seconds per wall second.
+    /// A real-time clock (scale 1) at simulated time 0 now.
+    pub fn real_time() -> SimClock {
+        SimClock {
+            source: Source::Wall,
+            scale: 1.0,
+            epoch: std::time::Instant::now(),
+        }
+    }
+
+    /// A lockstep clock reading `manual` (scale 1: a span waited for is
+    /// that much simulated time).
+    pub fn manual(manual: ManualClock) -> SimClock {
+        SimClock {
+            source: Source::Manual(manual),
+            scale: 1.0,
+            epoch: std::time::Instant::now(),
+        }
+    }
+
+    /// `true` for a lockstep clock.
+    pub fn is_manual(&self) -> bool {
+        matches!(self.source, Source::Manual(_))
+    }
+
+    /// Simulated seconds per wall second (1 for a lockstep clock).
     pub fn scale(&self) -> f64 {
         self.scale
     }
 
-    /// Simulated time at the wall instant `at` (s; 0 before the epoch).
-    pub fn at(&self, at: std::time::Instant) -> f64 {
-        at.saturating_duration_since(self.epoch).as_secs_f64() * self.scale
-    }
-
     /// Simulated time now (s).
     pub fn now_s(&self) -> f64 {
-        self.at(std::time::Instant::now())
+        match &self.source {
+            Source::Wall => self.epoch.elapsed().as_secs_f64() * self.scale,
+            Source::Manual(m) => m.now_ns() as f64 * 1e-9,
+        }
     }
 
     /// Simulated time now (µs), for the protocol state machines.
     pub fn now_us(&self) -> u64 {
-        (self.now_s() * 1e6) as u64
+        match &self.source {
+            Source::Wall => (self.now_s() * 1e6) as u64,
+            Source::Manual(m) => m.now_ns() / 1000,
+        }
     }
 
-    /// The wall time a simulated span `sim_s` (s, >= 0) takes.
+    /// The wall time a simulated span `sim_s` (s, >= 0) takes (for a
+    /// lockstep clock: the span itself, the time a receive with this
+    /// timeout advances the clock by).
     pub fn wall(&self, sim_s: f64) -> std::time::Duration {
         std::time::Duration::from_secs_f64((sim_s / self.scale).max(0.0))
     }
 
-    /// The wall instant at which the simulated time is `sim_s` (s).
-    pub fn instant_of(&self, sim_s: f64) -> std::time::Instant {
-        self.epoch + self.wall(sim_s)
+    /// What is left until the simulated time `due_s` (s) as a wait (wall
+    /// time, at least 1 ns so that a wait always moves a lockstep clock);
+    /// `None` once `due_s` has come.
+    pub fn until(&self, due_s: f64) -> Option<std::time::Duration> {
+        let left = due_s - self.now_s();
+        if left > 0.0 {
+            Some(self.wall(left).max(std::time::Duration::from_nanos(1)))
+        } else {
+            None
+        }
     }
 
-    /// Wall time since the epoch (s).
+    /// Wall time since the start (s).
     pub fn wall_elapsed_s(&self) -> f64 {
         self.epoch.elapsed().as_secs_f64()
     }

@@ -215,43 +215,143 @@ struct Readings {
     rates: [f64; 4],
 }
 
-/// Feeds one received frame to every drive and sends their answers; a new
-/// setpoint takes effect at the next plant step.
-fn deliver(
-    drives: &mut [Drive],
-    bus: &mut dyn Transport,
-    frame: &CanFrame,
-    now_us: u64,
-    s: &Readings,
-    report: &mut SimReport,
-) -> Result<()> {
-    report.frames_in += 1;
-    for (i, d) in drives.iter_mut().enumerate() {
-        let sample = DriveSample {
-            position_m: s.lengths[i],
-            force_n: s.forces[i],
-        };
-        let r = d.node.on_frame(frame, now_us, &sample);
-        if r.error.is_some() {
-            report.decode_errors += 1;
-        }
-        for g in &r.frames {
-            bus.send(g)?;
-            report.frames_out += 1;
-        }
-    }
-    Ok(())
+/// The four drives (nodes 1..=4) on the plant: their state machines, the
+/// commands they apply, the sensors they read. Time is given by the
+/// caller: the real-time loop ([`run_sim`]) and the lockstep driver
+/// (`crate::lockstep`) share this.
+pub(crate) struct DriveBank {
+    drives: Vec<Drive>,
+    h: f64,
+    alpha: f64,
+    commands: [f64; 4],
+    s: Readings,
+    /// Plant steps since the sensors were last read.
+    unread: u32,
 }
 
-/// The plant side of the simulation: the plant's progress against the
-/// wall clock and the drives' commands on it.
+impl DriveBank {
+    /// Four drives (Initialising) on `legs`, sensors read once.
+    pub(crate) fn new(legs: &mut dyn Legs, config: &SimConfig) -> Self {
+        let h = config.step;
+        let (lengths, forces) = legs.sensors();
+        DriveBank {
+            drives: (1..=4u8)
+                .filter_map(NodeId::new)
+                .map(|n| Drive {
+                    node: DriveNode::new(DriveConfig::new(n)),
+                    hold_at: None,
+                })
+                .collect(),
+            h,
+            // Low-pass of the differentiated LVDT: alpha = h / (tau + h).
+            alpha: h / (config.hold.rate_filter + h),
+            commands: [0.0; 4],
+            s: Readings {
+                lengths,
+                forces,
+                rates: [0.0; 4],
+            },
+            unread: 0,
+        }
+    }
+
+    /// One plant step (to `(report.steps + 1) x step`) with every drive's
+    /// command evaluated for it. `true` when a drive holds (its law needs
+    /// the sensors after every step: [`DriveBank::read`]).
+    pub(crate) fn step(
+        &mut self,
+        legs: &mut dyn Legs,
+        config: &SimConfig,
+        report: &mut SimReport,
+    ) -> bool {
+        let holding = step_drives(
+            &mut self.drives,
+            legs,
+            config,
+            &self.s,
+            &mut self.commands,
+            report,
+        );
+        report.steps += 1;
+        self.unread += 1;
+        legs.advance_to(report.steps as f64 * self.h, &self.commands);
+        holding
+    }
+
+    /// Reads the sensors (after the steps since the last read).
+    pub(crate) fn read(&mut self, legs: &mut dyn Legs) {
+        if self.unread == 0 {
+            return;
+        }
+        let (l, f) = legs.sensors();
+        // `unread` steps of the low-pass at once.
+        let a = 1.0 - (1.0 - self.alpha).powi(self.unread as i32);
+        let span = self.unread as f64 * self.h;
+        for ((rate, new), old) in self.s.rates.iter_mut().zip(&l).zip(&self.s.lengths) {
+            *rate += a * ((new - old) / span - *rate);
+        }
+        self.s.lengths = l;
+        self.s.forces = f;
+        self.unread = 0;
+    }
+
+    /// Feeds one received frame to every drive (sampling the sensors of
+    /// the last read) and sends their answers; a new setpoint takes effect
+    /// at the next plant step.
+    pub(crate) fn deliver(
+        &mut self,
+        bus: &mut dyn Transport,
+        frame: &CanFrame,
+        now_us: u64,
+        report: &mut SimReport,
+    ) -> Result<()> {
+        report.frames_in += 1;
+        for (i, d) in self.drives.iter_mut().enumerate() {
+            let sample = DriveSample {
+                position_m: self.s.lengths[i],
+                force_n: self.s.forces[i],
+            };
+            let r = d.node.on_frame(frame, now_us, &sample);
+            if r.error.is_some() {
+                report.decode_errors += 1;
+            }
+            for g in &r.frames {
+                bus.send(g)?;
+                report.frames_out += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// The drives' own work at `now_us` (heartbeats, timeouts).
+    pub(crate) fn poll(
+        &mut self,
+        bus: &mut dyn Transport,
+        now_us: u64,
+        report: &mut SimReport,
+    ) -> Result<()> {
+        for d in self.drives.iter_mut() {
+            for f in d.node.poll::<CanFrame>(now_us) {
+                bus.send(&f)?;
+                report.frames_out += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// The leg lengths last read (m).
+    pub(crate) fn lengths(&self) -> [f64; 4] {
+        self.s.lengths
+    }
+}
+
+/// The plant side of the real-time simulation: the plant's progress
+/// against the wall clock.
 struct PlantClock {
     clock: SimClock,
     h: f64,
-    alpha: f64,
     slipped: f64,
-    commands: [f64; 4],
-    s: Readings,
+    bank: DriveBank,
 }
 
 impl PlantClock {
@@ -261,7 +361,6 @@ impl PlantClock {
     /// [`SimConfig::max_lag`] slips. `true` when caught up.
     fn catch_up(
         &mut self,
-        drives: &mut [Drive],
         legs: &mut dyn Legs,
         config: &SimConfig,
         report: &mut SimReport,
@@ -286,27 +385,14 @@ impl PlantClock {
         let batch = due.min(config.max_batch as u64);
         // The sensors are read after every step while a drive holds (its
         // law needs them), else once at the end of the batch.
-        let mut unread = 0u32;
         let batch_start = Instant::now();
         let mut done = 0;
         while done < batch {
             done += 1;
             let last = done == batch || batch_start.elapsed().as_secs_f64() >= config.batch_time;
-            let holding = step_drives(drives, legs, config, &self.s, &mut self.commands, report);
-            report.steps += 1;
-            unread += 1;
-            legs.advance_to(report.steps as f64 * h, &self.commands);
+            let holding = self.bank.step(legs, config, report);
             if holding || last {
-                let (l, f) = legs.sensors();
-                // `unread` steps of the low-pass at once.
-                let a = 1.0 - (1.0 - self.alpha).powi(unread as i32);
-                let span = unread as f64 * h;
-                for ((rate, new), old) in self.s.rates.iter_mut().zip(&l).zip(&self.s.lengths) {
-                    *rate += a * ((new - old) / span - *rate);
-                }
-                self.s.lengths = l;
-                self.s.forces = f;
-                unread = 0;
+                self.bank.read(legs);
             }
             if last {
                 break;
@@ -342,28 +428,13 @@ pub fn run_sim(
     config
         .validate()
         .map_err(|e| HostError::Other(format!("simulation: {e}")))?;
-    let mut drives: Vec<Drive> = (1..=4u8)
-        .filter_map(NodeId::new)
-        .map(|n| Drive {
-            node: DriveNode::new(DriveConfig::new(n)),
-            hold_at: None,
-        })
-        .collect();
     let mut report = SimReport::default();
     let h = config.step;
-    let (lengths, forces) = legs.sensors();
     let mut pc = PlantClock {
         clock: SimClock::start(config.time_scale).map_err(HostError::Other)?,
         h,
-        // Low-pass of the differentiated LVDT: alpha = h / (tau + h).
-        alpha: h / (config.hold.rate_filter + h),
         slipped: 0.0,
-        commands: [0.0; 4],
-        s: Readings {
-            lengths,
-            forces,
-            rates: [0.0; 4],
-        },
+        bank: DriveBank::new(legs, config),
     };
     let mut wait = Duration::ZERO;
     loop {
@@ -383,21 +454,16 @@ pub fn run_sim(
             wait = Duration::ZERO;
             match r {
                 Received::Frame(f) => {
-                    pc.catch_up(&mut drives, legs, config, &mut report);
+                    pc.catch_up(legs, config, &mut report);
                     let now_us = pc.now_us();
-                    deliver(&mut drives, bus, &f.frame, now_us, &pc.s, &mut report)?;
+                    pc.bank.deliver(bus, &f.frame, now_us, &mut report)?;
                 }
                 Received::Error(_, c) => log::warn!("sim: {c}"),
             }
         }
         let now_us = pc.now_us();
-        for d in drives.iter_mut() {
-            for f in d.node.poll::<CanFrame>(now_us) {
-                bus.send(&f)?;
-                report.frames_out += 1;
-            }
-        }
-        let caught_up = pc.catch_up(&mut drives, legs, config, &mut report);
+        pc.bank.poll(bus, now_us, &mut report)?;
+        let caught_up = pc.catch_up(legs, config, &mut report);
         // Caught up: wait for a frame for up to `idle_wait` (the plant is
         // brought up to date when one comes), else read the bus and go on.
         wait = if caught_up {
@@ -408,7 +474,7 @@ pub fn run_sim(
     }
     report.seconds = pc.clock.wall_elapsed_s();
     report.slipped_s = pc.slipped;
-    report.lengths = pc.s.lengths;
+    report.lengths = pc.bank.lengths();
     Ok(report)
 }
 

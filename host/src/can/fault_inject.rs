@@ -11,9 +11,12 @@
 //! `k` is the one started by the `k`-th SYNC, the same numbering as
 //! [`shoulder_core::protocol::master::MasterStats::syncs`]. Random choices
 //! (bit flips, noise) come from a seeded generator: a scenario is
-//! deterministic up to the real-time scheduling of the threads.
+//! deterministic up to the real-time scheduling of the threads, and fully
+//! deterministic in lockstep (`crate::lockstep`, the wrapper's delays then
+//! in simulated time: [`FaultyTransport::with_clock`]).
 
 use super::{BusCondition, BusError, Filter, Received, TimedFrame, Transport};
+use crate::rt::SimClock;
 use crate::sim_drives::Legs;
 use embedded_can::Frame;
 use shoulder_core::noise::NoiseRng;
@@ -21,7 +24,7 @@ use shoulder_core::protocol::CanFrame;
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Which frames a fault applies to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -178,10 +181,12 @@ pub struct FaultyTransport<T: Transport> {
     specs: Vec<FaultSpec>,
     cycle: CycleCounter,
     rng: NoiseRng,
-    /// Frames to receive at a time (delayed, duplicated, injected).
-    rx_queue: VecDeque<(Instant, Received)>,
-    /// Frames to send at a time (delayed on the way out).
-    tx_queue: VecDeque<(Instant, CanFrame)>,
+    /// The clock of the delays (real time unless [`FaultyTransport::with_clock`]).
+    clock: SimClock,
+    /// Frames to receive at a time (s, simulated; delayed, duplicated, injected).
+    rx_queue: VecDeque<(f64, Received)>,
+    /// Frames to send at a time (s, simulated; delayed on the way out).
+    tx_queue: VecDeque<(f64, CanFrame)>,
     held: [Option<CanFrame>; 2],
     counts: Vec<u64>,
     fired: Vec<bool>,
@@ -209,6 +214,7 @@ impl<T: Transport> FaultyTransport<T> {
             specs,
             cycle: Arc::new(AtomicU64::new(0)),
             rng: NoiseRng::new(seed),
+            clock: SimClock::real_time(),
             rx_queue: VecDeque::new(),
             tx_queue: VecDeque::new(),
             held: [None, None],
@@ -217,6 +223,14 @@ impl<T: Transport> FaultyTransport<T> {
             bus_off: false,
             stats: InjectStats::default(),
         }
+    }
+
+    /// Delays measured on `clock` (a lockstep run's: the delays are then
+    /// simulated time; the timeouts given to [`Transport::recv`] are wall
+    /// time at the clock's scale, as everywhere).
+    pub fn with_clock(mut self, clock: SimClock) -> Self {
+        self.clock = clock;
+        self
     }
 
     /// The cycle counter (SYNCs seen so far), to share with a
@@ -366,8 +380,13 @@ impl<T: Transport> FaultyTransport<T> {
         Ok(rx)
     }
 
+    /// A wall-time span in the clock's simulated seconds.
+    fn sim(&self, d: Duration) -> f64 {
+        d.as_secs_f64() * self.clock.scale()
+    }
+
     fn flush_tx(&mut self) -> Result<(), BusError> {
-        let now = Instant::now();
+        let now = self.clock.now_s();
         while self.tx_queue.front().is_some_and(|(t, _)| *t <= now) {
             if let Some((_, f)) = self.tx_queue.pop_front() {
                 self.inner.send(&f)?;
@@ -387,9 +406,9 @@ impl<T: Transport> FaultyTransport<T> {
     /// Queues received items, keeping the queue ordered by release time
     /// (and items of equal time in order).
     fn queue(&mut self, items: Vec<(Duration, Received)>) {
-        let now = Instant::now();
+        let now = self.clock.now_s();
         for (d, r) in items {
-            let at = now + d;
+            let at = now + self.sim(d);
             let pos = self
                 .rx_queue
                 .iter()
@@ -417,32 +436,34 @@ impl<T: Transport> Transport for FaultyTransport<T> {
             return Ok(());
         }
         let frames = self.transform(Direction::Tx, *frame);
-        let now = Instant::now();
+        let now = self.clock.now_s();
         for (d, f) in frames {
             if d.is_zero() {
                 self.inner.send(&f)?;
             } else {
-                self.tx_queue.push_back((now + d, f));
+                let at = now + self.sim(d);
+                self.tx_queue.push_back((at, f));
             }
         }
         Ok(())
     }
 
     fn recv(&mut self, timeout: Duration) -> Result<Option<Received>, BusError> {
-        let end = Instant::now() + timeout;
+        let end = self.clock.now_s() + self.sim(timeout);
         loop {
             self.flush_tx()?;
-            let now = Instant::now();
+            let now = self.clock.now_s();
             if self.rx_queue.front().is_some_and(|(t, _)| *t <= now) {
                 return Ok(self.rx_queue.pop_front().map(|(_, r)| r));
             }
-            let mut wait = end.saturating_duration_since(now);
+            let mut until = end;
             if let Some((t, _)) = self.rx_queue.front() {
-                wait = wait.min(t.saturating_duration_since(now));
+                until = until.min(*t);
             }
             if let Some((t, _)) = self.tx_queue.front() {
-                wait = wait.min(t.saturating_duration_since(now));
+                until = until.min(*t);
             }
+            let wait = self.clock.until(until).unwrap_or(Duration::ZERO);
             match self.inner.recv(wait)? {
                 Some(Received::Frame(tf)) => {
                     if is_sync(&tf.frame) {
@@ -459,12 +480,8 @@ impl<T: Transport> Transport for FaultyTransport<T> {
                 Some(other) => return Ok(Some(other)),
                 None => {}
             }
-            if Instant::now() >= end
-                && !self
-                    .rx_queue
-                    .front()
-                    .is_some_and(|(t, _)| *t <= Instant::now())
-            {
+            let now = self.clock.now_s();
+            if now >= end && !self.rx_queue.front().is_some_and(|(t, _)| *t <= now) {
                 return Ok(None);
             }
         }
@@ -619,6 +636,7 @@ impl<L: Legs> Legs for FaultyLegs<L> {
 mod tests {
     use super::*;
     use crate::can::virtual_bus::VirtualBus;
+    use std::time::Instant;
 
     fn frame(id: u16, d: &[u8]) -> CanFrame {
         CanFrame::standard(id, d).unwrap()

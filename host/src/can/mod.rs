@@ -110,6 +110,9 @@ pub enum BusError {
     /// The virtual bus has no other endpoint left.
     #[error("virtual bus closed")]
     Closed,
+    /// The simulation behind a lockstep bus failed (`crate::lockstep`).
+    #[error("simulation: {0}")]
+    Simulation(String),
 }
 
 /// A CAN interface: send, receive with a timeout, filter.

@@ -11,7 +11,7 @@
 //! "latency_us": {"p50", "p99", "max"}, "max_error_rad", "rms_error_rad",
 //! "max_force_n", "saturated", "fk_fallbacks", "stopped_early",
 //! "stop_confirmed", "bus_errors", "captured_frames", "rt_priority",
-//! "time_scale"}`.
+//! "time_scale", "lockstep"}`.
 //!
 //! `--time-scale S` (both commands, 0 < S <= 1, default 1): simulated time
 //! is S x wall time ([`crate::rt::SimClock`]), for machines that cannot keep
@@ -22,6 +22,13 @@
 //! same S: otherwise heartbeats and setpoint timeouts trip. Durations,
 //! `--max-lag-ms`, `bring_up_s`, slips are simulated time; latencies and
 //! `seconds` are wall time.
+//!
+//! `run --lockstep` (with `--iface virtual` only): the master loop and the
+//! simulated shoulder in simulated time on one thread
+//! ([`crate::lockstep`]): the same master, drives, frames and bus, but time
+//! advances only while the master waits, so the run does not depend on the
+//! machine's load and gives the same CSV every time. Latencies and
+//! lateness are then simulated time (0).
 //!
 //! `sim` runs until `--duration` passes or it gets SIGINT/SIGTERM (Ctrl-C),
 //! then prints its report (`--json`: one object `{"seconds", "steps",
@@ -34,7 +41,7 @@ use crate::can::candump::format_line;
 use crate::can::virtual_bus::VirtualBus;
 use crate::can::{Received, Transport, VIRTUAL};
 use crate::error::{HostError, Result};
-use crate::master_loop::{run_loop, LoopConfig, LoopReport};
+use crate::master_loop::{run_loop, run_loop_with_clock, LoopConfig, LoopReport};
 use crate::params::Params;
 use crate::shoulder_bus::{PlantLegs, ShoulderModel, Tracking};
 use crate::sim_drives::{run_sim, SimConfig, SimReport};
@@ -121,6 +128,11 @@ pub struct RunArgs {
     /// `sim` and `run` must be given the same S.
     #[arg(long, value_name = "S", default_value_t = 1.0)]
     pub time_scale: f64,
+    /// Lockstep: run the master and the simulated shoulder in simulated
+    /// time on one thread (deterministic, as fast as the machine allows);
+    /// `--iface virtual` only.
+    #[arg(long)]
+    pub lockstep: bool,
 }
 
 fn law_name(l: Law) -> &'static str {
@@ -176,6 +188,26 @@ fn time_scale(s: f64) -> Result<f64> {
         )
     })?;
     Ok(s)
+}
+
+/// `--lockstep` is for the in-process bus at the real-time scale only.
+pub fn check_lockstep(iface: &str, time_scale: f64) -> Result<()> {
+    if iface != VIRTUAL {
+        return Err(HostError::arg(
+            "--lockstep",
+            format!(
+                "needs --iface virtual: lockstep runs the simulated drives in simulated time \
+                 inside this process, which a real CAN interface ({iface}) cannot"
+            ),
+        ));
+    }
+    if time_scale != 1.0 {
+        return Err(HostError::arg(
+            "--lockstep",
+            "cannot be combined with --time-scale (lockstep time is simulated, not scaled wall time)",
+        ));
+    }
+    Ok(())
 }
 
 /// `sim`.
@@ -374,6 +406,9 @@ pub fn run(
         return Err(HostError::arg("--settle", "must be 0..=60 s"));
     }
     let time_scale = time_scale(args.time_scale)?;
+    if args.lockstep {
+        check_lockstep(iface, time_scale)?;
+    }
     let model = model(params)?;
     let law = match args.law {
         Law::Ct => ControlLaw::ComputedTorque,
@@ -399,7 +434,17 @@ pub fn run(
 
     crate::rt::configure(args.rt_priority).map_err(|e| HostError::arg("--rt-priority", e))?;
     let stop_rec = Arc::new(AtomicBool::new(false));
-    let (report, sim_thread, rec) = if iface == VIRTUAL {
+    let (report, sim_thread, rec) = if args.lockstep {
+        let bus = VirtualBus::new();
+        let rec = args
+            .capture
+            .clone()
+            .map(|p| recorder(Box::new(bus.endpoint()), p, stop_rec.clone()));
+        let mut lb = crate::lockstep::shoulder(&bus, params)?;
+        let clock = lb.clock();
+        let report = run_loop_with_clock(&mut lb, &mut tracking, &config, clock);
+        (report, None, rec)
+    } else if iface == VIRTUAL {
         let bus = VirtualBus::new();
         let rec = args
             .capture
@@ -485,7 +530,7 @@ fn summary(
             "stopped_early": r.stopped_early, "stop_confirmed": !r.stop_timed_out,
             "bus_errors": r.bus_errors.iter().map(|c| c.to_string()).collect::<Vec<_>>(),
             "captured_frames": captured, "rt_priority": args.rt_priority,
-            "time_scale": args.time_scale,
+            "time_scale": args.time_scale, "lockstep": args.lockstep,
         });
         return write_out(out, &(v.to_string() + "\n"));
     }
