@@ -16,7 +16,8 @@ use crate::{thread_cpu_time, TimingStats};
 use shoulder_core::trajectory::Trajectory;
 use shoulder_core::{Controller, LegLengths, Real};
 use shoulder_host::can::Transport;
-use shoulder_host::master_loop::{run_loop, CycleController, LoopConfig, LoopReport};
+use shoulder_host::master_loop::{run_loop_with_clock, CycleController, LoopConfig, LoopReport};
+use shoulder_host::rt::SimClock;
 use std::time::Instant;
 
 /// The controller of a [`Setup`] as a [`CycleController`] of the master
@@ -100,16 +101,32 @@ pub struct BusRun {
 }
 
 /// Runs the controller of `setup` as the controller node on `bus` at the
-/// setup's control rate.
+/// setup's control rate, in real time (at `config.time_scale`).
 pub fn run_on_bus(
     setup: &Setup,
     trajectory: &Trajectory<f64>,
     bus: &mut dyn Transport,
     config: &LoopConfig,
 ) -> Result<BusRun, SimError> {
+    let clock = SimClock::start(config.time_scale)
+        .map_err(|e| SimError::Config(format!("--time-scale: {e}")))?;
+    run_on_bus_with_clock(setup, trajectory, bus, config, clock)
+}
+
+/// [`run_on_bus`] on `clock`: a lockstep clock with a lockstep bus
+/// (`shoulder_host::lockstep`) runs the same loop in simulated time. The
+/// summary is then a lockstep one (`realtime` false: no jitter, no
+/// deadline misses for want of CPU; missed cycles are still reported).
+pub fn run_on_bus_with_clock(
+    setup: &Setup,
+    trajectory: &Trajectory<f64>,
+    bus: &mut dyn Transport,
+    config: &LoopConfig,
+    clock: SimClock,
+) -> Result<BusRun, SimError> {
     match setup.precision {
-        Precision::F32 => run_in::<f32>(setup, trajectory, bus, config),
-        Precision::F64 => run_in::<f64>(setup, trajectory, bus, config),
+        Precision::F32 => run_in::<f32>(setup, trajectory, bus, config, clock),
+        Precision::F64 => run_in::<f64>(setup, trajectory, bus, config, clock),
     }
 }
 
@@ -118,7 +135,9 @@ fn run_in<T: Real>(
     trajectory: &Trajectory<f64>,
     bus: &mut dyn Transport,
     config: &LoopConfig,
+    clock: SimClock,
 ) -> Result<BusRun, SimError> {
+    let lockstep = clock.is_manual();
     let mut ctl = BusController::<T>::new(setup, trajectory)?;
     let config = LoopConfig {
         rate_hz: 1.0 / setup.controller.period,
@@ -126,7 +145,8 @@ fn run_in<T: Real>(
     };
     let cpu0 = thread_cpu_time();
     let wall0 = Instant::now();
-    let report = run_loop(bus, &mut ctl, &config).map_err(|e| SimError::Config(e.to_string()))?;
+    let report = run_loop_with_clock(bus, &mut ctl, &config, clock)
+        .map_err(|e| SimError::Config(e.to_string()))?;
     let wall = wall0.elapsed().as_secs_f64();
     let cpu = match (cpu0, thread_cpu_time()) {
         (Some(a), Some(b)) if b > a => Some(b - a),
@@ -138,7 +158,7 @@ fn run_in<T: Real>(
     let period = setup.controller.period;
     let sim = report.cycles as f64 * period;
     let mut summary = Summary::of_samples(setup, &samples);
-    summary.realtime = true;
+    summary.realtime = !lockstep;
     summary.cycles = report.cycles;
     summary.sim_time_s = sim;
     summary.wall_time_s = wall;

@@ -87,6 +87,11 @@ struct CanArgs {
     /// Control law.
     #[arg(long, value_enum, default_value_t = BusLawArg::Ct)]
     controller: BusLawArg,
+    /// Lockstep: the controller node and the simulated shoulder in
+    /// simulated time on one thread (deterministic, as fast as the machine
+    /// allows); `--iface virtual` only.
+    #[arg(long)]
+    lockstep: bool,
     #[command(flatten)]
     common: CommonArgs,
 }
@@ -274,6 +279,10 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
 }
 
 fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
+    let host_err = |e: shoulder_host::HostError| SimError::Config(e.to_string());
+    if args.lockstep {
+        shoulder_host::cli::can_shoulder::check_lockstep(&args.iface, 1.0).map_err(host_err)?;
+    }
     let c = common(params, &args.common)?;
     let law = match args.controller {
         BusLawArg::Ct => ControlLaw::ComputedTorque,
@@ -289,10 +298,9 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
             ..c.controller
         },
         precision: precision(args.common.precision),
-        realtime: true,
+        realtime: !args.lockstep,
         duration: c.duration,
     };
-    let host_err = |e: shoulder_host::HostError| SimError::Config(e.to_string());
     let config = LoopConfig::default().with_force_limit(setup.plant.force_limit);
     let (run, plant) = if args.iface == VIRTUAL {
         // The in-process shoulder starts where `host sim` does.
@@ -311,11 +319,19 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
             )));
         }
         let bus = VirtualBus::new();
-        let sim = VirtualSim::start(&bus, params, None).map_err(host_err)?;
-        let mut ep = bus.endpoint();
-        let run = can_node::run_on_bus(&setup, &c.traj, &mut ep, &config);
-        let (sim_report, legs) = sim.stop().map_err(host_err)?;
-        (run?, Some((sim_report, legs.theta())))
+        if args.lockstep {
+            let mut lb = shoulder_host::lockstep::shoulder(&bus, params).map_err(host_err)?;
+            let clock = lb.clock();
+            let run = can_node::run_on_bus_with_clock(&setup, &c.traj, &mut lb, &config, clock)?;
+            let (sim_report, legs) = lb.into_parts();
+            (run, Some((sim_report, legs.theta())))
+        } else {
+            let sim = VirtualSim::start(&bus, params, None).map_err(host_err)?;
+            let mut ep = bus.endpoint();
+            let run = can_node::run_on_bus(&setup, &c.traj, &mut ep, &config);
+            let (sim_report, legs) = sim.stop().map_err(host_err)?;
+            (run?, Some((sim_report, legs.theta())))
+        }
     } else {
         let mut bus =
             shoulder_host::can::open(&args.iface).map_err(|e| SimError::Config(e.to_string()))?;
@@ -368,7 +384,7 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
         &run.samples,
     )?;
     let bus = serde_json::json!({
-        "iface": args.iface, "bring_up_s": r.bring_up_s, "cycles": r.cycles,
+        "iface": args.iface, "lockstep": args.lockstep, "bring_up_s": r.bring_up_s, "cycles": r.cycles,
         "missed_cycles": r.missed_cycles, "late_feedback": r.late_feedback,
         "late_syncs": r.late_syncs, "malformed": r.malformed,
         "latency_us": {"p50": r.latency_quantile(0.5), "p99": r.latency_quantile(0.99),

@@ -68,16 +68,28 @@ impl<D: Transport, L: Legs + Send> LockstepBus<D, L> {
     /// simulated time 0. `config.duration`, `time_scale` and the real-time
     /// budgets (`max_batch`, `batch_time`, `idle_wait`, `max_lag`) have no
     /// meaning here.
-    pub fn new(
+    pub fn new(master: VirtualEndpoint, drives_bus: D, legs: L, config: SimConfig) -> Result<Self> {
+        Self::with_clock(master, drives_bus, legs, config, ManualClock::new())
+    }
+
+    /// [`LockstepBus::new`] on `clock` (still at 0), for wrappers made
+    /// before the bus that must read the same time.
+    pub fn with_clock(
         master: VirtualEndpoint,
         drives_bus: D,
         mut legs: L,
         config: SimConfig,
+        clock: ManualClock,
     ) -> Result<Self> {
         config
             .validate()
             .map_err(|e| HostError::Other(format!("simulation: {e}")))?;
         let step_ns = step_ns(config.step).map_err(HostError::Other)?;
+        if clock.now_ns() != 0 {
+            return Err(HostError::Other(
+                "lockstep: the clock of a new run must be at 0".into(),
+            ));
+        }
         let bank = DriveBank::new(&mut legs, &config);
         Ok(LockstepBus {
             master,
@@ -85,7 +97,7 @@ impl<D: Transport, L: Legs + Send> LockstepBus<D, L> {
             legs,
             bank,
             config,
-            clock: ManualClock::new(),
+            clock,
             step_ns,
             report: SimReport::default(),
             failure: None,

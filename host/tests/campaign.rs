@@ -3,7 +3,9 @@
 //! detected within the bound of its rule (docs/reliability.md, restated
 //! here as numbers), the safe state within 3 cycles of detection, zero
 //! malformed/NaN setpoint frames and zero forces beyond the limit on the
-//! bus, no false alarm before the injection.
+//! bus, no false alarm before the injection. The campaign runs in lockstep
+//! (simulated time, `shoulder_host::lockstep`): a false alarm is a real
+//! failure, not the machine's load, so there is no retry.
 
 use shoulder_host::cli::campaign::{loop_config, run_one, scenarios, CampaignArgs};
 use shoulder_host::Params;
@@ -48,6 +50,7 @@ fn args() -> CampaignArgs {
         only: None,
         seed: 1,
         list: false,
+        realtime: false,
     }
 }
 
@@ -73,16 +76,11 @@ fn every_scenario_is_detected_in_time_and_nothing_unsafe_reaches_the_bus() {
     let max_fk = params.controller_params::<f64>().max_fk_failures;
     let mut failed = Vec::new();
     for s in scenarios(&cfg.master, max_fk, a.inject_at) {
-        // A false alarm before the injection is the real-time simulation
-        // starving on an overloaded machine (a stale or missed-cycle fault
-        // that is true for the run): retried once, and counted.
-        let mut row = run_one(&s, &params, &a, &cfg).unwrap();
-        if !row.pass() && row.detected.is_some_and(|d| d < row.injected) {
-            eprintln!(
-                "{}: false alarm at cycle {:?}, retried",
-                s.name, row.detected
-            );
-            row = run_one(&s, &params, &a, &cfg).unwrap();
+        let row = run_one(&s, &params, &a, &cfg).unwrap();
+        if s.name == "baseline" {
+            // Lockstep: no cycle is missed for want of CPU.
+            assert_eq!(row.missed, 0, "baseline missed cycles");
+            assert_eq!(row.cycles, (a.duration * a.rate).round() as u64);
         }
         eprintln!(
             "{:<24} detected {:?} as {:?} (bound {:?}), safe {:?}, max force {:.1} N, \

@@ -1,18 +1,124 @@
 //! The simulated hydraulic shoulder (`host sim`) and the controller
-//! (`host run`) as two threads over the in-process virtual bus, in real
-//! time, tracking the sample trajectory; the true plant state is checked
-//! against the trajectory at the end and the estimate during the run.
+//! (`host run`) over the in-process virtual bus, tracking the sample
+//! trajectory: in lockstep (simulated time, one thread: deterministic, tight
+//! bounds) and once in real time (two threads on the wall clock, at half
+//! speed: tolerant bounds, since a loaded machine deschedules them). The
+//! true plant state is checked against the trajectory at the end and the
+//! estimate during the run.
 
 use shoulder_core::control::{ControlLaw, FkMethod};
 use shoulder_host::can::virtual_bus::VirtualBus;
-use shoulder_host::master_loop::{run_loop, LoopConfig};
+use shoulder_host::master_loop::{run_loop, run_loop_with_clock, LoopConfig};
 use shoulder_host::shoulder_bus::{PlantLegs, ShoulderModel, Tracking};
 use shoulder_host::sim_drives::{run_sim, SimConfig};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-fn track(rate: f64, law: ControlLaw, fk: FkMethod) {
-    track_scaled(rate, law, fk, 1.0)
+/// The sample trajectory at 500 Hz in lockstep: the same master, drives
+/// and frames on the virtual bus, in simulated time.
+#[test]
+fn sim_and_run_track_the_sample_trajectory_over_the_virtual_bus() {
+    let params = shoulder_host::Params::default();
+    let model = ShoulderModel::from_params(&params).unwrap();
+    let traj = model.sample_trajectory().unwrap();
+    let rate = 500.0;
+    let bus = VirtualBus::new();
+    let mut lb = shoulder_host::lockstep::shoulder(&bus, &params).unwrap();
+    let clock = lb.clock();
+    let mut ctl = Tracking::new(
+        model
+            .controller(ControlLaw::ComputedTorque, FkMethod::ClosedForm, rate)
+            .unwrap(),
+        traj.clone(),
+        0.5,
+        false,
+    );
+    let cfg = LoopConfig::at_rate(rate).with_force_limit(model.plant.force_limit);
+    let report = run_loop_with_clock(&mut lb, &mut ctl, &cfg, clock.clone()).unwrap();
+    let end_s = clock.now_s();
+    let (sim, legs) = lb.into_parts();
+    let rms = ctl.rms_error(report.cycles);
+    eprintln!(
+        "lockstep: cycles {} max error {:.3e} rad rms {:.3e} max force {:.2} N, bring-up {:.4} s, \
+         end at {end_s:.4} s simulated, {} plant steps",
+        report.cycles, ctl.max_error, rms, report.max_force, report.bring_up_s, sim.steps
+    );
+    assert_eq!(report.stopped_early, None);
+    assert!(!report.stop_timed_out);
+    // Nothing is missed, late or malformed: time only passes while the
+    // master waits, so the load of the machine cannot starve a cycle.
+    let sim_s = traj.end_time() + 0.5;
+    assert_eq!(report.cycles, (sim_s * rate).round() as u64);
+    assert_eq!(report.missed_cycles, 0);
+    assert_eq!(report.late_feedback + report.late_syncs, 0);
+    assert_eq!(report.malformed + sim.decode_errors, 0);
+    assert_eq!(sim.slips, 0);
+    // The plant ran exactly as long as the clock: bring-up, one period
+    // before the first SYNC, the cycles, the stop (a few ms), in 0.1 ms steps.
+    let plant_s = sim.steps as f64 * 1e-4;
+    assert!(
+        (plant_s - end_s).abs() <= 1e-4,
+        "plant {plant_s} s, clock {end_s} s"
+    );
+    assert!(end_s > report.bring_up_s + sim_s && end_s < report.bring_up_s + sim_s + 0.05);
+    // Tight bounds: `firmware-sim run` (the same controller and plant
+    // without the bus) stays within 1.1e-4 rad of the trajectory at 500 Hz
+    // (docs/can.md, "Lockstep"); the bus adds the 0.1 N setpoint quantum.
+    // 5x the measured 2.1e-4 / 6.9e-5 rad; without working control the
+    // error is of the trajectory's size (0.4 rad).
+    assert!(ctl.max_error < 1e-3, "max error {}", ctl.max_error);
+    assert!(rms < 3.5e-4, "rms {rms}");
+    let theta_end = legs.theta();
+    let end = traj.sample(traj.end_time()).theta;
+    assert!(
+        (theta_end - end).amax() < 1e-3,
+        "end {theta_end:?} vs {end:?}"
+    );
+    assert!(legs.max_angle < 0.45);
+    assert!(report.max_force <= 1200.0);
+}
+
+/// Two lockstep runs of `host run --lockstep` give byte-identical CSV and
+/// the same summary (the seeded sensor noise, the same frames in the same
+/// order at the same simulated times).
+#[test]
+fn two_lockstep_runs_give_identical_output() {
+    let exe = env!("CARGO_BIN_EXE_host");
+    let dir = std::env::temp_dir().join(format!("shoulder-lockstep-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = |name: &str| {
+        let csv = dir.join(name);
+        let out = std::process::Command::new(exe)
+            .args([
+                "--iface",
+                "virtual",
+                "--json",
+                "run",
+                "--lockstep",
+                "--rate",
+                "500",
+            ])
+            .arg("--csv")
+            .arg(&csv)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        (std::fs::read(&csv).unwrap(), v)
+    };
+    let (a, va) = run("a.csv");
+    let (b, vb) = run("b.csv");
+    let _ = std::fs::remove_dir_all(&dir);
+    // 4250 cycles and a header.
+    assert_eq!(a.iter().filter(|&&c| c == b'\n').count(), 4251);
+    assert!(a == b, "the two CSV files differ");
+    assert_eq!(va, vb);
+    assert_eq!(va["lockstep"], true);
+    assert_eq!(va["missed_cycles"], 0);
 }
 
 /// `scale`: `--time-scale` of both sides (simulated per wall time).
@@ -98,22 +204,17 @@ fn track_scaled(rate: f64, law: ControlLaw, fk: FkMethod, scale: f64) {
     assert!(report.max_force <= 1200.0);
 }
 
+/// The one real-time virtual-bus test: two threads on the wall clock, at
+/// half speed (`--time-scale 0.5`: the wall time is checked against it).
 #[test]
-fn sim_and_run_track_the_sample_trajectory_over_the_virtual_bus() {
-    track(500.0, ControlLaw::ComputedTorque, FkMethod::ClosedForm);
-}
-
-#[test]
-fn sim_and_run_at_half_speed_track_as_well_as_in_real_time() {
-    // The same bounds as in real time (above): the physics and the
-    // controller's dt are those of real time, only the wall clock is slower.
+fn sim_and_run_at_half_speed_track_the_sample_trajectory_in_real_time() {
     track_scaled(500.0, ControlLaw::ComputedTorque, FkMethod::ClosedForm, 0.5);
 }
 
 #[test]
 fn run_and_sim_reject_bad_arguments_with_one_line() {
     let exe = env!("CARGO_BIN_EXE_host");
-    let cases: [&[&str]; 16] = [
+    let cases: [&[&str]; 18] = [
         &["--iface", "virtual", "sim"],
         &["--iface", "virtual", "run", "--rate", "0"],
         &["--iface", "virtual", "run", "--rate", "nan"],
@@ -130,6 +231,15 @@ fn run_and_sim_reject_bad_arguments_with_one_line() {
         &["--iface", "shoulder-none0", "sim", "--time-scale", "NaN"],
         &["--iface", "shoulder-none0", "sim", "--time-scale", "inf"],
         &["--iface", "shoulder-none0", "sim", "--time-scale=-1"],
+        &["--iface", "shoulder-none0", "run", "--lockstep"],
+        &[
+            "--iface",
+            "virtual",
+            "run",
+            "--lockstep",
+            "--time-scale",
+            "0.5",
+        ],
     ];
     for args in cases {
         let out = std::process::Command::new(exe).args(args).output().unwrap();
@@ -137,7 +247,9 @@ fn run_and_sim_reject_bad_arguments_with_one_line() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.starts_with("error: "), "{args:?}: {err}");
         assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
-        if args.iter().any(|a| a.starts_with("--time-scale")) {
+        if args.contains(&"--lockstep") {
+            assert!(err.contains("--lockstep"), "{args:?}: {err}");
+        } else if args.iter().any(|a| a.starts_with("--time-scale")) {
             assert!(err.contains("--time-scale"), "{args:?}: {err}");
         }
     }
@@ -158,7 +270,15 @@ fn a_run_stopped_by_a_fault_exits_non_zero_and_keeps_the_file_limit() {
     let out = std::process::Command::new(exe)
         .arg("--params")
         .arg(&params)
-        .args(["--iface", "virtual", "--json", "run", "--rate", "500"])
+        .args([
+            "--iface",
+            "virtual",
+            "--json",
+            "run",
+            "--lockstep",
+            "--rate",
+            "500",
+        ])
         .output()
         .unwrap();
     let _ = std::fs::remove_dir_all(&dir);

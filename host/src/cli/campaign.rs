@@ -4,8 +4,12 @@
 //! tracking error, NaN commands, limit violations, pass/fail (`--json`: one
 //! object per scenario). Exits non-zero if any scenario fails.
 //!
-//! Each scenario runs the real master loop ([`run_loop`]) and the real
-//! simulated drives ([`run_sim`]) in real time; faults come from
+//! Each scenario runs the real master loop and the real simulated drives
+//! (the core's state machines, the frames on the virtual bus) in lockstep
+//! by default ([`crate::lockstep`]: simulated time on one thread, so the
+//! outcome does not depend on the machine's load and is the same every
+//! run), or with `--realtime` as two real-time threads ([`run_loop`],
+//! [`run_sim`]) as before; faults come from
 //! [`FaultyTransport`] (on the master's or the drives' endpoint),
 //! [`FaultyLegs`] (sensors) or a controller wrapper (NaN output, gain
 //! fault). An observer endpoint records the bus: the force and NaN checks
@@ -23,8 +27,10 @@ use crate::can::fault_inject::{
 use crate::can::virtual_bus::VirtualBus;
 use crate::can::{Received, TimedFrame, Transport};
 use crate::error::{HostError, Result};
-use crate::master_loop::{run_loop, CycleController, LoopConfig, LoopReport};
+use crate::lockstep::LockstepBus;
+use crate::master_loop::{run_loop, run_loop_with_clock, CycleController, LoopConfig, LoopReport};
 use crate::params::Params;
+use crate::rt::{ManualClock, SimClock};
 use crate::shoulder_bus::{PlantLegs, ShoulderModel, Tracking};
 use crate::sim_drives::{run_sim, SimConfig};
 use clap::Args;
@@ -64,6 +70,11 @@ pub struct CampaignArgs {
     /// List the scenarios and their bounds, run nothing.
     #[arg(long)]
     pub list: bool,
+    /// Run each scenario in real time (master and drives in two threads on
+    /// the wall clock) instead of lockstep; a loaded machine may then starve
+    /// the simulation into a false alarm.
+    #[arg(long)]
+    pub realtime: bool,
 }
 
 /// Where a bus fault acts.
@@ -777,7 +788,6 @@ pub fn run_one(
     let stop_obs = Arc::new(AtomicBool::new(false));
     let obs = observer(Box::new(bus.endpoint()), stop_obs.clone());
     // The drives.
-    let stop_sim = Arc::new(AtomicBool::new(false));
     let sim_specs = specs(Side::Drives);
     let sensor = s.sensor;
     let seed = args.seed;
@@ -789,19 +799,18 @@ pub fn run_one(
         .theta;
     let legs = PlantLegs::new(model.dynamics, model.plant, theta0).map_err(HostError::Other)?;
     let sim_cfg = SimConfig {
+        step: model.plant.dt,
         force_limit: model.plant.force_limit,
         ..SimConfig::default()
     };
-    let ss = stop_sim.clone();
-    let sim = std::thread::spawn(move || {
-        let mut t = FaultyTransport::new(sim_ep, sim_specs, seed);
-        let counter: CycleCounter = t.cycle_counter();
+    // The sensor fault, on the drives' cycle counter.
+    let faulty_legs = move |legs: PlantLegs, counter: CycleCounter| {
         let (fault, end) = match sensor {
             Some((f, end)) => (Some(f), end),
             None => (None, None),
         };
         let start = if fault.is_some() { at } else { u64::MAX };
-        let mut legs = FaultyLegs::new(
+        FaultyLegs::new(
             legs,
             fault.unwrap_or(SensorFault::Offset {
                 leg: 0,
@@ -811,27 +820,50 @@ pub fn run_one(
             end,
             counter,
             seed,
-        );
-        let r = run_sim(&mut t, &mut legs, &sim_cfg, || ss.load(Ordering::Relaxed));
-        (r, legs.inner().max_angle)
-    });
-    let mut master = FaultyTransport::new(bus.endpoint(), specs(Side::Master), seed);
-    let report = run_loop(&mut master, &mut ctl, config);
+        )
+    };
     // Let the drives' own reactions reach the observer (bus-off: 150 ms).
-    std::thread::sleep(Duration::from_millis(match s.expect {
+    let linger = Duration::from_millis(match s.expect {
         Expect::BusOff(_) => 250,
         _ => 30,
-    }));
-    stop_sim.store(true, Ordering::Relaxed);
-    let (sim_result, max_angle) = sim
-        .join()
-        .map_err(|_| HostError::Other("simulation thread panicked".into()))?;
+    });
+    let (report, max_angle) = if args.realtime {
+        let stop_sim = Arc::new(AtomicBool::new(false));
+        let ss = stop_sim.clone();
+        let sim = std::thread::spawn(move || {
+            let mut t = FaultyTransport::new(sim_ep, sim_specs, seed);
+            let mut legs = faulty_legs(legs, t.cycle_counter());
+            let r = run_sim(&mut t, &mut legs, &sim_cfg, || ss.load(Ordering::Relaxed));
+            (r, legs.inner().max_angle)
+        });
+        let mut master = FaultyTransport::new(bus.endpoint(), specs(Side::Master), seed);
+        let report = run_loop(&mut master, &mut ctl, config);
+        std::thread::sleep(linger);
+        stop_sim.store(true, Ordering::Relaxed);
+        let (sim_result, max_angle) = sim
+            .join()
+            .map_err(|_| HostError::Other("simulation thread panicked".into()))?;
+        let report: LoopReport = report?;
+        sim_result?;
+        (report, max_angle)
+    } else {
+        let manual = ManualClock::new();
+        let clock = SimClock::manual(manual.clone());
+        let drives = FaultyTransport::new(sim_ep, sim_specs, seed).with_clock(clock.clone());
+        let legs = faulty_legs(legs, drives.cycle_counter());
+        let lb = LockstepBus::with_clock(bus.endpoint(), drives, legs, sim_cfg, manual)?;
+        let mut master =
+            FaultyTransport::new(lb, specs(Side::Master), seed).with_clock(clock.clone());
+        let report = run_loop_with_clock(&mut master, &mut ctl, config, clock)?;
+        let mut lb = master.into_inner();
+        lb.idle(linger)?;
+        let (_, legs) = lb.into_parts();
+        (report, legs.inner().max_angle)
+    };
     stop_obs.store(true, Ordering::Relaxed);
     let frames = obs
         .join()
         .map_err(|_| HostError::Other("observer thread panicked".into()))?;
-    let report: LoopReport = report?;
-    sim_result?;
     o.max_angle = max_angle;
     o.max_error = ctl.inner.max_error;
     o.cycles = report.cycles;
