@@ -424,17 +424,37 @@ pub fn run(
     trajectory: &Trajectory<f64>,
     record: &mut dyn FnMut(&Sample),
 ) -> Result<Summary, SimError> {
+    run_quantised(setup, trajectory, None, record)
+}
+
+/// [`run`] with every force setpoint rounded to a multiple of
+/// `setpoint_step` (N) before it reaches the plant, as a bus carries it
+/// (the setpoint RPDO's 0.1 N): the reference of a run over the bus.
+pub fn run_quantised(
+    setup: &Setup,
+    trajectory: &Trajectory<f64>,
+    setpoint_step: Option<f64>,
+    record: &mut dyn FnMut(&Sample),
+) -> Result<Summary, SimError> {
     match setup.precision {
-        Precision::F32 => run_in::<f32>(setup, trajectory, record),
-        Precision::F64 => run_in::<f64>(setup, trajectory, record),
+        Precision::F32 => run_in::<f32>(setup, trajectory, setpoint_step, record),
+        Precision::F64 => run_in::<f64>(setup, trajectory, setpoint_step, record),
     }
 }
 
 fn run_in<T: Real>(
     setup: &Setup,
     trajectory: &Trajectory<f64>,
+    setpoint_step: Option<f64>,
     record: &mut dyn FnMut(&Sample),
 ) -> Result<Summary, SimError> {
+    if let Some(q) = setpoint_step {
+        if !(q.is_finite() && q > 0.0) {
+            return Err(SimError::Config(format!(
+                "the setpoint step {q} N is not positive"
+            )));
+        }
+    }
     let period = setup.controller.period;
     let dt = setup.plant.dt;
     let ratio = period / dt;
@@ -486,7 +506,10 @@ fn run_in<T: Real>(
             misses += 1;
         }
         compute.push(c_us);
-        let setpoints = ForceSetpoints(out.setpoints.0.map(|f| f.to_f64()));
+        let setpoints = ForceSetpoints(out.setpoints.0.map(|f| match setpoint_step {
+            Some(q) => (f.to_f64() / q).round() * q,
+            None => f.to_f64(),
+        }));
         let truth = plant.state();
         let actual: [f64; 3] = truth.joint.theta.into();
         let sample = Sample {

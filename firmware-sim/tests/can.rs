@@ -1,14 +1,16 @@
 //! `firmware-sim can`: the firmware's controller as the controller node on
-//! the in-process virtual bus, against the simulated shoulder, in real
-//! time. Checked against truth the bus loop does not produce itself: the
-//! plant's true angles at the end (from the simulation) against the
-//! trajectory, and the lockstep run of the same setup (`firmware_sim::run`).
+//! the in-process virtual bus, against the simulated shoulder, in lockstep
+//! (simulated time: deterministic, so the bounds are tight). Checked against
+//! truth the bus loop does not produce itself: the plant's true angles at
+//! the end (from the simulation) against the trajectory, and, cycle by
+//! cycle, the lockstep run of the same setup without the bus
+//! (`firmware_sim::run`: its own plant loop, the true angles). The real-time
+//! virtual-bus path is covered by `host/tests/can_shoulder.rs`.
 
-use firmware_sim::{can_node, Precision, Setup};
+use firmware_sim::{can_node, Precision, Sample, Setup};
 use shoulder_core::control::ControlLaw;
 use shoulder_core::{trajectory, Geometry};
 use shoulder_host::can::virtual_bus::VirtualBus;
-use shoulder_host::cli::can_shoulder::VirtualSim;
 use shoulder_host::master_loop::LoopConfig;
 use shoulder_host::Params;
 use std::process::Command;
@@ -32,62 +34,136 @@ fn setup(params: &Params, realtime: bool) -> Setup {
     }
 }
 
-#[test]
-fn the_firmware_controller_tracks_over_the_virtual_bus() {
-    let params = Params::default();
+/// The largest component of `a - b` over every pair of samples.
+fn max_diff(a: &[Sample], b: &[Sample], pick: impl Fn(&Sample) -> [f64; 3]) -> f64 {
+    a.iter()
+        .zip(b)
+        .flat_map(|(x, y)| {
+            let (p, q) = (pick(x), pick(y));
+            (0..3).map(move |i| (p[i] - q[i]).abs())
+        })
+        .fold(0.0, f64::max)
+}
+
+/// One lockstep run on the bus and one without it (`firmware_sim::run`, its
+/// setpoints rounded to `step` N), with `params`.
+fn both(
+    params: &Params,
+    step: Option<f64>,
+) -> (Vec<Sample>, Vec<Sample>, can_node::BusRun, [f64; 3]) {
     let geometry = Geometry::<f64>::new(&params.geometry.to_core()).unwrap();
     let traj = trajectory::sample(&geometry).unwrap();
-    let lockstep = firmware_sim::run(&setup(&params, false), &traj, &mut |_| {}).unwrap();
-
+    let mut direct = Vec::new();
+    firmware_sim::run_quantised(&setup(params, false), &traj, step, &mut |s| direct.push(*s))
+        .unwrap();
     let bus = VirtualBus::new();
-    let sim = VirtualSim::start(&bus, &params, None).unwrap();
-    let mut ep = bus.endpoint();
-    let run = can_node::run_on_bus(
-        &setup(&params, true),
-        &traj,
-        &mut ep,
-        &LoopConfig::default(),
-    )
-    .unwrap();
-    let (sim_report, legs) = sim.stop().unwrap();
+    let mut lb = shoulder_host::lockstep::shoulder(&bus, params).unwrap();
+    let clock = lb.clock();
+    let config = LoopConfig::default().with_force_limit(params.plant.force_limit);
+    let run =
+        can_node::run_on_bus_with_clock(&setup(params, false), &traj, &mut lb, &config, clock)
+            .unwrap();
+    let (_, legs) = lb.into_parts();
+    let th = legs.theta();
+    (run.samples.clone(), direct, run, [th[0], th[1], th[2]])
+}
+
+#[test]
+fn the_firmware_controller_tracks_over_the_virtual_bus_as_without_it() {
+    // Without sensor noise the two runs see the same plant through the
+    // same 1 um / 0.1 N sensor quanta (which the feedback TPDO carries
+    // exactly); what the bus adds is the 0.1 N quantum of the setpoint
+    // RPDO, and the bring-up (17 ms) plus one period before the first SYNC,
+    // during which the drives hold the plant at rest on the gravity forces.
+    let mut quiet = Params::default();
+    quiet.sensors.length_noise = 0.0;
+    quiet.sensors.force_noise = 0.0;
+    let (bus, exact, run, th) = both(&quiet, Some(0.1));
     let (s, r) = (&run.summary, &run.report);
-    eprintln!(
-        "{}bus: missed {} late SYNCs {} latency p50 {:?} p99 {:?} us; lockstep max error {:.2e}; \
-         sim slipped {:.3} s",
-        s.to_text(),
-        r.missed_cycles,
-        r.late_syncs,
-        r.latency_quantile(0.5),
-        r.latency_quantile(0.99),
-        lockstep.max_error(),
-        sim_report.slipped_s
-    );
+    let cycles = (DURATION_S * RATE_HZ).round() as u64;
     assert_eq!(r.stopped_early, None);
     assert!(!r.stop_timed_out);
-    assert_eq!(r.malformed + sim_report.decode_errors, 0);
-    let cycles = (DURATION_S * RATE_HZ).round() as u64;
+    assert_eq!(r.malformed, 0);
     assert_eq!(r.cycles, cycles);
     assert_eq!(s.cycles, cycles);
-    // One sample (one controller cycle) per completed bus cycle.
-    assert_eq!(run.samples.len() as u64, cycles - r.missed_cycles);
-    assert_eq!(s.deadline_misses, r.missed_cycles);
-    assert_eq!(r.sync_late_us.len() as u64, cycles);
-    assert!(s.compute.p50_us > 0.0 && s.compute.max_us >= s.compute.p99_us);
-    // Debug build, real time, shared machine: the bounds of the host's
-    // virtual-bus test (host/tests/can_shoulder.rs).
-    assert!(r.missed_cycles * 4 <= cycles, "missed {}", r.missed_cycles);
-    assert!(s.max_error() < 0.06, "estimate error {}", s.max_error());
-    // The truth: where the plant is after the run (the drives hold it
-    // where the last setpoint left it) against the trajectory's end.
-    let end = traj.sample(DURATION_S).theta;
-    let th = legs.theta();
-    assert!(
-        (th - end).amax() < 0.02,
-        "plant {th:?} vs trajectory {end:?}"
+    // Lockstep: every cycle completes, one sample per cycle, at the times
+    // of the direct run.
+    assert_eq!(r.missed_cycles, 0);
+    assert_eq!(s.deadline_misses, 0);
+    assert_eq!(bus.len() as u64, cycles);
+    assert_eq!(exact.len() as u64, cycles);
+    assert!(!s.realtime);
+    let dt = bus
+        .iter()
+        .zip(&exact)
+        .map(|(a, b)| (a.t - b.t).abs())
+        .fold(0.0, f64::max);
+    assert!(dt < 1e-9, "sample times differ by {dt} s");
+    // Against the direct loop that rounds its setpoints to the same 0.1 N:
+    // the same controller fed the same readings at the same times, so the
+    // estimates agree to rounding (measured: bit for bit), far below the
+    // 1 um LVDT quantum (~1e-5 rad). A frame lost, late, stale or
+    // misdecoded, a setpoint applied a step early or late, a drive sampling
+    // at another step: each shows here.
+    let vs_exact = max_diff(&bus, &exact, |x| x.estimate);
+    let vs_exact_truth = max_diff(&bus, &exact, |x| x.actual);
+    // Against the plain direct loop (exact setpoints): the 0.05 N rounding
+    // of each setpoint is a torque disturbance of a few mN m that the
+    // controller's stiffness turns into ~1e-4 rad (measured 1.1e-4 rad; with
+    // the rounding in the direct loop too, 0 above, so the rounding is the
+    // whole difference): bounded at 2.5e-4 rad, about twice the measured
+    // figure and 1600x below the trajectory's 0.4 rad.
+    let (_, plain, _, _) = both(&quiet, None);
+    let vs_plain = max_diff(&bus, &plain, |x| x.actual);
+    let plain_err = plain
+        .iter()
+        .flat_map(|x| x.error())
+        .map(f64::abs)
+        .fold(0.0, f64::max);
+    let bus_err = s.max_error();
+    eprintln!(
+        "no noise: bus estimate vs direct (0.1 N setpoints) estimate {vs_exact:.3e} rad, truth \
+         {vs_exact_truth:.3e} rad; vs direct (exact setpoints) truth {vs_plain:.3e} rad; max \
+         tracking error bus {bus_err:.3e} direct {plain_err:.3e} rad; plant end {th:?}"
     );
-    // The lockstep run of the same controller is the reference; over the
-    // bus the error may grow (jitter, missed cycles), not by orders.
-    assert!(lockstep.max_error() < 0.02);
+    assert!(vs_exact < 1e-9, "bus vs direct estimate {vs_exact}");
+    assert!(
+        vs_exact_truth < 5e-5,
+        "bus estimate vs direct truth {vs_exact_truth}"
+    );
+    assert!(vs_plain < 2.5e-4, "bus vs plain direct truth {vs_plain}");
+    assert!(bus_err < plain_err + 2.5e-4, "{bus_err} vs {plain_err}");
+    // The plant (truth of the bus run) where the direct run's plant is.
+    let last = exact.last().unwrap().actual;
+    for i in 0..3 {
+        assert!((th[i] - last[i]).abs() < 1e-3, "plant {th:?} vs {last:?}");
+    }
+}
+
+#[test]
+fn with_sensor_noise_the_bus_run_tracks_as_the_direct_run() {
+    // Default sensors: 1 um LVDT and 0.2 N force noise, drawn per sensor
+    // read: the bus run reads the sensors every plant step, the direct run
+    // once per cycle, so the two noise sequences differ; the errors must
+    // stay of the same size (the direct run's 1.1e-4 rad level), not grow.
+    let (bus, direct, run, _) = both(&Params::default(), None);
+    assert_eq!(run.report.missed_cycles, 0);
+    let vs_truth = max_diff(&bus, &direct, |x| x.actual);
+    let direct_err = direct
+        .iter()
+        .flat_map(|x| x.error())
+        .map(f64::abs)
+        .fold(0.0, f64::max);
+    eprintln!(
+        "noise: bus estimate vs direct truth {vs_truth:.3e} rad; max error bus {:.3e} direct \
+         {direct_err:.3e} rad",
+        run.summary.max_error()
+    );
+    assert!(
+        vs_truth < 4.0 * direct_err.max(1e-5),
+        "{vs_truth} vs {direct_err}"
+    );
+    assert!(run.summary.max_error() < 4.0 * direct_err.max(1e-5));
 }
 
 #[test]
@@ -100,6 +176,7 @@ fn the_can_command_writes_summary_csv_and_plots_and_rejects_bad_input() {
             "can",
             "--iface",
             "virtual",
+            "--lockstep",
             "--rate",
             "500",
             "--duration",
@@ -115,7 +192,9 @@ fn the_can_command_writes_summary_csv_and_plots_and_rejects_bad_input() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(text.contains("CAN virtual: bring-up"), "{text}");
-    assert!(text.contains("start jitter"), "{text}");
+    assert!(text.contains("lockstep"), "{text}");
+    // Lockstep: no jitter line (no wall-clock pacing).
+    assert!(!text.contains("start jitter"), "{text}");
     for f in [
         "summary_can_ct.json",
         "timeseries_can_ct.csv",
@@ -135,12 +214,17 @@ fn the_can_command_writes_summary_csv_and_plots_and_rejects_bad_input() {
         .lines()
         .count()
         - 1;
-    let missed = v["bus"]["missed_cycles"].as_u64().unwrap() as usize;
-    assert_eq!(rows, 500 - missed);
+    assert_eq!(v["bus"]["missed_cycles"], 0);
+    assert_eq!(v["bus"]["lockstep"], true);
+    assert_eq!(rows, 500);
     for (args, needle) in [
         (&["can", "--iface", "shoulder-none0"][..], "shoulder-none0"),
         (&["can", "--rate", "0"][..], "rate"),
         (&["can", "--controller", "both"][..], "both"),
+        (
+            &["can", "--iface", "shoulder-none0", "--lockstep"][..],
+            "--lockstep",
+        ),
     ] {
         let o = Command::new(exe)
             .args(args)

@@ -168,6 +168,14 @@ impl SimClock {
     /// time, at least 1 ns so that a wait always moves a lockstep clock);
     /// `None` once `due_s` has come.
     pub fn until(&self, due_s: f64) -> Option<std::time::Duration> {
+        if let Source::Manual(m) = &self.source {
+            // To the nanosecond the clock counts in: a wait lands on the
+            // due time exactly, not a rounding step before or after it.
+            let due_ns = (due_s * 1e9).round();
+            let now = m.now_ns();
+            return (due_ns > now as f64)
+                .then(|| std::time::Duration::from_nanos(due_ns as u64 - now));
+        }
         let left = due_s - self.now_s();
         if left > 0.0 {
             Some(self.wall(left).max(std::time::Duration::from_nanos(1)))
