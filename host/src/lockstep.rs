@@ -272,8 +272,15 @@ mod tests {
             LockstepBus::new(bus.endpoint(), bus.endpoint(), Still, SimConfig::default()).unwrap();
         let clock = lb.clock();
         assert_eq!(clock.now_us(), 0);
-        // Nothing on the bus: the timeout passes in simulated time.
-        assert!(lb.recv(Duration::from_micros(250)).unwrap().is_none());
+        // The drives' boot-up messages come at once, at time 0; then
+        // nothing: the timeout passes in simulated time.
+        let mut boot = 0;
+        while let Some(r) = lb.recv(Duration::from_micros(250)).unwrap() {
+            assert!(matches!(r, Received::Frame(f) if f.frame.raw_id() & 0x780 == 0x700));
+            assert_eq!(clock.now_us(), 0);
+            boot += 1;
+        }
+        assert_eq!(boot, 4);
         assert_eq!(clock.now_us(), 250);
         let (report, _) = lb.into_parts();
         // 0.1 ms plant steps: two of them are due at 0.25 ms.
@@ -297,7 +304,9 @@ mod tests {
                 lb.send(f).unwrap();
             }
             match lb.recv(Duration::from_micros(500)).unwrap() {
-                Some(Received::Frame(f)) => m.on_frame(&f.frame, clock.now_us()),
+                Some(Received::Frame(f)) => {
+                    m.on_frame(&f.frame, clock.now_us());
+                }
                 Some(Received::Error(..)) => panic!("error frame"),
                 None => waits += 1,
             }
