@@ -385,9 +385,15 @@ impl<T: Transport> FaultyTransport<T> {
         d.as_secs_f64() * self.clock.scale()
     }
 
+    /// The time `t` (s, simulated) has come, as the clock's waits see it
+    /// (a lockstep clock counts whole nanoseconds: comparing its time with
+    /// a float could wait forever for a fraction of one).
+    fn due(&self, t: f64) -> bool {
+        self.clock.until(t).is_none()
+    }
+
     fn flush_tx(&mut self) -> Result<(), BusError> {
-        let now = self.clock.now_s();
-        while self.tx_queue.front().is_some_and(|(t, _)| *t <= now) {
+        while self.tx_queue.front().is_some_and(|(t, _)| self.due(*t)) {
             if let Some((_, f)) = self.tx_queue.pop_front() {
                 self.inner.send(&f)?;
             }
@@ -452,8 +458,7 @@ impl<T: Transport> Transport for FaultyTransport<T> {
         let end = self.clock.now_s() + self.sim(timeout);
         loop {
             self.flush_tx()?;
-            let now = self.clock.now_s();
-            if self.rx_queue.front().is_some_and(|(t, _)| *t <= now) {
+            if self.rx_queue.front().is_some_and(|(t, _)| self.due(*t)) {
                 return Ok(self.rx_queue.pop_front().map(|(_, r)| r));
             }
             let mut until = end;
@@ -480,8 +485,7 @@ impl<T: Transport> Transport for FaultyTransport<T> {
                 Some(other) => return Ok(Some(other)),
                 None => {}
             }
-            let now = self.clock.now_s();
-            if now >= end && !self.rx_queue.front().is_some_and(|(t, _)| *t <= now) {
+            if self.due(end) && !self.rx_queue.front().is_some_and(|(t, _)| self.due(*t)) {
                 return Ok(None);
             }
         }
