@@ -4,7 +4,7 @@
 //!
 //! The master runs [`run_loop_with_clock`](crate::master_loop::run_loop_with_clock)
 //! on a [`LockstepBus`]: its endpoint of an in-process [`VirtualBus`], which
-//! also owns the simulated drives ([`DriveBank`]: the core's drive state
+//! also owns the simulated drives (`DriveBank`: the core's drive state
 //! machines) on a second endpoint of the same bus and the plant ([`Legs`]).
 //! Every frame goes through the bus as in a real-time run. Time moves only
 //! when the master waits: a receive with a timeout delivers everything on

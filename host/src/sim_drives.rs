@@ -1,6 +1,7 @@
 //! The simulated hydraulic shoulder on a CAN bus: four [`DriveNode`]s
 //! (state machine, heartbeat, TPDO on SYNC, setpoints from the RPDO) around
-//! a plant model ([`Legs`]), in real time, over any [`Transport`].
+//! a plant model ([`Legs`]), in real time, over any [`Transport`] (the
+//! same drives and plant step in simulated time in [`crate::lockstep`]).
 //!
 //! A drive that holds ([`DriveCommand::Hold`]) closes a stiff local
 //! position loop on its leg at the length it had when the hold began, as a
