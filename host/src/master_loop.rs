@@ -426,8 +426,9 @@ pub fn run_loop_with_clock(
         if io.clock.now_s() > deadline {
             return Err(HostError::Other("bring-up timed out".into()));
         }
-        let wait = io.clock.wall(500e-6);
-        while io.pump(wait)? {}
+        // 500 µs of wall time (real time, as before the lockstep clock);
+        // of simulated time in lockstep.
+        while io.pump(Duration::from_micros(500))? {}
     }
     io.report.bring_up_s = io.clock.now_s();
     log::info!("bring-up done in {:.3} s", io.report.bring_up_s);
@@ -453,7 +454,7 @@ pub fn run_loop_with_clock(
         io.master.shutdown(now);
     }
     let stop_deadline = io.clock.now_s() + 2.0;
-    let wait = io.clock.wall(500e-6);
+    let wait = Duration::from_micros(500);
     while !matches!(io.master.phase(), Phase::Stopped) && io.clock.now_s() < stop_deadline {
         // Sending may fail (bus-off): keep listening until the deadline.
         let _ = io.poll();
@@ -661,7 +662,9 @@ fn cycles(
             }
         }
         // The drives sampled at the SYNC: evaluate the controller there.
-        let t = t_sync - start;
+        // Never before the start (a lockstep clock lands on the due time to
+        // the ns, which may round a few 1e-18 s below it).
+        let t = (t_sync - start).max(0.0);
         let sp = match controller.update(t, &lengths, &forces) {
             Ok(sp) => sp,
             Err(e) => {
