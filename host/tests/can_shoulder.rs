@@ -61,9 +61,10 @@ fn sim_and_run_track_the_sample_trajectory_over_the_virtual_bus() {
         "plant {plant_s} s, clock {end_s} s"
     );
     assert!(end_s > report.bring_up_s + sim_s && end_s < report.bring_up_s + sim_s + 0.05);
-    // Tight bounds: `firmware-sim run` (the same controller and plant
-    // without the bus) stays within 1.1e-4 rad of the trajectory at 500 Hz
-    // (docs/can.md, "Lockstep"); the bus adds the 0.1 N setpoint quantum.
+    // Tight bounds: `firmware-sim run --rate 500` (the same controller and
+    // plant without the bus) stays within 1.03e-4 rad of the trajectory;
+    // the bus adds the 0.1 N setpoint quantum (~1e-4 rad, measured in
+    // firmware-sim/tests/can.rs).
     // 5x the measured 2.1e-4 / 6.9e-5 rad; without working control the
     // error is of the trajectory's size (0.4 rad).
     assert!(ctl.max_error < 1e-3, "max error {}", ctl.max_error);
