@@ -405,6 +405,10 @@ run() {
     # Pass the command's directory (and the binary's) to the guest too.
     local bin_dir
     bin_dir=$(dirname "$(readlink -f "$(command -v "$1" || echo "$1")")")
+    # Never a system directory: the host's /usr/bin mounted over the
+    # guest's would hide busybox (`run -- sh ...` then found the host's
+    # `ip`, which needs libraries the guest lacks).
+    case "$bin_dir" in /usr|/usr/*|/bin|/sbin|/lib*) bin_dir="" ;; esac
     {
         echo "cd $(shq "$PWD") || exit 126"
         local name

@@ -201,6 +201,9 @@ pub struct SimReport {
     pub hold_ticks: u64,
     /// Final leg lengths.
     pub lengths: [f64; 4],
+    /// Setpoints dropped because the SYNC stopped (the drives' SYNC
+    /// watchdog, object 0x1006), summed over the four drives.
+    pub sync_losses: u64,
 }
 
 struct Drive {
@@ -340,6 +343,14 @@ impl DriveBank {
         Ok(())
     }
 
+    /// Setpoints the drives dropped because the SYNC stopped, summed.
+    pub(crate) fn sync_losses(&self) -> u64 {
+        self.drives
+            .iter()
+            .map(|d| u64::from(d.node.sync_losses()))
+            .sum()
+    }
+
     /// The leg lengths last read (m).
     pub(crate) fn lengths(&self) -> [f64; 4] {
         self.s.lengths
@@ -476,6 +487,7 @@ pub fn run_sim(
     report.seconds = pc.clock.wall_elapsed_s();
     report.slipped_s = pc.slipped;
     report.lengths = pc.bank.lengths();
+    report.sync_losses = pc.bank.sync_losses();
     Ok(report)
 }
 

@@ -119,7 +119,11 @@ fn sim_and_run_as_two_processes_over_vcan() {
     let params = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("vcan_shoulder.toml");
     std::fs::write(&params, format!("[plant]\ndt = {PLANT_DT}\n")).expect("write params");
     let params = params.to_str().expect("utf-8 path");
-    let dump = Candump::start(bus.name(), &[]);
+    // candump on `any` (bound to no interface): the kernel hands a frame to
+    // such sockets before those of its interface, so the log's order is
+    // causal (see the check of the echoes below and docs/vcan-vm.md). The
+    // interface is still checked per frame; vcan0 is silent in this binary.
+    let dump = Candump::start("any", &[]);
 
     // The simulated shoulder, as a user starts it in the first terminal;
     // --duration is only a backstop: it is stopped with SIGTERM.
@@ -176,6 +180,9 @@ fn sim_and_run_as_two_processes_over_vcan() {
     let mut rest = String::new();
     let _ = sim_err.read_to_string(&mut rest);
     let lines = dump.stop();
+    // The capture, for a look afterwards (target/tmp is on the host).
+    let capture = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("vcan_shoulder.log");
+    std::fs::write(&capture, lines.join("\n") + "\n").expect("write the capture");
     assert!(
         out.status.success(),
         "host run failed ({}): {stdout}{}\nfirst of {} frames logged:\n{}",
@@ -214,7 +221,7 @@ fn sim_and_run_as_two_processes_over_vcan() {
     }
     // By the DBC's values: SYNC counters continuous, feedback echoes.
     let mut last_sync: Option<f64> = None;
-    let (mut dbc_syncs, mut stale_echoes) = (0u64, 0u64);
+    let (mut dbc_syncs, mut stale_echoes, mut early_echoes) = (0u64, 0u64, 0u64);
     for d in &by_dbc {
         if d.name == "SYNC" {
             let c = d.get("SYNC_Counter").expect("SYNC_Counter");
@@ -228,6 +235,11 @@ fn sim_and_run_as_two_processes_over_vcan() {
             let c = d.get(&format!("Counter{n}")).expect("feedback counter");
             if Some(c) != last_sync {
                 stale_echoes += 1;
+                // The echo of a SYNC the log has not shown yet.
+                let ahead = last_sync.map(|p| if p >= 240.0 { 1.0 } else { p + 1.0 });
+                if Some(c) == ahead {
+                    early_echoes += 1;
+                }
             }
         }
     }
@@ -275,16 +287,23 @@ fn sim_and_run_as_two_processes_over_vcan() {
     let expect_cycles = (RUN_S * RATE_HZ).ceil() as u64;
     assert_eq!(syncs.len() as u64, expect_cycles, "SYNCs in the log");
     assert_eq!(dbc_syncs, expect_cycles, "SYNCs by the DBC");
-    // A feedback answering an older SYNC that candump logged after the next
-    // SYNC. Reported, not asserted: in the emulated guest candump logs a few
-    // such frames (0-14 per run) even in runs where the master received
-    // every feedback before it sent the next SYNC (0 missed cycles, 0 late
-    // feedback by its own counts), so the log's order is not the master's.
-    // Not yet explained (per-vCPU receive backlogs are a suspect).
+    // The log's order is causal: candump's socket gets every frame before
+    // the sim's and the master's (it listens on `any`), so no feedback can
+    // be logged before the SYNC it answers, and a feedback logged after the
+    // next SYNC reached the master after that SYNC too: late by the
+    // master's own count. (With candump on the interface itself, its
+    // socket came last; on two vCPUs the sim then answered a SYNC before
+    // candump had it: 52-88 such frames per run, 24-49 of them for cycles
+    // the master completed in time. docs/vcan-vm.md.)
     let late = num("late_feedback") as u64;
     eprintln!(
-        "{stale_echoes} feedback frames logged after the next SYNC; \
-         master: {missed} missed cycles, {late} late feedback"
+        "{stale_echoes} feedback frames logged after the next SYNC ({early_echoes} before \
+         their own); master: {missed} missed cycles, {late} late feedback"
+    );
+    assert_eq!(early_echoes, 0, "feedback logged before the SYNC it answers");
+    assert!(
+        stale_echoes <= late,
+        "{stale_echoes} feedback frames logged after the next SYNC, {late} late for the master"
     );
     assert_eq!(cycles, expect_cycles, "cycles in the summary");
     let span = syncs.last().expect("syncs").0 - syncs[0].0;
@@ -295,6 +314,19 @@ fn sim_and_run_as_two_processes_over_vcan() {
     assert!(
         span > want_span * 0.98 && span < want_span + 2.0,
         "SYNC span {span:.3} s vs {want_span:.3} s"
+    );
+    // The drives' SYNC watchdog (0x1006): a setpoint is dropped after
+    // max(4 periods, 10 ms) of simulated time without a SYNC (16 ms at
+    // 250 Hz, 64 ms of wall time at S = 0.25). Reported: how close the
+    // log's largest SYNC gap came, and the sim's count of drops.
+    let max_gap_ms = syncs
+        .windows(2)
+        .map(|w| (w[1].0 - w[0].0) * scale * 1e3)
+        .fold(0.0, f64::max);
+    eprintln!(
+        "largest SYNC gap {max_gap_ms:.1} ms simulated ({:.1} ms wall); sim: {} SYNC losses",
+        max_gap_ms / scale,
+        sv["sync_losses"]
     );
     let count = |pred: &dyn Fn(&Message) -> bool| log.iter().filter(|(_, m)| pred(m)).count();
     let setpoints = count(&|m| matches!(m, Message::Setpoints(_)));
