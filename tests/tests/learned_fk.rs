@@ -223,26 +223,36 @@ fn model_file_round_trip_and_every_kind_of_damage() {
     expect(&junk, "unexpected bytes");
 }
 
-#[test]
-fn exported_rust_source_is_current_and_matches_the_model_file() {
-    let bytes = std::fs::read(TINY_MODEL).unwrap();
-    let src = export::rust_source_of_file(&bytes, "tiny_mlp2.fkm", Scalar::F32).unwrap();
-    let checked_in = std::fs::read_to_string(TINY_RUST).unwrap();
+/// The checked-in export `rust_path` of the model file `model_path` is
+/// current (byte for byte what `host fk export` writes), and its compiled
+/// constants `compiled` give the model file's answers over the workspace
+/// (300 random poses, within 1e-5 rad) with the same parameter count.
+fn check_export<N: Network<f32, 4, 3>>(
+    model_path: &str,
+    rust_path: &str,
+    compiled: &shoulder_core::learned::LearnedFk<f32, N>,
+    seed: u64,
+) {
+    let name = std::path::Path::new(model_path)
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap();
+    let bytes = std::fs::read(model_path).unwrap();
+    let src = export::rust_source_of_file(&bytes, name, Scalar::F32).unwrap();
+    let checked_in = std::fs::read_to_string(rust_path).unwrap();
     assert_eq!(
         src, checked_in,
-        "tests/src/generated/tiny_mlp2.rs is stale: regenerate it with \
-         `host fk export --model tests/data/tiny_mlp2.fkm --rust tests/src/generated/tiny_mlp2.rs`"
+        "{rust_path} is stale: regenerate it with `host fk export --model {model_path} --rust {rust_path}`"
     );
-    // The compiled constants give the file model's answers.
-    let model = file::from_bytes(&bytes, "tiny").unwrap();
+    let model = file::from_bytes(&bytes, name).unwrap();
     let g = Geometry::<f64>::default();
-    let mut rng = shoulder_tests::rng(99);
+    let mut rng = shoulder_tests::rng(seed);
     let mut worst = 0.0f64;
     for _ in 0..300 {
         let pose = shoulder_tests::random_pose(&mut rng, &g, 1.0);
         let l = kinematics::inverse_kinematics(&g, &pose).0;
         let (host, _) = model.predict(&l);
-        let est = tiny_mlp2::MODEL.infer(&LegLengths(l.map(|v| v as f32)));
+        let est = compiled.infer(&LegLengths(l.map(|v| v as f32)));
         for (c, h) in est.pose.to_array().iter().zip(&host) {
             worst = worst.max((*c as f64 - h).abs());
         }
@@ -251,39 +261,19 @@ fn exported_rust_source_is_current_and_matches_the_model_file() {
         worst < 1e-5,
         "exported const model vs file model: {worst:e} rad"
     );
-    assert_eq!(tiny_mlp2::MODEL.parameter_count(), model.parameter_count());
+    assert_eq!(compiled.parameter_count(), model.parameter_count());
 }
 
-/// The exported tricubic PNN with engineered inputs is current, compiles,
-/// and its constants give the model file's answers over the workspace.
+#[test]
+fn exported_rust_source_is_current_and_matches_the_model_file() {
+    check_export(TINY_MODEL, TINY_RUST, &tiny_mlp2::MODEL, 99);
+}
+
+/// The same for a tricubic PNN with engineered (rotation-entry) inputs:
+/// `PnnFk` with features compiles and matches.
 #[test]
 fn exported_pnn_with_features_is_current_and_matches_the_model_file() {
-    let bytes = std::fs::read(TINY_PNN_MODEL).unwrap();
-    let src = export::rust_source_of_file(&bytes, "tiny_pnn.fkm", Scalar::F32).unwrap();
-    let checked_in = std::fs::read_to_string(TINY_PNN_RUST).unwrap();
-    assert_eq!(
-        src, checked_in,
-        "tests/src/generated/tiny_pnn.rs is stale: regenerate it with \
-         `host fk export --model tests/data/tiny_pnn.fkm --rust tests/src/generated/tiny_pnn.rs`"
-    );
-    let model = file::from_bytes(&bytes, "tiny_pnn").unwrap();
-    let g = Geometry::<f64>::default();
-    let mut rng = shoulder_tests::rng(98);
-    let mut worst = 0.0f64;
-    for _ in 0..300 {
-        let pose = shoulder_tests::random_pose(&mut rng, &g, 1.0);
-        let l = kinematics::inverse_kinematics(&g, &pose).0;
-        let (host, _) = model.predict(&l);
-        let est = tiny_pnn::MODEL.infer(&LegLengths(l.map(|v| v as f32)));
-        for (c, h) in est.pose.to_array().iter().zip(&host) {
-            worst = worst.max((*c as f64 - h).abs());
-        }
-    }
-    assert!(
-        worst < 1e-5,
-        "exported const PNN vs file model: {worst:e} rad"
-    );
-    assert_eq!(tiny_pnn::MODEL.parameter_count(), model.parameter_count());
+    check_export(TINY_PNN_MODEL, TINY_PNN_RUST, &tiny_pnn::MODEL, 98);
 }
 
 fn cli(args: &[&str]) -> Result<String, String> {

@@ -305,42 +305,11 @@ fn pnn_planar_inputs_are_the_end_point_coordinates() {
         let p2 = r * nalgebra::Vector3::new(0.0, geo.ld, h);
         [p1.x, p1.y, p2.x, p2.y]
     };
-    let feat = |s: &Sample, k: usize| -> f64 {
-        let x = f.model.input.normalize(&s.lengths);
-        features[k].to_core::<f64>().eval(&[x[0], x[1], x[2], x[3]])
-    };
-    let (a, b) = (&f.data.train[0], &f.data.train[1]);
-    for k in 0..4 {
-        let gain = (feat(a, k) - feat(b, k)) / (truth(a)[k] - truth(b)[k]);
-        let off = feat(a, k) - gain * truth(a)[k];
-        for s in f.data.test.iter().take(100) {
-            let want = off + gain * truth(s)[k];
-            assert!((feat(s, k) - want).abs() < 1e-9, "feature {k}");
-        }
-    }
+    assert_features_are_affine_in(&f, features, truth);
     let bytes = file::to_bytes(&f.model).expect("serialises");
     let back = file::from_bytes(&bytes, "pnn.fkm").expect("reads");
     assert_eq!(back, f.model);
-    // f32 through the core's evaluator (lengths then features).
-    let nets32 = f.model.to_core_pnn::<f32>().expect("pnn");
-    let feats32 = f.model.pnn_features::<f32>().expect("features");
-    let mut worst = 0.0f64;
-    for s in &f.data.test {
-        let (host, status) = f.model.predict(&s.lengths);
-        if status != LearnedStatus::Ok {
-            continue;
-        }
-        let x = f.model.input.normalize(&s.lengths);
-        let x32 = [x[0] as f32, x[1] as f32, x[2] as f32, x[3] as f32];
-        let mut inputs = x32.to_vec();
-        inputs.extend(feats32.iter().map(|f| f.eval(&x32)));
-        for k in 0..3 {
-            let mut scratch = vec![0.0f32; nets32[k].len()];
-            let y = eval_nodes_on(&nets32[k], &inputs, &mut scratch) as f64;
-            let theta = f.model.output.center[k] + f.model.output.half_range[k] * y;
-            worst = worst.max((theta - host[k]).abs());
-        }
-    }
+    let worst = pnn_f32_vs_f64(&f);
     assert!(worst < 2e-5, "pnn f32 vs f64 {worst:e}");
     assert!(f.test.all.mse.sqrt() < 0.05, "{:?}", f.test.all);
 }
@@ -526,6 +495,56 @@ fn cli_table_has_every_engine() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Each engineered input of a PNN is an affine function of `truth` (the
+/// quantity it stands for, computed independently from the true pose):
+/// the gain and offset from two training samples predict it on 100 test
+/// samples to 1e-9.
+fn assert_features_are_affine_in(
+    f: &Fitted,
+    features: &[PnnFeatureData],
+    truth: impl Fn(&Sample) -> [f64; 4],
+) {
+    let feat = |s: &Sample, k: usize| -> f64 {
+        let x = f.model.input.normalize(&s.lengths);
+        features[k].to_core::<f64>().eval(&[x[0], x[1], x[2], x[3]])
+    };
+    let (a, b) = (&f.data.train[0], &f.data.train[1]);
+    for k in 0..4 {
+        let gain = (feat(a, k) - feat(b, k)) / (truth(a)[k] - truth(b)[k]);
+        let off = feat(a, k) - gain * truth(a)[k];
+        for s in f.data.test.iter().take(100) {
+            let want = off + gain * truth(s)[k];
+            assert!((feat(s, k) - want).abs() < 1e-9, "feature {k}");
+        }
+    }
+}
+
+/// Worst |f32 - f64| over the test set of a PNN with engineered inputs:
+/// the core's f32 node evaluator (lengths then features) against the
+/// host's f64 prediction.
+fn pnn_f32_vs_f64(f: &Fitted) -> f64 {
+    let nets32 = f.model.to_core_pnn::<f32>().expect("pnn");
+    let feats32 = f.model.pnn_features::<f32>().expect("features");
+    let mut worst = 0.0f64;
+    for s in &f.data.test {
+        let (host, status) = f.model.predict(&s.lengths);
+        if status != LearnedStatus::Ok {
+            continue;
+        }
+        let x = f.model.input.normalize(&s.lengths);
+        let x32 = [x[0] as f32, x[1] as f32, x[2] as f32, x[3] as f32];
+        let mut inputs = x32.to_vec();
+        inputs.extend(feats32.iter().map(|f| f.eval(&x32)));
+        for k in 0..3 {
+            let mut scratch = vec![0.0f32; nets32[k].len()];
+            let y = eval_nodes_on(&nets32[k], &inputs, &mut scratch) as f64;
+            let theta = f.model.output.center[k] + f.model.output.half_range[k] * y;
+            worst = worst.max((theta - host[k]).abs());
+        }
+    }
+    worst
+}
+
 /// Worst |prediction - truth| over the built-in sample trajectory (exact
 /// lengths from the IK; truth: the trajectory's own angles).
 fn trajectory_emax(f: &Fitted) -> f64 {
@@ -580,45 +599,14 @@ fn pnn_rotation_inputs_and_tricubic_pds_beat_the_paper_structure() {
         let r = kinematics::rotation(&Pose::new(s.theta[0], s.theta[1], s.theta[2]));
         [r[(0, 1)], r[(0, 2)], r[(1, 1)], r[(1, 2)]]
     };
-    let feat = |s: &Sample, k: usize| -> f64 {
-        let x = improved.model.input.normalize(&s.lengths);
-        features[k].to_core::<f64>().eval(&[x[0], x[1], x[2], x[3]])
-    };
-    let (a, b) = (&improved.data.train[0], &improved.data.train[1]);
-    for k in 0..4 {
-        let gain = (feat(a, k) - feat(b, k)) / (truth(a)[k] - truth(b)[k]);
-        let off = feat(a, k) - gain * truth(a)[k];
-        for s in improved.data.test.iter().take(100) {
-            let want = off + gain * truth(s)[k];
-            assert!((feat(s, k) - want).abs() < 1e-9, "feature {k}");
-        }
-    }
+    assert_features_are_affine_in(&improved, features, truth);
     let (e_improved, e_paper) = (trajectory_emax(&improved), trajectory_emax(&paper));
     eprintln!(
         "trajectory emax: tricubic on rotation {e_improved:.3e}, paper structure {e_paper:.3e} rad"
     );
     assert!(e_improved < 5e-3, "{e_improved:e}");
     assert!(e_improved < 0.25 * e_paper, "{e_improved:e} vs {e_paper:e}");
-    // f32 through the core's evaluator against the host's f64.
-    let nets32 = improved.model.to_core_pnn::<f32>().expect("pnn");
-    let feats32 = improved.model.pnn_features::<f32>().expect("features");
-    let mut worst = 0.0f64;
-    for s in &improved.data.test {
-        let (host, status) = improved.model.predict(&s.lengths);
-        if status != LearnedStatus::Ok {
-            continue;
-        }
-        let x = improved.model.input.normalize(&s.lengths);
-        let x32 = [x[0] as f32, x[1] as f32, x[2] as f32, x[3] as f32];
-        let mut inputs = x32.to_vec();
-        inputs.extend(feats32.iter().map(|f| f.eval(&x32)));
-        for k in 0..3 {
-            let mut scratch = vec![0.0f32; nets32[k].len()];
-            let y = eval_nodes_on(&nets32[k], &inputs, &mut scratch) as f64;
-            let theta = improved.model.output.center[k] + improved.model.output.half_range[k] * y;
-            worst = worst.max((theta - host[k]).abs());
-        }
-    }
+    let worst = pnn_f32_vs_f64(&improved);
     // Cubics of cubics amplify f32 round-off more than the paper's PDs
     // (measured 3.9e-5 rad at the test set's corners): the bound is a
     // fourteenth of the accuracy goal (1.4e-3 rad).

@@ -500,6 +500,24 @@ mod tests {
     use super::*;
     use shoulder_core::learned::pnn::eval_nodes;
 
+    /// `n` samples uniform in [-1, 1]^4 with output 0 `target(x)`.
+    fn problem(
+        next: &mut impl FnMut() -> f64,
+        n: usize,
+        target: impl Fn(&[f64; 4]) -> f64,
+    ) -> Problem {
+        let mut p = Problem {
+            x: Vec::new(),
+            y: Vec::new(),
+        };
+        for _ in 0..n {
+            let x = [next(), next(), next(), next()];
+            p.y.push([target(&x), 0.0, 0.0]);
+            p.x.push(x);
+        }
+        p
+    }
+
     /// A target that is a composition of two-input polynomials: the grown
     /// network explains nearly all of it, and the pruned node list, evaluated
     /// by the core, reproduces the selection error measured during growth
@@ -507,21 +525,15 @@ mod tests {
     #[test]
     fn learns_a_composed_polynomial_and_prunes_consistently() {
         let mut next = crate::learned::test_uniform(12345);
-        let mut make = |n: usize| {
-            let mut p = Problem {
-                x: Vec::new(),
-                y: Vec::new(),
-            };
-            for _ in 0..n {
-                let x = [next(), next(), next(), next()];
-                let u = 0.3 * x[0] + 0.2 * x[1] * x[1];
-                let v = 0.5 * x[2] - 0.1 * x[3];
-                p.x.push(x);
-                p.y.push([u + v + 0.4 * u * v, 0.0, 0.0]);
-            }
-            p
+        let target = |x: &[f64; 4]| {
+            let u = 0.3 * x[0] + 0.2 * x[1] * x[1];
+            let v = 0.5 * x[2] - 0.1 * x[3];
+            u + v + 0.4 * u * v
         };
-        let (train, val) = (make(2000), make(500));
+        let (train, val) = (
+            problem(&mut next, 2000, target),
+            problem(&mut next, 500, target),
+        );
         let var = val.y.iter().map(|y| y[0] * y[0]).sum::<f64>() / val.y.len() as f64;
         let cfg = PnnConfig {
             schedule: PdSchedule::Biquadratic,
@@ -557,22 +569,14 @@ mod tests {
     #[test]
     fn tricubic_fits_a_cubic_of_three_inputs_with_and_without_screening() {
         let mut next = crate::learned::test_uniform(777);
-        let mut make = |n: usize| {
-            let mut p = Problem {
-                x: Vec::new(),
-                y: Vec::new(),
-            };
-            for _ in 0..n {
-                let x = [next(), next(), next(), next()];
-                let (a, b, c) = (x[0], x[1], x[3]);
-                let y = 0.1 + 0.3 * a - 0.2 * b * c + 0.25 * a * b * c - 0.15 * c * c * c
-                    + 0.1 * a * a * b;
-                p.x.push(x);
-                p.y.push([y, 0.0, 0.0]);
-            }
-            p
+        let target = |x: &[f64; 4]| {
+            let (a, b, c) = (x[0], x[1], x[3]);
+            0.1 + 0.3 * a - 0.2 * b * c + 0.25 * a * b * c - 0.15 * c * c * c + 0.1 * a * a * b
         };
-        let (train, val) = (make(1500), make(400));
+        let (train, val) = (
+            problem(&mut next, 1500, target),
+            problem(&mut next, 400, target),
+        );
         let var = val.y.iter().map(|y| y[0] * y[0]).sum::<f64>() / val.y.len() as f64;
         let cfg = |schedule, screen| PnnConfig {
             schedule,
