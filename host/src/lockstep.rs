@@ -172,6 +172,7 @@ impl<D: Transport, L: Legs + Send> LockstepBus<D, L> {
     /// lockstep) and the plant.
     pub fn into_parts(mut self) -> (SimReport, L) {
         self.report.lengths = self.bank.lengths();
+        self.report.sync_losses = self.bank.sync_losses();
         (self.report, self.legs)
     }
 

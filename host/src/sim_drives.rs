@@ -199,6 +199,9 @@ pub struct SimReport {
     pub decode_errors: u64,
     /// Drive-steps spent holding (one per drive per plant step).
     pub hold_ticks: u64,
+    /// Setpoints the drives dropped because the SYNC stopped (their
+    /// `0x1006` watchdog), summed over the drives.
+    pub sync_losses: u64,
     /// Final leg lengths.
     pub lengths: [f64; 4],
 }
@@ -344,6 +347,14 @@ impl DriveBank {
     pub(crate) fn lengths(&self) -> [f64; 4] {
         self.s.lengths
     }
+
+    /// Setpoints dropped by the drives' SYNC watchdog, summed.
+    pub(crate) fn sync_losses(&self) -> u64 {
+        self.drives
+            .iter()
+            .map(|d| u64::from(d.node.sync_losses()))
+            .sum()
+    }
 }
 
 /// The plant side of the real-time simulation: the plant's progress
@@ -476,6 +487,7 @@ pub fn run_sim(
     report.seconds = pc.clock.wall_elapsed_s();
     report.slipped_s = pc.slipped;
     report.lengths = pc.bank.lengths();
+    report.sync_losses = pc.bank.sync_losses();
     Ok(report)
 }
 

@@ -644,6 +644,9 @@ pub struct Outcome {
     pub missed: u64,
     /// All drives sent EMCY 0x8130 (heartbeat lost) after the fault.
     pub drives_self_held: bool,
+    /// Setpoints the drives dropped because the SYNC stopped (their
+    /// `0x1006` watchdog), summed over the four.
+    pub sync_losses: u64,
     /// Why it failed (empty: pass).
     pub failures: Vec<String>,
 }
@@ -729,6 +732,7 @@ pub fn run_one(
         cycles: 0,
         missed: 0,
         drives_self_held: false,
+        sync_losses: 0,
         failures: Vec::new(),
     };
     let trajectory = if s.bad_trajectory {
@@ -844,7 +848,7 @@ pub fn run_one(
             .join()
             .map_err(|_| HostError::Other("simulation thread panicked".into()))?;
         let report: LoopReport = report?;
-        sim_result?;
+        o.sync_losses = sim_result?.sync_losses;
         (report, max_angle)
     } else {
         let manual = ManualClock::new();
@@ -857,7 +861,8 @@ pub fn run_one(
         let report = run_loop_with_clock(&mut master, &mut ctl, config, clock)?;
         let mut lb = master.into_inner();
         lb.idle(linger)?;
-        let (_, legs) = lb.into_parts();
+        let (sim_report, legs) = lb.into_parts();
+        o.sync_losses = sim_report.sync_losses;
         (report, legs.inner().max_angle)
     };
     stop_obs.store(true, Ordering::Relaxed);
@@ -958,6 +963,12 @@ fn judge(s: &Scenario, report: &LoopReport, o: &mut Outcome) {
                     o.failures
                         .push("the drives did not all report the lost master".into());
                 }
+                if o.sync_losses < 4 {
+                    o.failures.push(format!(
+                        "the drives' SYNC watchdog dropped {} setpoints, not all four",
+                        o.sync_losses
+                    ));
+                }
             } else {
                 safe_within(o);
             }
@@ -1035,7 +1046,8 @@ pub fn run(params: &Params, args: &CampaignArgs, json: bool, out: &mut dyn Write
                     "max_force_n": r.max_force, "max_tracking_error_rad": r.max_error,
                     "max_true_angle_rad": r.max_angle, "nan_commands_on_bus": r.nan_sent,
                     "nan_commands_refused": r.nan_refused, "limit_violations": r.limit_violations,
-                    "cycles": r.cycles, "missed_cycles": r.missed, "pass": r.pass(),
+                    "cycles": r.cycles, "missed_cycles": r.missed, "sync_losses": r.sync_losses,
+                    "pass": r.pass(),
                     "failures": r.failures,
                 })
             })

@@ -265,6 +265,7 @@ pub fn sim(
             "max_lag_ms": r.max_lag_s * 1e3, "slipped_s": r.slipped_s, "slips": r.slips,
             "frames_in": r.frames_in, "frames_out": r.frames_out,
             "decode_errors": r.decode_errors, "hold_steps": r.hold_ticks,
+            "sync_losses": r.sync_losses,
             "theta_rad": [th[0], th[1], th[2]], "lengths_m": r.lengths,
             "time_scale": config.time_scale,
         });
@@ -273,12 +274,13 @@ pub fn sim(
     write_out(
         out,
         &format!(
-            "sim: {:.1} s, {} frames in, {} out, {} decode errors; {} plant steps, max lag {:.1} ms, \
-             slipped {:.3} s ({} times); final angles {:.4} {:.4} {:.4} rad\n",
+            "sim: {:.1} s, {} frames in, {} out, {} decode errors, {} SYNC-loss holds; {} plant steps, \
+             max lag {:.1} ms, slipped {:.3} s ({} times); final angles {:.4} {:.4} {:.4} rad\n",
             r.seconds,
             r.frames_in,
             r.frames_out,
             r.decode_errors,
+            r.sync_losses,
             r.steps,
             r.max_lag_s * 1e3,
             r.slipped_s,
