@@ -15,6 +15,13 @@ pub trait Real: RealField + Copy {
     fn eps() -> Self;
     /// `true` when the value is neither NaN nor infinite.
     fn finite(self) -> bool;
+    /// `e^x` for `x <= 0` (positive arguments count as 0), for the
+    /// Gaussian units of [`crate::learned::rbf::Rbf`]: `f64` uses the same
+    /// `exp` as [`nalgebra::ComplexField::exp`] (within an ulp); `f32` uses
+    /// the branch-free [`crate::learned::fast_exp::exp_nonpositive`], which
+    /// vectorises (relative error <= 1e-6 down to `e^-87.3`, below that
+    /// 1.2e-38 instead of a smaller number).
+    fn exp_nonpositive(self) -> Self;
 }
 
 impl Real for f64 {
@@ -34,6 +41,10 @@ impl Real for f64 {
     fn finite(self) -> bool {
         self.is_finite()
     }
+    #[inline]
+    fn exp_nonpositive(self) -> Self {
+        <f64 as nalgebra::ComplexField>::exp(if self > 0.0 { 0.0 } else { self })
+    }
 }
 
 impl Real for f32 {
@@ -52,5 +63,9 @@ impl Real for f32 {
     #[inline]
     fn finite(self) -> bool {
         self.is_finite()
+    }
+    #[inline(always)]
+    fn exp_nonpositive(self) -> Self {
+        crate::learned::fast_exp::exp_nonpositive(self)
     }
 }

@@ -50,6 +50,7 @@
 //! ```
 
 pub mod anfis;
+pub mod fast_exp;
 pub mod fixed;
 pub mod fixed_anfis;
 pub mod fixed_mlp_n;

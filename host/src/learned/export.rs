@@ -141,7 +141,8 @@ pub fn rust_source(model: &Model, scalar: Scalar, origin: &str) -> String {
             format!("Rbf<{t}, 4, {}, 3>", centres.len()),
             format!(
                 "Rbf {{\n        centres: {},\n        spread: {},\n        weights: {},\n        linear: {},\n        bias: {},\n    }}",
-                mat_lit(scalar, centres, "        "),
+                // The core's layout: one row per input coordinate.
+                mat_lit(scalar, &transpose(centres), "        "),
                 scalar.lit(*spread),
                 mat_lit(scalar, weights, "        "),
                 mat_lit(scalar, linear, "        "),
@@ -255,4 +256,13 @@ pub fn rust_source(model: &Model, scalar: Scalar, origin: &str) -> String {
         scalar.lit(model.output_limit),
     );
     out
+}
+
+/// Rows become columns (`centres[j][i]` to `[i][j]`); rows of unequal length
+/// are cut to the shortest.
+fn transpose(m: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let width = m.iter().map(Vec::len).min().unwrap_or(0);
+    (0..width)
+        .map(|i| m.iter().map(|r| r[i]).collect())
+        .collect()
 }

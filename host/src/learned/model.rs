@@ -882,7 +882,7 @@ impl Model {
                 bias,
             } if centres.len() == C => {
                 let mut net = Rbf {
-                    centres: [[T::zero(); 4]; C],
+                    centres: [[T::zero(); C]; 4],
                     spread: T::c(*spread),
                     weights: [[T::zero(); C]; 3],
                     linear: [[T::zero(); 4]; 3],
@@ -893,9 +893,10 @@ impl Model {
                         *d = T::c(*s);
                     }
                 }
-                for (dst, src) in net.centres.iter_mut().zip(centres) {
-                    for (d, s) in dst.iter_mut().zip(src) {
-                        *d = T::c(*s);
+                // The core stores the centres as one row per input.
+                for (j, src) in centres.iter().enumerate() {
+                    for (row, s) in net.centres.iter_mut().zip(src) {
+                        row[j] = T::c(*s);
                     }
                 }
                 for (dst, src) in net.weights.iter_mut().zip(weights) {
