@@ -4,7 +4,12 @@
 //!
 //! `cargo run --release -p shoulder-core --example cycle_count -- ROUTINE N`
 //! with ROUTINE one of `ct_closed_form`, `ct_least_squares`, `pd_closed_form`,
-//! `plant_step`, each control cycle with suffix `_f32` for f32.
+//! `plant_step`, `plant_held`, each control cycle with suffix `_f32` for f32.
+//! `plant_step` drives the plant open loop with fixed forces (it leaves the
+//! workspace within a second); `plant_held` holds it at its start pose with
+//! the gravity-holding forces (angles inside the workspace, as in closed
+//! loop), and advances 10 steps between sensor reads as `firmware-sim` does
+//! (count per step = per call / 10).
 
 use nalgebra::Vector3;
 use shoulder_core::control::{ControlLaw, Controller, ControllerParams, FkMethod};
@@ -64,6 +69,23 @@ fn main() {
             let f = ForceSetpoints([1.0, -2.0, 3.0, 0.5]);
             for _ in 0..n {
                 black_box(p.step(&f));
+            }
+            return;
+        }
+        "plant_held" => {
+            let d = Dynamics::<f64>::new(Geometry::default(), &DynamicsParams::default())
+                .expect("valid model");
+            let th = Vector3::new(0.2, -0.1, 0.15);
+            let mut p = Plant::new(d, PlantParams::default(), th).expect("valid plant");
+            let t = d.terms(&shoulder_core::JointState::at_rest(th));
+            let hold = shoulder_core::distribution::distribute(
+                &t.j_theta,
+                &t.g,
+                &shoulder_core::distribution::DistributionOptions::default(),
+            );
+            p.set_forces(&hold.forces);
+            for _ in 0..n {
+                black_box(p.advance(&hold.forces, 10));
             }
             return;
         }

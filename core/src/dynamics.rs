@@ -227,6 +227,51 @@ struct LegRate<T: Real> {
     s_dot: Vector3<T>,
 }
 
+/// `A_P = dP/dtheta` of one platform end point, by columns (the third is
+/// `(a2.0, a2.1, 0)`).
+struct EndJacobian<T: Real> {
+    a0: Vector3<T>,
+    a1: Vector3<T>,
+    a2: (T, T),
+}
+
+impl<T: Real> EndJacobian<T> {
+    /// `A_P^T x`.
+    #[inline(always)]
+    fn apply(&self, x: &Vector3<T>) -> Vector3<T> {
+        Vector3::new(
+            self.a0.dot(x),
+            self.a1.dot(x),
+            self.a2.0 * x.x + self.a2.1 * x.y,
+        )
+    }
+    /// `A_P^T A_P`, upper triangle row by row.
+    #[inline(always)]
+    fn gram(&self) -> [T; 6] {
+        let (a0, a1, (bx, by)) = (&self.a0, &self.a1, self.a2);
+        [
+            a0.dot(a0),
+            a0.dot(a1),
+            a0.x * bx + a0.y * by,
+            a1.dot(a1),
+            a1.x * bx + a1.y * by,
+            bx * bx + by * by,
+        ]
+    }
+}
+
+/// What the two legs at one end point add up (see [`Dynamics::terms`]).
+struct LegSums<T: Real> {
+    /// `alpha + sum beta_i` of `K`.
+    total: T,
+    /// `sum beta_i js_i js_i^T`, upper triangle.
+    rank1: [T; 6],
+    /// `B^T m a_bias` of the leg bodies, before `A_P^T`.
+    f: Vector3<T>,
+    /// Gravity of the leg bodies, before `A_P^T`.
+    grad: Vector3<T>,
+}
+
 impl<T: Real> Dynamics<T> {
     /// Validates the parameters against the geometry and builds the model.
     pub fn new(geometry: Geometry<T>, p: &DynamicsParams) -> Result<Self, DynamicsError> {
@@ -499,6 +544,160 @@ impl<T: Real> Dynamics<T> {
     ///   - 2 e_r/l)) Pi`, and `A_P^T B^T m a_bias` to `V`
     ///   (`A_P = dP/dtheta`, `B` the body's velocity map above).
     pub fn terms(&self, state: &JointState<T>) -> DynamicTerms<T> {
+        // The same formulas as the matrix form kept in the tests
+        // (`terms_matrix_form`), written out entry by entry so that the
+        // known zeros and ones of E, W and A_P cost nothing: the plant
+        // evaluates this four times per 10 kHz step.
+        let th = &state.theta;
+        let (a, b, c) = (state.theta_dot.x, state.theta_dot.y, state.theta_dot.z);
+        let (sx, cx) = th.x.sin_cos_fast();
+        let (sy, cy) = th.y.sin_cos_fast();
+        let (sz, cz) = th.z.sin_cos_fast();
+        let zero = T::zero();
+        // E's columns u0 = (cz cy, sz cy, -sy), u1 = (-sz, cz, 0), u2 = z;
+        // omega = E theta_dot, wb = W(theta_dot, theta_dot) (`omega_bias`).
+        let (czcy, szcy) = (cz * cy, sz * cy);
+        let u0 = Vector3::new(czcy, szcy, -sy);
+        let om = Vector3::new(czcy * a - sz * b, szcy * a + cz * b, c - sy * a);
+        let (ab, ac, bc) = (a * b, a * c, b * c);
+        let wb = Vector3::new(
+            -(cz * sy) * ab - szcy * ac - cz * bc,
+            -(sz * sy) * ab + czcy * ac - sz * bc,
+            -cy * ab,
+        );
+        // Platform in the body frame: omega_b = W theta_dot, W = R^T E with
+        // rows (1, 0, -sy), (0, cx, sx cy), (0, -sx, cx cy).
+        let (sxcy, cxcy) = (sx * cy, cx * cy);
+        let w_dot_td = Vector3::new(
+            -cy * b * c,
+            -sx * ab + (cxcy * a - sx * sy * b) * c,
+            -cx * ab - (sxcy * a + cx * sy * b) * c,
+        );
+        let ob = Vector3::new(a - sy * c, cx * b + sxcy * c, cxcy * c - sx * b);
+        let di = self.platform_inertia_c_diag;
+        let q = di.component_mul(&w_dot_td) + ob.cross(&di.component_mul(&ob));
+        let mut v = Vector3::new(q.x, cx * q.y - sx * q.z, sxcy * q.y + cxcy * q.z - sy * q.x);
+        // M = W^T D W, upper triangle (m01 = 0 for the platform).
+        let m00 = di.x;
+        let m01 = zero;
+        let m02 = -sy * di.x;
+        let m11 = cx * cx * di.y + sx * sx * di.z;
+        let m12 = cx * sxcy * di.y - sx * cxcy * di.z;
+        let m22 = sy * sy * di.x + sxcy * sxcy * di.y + cxcy * cxcy * di.z;
+        let mgl = self.platform_mass * self.gravity * self.geometry.lp();
+        let mut g = Vector3::new(-sxcy * mgl, -sy * cx * mgl, zero);
+        // Legs, per platform end point P = h R_z -+ ld R_y.
+        let h = self.geometry.platform_height();
+        let ld = self.geometry.ld();
+        let sysx = sy * sx;
+        let sycx = sy * cx;
+        let ry = Vector3::new(cz * sysx - sz * cx, sz * sysx + cz * cx, sxcy);
+        let rz = Vector3::new(cz * sycx + sz * sx, sz * sycx - cz * sx, cxcy);
+        let ends = [rz * h - ry * ld, rz * h + ry * ld];
+        let base = self.geometry.base_points();
+        let massless = self.cylinder_mass == zero && self.rod_mass == zero;
+        let mut j_theta = Matrix4x3::zeros();
+        let mut mu = [m00, m01, m02, m11, m12, m22];
+        for end in 0..2 {
+            // Unrolled (constant `end`): A_P's columns u_i x P, u2 x P =
+            // (-py, px, 0).
+            let p = &ends[end];
+            let at = EndJacobian {
+                a0: u0.cross(p),
+                a1: Vector3::new(cz * p.z, sz * p.z, -(sz * p.y) - cz * p.x),
+                a2: (-p.y, p.x),
+            };
+            let p_dot = om.cross(p);
+            let p_dd = wb.cross(p) + om.cross(&p_dot);
+            let mut sums = LegSums {
+                total: zero,
+                rank1: [zero; 6],
+                // The rods' `m_r p_dd` and gravity `m_r g e_z` of both legs.
+                f: p_dd * (self.rod_mass + self.rod_mass),
+                grad: Vector3::new(zero, zero, (self.rod_mass + self.rod_mass) * self.gravity),
+            };
+            // Written out twice rather than looped, so it is unrolled.
+            let legs = [2 * end, 2 * end + 1];
+            let j0 = self.leg_terms(p, &p_dot, &p_dd, &base[legs[0]], &at, massless, &mut sums);
+            let j1 = self.leg_terms(p, &p_dot, &p_dd, &base[legs[1]], &at, massless, &mut sums);
+            for (leg, js) in legs.into_iter().zip([j0, j1]) {
+                j_theta[(leg, 0)] = js.x;
+                j_theta[(leg, 1)] = js.y;
+                j_theta[(leg, 2)] = js.z;
+            }
+            if !massless {
+                // M += A_P^T A_P total - sum beta js js^T (upper triangle).
+                let gram = at.gram();
+                for ((m, a), r) in mu.iter_mut().zip(gram).zip(sums.rank1) {
+                    *m += a * sums.total - r;
+                }
+                v += at.apply(&sums.f);
+                g += at.apply(&sums.grad);
+            }
+        }
+        let [m00, m01, m02, m11, m12, m22] = mu;
+        let m = Matrix3::new(m00, m01, m02, m01, m11, m12, m02, m12, m22);
+        DynamicTerms { m, v, g, j_theta }
+    }
+
+    /// One leg of [`Dynamics::terms`] at end point `p` with base point
+    /// `a`: returns its row `js = A_P^T s` of `J_theta` and adds its mass
+    /// terms to `sums`. With `Pi = I - s s^T`, `q = Pi p_dd` and
+    /// `sigma = Pi s_dd = (q - 2 l_dot s_dot) / l`, the bias force of the
+    /// cylinder and the rod, `Pi x + m_r acc_r` with `x = m_c (e_c/l) e_c
+    /// s_dd - m_r (e_r/l) acc_r`, `acc_r = p_dd - e_r s_dd`, is (using
+    /// `s . s_dd = -|s_dot|^2`) `gamma sigma - m_r (e_r/l) q + m_r e_r
+    /// |s_dot|^2 s + m_r p_dd`, `gamma = m_c e_c^2/l + m_r e_r (e_r/l - 1)`;
+    /// the `m_r p_dd` and `m_r g e_z` of both legs are in `sums` already.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn leg_terms(
+        &self,
+        p: &Vector3<T>,
+        p_dot: &Vector3<T>,
+        p_dd: &Vector3<T>,
+        a: &Vector3<T>,
+        at: &EndJacobian<T>,
+        massless: bool,
+        sums: &mut LegSums<T>,
+    ) -> Vector3<T> {
+        let d = p - a;
+        let l = d.norm().max(T::eps());
+        let inv_l = T::one() / l;
+        let s = d * inv_l;
+        let js = at.apply(&s);
+        if massless {
+            return js;
+        }
+        let (mc, mr) = (self.cylinder_mass, self.rod_mass);
+        let (ec, er) = (self.cylinder_com, self.rod_com);
+        let (kc, kr) = (ec * inv_l, er * inv_l);
+        let beta = mc * kc * kc + mr * (kr * kr - (kr + kr));
+        sums.total += mr + beta;
+        let (bx, by) = (js.x * beta, js.y * beta);
+        let r = &mut sums.rank1;
+        r[0] += bx * js.x;
+        r[1] += bx * js.y;
+        r[2] += bx * js.z;
+        r[3] += by * js.y;
+        r[4] += by * js.z;
+        r[5] += js.z * beta * js.z;
+        let l_dot = s.dot(p_dot);
+        let s_dot = (p_dot - s * l_dot) * inv_l;
+        let q = p_dd - s * s.dot(p_dd);
+        let sigma = (q - s_dot * (l_dot + l_dot)) * inv_l;
+        let gamma = ec * mc * kc + mr * er * (kr - T::one());
+        sums.f += sigma * gamma - q * (mr * kr) + s * (mr * er * s_dot.norm_squared());
+        let cg = self.gravity * (mc * ec - mr * er) * inv_l;
+        sums.grad += (Vector3::z() - s * s.z) * cg;
+        js
+    }
+
+    /// The matrix form of [`Dynamics::terms`] as first written (nalgebra
+    /// products with the full E, W and A_P): the reference the
+    /// entry-by-entry form is tested against.
+    #[cfg(test)]
+    fn terms_matrix_form(&self, state: &JointState<T>) -> DynamicTerms<T> {
         let th = &state.theta;
         let td = state.theta_dot;
         let (sx, cx) = th.x.sin_cos();
@@ -799,5 +998,42 @@ mod tests {
         let lp2 = 0.25 * 0.25;
         let want = Matrix3::from_diagonal(&Vector3::new(1e-3 + lp2, 1e-3 + lp2, 1.5e-3));
         assert!((m - want).norm() < 1e-15, "{m}");
+    }
+
+    #[test]
+    fn entry_form_of_terms_equals_the_matrix_form() {
+        // Same formulas, different rounding: agreement to round-off over
+        // random states beyond the workspace (angles up to 1.2 rad, so the
+        // sin/cos fallback path is covered too), with and without legs.
+        let g = Geometry::<f64>::default();
+        let mut next = crate::learned::test_uniform(5);
+        for p in [
+            DynamicsParams::default(),
+            DynamicsParams::default().platform_only(),
+        ] {
+            let d = Dynamics::new(g, &p).unwrap();
+            for _ in 0..2000 {
+                let state = JointState {
+                    theta: Vector3::new(next(), next(), next()) * 1.2,
+                    theta_dot: Vector3::new(next(), next(), next()) * 5.0,
+                };
+                let (a, b) = (d.terms(&state), d.terms_matrix_form(&state));
+                let close = |x: f64, y: f64, scale: f64| (x - y).abs() <= 1e-13 * scale;
+                let sm = b.m.norm();
+                let sv = b.v.norm().max(1e-3);
+                let sg = b.g.norm().max(1e-3);
+                for i in 0..9 {
+                    assert!(close(a.m[i], b.m[i], sm), "M {state:?}");
+                }
+                for i in 0..3 {
+                    assert!(close(a.v[i], b.v[i], sv), "V {state:?}");
+                    assert!(close(a.g[i], b.g[i], sg), "G {state:?}");
+                }
+                for i in 0..12 {
+                    assert!(close(a.j_theta[i], b.j_theta[i], 1.0), "J {state:?}");
+                }
+                assert_eq!(a.m, a.m.transpose());
+            }
+        }
     }
 }

@@ -52,6 +52,7 @@ pub mod real;
 pub mod robust;
 pub mod safety;
 pub mod trajectory;
+mod trig;
 
 pub use control::{ControlLaw, Controller, ControllerParams};
 pub use dynamics::{Dynamics, DynamicsParams, JointState};

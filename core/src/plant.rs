@@ -406,11 +406,9 @@ impl<T: Real> Plant<T> {
         } else {
             cmd
         };
-        let finite = th_n
-            .iter()
-            .chain(om_n.iter())
-            .chain(f_n.iter())
-            .all(|x| x.finite());
+        let finite = th_n.iter().all(|x| x.finite())
+            && om_n.iter().all(|x| x.finite())
+            && f_n.iter().all(|x| x.finite());
         if !finite {
             self.flags.diverged = true;
             return;

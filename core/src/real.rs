@@ -22,6 +22,10 @@ pub trait Real: RealField + Copy {
     /// vectorises (relative error <= 1e-6 down to `e^-87.3`, below that
     /// 1.2e-38 instead of a smaller number).
     fn exp_nonpositive(self) -> Self;
+    /// `(sin x, cos x)`, the same values as `sin_cos` to within an ulp; for
+    /// `f64` with `|x| <= 0.785` a call-free polynomial (the msun kernels,
+    /// bit-identical to the `libm` crate), which the plant's dynamics use.
+    fn sin_cos_fast(self) -> (Self, Self);
 }
 
 impl Real for f64 {
@@ -45,6 +49,10 @@ impl Real for f64 {
     fn exp_nonpositive(self) -> Self {
         <f64 as nalgebra::ComplexField>::exp(if self > 0.0 { 0.0 } else { self })
     }
+    #[inline]
+    fn sin_cos_fast(self) -> (Self, Self) {
+        crate::trig::sin_cos_f64(self)
+    }
 }
 
 impl Real for f32 {
@@ -67,5 +75,9 @@ impl Real for f32 {
     #[inline(always)]
     fn exp_nonpositive(self) -> Self {
         crate::learned::fast_exp::exp_nonpositive(self)
+    }
+    #[inline]
+    fn sin_cos_fast(self) -> (Self, Self) {
+        <f32 as nalgebra::ComplexField>::sin_cos(self)
     }
 }

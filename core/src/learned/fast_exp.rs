@@ -22,7 +22,7 @@
 //! Error: relative error at most [`MAX_RELATIVE_ERROR`] (`1e-6`) against the
 //! exact exponential for every `x` in `[LOWEST, 0]`; the unit test checks
 //! it against `f64` `libm::exp` on a dense grid of that whole range (and an
-//! ignored test on every `f32` of it: measured maximum 1.4e-7, see
+//! ignored test on every `f32` of it: measured maximum 8.1e-8, see
 //! docs/learned-fk.md). Below `LOWEST` the result is `e^LOWEST` =
 //! 1.2e-38 instead of a smaller number: an absolute error below 1.2e-38.
 
