@@ -227,51 +227,6 @@ struct LegRate<T: Real> {
     s_dot: Vector3<T>,
 }
 
-/// `A_P = dP/dtheta` of one platform end point, by columns (the third is
-/// `(a2.0, a2.1, 0)`).
-struct EndJacobian<T: Real> {
-    a0: Vector3<T>,
-    a1: Vector3<T>,
-    a2: (T, T),
-}
-
-impl<T: Real> EndJacobian<T> {
-    /// `A_P^T x`.
-    #[inline(always)]
-    fn apply(&self, x: &Vector3<T>) -> Vector3<T> {
-        Vector3::new(
-            self.a0.dot(x),
-            self.a1.dot(x),
-            self.a2.0 * x.x + self.a2.1 * x.y,
-        )
-    }
-    /// `A_P^T A_P`, upper triangle row by row.
-    #[inline(always)]
-    fn gram(&self) -> [T; 6] {
-        let (a0, a1, (bx, by)) = (&self.a0, &self.a1, self.a2);
-        [
-            a0.dot(a0),
-            a0.dot(a1),
-            a0.x * bx + a0.y * by,
-            a1.dot(a1),
-            a1.x * bx + a1.y * by,
-            bx * bx + by * by,
-        ]
-    }
-}
-
-/// What the two legs at one end point add up (see [`Dynamics::terms`]).
-struct LegSums<T: Real> {
-    /// `alpha + sum beta_i` of `K`.
-    total: T,
-    /// `sum beta_i js_i js_i^T`, upper triangle.
-    rank1: [T; 6],
-    /// `B^T m a_bias` of the leg bodies, before `A_P^T`.
-    f: Vector3<T>,
-    /// Gravity of the leg bodies, before `A_P^T`.
-    grad: Vector3<T>,
-}
-
 impl<T: Real> Dynamics<T> {
     /// Validates the parameters against the geometry and builds the model.
     pub fn new(geometry: Geometry<T>, p: &DynamicsParams) -> Result<Self, DynamicsError> {
@@ -594,103 +549,172 @@ impl<T: Real> Dynamics<T> {
         let ry = Vector3::new(cz * sysx - sz * cx, sz * sysx + cz * cx, sxcy);
         let rz = Vector3::new(cz * sycx + sz * sx, sz * sycx - cz * sx, cxcy);
         let ends = [rz * h - ry * ld, rz * h + ry * ld];
-        let base = self.geometry.base_points();
-        let massless = self.cylinder_mass == zero && self.rod_mass == zero;
-        let mut j_theta = Matrix4x3::zeros();
         let mut mu = [m00, m01, m02, m11, m12, m22];
-        for end in 0..2 {
-            // Unrolled (constant `end`): A_P's columns u_i x P, u2 x P =
-            // (-py, px, 0).
-            let p = &ends[end];
-            let at = EndJacobian {
-                a0: u0.cross(p),
-                a1: Vector3::new(cz * p.z, sz * p.z, -(sz * p.y) - cz * p.x),
-                a2: (-p.y, p.x),
-            };
-            let p_dot = om.cross(p);
-            let p_dd = wb.cross(p) + om.cross(&p_dot);
-            let mut sums = LegSums {
-                total: zero,
-                rank1: [zero; 6],
-                // The rods' `m_r p_dd` and gravity `m_r g e_z` of both legs.
-                f: p_dd * (self.rod_mass + self.rod_mass),
-                grad: Vector3::new(zero, zero, (self.rod_mass + self.rod_mass) * self.gravity),
-            };
-            // Written out twice rather than looped, so it is unrolled.
-            let legs = [2 * end, 2 * end + 1];
-            let j0 = self.leg_terms(p, &p_dot, &p_dd, &base[legs[0]], &at, massless, &mut sums);
-            let j1 = self.leg_terms(p, &p_dot, &p_dd, &base[legs[1]], &at, massless, &mut sums);
-            for (leg, js) in legs.into_iter().zip([j0, j1]) {
-                j_theta[(leg, 0)] = js.x;
-                j_theta[(leg, 1)] = js.y;
-                j_theta[(leg, 2)] = js.z;
-            }
-            if !massless {
-                // M += A_P^T A_P total - sum beta js js^T (upper triangle).
-                let gram = at.gram();
-                for ((m, a), r) in mu.iter_mut().zip(gram).zip(sums.rank1) {
-                    *m += a * sums.total - r;
-                }
-                v += at.apply(&sums.f);
-                g += at.apply(&sums.grad);
-            }
-        }
+        let j_theta = self.legs(&ends, &[u0, om, wb], (sz, cz), &mut mu, &mut v, &mut g);
         let [m00, m01, m02, m11, m12, m22] = mu;
         let m = Matrix3::new(m00, m01, m02, m01, m11, m12, m02, m12, m22);
         DynamicTerms { m, v, g, j_theta }
     }
 
-    /// One leg of [`Dynamics::terms`] at end point `p` with base point
-    /// `a`: returns its row `js = A_P^T s` of `J_theta` and adds its mass
-    /// terms to `sums`. With `Pi = I - s s^T`, `q = Pi p_dd` and
-    /// `sigma = Pi s_dd = (q - 2 l_dot s_dot) / l`, the bias force of the
-    /// cylinder and the rod, `Pi x + m_r acc_r` with `x = m_c (e_c/l) e_c
-    /// s_dd - m_r (e_r/l) acc_r`, `acc_r = p_dd - e_r s_dd`, is (using
-    /// `s . s_dd = -|s_dot|^2`) `gamma sigma - m_r (e_r/l) q + m_r e_r
-    /// |s_dot|^2 s + m_r p_dd`, `gamma = m_c e_c^2/l + m_r e_r (e_r/l - 1)`;
-    /// the `m_r p_dd` and `m_r g e_z` of both legs are in `sums` already.
+    /// The legs' part of [`Dynamics::terms`]: adds to `M` (upper triangle
+    /// `mu`), `V` and `G`, returns `J_theta`. `ends` are the end points
+    /// `P1, P2`, `w = [u0, omega, wb]` (see `terms`), `(sz, cz)` of `tz`.
+    ///
+    /// Computed in four lanes, one per leg (leg `i` on end point `i / 2`),
+    /// so that every line is one or two SIMD operations. With `Pi = I - s
+    /// s^T`, `q = Pi p_dd` and `sigma = Pi s_dd = (q - 2 l_dot s_dot) / l`,
+    /// the bias force of a leg's cylinder and rod, `Pi x + m_r acc_r` with
+    /// `x = m_c (e_c/l) e_c s_dd - m_r (e_r/l) acc_r`, `acc_r = p_dd - e_r
+    /// s_dd`, is (using `s . s_dd = -|s_dot|^2`) `gamma sigma - m_r (e_r/l)
+    /// q + m_r e_r |s_dot|^2 s + m_r p_dd`, `gamma = m_c e_c^2/l + m_r e_r
+    /// (e_r/l - 1)`.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn leg_terms(
+    fn legs(
         &self,
-        p: &Vector3<T>,
-        p_dot: &Vector3<T>,
-        p_dd: &Vector3<T>,
-        a: &Vector3<T>,
-        at: &EndJacobian<T>,
-        massless: bool,
-        sums: &mut LegSums<T>,
-    ) -> Vector3<T> {
-        let d = p - a;
-        let l = d.norm().max(T::eps());
-        let inv_l = T::one() / l;
-        let s = d * inv_l;
-        let js = at.apply(&s);
-        if massless {
-            return js;
+        ends: &[Vector3<T>; 2],
+        w: &[Vector3<T>; 3],
+        (sz, cz): (T, T),
+        mu: &mut [T; 6],
+        v: &mut Vector3<T>,
+        g: &mut Vector3<T>,
+    ) -> Matrix4x3<T> {
+        let zero = T::zero();
+        let one = T::one();
+        let [u0, om, wb] = w;
+        let base = self.geometry.base_points();
+        // End point of each leg, A_P's columns a0 = u0 x P, a1 = u1 x P,
+        // a2 = u2 x P = (-py, px, 0), P_dot = omega x P, P_dd = wb x P +
+        // omega x P_dot.
+        let px = [ends[0].x, ends[0].x, ends[1].x, ends[1].x];
+        let py = [ends[0].y, ends[0].y, ends[1].y, ends[1].y];
+        let pz = [ends[0].z, ends[0].z, ends[1].z, ends[1].z];
+        let mut a0 = [[zero; 4]; 3];
+        let mut a1 = [[zero; 4]; 3];
+        let mut pd = [[zero; 4]; 3];
+        let mut pdd = [[zero; 4]; 3];
+        for i in 0..4 {
+            a0[0][i] = u0.y * pz[i] - u0.z * py[i];
+            a0[1][i] = u0.z * px[i] - u0.x * pz[i];
+            a0[2][i] = u0.x * py[i] - u0.y * px[i];
+            a1[0][i] = cz * pz[i];
+            a1[1][i] = sz * pz[i];
+            a1[2][i] = -(sz * py[i]) - cz * px[i];
+            pd[0][i] = om.y * pz[i] - om.z * py[i];
+            pd[1][i] = om.z * px[i] - om.x * pz[i];
+            pd[2][i] = om.x * py[i] - om.y * px[i];
+            pdd[0][i] = (wb.y * pz[i] - wb.z * py[i]) + (om.y * pd[2][i] - om.z * pd[1][i]);
+            pdd[1][i] = (wb.z * px[i] - wb.x * pz[i]) + (om.z * pd[0][i] - om.x * pd[2][i]);
+            pdd[2][i] = (wb.x * py[i] - wb.y * px[i]) + (om.x * pd[1][i] - om.y * pd[0][i]);
+        }
+        // Leg directions and J_theta rows js = A_P^T s.
+        let mut sv = [[zero; 4]; 3];
+        let mut inv_l = [zero; 4];
+        let mut js = [[zero; 4]; 3];
+        for i in 0..4 {
+            let dx = px[i] - base[i].x;
+            let dy = py[i] - base[i].y;
+            let dz = pz[i] - base[i].z;
+            let l = (dx * dx + dy * dy + dz * dz).sqrt().max(T::eps());
+            inv_l[i] = one / l;
+            sv[0][i] = dx * inv_l[i];
+            sv[1][i] = dy * inv_l[i];
+            sv[2][i] = dz * inv_l[i];
+            js[0][i] = a0[0][i] * sv[0][i] + a0[1][i] * sv[1][i] + a0[2][i] * sv[2][i];
+            js[1][i] = a1[0][i] * sv[0][i] + a1[1][i] * sv[1][i] + a1[2][i] * sv[2][i];
+            js[2][i] = -py[i] * sv[0][i] + px[i] * sv[1][i];
+        }
+        let mut j_theta = Matrix4x3::zeros();
+        for i in 0..4 {
+            for k in 0..3 {
+                j_theta[(i, k)] = js[k][i];
+            }
+        }
+        if self.cylinder_mass == zero && self.rod_mass == zero {
+            return j_theta;
         }
         let (mc, mr) = (self.cylinder_mass, self.rod_mass);
         let (ec, er) = (self.cylinder_com, self.rod_com);
-        let (kc, kr) = (ec * inv_l, er * inv_l);
-        let beta = mc * kc * kc + mr * (kr * kr - (kr + kr));
-        sums.total += mr + beta;
-        let (bx, by) = (js.x * beta, js.y * beta);
-        let r = &mut sums.rank1;
-        r[0] += bx * js.x;
-        r[1] += bx * js.y;
-        r[2] += bx * js.z;
-        r[3] += by * js.y;
-        r[4] += by * js.z;
-        r[5] += js.z * beta * js.z;
-        let l_dot = s.dot(p_dot);
-        let s_dot = (p_dot - s * l_dot) * inv_l;
-        let q = p_dd - s * s.dot(p_dd);
-        let sigma = (q - s_dot * (l_dot + l_dot)) * inv_l;
-        let gamma = ec * mc * kc + mr * er * (kr - T::one());
-        sums.f += sigma * gamma - q * (mr * kr) + s * (mr * er * s_dot.norm_squared());
-        let cg = self.gravity * (mc * ec - mr * er) * inv_l;
-        sums.grad += (Vector3::z() - s * s.z) * cg;
-        js
+        let grav = self.gravity;
+        let mut total = [zero; 4];
+        let mut rank1 = [[zero; 4]; 6];
+        let mut f = [[zero; 4]; 3];
+        let mut grad = [[zero; 4]; 3];
+        for i in 0..4 {
+            let (kc, kr) = (ec * inv_l[i], er * inv_l[i]);
+            let beta = mc * kc * kc + mr * (kr * kr - (kr + kr));
+            total[i] = mr + beta;
+            let (bx, by) = (js[0][i] * beta, js[1][i] * beta);
+            rank1[0][i] = bx * js[0][i];
+            rank1[1][i] = bx * js[1][i];
+            rank1[2][i] = bx * js[2][i];
+            rank1[3][i] = by * js[1][i];
+            rank1[4][i] = by * js[2][i];
+            rank1[5][i] = js[2][i] * beta * js[2][i];
+            let (sx, sy, s_z) = (sv[0][i], sv[1][i], sv[2][i]);
+            let l_dot = sx * pd[0][i] + sy * pd[1][i] + s_z * pd[2][i];
+            let sdx = (pd[0][i] - sx * l_dot) * inv_l[i];
+            let sdy = (pd[1][i] - sy * l_dot) * inv_l[i];
+            let sdz = (pd[2][i] - s_z * l_dot) * inv_l[i];
+            let sp = sx * pdd[0][i] + sy * pdd[1][i] + s_z * pdd[2][i];
+            let qx = pdd[0][i] - sx * sp;
+            let qy = pdd[1][i] - sy * sp;
+            let qz = pdd[2][i] - s_z * sp;
+            let two_l_dot = l_dot + l_dot;
+            let gamma = ec * mc * kc + mr * er * (kr - one);
+            let mkr = mr * kr;
+            let ms = mr * er * (sdx * sdx + sdy * sdy + sdz * sdz);
+            let gi = gamma * inv_l[i];
+            f[0][i] = (qx - sdx * two_l_dot) * gi - qx * mkr + sx * ms;
+            f[1][i] = (qy - sdy * two_l_dot) * gi - qy * mkr + sy * ms;
+            f[2][i] = (qz - sdz * two_l_dot) * gi - qz * mkr + s_z * ms;
+            let cg = grav * (mc * ec - mr * er) * inv_l[i];
+            grad[0][i] = -(sx * s_z) * cg;
+            grad[1][i] = -(sy * s_z) * cg;
+            grad[2][i] = (one - s_z * s_z) * cg;
+        }
+        // Per end point: the rods' m_r P_dd and m_r g e_z of both legs, then
+        // A_P^T (.) and M += A_P^T A_P total - sum beta js js^T.
+        for e in 0..2 {
+            let (i, j) = (2 * e, 2 * e + 1);
+            let two_mr = mr + mr;
+            let fe = [
+                pdd[0][i] * two_mr + f[0][i] + f[0][j],
+                pdd[1][i] * two_mr + f[1][i] + f[1][j],
+                pdd[2][i] * two_mr + f[2][i] + f[2][j],
+            ];
+            let ge = [
+                grad[0][i] + grad[0][j],
+                grad[1][i] + grad[1][j],
+                grad[2][i] + grad[2][j] + two_mr * grav,
+            ];
+            let at = |x: &[T; 3]| {
+                Vector3::new(
+                    a0[0][i] * x[0] + a0[1][i] * x[1] + a0[2][i] * x[2],
+                    a1[0][i] * x[0] + a1[1][i] * x[1] + a1[2][i] * x[2],
+                    -py[i] * x[0] + px[i] * x[1],
+                )
+            };
+            *v += at(&fe);
+            *g += at(&ge);
+            let tot = total[i] + total[j];
+            let (b0, b1, b2) = (
+                [a0[0][i], a0[1][i], a0[2][i]],
+                [a1[0][i], a1[1][i], a1[2][i]],
+                [-py[i], px[i]],
+            );
+            let gram = [
+                b0[0] * b0[0] + b0[1] * b0[1] + b0[2] * b0[2],
+                b0[0] * b1[0] + b0[1] * b1[1] + b0[2] * b1[2],
+                b0[0] * b2[0] + b0[1] * b2[1],
+                b1[0] * b1[0] + b1[1] * b1[1] + b1[2] * b1[2],
+                b1[0] * b2[0] + b1[1] * b2[1],
+                b2[0] * b2[0] + b2[1] * b2[1],
+            ];
+            for k in 0..6 {
+                mu[k] += gram[k] * tot - (rank1[k][i] + rank1[k][j]);
+            }
+        }
+        j_theta
     }
 
     /// The matrix form of [`Dynamics::terms`] as first written (nalgebra
