@@ -18,8 +18,10 @@
 //! the home pose flagged [`LearnedStatus::InvalidInput`]. The estimate is
 //! always finite, never NaN.
 //!
-//! Activations use `libm` (`tanh`, `exp`) through [`Real`]; no
-//! approximation library is involved.
+//! Activations use `libm` (`tanh`, `exp`) through [`Real`], except the
+//! Gaussians of an `f32` [`rbf::Rbf`]: [`fast_exp::exp_nonpositive`], a
+//! vectorisable polynomial with relative error <= 1e-6 (tested on every
+//! `f32` of its range). No approximation library is involved.
 //!
 //! [`trajectory`] defines the smooth sample trajectory the evaluation harness
 //! (and anyone else who needs a reference motion) uses.
