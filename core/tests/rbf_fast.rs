@@ -12,6 +12,8 @@
 //! * any order of summing `n` f32 terms errs by at most `(n - 1) u sum |t|`
 //!   (Higham, Accuracy and Stability, eq. 4.4), whatever the chunking.
 
+#![allow(clippy::needless_range_loop)] // index loops mirror the formula
+
 use shoulder_core::learned::rbf::Rbf;
 use shoulder_core::learned::trajectory::{sample, SAMPLE_POINTS};
 use shoulder_core::learned::Network;

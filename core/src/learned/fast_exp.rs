@@ -36,6 +36,8 @@ pub const MAX_RELATIVE_ERROR: f32 = 1e-6;
 /// `e^x` for `x <= 0` in `f32`: relative error <= [`MAX_RELATIVE_ERROR`] on
 /// `[LOWEST, 0]`; positive arguments are treated as 0 (result 1), arguments
 /// below [`LOWEST`] as `LOWEST`, NaN gives NaN. See the module documentation.
+// The coefficients as Cephes publishes them; they round to the same f32s.
+#[allow(clippy::excessive_precision)]
 #[inline(always)]
 pub fn exp_nonpositive(x: f32) -> f32 {
     const LOG2_E: f32 = core::f32::consts::LOG2_E;
