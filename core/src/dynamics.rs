@@ -499,6 +499,229 @@ impl<T: Real> Dynamics<T> {
     ///   - 2 e_r/l)) Pi`, and `A_P^T B^T m a_bias` to `V`
     ///   (`A_P = dP/dtheta`, `B` the body's velocity map above).
     pub fn terms(&self, state: &JointState<T>) -> DynamicTerms<T> {
+        // The same formulas as the matrix form kept in the tests
+        // (`terms_matrix_form`), written out entry by entry so that the
+        // known zeros and ones of E, W and A_P cost nothing: the plant
+        // evaluates this four times per 10 kHz step.
+        let th = &state.theta;
+        let (a, b, c) = (state.theta_dot.x, state.theta_dot.y, state.theta_dot.z);
+        let (sx, cx) = th.x.sin_cos_fast();
+        let (sy, cy) = th.y.sin_cos_fast();
+        let (sz, cz) = th.z.sin_cos_fast();
+        let zero = T::zero();
+        // E's columns u0 = (cz cy, sz cy, -sy), u1 = (-sz, cz, 0), u2 = z;
+        // omega = E theta_dot, wb = W(theta_dot, theta_dot) (`omega_bias`).
+        let (czcy, szcy) = (cz * cy, sz * cy);
+        let u0 = Vector3::new(czcy, szcy, -sy);
+        let om = Vector3::new(czcy * a - sz * b, szcy * a + cz * b, c - sy * a);
+        let (ab, ac, bc) = (a * b, a * c, b * c);
+        let wb = Vector3::new(
+            -(cz * sy) * ab - szcy * ac - cz * bc,
+            -(sz * sy) * ab + czcy * ac - sz * bc,
+            -cy * ab,
+        );
+        // Platform in the body frame: omega_b = W theta_dot, W = R^T E with
+        // rows (1, 0, -sy), (0, cx, sx cy), (0, -sx, cx cy).
+        let (sxcy, cxcy) = (sx * cy, cx * cy);
+        let w_dot_td = Vector3::new(
+            -cy * b * c,
+            -sx * ab + (cxcy * a - sx * sy * b) * c,
+            -cx * ab - (sxcy * a + cx * sy * b) * c,
+        );
+        let ob = Vector3::new(a - sy * c, cx * b + sxcy * c, cxcy * c - sx * b);
+        let di = self.platform_inertia_c_diag;
+        let q = di.component_mul(&w_dot_td) + ob.cross(&di.component_mul(&ob));
+        let mut v = Vector3::new(q.x, cx * q.y - sx * q.z, sxcy * q.y + cxcy * q.z - sy * q.x);
+        // M = W^T D W, upper triangle (m01 = 0 for the platform).
+        let m00 = di.x;
+        let m01 = zero;
+        let m02 = -sy * di.x;
+        let m11 = cx * cx * di.y + sx * sx * di.z;
+        let m12 = cx * sxcy * di.y - sx * cxcy * di.z;
+        let m22 = sy * sy * di.x + sxcy * sxcy * di.y + cxcy * cxcy * di.z;
+        let mgl = self.platform_mass * self.gravity * self.geometry.lp();
+        let mut g = Vector3::new(-sxcy * mgl, -sy * cx * mgl, zero);
+        // Legs, per platform end point P = h R_z -+ ld R_y.
+        let h = self.geometry.platform_height();
+        let ld = self.geometry.ld();
+        let sysx = sy * sx;
+        let sycx = sy * cx;
+        let ry = Vector3::new(cz * sysx - sz * cx, sz * sysx + cz * cx, sxcy);
+        let rz = Vector3::new(cz * sycx + sz * sx, sz * sycx - cz * sx, cxcy);
+        let ends = [rz * h - ry * ld, rz * h + ry * ld];
+        let mut mu = [m00, m01, m02, m11, m12, m22];
+        let j_theta = self.legs(&ends, &[u0, om, wb], (sz, cz), &mut mu, &mut v, &mut g);
+        let [m00, m01, m02, m11, m12, m22] = mu;
+        let m = Matrix3::new(m00, m01, m02, m01, m11, m12, m02, m12, m22);
+        DynamicTerms { m, v, g, j_theta }
+    }
+
+    /// The legs' part of [`Dynamics::terms`]: adds to `M` (upper triangle
+    /// `mu`), `V` and `G`, returns `J_theta`. `ends` are the end points
+    /// `P1, P2`, `w = [u0, omega, wb]` (see `terms`), `(sz, cz)` of `tz`.
+    ///
+    /// Computed in four lanes, one per leg (leg `i` on end point `i / 2`),
+    /// so that every line is one or two SIMD operations. With `Pi = I - s
+    /// s^T`, `q = Pi p_dd` and `sigma = Pi s_dd = (q - 2 l_dot s_dot) / l`,
+    /// the bias force of a leg's cylinder and rod, `Pi x + m_r acc_r` with
+    /// `x = m_c (e_c/l) e_c s_dd - m_r (e_r/l) acc_r`, `acc_r = p_dd - e_r
+    /// s_dd`, is (using `s . s_dd = -|s_dot|^2`) `gamma sigma - m_r (e_r/l)
+    /// q + m_r e_r |s_dot|^2 s + m_r p_dd`, `gamma = m_c e_c^2/l + m_r e_r
+    /// (e_r/l - 1)`.
+    #[inline(always)]
+    fn legs(
+        &self,
+        ends: &[Vector3<T>; 2],
+        w: &[Vector3<T>; 3],
+        (sz, cz): (T, T),
+        mu: &mut [T; 6],
+        v: &mut Vector3<T>,
+        g: &mut Vector3<T>,
+    ) -> Matrix4x3<T> {
+        let zero = T::zero();
+        let one = T::one();
+        let [u0, om, wb] = w;
+        let base = self.geometry.base_points();
+        // End point of each leg, A_P's columns a0 = u0 x P, a1 = u1 x P,
+        // a2 = u2 x P = (-py, px, 0), P_dot = omega x P, P_dd = wb x P +
+        // omega x P_dot.
+        let px = [ends[0].x, ends[0].x, ends[1].x, ends[1].x];
+        let py = [ends[0].y, ends[0].y, ends[1].y, ends[1].y];
+        let pz = [ends[0].z, ends[0].z, ends[1].z, ends[1].z];
+        let mut a0 = [[zero; 4]; 3];
+        let mut a1 = [[zero; 4]; 3];
+        let mut pd = [[zero; 4]; 3];
+        let mut pdd = [[zero; 4]; 3];
+        for i in 0..4 {
+            a0[0][i] = u0.y * pz[i] - u0.z * py[i];
+            a0[1][i] = u0.z * px[i] - u0.x * pz[i];
+            a0[2][i] = u0.x * py[i] - u0.y * px[i];
+            a1[0][i] = cz * pz[i];
+            a1[1][i] = sz * pz[i];
+            a1[2][i] = -(sz * py[i]) - cz * px[i];
+            pd[0][i] = om.y * pz[i] - om.z * py[i];
+            pd[1][i] = om.z * px[i] - om.x * pz[i];
+            pd[2][i] = om.x * py[i] - om.y * px[i];
+            pdd[0][i] = (wb.y * pz[i] - wb.z * py[i]) + (om.y * pd[2][i] - om.z * pd[1][i]);
+            pdd[1][i] = (wb.z * px[i] - wb.x * pz[i]) + (om.z * pd[0][i] - om.x * pd[2][i]);
+            pdd[2][i] = (wb.x * py[i] - wb.y * px[i]) + (om.x * pd[1][i] - om.y * pd[0][i]);
+        }
+        // Leg directions and J_theta rows js = A_P^T s.
+        let mut sv = [[zero; 4]; 3];
+        let mut inv_l = [zero; 4];
+        let mut js = [[zero; 4]; 3];
+        for i in 0..4 {
+            let dx = px[i] - base[i].x;
+            let dy = py[i] - base[i].y;
+            let dz = pz[i] - base[i].z;
+            let l = (dx * dx + dy * dy + dz * dz).sqrt().max(T::eps());
+            inv_l[i] = one / l;
+            sv[0][i] = dx * inv_l[i];
+            sv[1][i] = dy * inv_l[i];
+            sv[2][i] = dz * inv_l[i];
+            js[0][i] = a0[0][i] * sv[0][i] + a0[1][i] * sv[1][i] + a0[2][i] * sv[2][i];
+            js[1][i] = a1[0][i] * sv[0][i] + a1[1][i] * sv[1][i] + a1[2][i] * sv[2][i];
+            js[2][i] = -py[i] * sv[0][i] + px[i] * sv[1][i];
+        }
+        let mut j_theta = Matrix4x3::zeros();
+        for i in 0..4 {
+            for k in 0..3 {
+                j_theta[(i, k)] = js[k][i];
+            }
+        }
+        if self.cylinder_mass == zero && self.rod_mass == zero {
+            return j_theta;
+        }
+        let (mc, mr) = (self.cylinder_mass, self.rod_mass);
+        let (ec, er) = (self.cylinder_com, self.rod_com);
+        let grav = self.gravity;
+        let mut total = [zero; 4];
+        let mut rank1 = [[zero; 4]; 6];
+        let mut f = [[zero; 4]; 3];
+        let mut grad = [[zero; 4]; 3];
+        for i in 0..4 {
+            let (kc, kr) = (ec * inv_l[i], er * inv_l[i]);
+            let beta = mc * kc * kc + mr * (kr * kr - (kr + kr));
+            total[i] = mr + beta;
+            let (bx, by) = (js[0][i] * beta, js[1][i] * beta);
+            rank1[0][i] = bx * js[0][i];
+            rank1[1][i] = bx * js[1][i];
+            rank1[2][i] = bx * js[2][i];
+            rank1[3][i] = by * js[1][i];
+            rank1[4][i] = by * js[2][i];
+            rank1[5][i] = js[2][i] * beta * js[2][i];
+            let (sx, sy, s_z) = (sv[0][i], sv[1][i], sv[2][i]);
+            let l_dot = sx * pd[0][i] + sy * pd[1][i] + s_z * pd[2][i];
+            let sdx = (pd[0][i] - sx * l_dot) * inv_l[i];
+            let sdy = (pd[1][i] - sy * l_dot) * inv_l[i];
+            let sdz = (pd[2][i] - s_z * l_dot) * inv_l[i];
+            let sp = sx * pdd[0][i] + sy * pdd[1][i] + s_z * pdd[2][i];
+            let qx = pdd[0][i] - sx * sp;
+            let qy = pdd[1][i] - sy * sp;
+            let qz = pdd[2][i] - s_z * sp;
+            let two_l_dot = l_dot + l_dot;
+            let gamma = ec * mc * kc + mr * er * (kr - one);
+            let mkr = mr * kr;
+            let ms = mr * er * (sdx * sdx + sdy * sdy + sdz * sdz);
+            let gi = gamma * inv_l[i];
+            f[0][i] = (qx - sdx * two_l_dot) * gi - qx * mkr + sx * ms;
+            f[1][i] = (qy - sdy * two_l_dot) * gi - qy * mkr + sy * ms;
+            f[2][i] = (qz - sdz * two_l_dot) * gi - qz * mkr + s_z * ms;
+            let cg = grav * (mc * ec - mr * er) * inv_l[i];
+            grad[0][i] = -(sx * s_z) * cg;
+            grad[1][i] = -(sy * s_z) * cg;
+            grad[2][i] = (one - s_z * s_z) * cg;
+        }
+        // Per end point: the rods' m_r P_dd and m_r g e_z of both legs, then
+        // A_P^T (.) and M += A_P^T A_P total - sum beta js js^T.
+        for e in 0..2 {
+            let (i, j) = (2 * e, 2 * e + 1);
+            let two_mr = mr + mr;
+            let fe = [
+                pdd[0][i] * two_mr + f[0][i] + f[0][j],
+                pdd[1][i] * two_mr + f[1][i] + f[1][j],
+                pdd[2][i] * two_mr + f[2][i] + f[2][j],
+            ];
+            let ge = [
+                grad[0][i] + grad[0][j],
+                grad[1][i] + grad[1][j],
+                grad[2][i] + grad[2][j] + two_mr * grav,
+            ];
+            let at = |x: &[T; 3]| {
+                Vector3::new(
+                    a0[0][i] * x[0] + a0[1][i] * x[1] + a0[2][i] * x[2],
+                    a1[0][i] * x[0] + a1[1][i] * x[1] + a1[2][i] * x[2],
+                    -py[i] * x[0] + px[i] * x[1],
+                )
+            };
+            *v += at(&fe);
+            *g += at(&ge);
+            let tot = total[i] + total[j];
+            let (b0, b1, b2) = (
+                [a0[0][i], a0[1][i], a0[2][i]],
+                [a1[0][i], a1[1][i], a1[2][i]],
+                [-py[i], px[i]],
+            );
+            let gram = [
+                b0[0] * b0[0] + b0[1] * b0[1] + b0[2] * b0[2],
+                b0[0] * b1[0] + b0[1] * b1[1] + b0[2] * b1[2],
+                b0[0] * b2[0] + b0[1] * b2[1],
+                b1[0] * b1[0] + b1[1] * b1[1] + b1[2] * b1[2],
+                b1[0] * b2[0] + b1[1] * b2[1],
+                b2[0] * b2[0] + b2[1] * b2[1],
+            ];
+            for k in 0..6 {
+                mu[k] += gram[k] * tot - (rank1[k][i] + rank1[k][j]);
+            }
+        }
+        j_theta
+    }
+
+    /// The matrix form of [`Dynamics::terms`] as first written (nalgebra
+    /// products with the full E, W and A_P): the reference the
+    /// entry-by-entry form is tested against.
+    #[cfg(test)]
+    fn terms_matrix_form(&self, state: &JointState<T>) -> DynamicTerms<T> {
         let th = &state.theta;
         let td = state.theta_dot;
         let (sx, cx) = th.x.sin_cos();
@@ -799,5 +1022,42 @@ mod tests {
         let lp2 = 0.25 * 0.25;
         let want = Matrix3::from_diagonal(&Vector3::new(1e-3 + lp2, 1e-3 + lp2, 1.5e-3));
         assert!((m - want).norm() < 1e-15, "{m}");
+    }
+
+    #[test]
+    fn entry_form_of_terms_equals_the_matrix_form() {
+        // Same formulas, different rounding: agreement to round-off over
+        // random states beyond the workspace (angles up to 1.2 rad, so the
+        // sin/cos fallback path is covered too), with and without legs.
+        let g = Geometry::<f64>::default();
+        let mut next = crate::learned::test_uniform(5);
+        for p in [
+            DynamicsParams::default(),
+            DynamicsParams::default().platform_only(),
+        ] {
+            let d = Dynamics::new(g, &p).unwrap();
+            for _ in 0..2000 {
+                let state = JointState {
+                    theta: Vector3::new(next(), next(), next()) * 1.2,
+                    theta_dot: Vector3::new(next(), next(), next()) * 5.0,
+                };
+                let (a, b) = (d.terms(&state), d.terms_matrix_form(&state));
+                let close = |x: f64, y: f64, scale: f64| (x - y).abs() <= 1e-13 * scale;
+                let sm = b.m.norm();
+                let sv = b.v.norm().max(1e-3);
+                let sg = b.g.norm().max(1e-3);
+                for i in 0..9 {
+                    assert!(close(a.m[i], b.m[i], sm), "M {state:?}");
+                }
+                for i in 0..3 {
+                    assert!(close(a.v[i], b.v[i], sv), "V {state:?}");
+                    assert!(close(a.g[i], b.g[i], sg), "G {state:?}");
+                }
+                for i in 0..12 {
+                    assert!(close(a.j_theta[i], b.j_theta[i], 1.0), "J {state:?}");
+                }
+                assert_eq!(a.m, a.m.transpose());
+            }
+        }
     }
 }

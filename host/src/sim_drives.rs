@@ -199,6 +199,9 @@ pub struct SimReport {
     pub decode_errors: u64,
     /// Drive-steps spent holding (one per drive per plant step).
     pub hold_ticks: u64,
+    /// Setpoints the drives dropped because the SYNC stopped (their
+    /// `0x1006` watchdog), summed over the drives.
+    pub sync_losses: u64,
     /// Final leg lengths.
     pub lengths: [f64; 4],
     /// Setpoints dropped because the SYNC stopped (the drives' SYNC
@@ -354,6 +357,14 @@ impl DriveBank {
     /// The leg lengths last read (m).
     pub(crate) fn lengths(&self) -> [f64; 4] {
         self.s.lengths
+    }
+
+    /// Setpoints dropped by the drives' SYNC watchdog, summed.
+    pub(crate) fn sync_losses(&self) -> u64 {
+        self.drives
+            .iter()
+            .map(|d| u64::from(d.node.sync_losses()))
+            .sum()
     }
 }
 

@@ -274,12 +274,13 @@ pub fn sim(
     write_out(
         out,
         &format!(
-            "sim: {:.1} s, {} frames in, {} out, {} decode errors; {} plant steps, max lag {:.1} ms, \
-             slipped {:.3} s ({} times); final angles {:.4} {:.4} {:.4} rad\n",
+            "sim: {:.1} s, {} frames in, {} out, {} decode errors, {} SYNC-loss holds; {} plant steps, \
+             max lag {:.1} ms, slipped {:.3} s ({} times); final angles {:.4} {:.4} {:.4} rad\n",
             r.seconds,
             r.frames_in,
             r.frames_out,
             r.decode_errors,
+            r.sync_losses,
             r.steps,
             r.max_lag_s * 1e3,
             r.slipped_s,
