@@ -26,9 +26,10 @@
 //!   and every signal in its range, decoded by the tests' own DBC decoder
 //!   (`shoulder_tests::dbc`, over the `can-dbc` parse, not the core's
 //!   codec); by the DBC's values the SYNC counters run 1, 2, .., 240, 1, ..
-//!   without a gap (no frame lost by the kernel, vcan or candump) and a
-//!   feedback frame's counter echo is decoded (the count of echoes logged
-//!   after the next SYNC is reported, see below);
+//!   without a gap (no frame lost by the kernel, vcan or candump); no
+//!   feedback is logged before the SYNC it echoes, and no more are logged
+//!   after the next SYNC than the master counted late (candump listens on
+//!   `any`, which makes the log's order causal: docs/vcan-vm.md);
 //!   the frames also decode through the core's decoder, which the bring-up
 //!   checks below use;
 //! - the log's SYNC count is the cycle count the rate and the trajectory's
@@ -300,7 +301,10 @@ fn sim_and_run_as_two_processes_over_vcan() {
         "{stale_echoes} feedback frames logged after the next SYNC ({early_echoes} before \
          their own); master: {missed} missed cycles, {late} late feedback"
     );
-    assert_eq!(early_echoes, 0, "feedback logged before the SYNC it answers");
+    assert_eq!(
+        early_echoes, 0,
+        "feedback logged before the SYNC it answers"
+    );
     assert!(
         stale_echoes <= late,
         "{stale_echoes} feedback frames logged after the next SYNC, {late} late for the master"
