@@ -204,9 +204,6 @@ pub struct SimReport {
     pub sync_losses: u64,
     /// Final leg lengths.
     pub lengths: [f64; 4],
-    /// Setpoints dropped because the SYNC stopped (the drives' SYNC
-    /// watchdog, object 0x1006), summed over the four drives.
-    pub sync_losses: u64,
 }
 
 struct Drive {
@@ -344,14 +341,6 @@ impl DriveBank {
             }
         }
         Ok(())
-    }
-
-    /// Setpoints the drives dropped because the SYNC stopped, summed.
-    pub(crate) fn sync_losses(&self) -> u64 {
-        self.drives
-            .iter()
-            .map(|d| u64::from(d.node.sync_losses()))
-            .sum()
     }
 
     /// The leg lengths last read (m).
