@@ -249,7 +249,10 @@ pub fn shoulder(
     let legs = PlantLegs::new(model.dynamics, model.plant, start).map_err(HostError::Other)?;
     let drives = bus.endpoint();
     let master = bus.endpoint();
-    LockstepBus::new(master, drives, legs, config)
+    let lb = LockstepBus::new(master, drives, legs, config)?;
+    // A capture on this bus is stamped in simulated time (deterministic).
+    bus.stamp_with(lb.clock());
+    Ok(lb)
 }
 
 #[cfg(test)]

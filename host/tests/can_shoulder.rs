@@ -88,7 +88,8 @@ fn two_lockstep_runs_give_identical_output() {
     let dir = std::env::temp_dir().join(format!("shoulder-lockstep-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let run = |name: &str| {
-        let csv = dir.join(name);
+        let csv = dir.join(format!("{name}.csv"));
+        let log = dir.join(format!("{name}.log"));
         let out = std::process::Command::new(exe)
             .args([
                 "--iface",
@@ -101,6 +102,8 @@ fn two_lockstep_runs_give_identical_output() {
             ])
             .arg("--csv")
             .arg(&csv)
+            .arg("--capture")
+            .arg(&log)
             .output()
             .unwrap();
         assert!(
@@ -109,15 +112,36 @@ fn two_lockstep_runs_give_identical_output() {
             String::from_utf8_lossy(&out.stderr)
         );
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-        (std::fs::read(&csv).unwrap(), v)
+        (
+            std::fs::read(&csv).unwrap(),
+            std::fs::read_to_string(&log).unwrap(),
+            v,
+        )
     };
-    let (a, va) = run("a.csv");
-    let (b, vb) = run("b.csv");
+    let (a, log_a, va) = run("a");
+    let (b, log_b, vb) = run("b");
     let _ = std::fs::remove_dir_all(&dir);
     // 4250 cycles and a header.
     assert_eq!(a.iter().filter(|&&c| c == b'\n').count(), 4251);
     assert!(a == b, "the two CSV files differ");
     assert_eq!(va, vb);
+    // The captures (candump -L) are the same file, stamped in simulated
+    // time: the first frame at 0, the last within the run's span (bring-up,
+    // 8.5 s of trajectory, stop), not at a wall-clock epoch.
+    assert!(log_a == log_b, "the two captures differ");
+    let stamp = |line: &str| -> f64 {
+        line.trim_start_matches('(')
+            .split(')')
+            .next()
+            .and_then(|t| t.parse().ok())
+            .expect("a candump -L time stamp")
+    };
+    let lines: Vec<&str> = log_a.lines().collect();
+    assert!(lines.len() > 4 * 4250, "{} frames", lines.len());
+    let (first, last) = (stamp(lines[0]), stamp(lines[lines.len() - 1]));
+    assert!(first < 0.01, "first frame at {first} s");
+    assert!((8.5..10.0).contains(&last), "last frame at {last} s");
+    assert_eq!(va["captured_frames"].as_u64(), Some(lines.len() as u64));
     assert_eq!(va["lockstep"], true);
     assert_eq!(va["missed_cycles"], 0);
 }

@@ -25,6 +25,18 @@ struct Shared {
     ports: Vec<Port>,
     next_id: usize,
     frames: u64,
+    /// Stamps frames in simulated time when set (lockstep); else the wall
+    /// clock.
+    clock: Option<crate::rt::SimClock>,
+}
+
+impl Shared {
+    fn time(&self) -> Duration {
+        match &self.clock {
+            Some(c) => Duration::from_secs_f64(c.now_s().max(0.0)),
+            None => now(),
+        }
+    }
 }
 
 /// A virtual bus; clone it to hand it to other threads.
@@ -73,11 +85,18 @@ impl VirtualBus {
         }
     }
 
+    /// Stamps every frame and error frame from now on with `clock`'s
+    /// simulated time instead of the wall clock, so that a capture of a
+    /// lockstep run is the same file every run.
+    pub fn stamp_with(&self, clock: crate::rt::SimClock) {
+        self.lock().clock = Some(clock);
+    }
+
     /// Delivers an error frame with `condition` to every endpoint; bus-off
     /// also stops every endpoint from sending.
     pub fn inject(&self, condition: BusCondition) {
-        let t = now();
         let mut s = self.lock();
+        let t = s.time();
         for p in &mut s.ports {
             if condition == BusCondition::BusOff {
                 p.bus_off = true;
@@ -88,8 +107,8 @@ impl VirtualBus {
 
     /// Ends bus-off on every endpoint (reports [`BusCondition::Restarted`]).
     pub fn restart(&self) {
-        let t = now();
         let mut s = self.lock();
+        let t = s.time();
         for p in &mut s.ports {
             p.bus_off = false;
             let _ = p.tx.send(Received::Error(t, BusCondition::Restarted));
@@ -111,8 +130,8 @@ impl Drop for VirtualEndpoint {
 
 impl Transport for VirtualEndpoint {
     fn send(&mut self, frame: &CanFrame) -> Result<(), BusError> {
-        let t = now();
         let mut s = self.bus.lock();
+        let t = s.time();
         if s.ports.iter().any(|p| p.id == self.id && p.bus_off) {
             return Err(BusError::BusOff {
                 iface: self.name.clone(),
