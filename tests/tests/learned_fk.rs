@@ -402,6 +402,32 @@ fn cli_train_eval_export_and_engine() {
     assert!(e.contains("different geometry"), "{e}");
     assert!(cli(&["fk", "train", "--model", "mlp", "--hidden", "0", "--out", m]).is_err());
     assert!(cli(&["fk", "train", "--model", "rbf", "--spread", "x", "--out", m]).is_err());
+    let e = cli(&[
+        "fk",
+        "train",
+        "--model",
+        "pnn",
+        "--pnn-screen",
+        "79",
+        "--out",
+        m,
+    ])
+    .unwrap_err();
+    assert!(
+        e.contains("--pnn-screen") && e.contains("at least 80"),
+        "{e}"
+    );
+    assert!(cli(&[
+        "fk",
+        "train",
+        "--model",
+        "pnn",
+        "--pnn-screen",
+        "-1",
+        "--out",
+        m
+    ])
+    .is_err());
 }
 
 #[test]

@@ -164,7 +164,8 @@ pub struct TrainArgs {
     pub pnn_inputs: PnnInputsArg,
     /// PNN: fit every candidate PD on this many training samples first and
     /// refit only the best 2 x rempd on all of them (faster; default: every
-    /// candidate on all samples, as in the paper).
+    /// candidate on all samples, as in the paper). At least 80; as many as
+    /// the training samples or more means no screening.
     #[arg(long, value_name = "SAMPLES")]
     pub pnn_screen: Option<usize>,
     /// ANFIS: hybrid-learning epochs (the paper: 2).
@@ -184,6 +185,11 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
 }
+
+/// Fewest screening samples `--pnn-screen` takes: 4 per coefficient of the
+/// largest PD (the trainer does not screen below 4 per coefficient of the
+/// PD at hand, so fewer would silently mean no screening).
+pub const PNN_SCREEN_MIN: usize = 80;
 
 /// PNN network inputs (CLI form of [`PnnInputs`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -296,6 +302,17 @@ impl TrainArgs {
                         "--layers/--keep",
                         "numl must be 1..=25 and rempd 2..=15",
                     ));
+                }
+                if let Some(n) = self.pnn_screen {
+                    if n < PNN_SCREEN_MIN {
+                        return Err(HostError::arg(
+                            "--pnn-screen",
+                            format!(
+                                "{n} samples cannot fit a PD: at least {PNN_SCREEN_MIN} \
+                                 (4 x the 20 terms of a tricubic)"
+                            ),
+                        ));
+                    }
                 }
                 Learner::Pnn(PnnConfig {
                     schedule: self.pd.schedule(),
