@@ -6,7 +6,7 @@
 
 use shoulder_core::learned::fixed::{self, FixedLearnedFk, FixedNetwork};
 use shoulder_core::learned::fixed_anfis;
-use shoulder_core::learned::pnn::{eval_nodes, eval_nodes_on};
+use shoulder_core::learned::pnn::eval_nodes_on;
 use shoulder_core::learned::{LearnedFk, LearnedStatus, Network};
 use shoulder_core::LegLengths;
 use shoulder_host::cli::fk_fixed;
@@ -118,23 +118,9 @@ fn pnn_trains_round_trips_and_runs_in_f32() {
         23,
     );
     assert!(f.test.all.mse.sqrt() < 0.05, "{:?}", f.test.all);
-    // f32 through the core's node evaluator against the host's f64.
-    let nets32 = f.model.to_core_pnn::<f32>().expect("pnn");
-    let mut worst = 0.0f64;
-    for s in &f.data.test {
-        let (host, status) = f.model.predict(&s.lengths);
-        if status != LearnedStatus::Ok {
-            continue;
-        }
-        let x = f.model.input.normalize(&s.lengths);
-        let x32 = [x[0] as f32, x[1] as f32, x[2] as f32, x[3] as f32];
-        for k in 0..3 {
-            let mut scratch = vec![0.0f32; nets32[k].len()];
-            let y = eval_nodes(&nets32[k], &x32, &mut scratch) as f64;
-            let theta = f.model.output.center[k] + f.model.output.half_range[k] * y;
-            worst = worst.max((theta - host[k]).abs());
-        }
-    }
+    // f32 through the core's node evaluator against the host's f64 (no
+    // engineered inputs: the network inputs are the lengths alone).
+    let worst = pnn_f32_vs_f64(&f);
     assert!(worst < 2e-5, "pnn f32 vs f64 {worst:e}");
     // Model file round trip.
     let bytes = file::to_bytes(&f.model).expect("serialises");
@@ -519,7 +505,7 @@ fn assert_features_are_affine_in(
     }
 }
 
-/// Worst |f32 - f64| over the test set of a PNN with engineered inputs:
+/// Worst |f32 - f64| over the test set of a PNN (with or without engineered inputs):
 /// the core's f32 node evaluator (lengths then features) against the
 /// host's f64 prediction.
 fn pnn_f32_vs_f64(f: &Fitted) -> f64 {
