@@ -279,12 +279,11 @@ fn fit_pd(kind: PdKind, cols: [&[f64]; 3], y: &[f64]) -> Option<[f64; PD_TERMS]>
     c.iter().all(|v| v.is_finite()).then_some(c)
 }
 
+/// The PD's clamped outputs, by the core's own evaluation
+/// ([`PdKind::evaluate`]), so selection sees what inference will compute.
 fn eval_pd(kind: PdKind, c: &[f64; PD_TERMS], cols: [&[f64]; 3]) -> Vec<f64> {
     (0..cols[0].len())
-        .map(|n| {
-            let m = kind.monomials_of([cols[0][n], cols[1][n], cols[2][n]]);
-            clamp(m.iter().zip(c).map(|(m, c)| m * c).sum())
-        })
+        .map(|n| clamp(kind.evaluate(c, [cols[0][n], cols[1][n], cols[2][n]])))
         .collect()
 }
 
