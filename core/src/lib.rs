@@ -47,10 +47,8 @@ pub mod learned;
 pub mod mcu_cycle;
 pub mod noise;
 pub mod plant;
-pub mod protocol;
 pub mod real;
 pub mod robust;
-pub mod safety;
 pub mod trajectory;
 mod trig;
 

@@ -1,5 +1,5 @@
 //! The firmware's controller as the controller node on a CAN bus
-//! (`firmware-sim can`): the core's [`Master`](shoulder_core::protocol::master::Master)
+//! (`firmware-sim can`): the core's [`Master`](shoulder_canopen::master::Master)
 //! (bring-up, SYNC, setpoints, safe stop; run by the host's real-time loop
 //! [`shoulder_host::master_loop::run_loop`]) around the same
 //! [`Controller`] in the same scalar as `firmware-sim run`

@@ -15,11 +15,11 @@
 
 use embedded_can::{ExtendedId, Frame, StandardId};
 use libfuzzer_sys::fuzz_target;
-use shoulder_core::protocol::drive::{
+use shoulder_canopen::drive::{
     DriveCommand, DriveConfig, DriveNode, DriveSample, DriveState,
 };
-use shoulder_core::protocol::master::{Master, MasterConfig, Phase};
-use shoulder_core::protocol::{CanFrame, Message, NodeId};
+use shoulder_canopen::master::{Master, MasterConfig, Phase};
+use shoulder_canopen::{CanFrame, Message, NodeId};
 use std::collections::VecDeque;
 
 /// Frames queued on the bus, at most (a flood is dropped at the tail).

@@ -5,7 +5,7 @@
 
 use embedded_can::{ExtendedId, Frame, Id, StandardId};
 use libfuzzer_sys::fuzz_target;
-use shoulder_core::protocol::{CanFrame, Message};
+use shoulder_canopen::{CanFrame, Message};
 
 fuzz_target!(|data: &[u8]| {
     // Byte 0: flags (bit 0 extended, bit 1 remote), bytes 1..5: id,

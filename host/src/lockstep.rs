@@ -33,7 +33,7 @@ use crate::params::Params;
 use crate::rt::{ManualClock, SimClock};
 use crate::shoulder_bus::{PlantLegs, ShoulderModel};
 use crate::sim_drives::{DriveBank, Legs, SimConfig, SimReport};
-use shoulder_core::protocol::CanFrame;
+use shoulder_canopen::CanFrame;
 use std::time::Duration;
 
 /// The master's side of a lockstep run: its bus endpoint, and the simulated
@@ -258,7 +258,7 @@ pub fn shoulder(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shoulder_core::protocol::master::{Master, MasterConfig, Phase};
+    use shoulder_canopen::master::{Master, MasterConfig, Phase};
 
     /// A plant that stays where it is.
     struct Still;

@@ -20,16 +20,16 @@
 //! last ones sent to the controller's hold forces
 //! ([`CycleController::hold_forces`], the gravity hold) in two cycles, then
 //! NMT stop (the drives hold), at most
-//! [`SAFE_STOP_CYCLES`](shoulder_core::safety::SAFE_STOP_CYCLES) + 1 cycles after the
+//! [`SAFE_STOP_CYCLES`](shoulder_canopen::supervision::SAFE_STOP_CYCLES) + 1 cycles after the
 //! cycle of detection. The master also stops at the end of the run.
 
 use crate::can::{BusCondition, BusError, Received, Transport};
 use crate::error::{HostError, Result};
 use crate::rt::SimClock;
-use shoulder_core::protocol::master::{BusState, Master, MasterConfig, MasterFault, Phase};
-use shoulder_core::protocol::pdo;
-use shoulder_core::protocol::CanFrame;
-use shoulder_core::safety::{ControlFault, SafeAction, SafeStop};
+use shoulder_canopen::master::{BusState, Master, MasterConfig, MasterFault, Phase};
+use shoulder_canopen::pdo;
+use shoulder_canopen::supervision::{ControlFault, SafeAction, SafeStop};
+use shoulder_canopen::CanFrame;
 use std::time::Duration;
 
 /// What the control loop computes each cycle.
@@ -197,7 +197,7 @@ pub struct LoopReport {
     /// Non-finite setpoints the controller asked for (none was sent).
     pub nan_refused: u64,
     /// The master's counters at the end.
-    pub master_stats: shoulder_core::protocol::master::MasterStats,
+    pub master_stats: shoulder_canopen::master::MasterStats,
 }
 
 impl LoopReport {
@@ -227,7 +227,7 @@ fn fault_text(f: &MasterFault) -> String {
             node.get(),
             address.index,
             address.sub,
-            shoulder_core::protocol::sdo::abort::describe(*code)
+            shoulder_canopen::sdo::abort::describe(*code)
         ),
         MasterFault::SdoTimeout { node, address } => format!(
             "drive {} did not answer SDO 0x{:04X}:{:02X}",

@@ -420,8 +420,8 @@ impl Params {
 /// fit the feedback position signal of the CAN layout (0 to 1.048575 m): a
 /// geometry beyond it is not a machine this bus can run.
 fn check_leg_range(g: &Geometry<f64>) -> std::result::Result<(), String> {
+    use shoulder_canopen::pdo::{POSITION_FACTOR_M, POSITION_RAW_MAX};
     use shoulder_core::kinematics::{inverse_kinematics, Pose};
-    use shoulder_core::protocol::pdo::{POSITION_FACTOR_M, POSITION_RAW_MAX};
     let max = POSITION_RAW_MAX as f64 * POSITION_FACTOR_M;
     let w = g.workspace_limit();
     let mut poses = vec![Pose::home()];

@@ -6,9 +6,9 @@ use crate::master_loop::CycleController;
 use crate::params::Params;
 use crate::sim_drives::Legs;
 use nalgebra::Vector3;
+use shoulder_canopen::supervision::{ControlFault, LegRateCheck};
 use shoulder_core::control::{ControlLaw, Controller, ControllerParams, FkMethod};
 use shoulder_core::fk::FkStatus;
-use shoulder_core::safety::{ControlFault, LegRateCheck};
 
 /// The fastest a leg of this machine can move (m/s): a reading that
 /// changes faster is a sensor fault ([`LegRateCheck`]). The sample

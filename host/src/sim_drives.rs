@@ -10,8 +10,8 @@
 use crate::can::{Received, Transport};
 use crate::error::{HostError, Result};
 use crate::rt::SimClock;
-use shoulder_core::protocol::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample};
-use shoulder_core::protocol::{CanFrame, NodeId};
+use shoulder_canopen::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample};
+use shoulder_canopen::{CanFrame, NodeId};
 use std::time::{Duration, Instant};
 
 /// The mechanics the drives act on.

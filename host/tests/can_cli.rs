@@ -2,7 +2,7 @@
 //! binary runs the same functions over SocketCAN), and the binary's errors
 //! on this machine, whose kernel has no CAN.
 
-use shoulder_core::protocol::CanFrame;
+use shoulder_canopen::CanFrame;
 use shoulder_host::can::candump::{format_frame, parse_log};
 use shoulder_host::can::virtual_bus::VirtualBus;
 use shoulder_host::can::{Received, Transport};
@@ -140,10 +140,7 @@ fn scan_finds_four_drives_with_their_identity() {
     for (i, n) in nodes.iter().enumerate() {
         assert_eq!(n.node.get() as usize, i + 1);
         assert_eq!(n.state.name(), "pre-operational");
-        assert_eq!(
-            n.identity[0],
-            Some(shoulder_core::protocol::drive::SIM_VENDOR_ID)
-        );
+        assert_eq!(n.identity[0], Some(shoulder_canopen::drive::SIM_VENDOR_ID));
         assert_eq!(n.identity[3], Some(1001 + i as u32));
     }
 }

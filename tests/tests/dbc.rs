@@ -9,14 +9,14 @@
 use can_dbc::{Dbc, Message as DbcMessage, MessageId, ValueType};
 use embedded_can::Frame;
 use rand::Rng;
-use shoulder_core::protocol::cob_id::{self, CobId};
-use shoulder_core::protocol::emcy::Emcy;
-use shoulder_core::protocol::heartbeat::Heartbeat;
-use shoulder_core::protocol::nmt::{Nmt, NmtCommand, NmtState};
-use shoulder_core::protocol::pdo::{self, Feedback, RawSetpoints};
-use shoulder_core::protocol::sdo::{ObjectAddress, SdoData, SdoRequest, SdoResponse};
-use shoulder_core::protocol::sync::Sync;
-use shoulder_core::protocol::{CanFrame, DecodeError, Malformed, Message, NodeId, MASTER_NODE_ID};
+use shoulder_canopen::cob_id::{self, CobId};
+use shoulder_canopen::emcy::Emcy;
+use shoulder_canopen::heartbeat::Heartbeat;
+use shoulder_canopen::nmt::{Nmt, NmtCommand, NmtState};
+use shoulder_canopen::pdo::{self, Feedback, RawSetpoints};
+use shoulder_canopen::sdo::{ObjectAddress, SdoData, SdoRequest, SdoResponse};
+use shoulder_canopen::sync::Sync;
+use shoulder_canopen::{CanFrame, DecodeError, Malformed, Message, NodeId, MASTER_NODE_ID};
 use shoulder_tests::dbc::{unpack, unpack_raw};
 use shoulder_tests::rng;
 

@@ -15,17 +15,15 @@
 
 use embedded_can::{ExtendedId, Frame, StandardId};
 use proptest::prelude::*;
-use shoulder_core::protocol::drive::{
-    DriveCommand, DriveConfig, DriveNode, DriveSample, DriveState,
-};
-use shoulder_core::protocol::emcy::Emcy;
-use shoulder_core::protocol::heartbeat::{Heartbeat, HeartbeatConsumer, Liveness};
-use shoulder_core::protocol::master::{Master, MasterConfig, Phase};
-use shoulder_core::protocol::nmt::{Nmt, NmtCommand, NmtState};
-use shoulder_core::protocol::pdo::{Feedback, RawSetpoints, FORCE_RAW_MAX, POSITION_RAW_MAX};
-use shoulder_core::protocol::sdo::{ObjectAddress, SdoData, SdoRequest, SdoResponse};
-use shoulder_core::protocol::sync::Sync;
-use shoulder_core::protocol::{CanFrame, Message, NodeId};
+use shoulder_canopen::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample, DriveState};
+use shoulder_canopen::emcy::Emcy;
+use shoulder_canopen::heartbeat::{Heartbeat, HeartbeatConsumer, Liveness};
+use shoulder_canopen::master::{Master, MasterConfig, Phase};
+use shoulder_canopen::nmt::{Nmt, NmtCommand, NmtState};
+use shoulder_canopen::pdo::{Feedback, RawSetpoints, FORCE_RAW_MAX, POSITION_RAW_MAX};
+use shoulder_canopen::sdo::{ObjectAddress, SdoData, SdoRequest, SdoResponse};
+use shoulder_canopen::sync::Sync;
+use shoulder_canopen::{CanFrame, Message, NodeId};
 use std::collections::VecDeque;
 
 fn node_id() -> impl Strategy<Value = NodeId> {

@@ -4,8 +4,8 @@
 
 use embedded_can::Frame;
 use proptest::prelude::*;
-use shoulder_core::protocol::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample};
-use shoulder_core::protocol::{CanFrame, Message, NodeId};
+use shoulder_canopen::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample};
+use shoulder_canopen::{CanFrame, Message, NodeId};
 
 fn frame() -> impl Strategy<Value = CanFrame> {
     (0u16..0x800, proptest::collection::vec(any::<u8>(), 0..=8))

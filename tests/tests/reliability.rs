@@ -6,12 +6,12 @@
 
 use nalgebra::Vector3;
 use proptest::prelude::*;
+use shoulder_canopen::master::{Master, MasterConfig};
+use shoulder_canopen::pdo::RawSetpoints;
+use shoulder_canopen::CanFrame;
 use shoulder_core::control::{ControlLaw, Controller, ControllerParams, FkMethod};
 use shoulder_core::dynamics::{Dynamics, DynamicsParams};
 use shoulder_core::kinematics::{self, Pose};
-use shoulder_core::protocol::master::{Master, MasterConfig};
-use shoulder_core::protocol::pdo::RawSetpoints;
-use shoulder_core::protocol::CanFrame;
 use shoulder_core::trajectory::DesiredState;
 use shoulder_core::Geometry;
 

@@ -27,11 +27,11 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use shoulder_core::protocol::drive::{DriveConfig, DriveNode, DriveSample};
-use shoulder_core::protocol::master::MasterConfig;
-use shoulder_core::protocol::message::Message;
-use shoulder_core::protocol::{CanFrame, NodeId};
-use shoulder_core::safety::SAFE_STOP_CYCLES;
+use shoulder_canopen::drive::{DriveConfig, DriveNode, DriveSample};
+use shoulder_canopen::master::MasterConfig;
+use shoulder_canopen::message::Message;
+use shoulder_canopen::supervision::SAFE_STOP_CYCLES;
+use shoulder_canopen::{CanFrame, NodeId};
 use shoulder_host::can::socketcan_bus::SocketCanBus;
 use shoulder_host::can::{Received, Transport};
 use shoulder_host::master_loop::{run_loop, CycleController, LoopConfig, LoopReport};
@@ -206,7 +206,7 @@ fn check_safe_state(r: &LoopReport, log: &[(u64, Message)]) {
     }
     assert!(log.iter().any(|(_, m)| matches!(
         m,
-        Message::Nmt(n) if n.command == shoulder_core::protocol::nmt::NmtCommand::Stop
+        Message::Nmt(n) if n.command == shoulder_canopen::nmt::NmtCommand::Stop
     )));
 }
 

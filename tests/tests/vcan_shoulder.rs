@@ -45,8 +45,8 @@ use std::io::{BufRead, BufReader, Read};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use shoulder_core::protocol::message::Message;
-use shoulder_core::protocol::nmt::{NmtCommand, NmtState};
+use shoulder_canopen::message::Message;
+use shoulder_canopen::nmt::{NmtCommand, NmtState};
 use shoulder_tests::candump::LogRecord;
 use shoulder_tests::dbc;
 use shoulder_tests::vcan::{to_socketcan, workspace_bin, Candump, Vcan};

@@ -8,7 +8,7 @@
 
 use super::TimedFrame;
 use embedded_can::{ExtendedId, Frame, Id, StandardId};
-use shoulder_core::protocol::CanFrame;
+use shoulder_canopen::CanFrame;
 use std::fmt::Write as _;
 use std::time::Duration;
 

@@ -3,11 +3,11 @@
 //! `can/shoulder.dbc`).
 
 use super::candump::format_frame;
-use shoulder_core::protocol::emcy::Emcy;
-use shoulder_core::protocol::nmt::NmtCommand;
-use shoulder_core::protocol::pdo::status;
-use shoulder_core::protocol::sdo::{abort, SdoRequest, SdoResponse};
-use shoulder_core::protocol::{CanFrame, Message};
+use shoulder_canopen::emcy::Emcy;
+use shoulder_canopen::nmt::NmtCommand;
+use shoulder_canopen::pdo::status;
+use shoulder_canopen::sdo::{abort, SdoRequest, SdoResponse};
+use shoulder_canopen::{CanFrame, Message};
 
 fn status_text(s: u8) -> String {
     let mut parts = Vec::new();

@@ -9,7 +9,7 @@
 //! cycle to which. The cycle is counted from the SYNC frames the wrapper
 //! sees (sent on the master's side, received on the drives' side), so cycle
 //! `k` is the one started by the `k`-th SYNC, the same numbering as
-//! [`shoulder_core::protocol::master::MasterStats::syncs`]. Random choices
+//! [`shoulder_canopen::master::MasterStats::syncs`]. Random choices
 //! (bit flips, noise) come from a seeded generator: a scenario is
 //! deterministic up to the real-time scheduling of the threads, and fully
 //! deterministic in lockstep (`crate::lockstep`, the wrapper's delays then
@@ -19,8 +19,8 @@ use super::{BusCondition, BusError, Filter, Received, TimedFrame, Transport};
 use crate::rt::SimClock;
 use crate::sim_drives::Legs;
 use embedded_can::Frame;
+use shoulder_canopen::CanFrame;
 use shoulder_core::noise::NoiseRng;
-use shoulder_core::protocol::CanFrame;
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;

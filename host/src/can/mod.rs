@@ -11,7 +11,7 @@ pub mod socketcan_bus;
 pub mod stats;
 pub mod virtual_bus;
 
-use shoulder_core::protocol::CanFrame;
+use shoulder_canopen::CanFrame;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 /// The interface name that selects the in-process virtual bus.

@@ -14,7 +14,7 @@
 //! machine and CI) fails at [`SocketCanBus::open`] with a clear error.
 
 use super::{BusCondition, BusError, Filter, Received, TimedFrame, Transport};
-use shoulder_core::protocol::CanFrame;
+use shoulder_canopen::CanFrame;
 use socketcan::errors::ControllerProblem;
 use socketcan::{CanError, CanFilter, CanSocket, Socket, SocketOptions};
 use std::io::ErrorKind;

@@ -4,9 +4,9 @@
 
 use super::TimedFrame;
 use embedded_can::Frame;
-use shoulder_core::protocol::busload::frame_bits_exact;
-use shoulder_core::protocol::sync::SyncCounter;
-use shoulder_core::protocol::{Message, MASTER_NODE_ID};
+use shoulder_canopen::busload::frame_bits_exact;
+use shoulder_canopen::sync::SyncCounter;
+use shoulder_canopen::{Message, MASTER_NODE_ID};
 use std::collections::BTreeMap;
 use std::time::Duration;
 

@@ -7,7 +7,7 @@
 //! put bus-off refuses to send until [`VirtualBus::restart`].
 
 use super::{now, BusCondition, BusError, Filter, Received, TimedFrame, Transport};
-use shoulder_core::protocol::CanFrame;
+use shoulder_canopen::CanFrame;
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;

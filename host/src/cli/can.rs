@@ -18,11 +18,11 @@ use crate::can::{now, BusCondition, Filter, Received, TimedFrame, Transport};
 use crate::error::{HostError, Result};
 use clap::Args;
 use serde_json::json;
-use shoulder_core::protocol::cob_id::{CobId, HEARTBEAT_BASE, SDO_TX_BASE};
-use shoulder_core::protocol::heartbeat::Heartbeat;
-use shoulder_core::protocol::nmt::NmtState;
-use shoulder_core::protocol::sdo::{object, ObjectAddress, SdoRequest, SdoResponse};
-use shoulder_core::protocol::{CanFrame, Message, NodeId};
+use shoulder_canopen::cob_id::{CobId, HEARTBEAT_BASE, SDO_TX_BASE};
+use shoulder_canopen::heartbeat::Heartbeat;
+use shoulder_canopen::nmt::NmtState;
+use shoulder_canopen::sdo::{object, ObjectAddress, SdoRequest, SdoResponse};
+use shoulder_canopen::{CanFrame, Message, NodeId};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::PathBuf;
@@ -453,7 +453,7 @@ pub struct BusloadArgs {
 
 /// The computed worst-case bus load of the layout and of the naive one.
 pub fn busload(args: &BusloadArgs, json: bool, out: &mut dyn Write) -> Result<()> {
-    use shoulder_core::protocol::busload::{
+    use shoulder_canopen::busload::{
         frame_bits_worst, layout_frames, naive_frames, worst_case_load,
     };
     if !(args.rate.is_finite() && args.rate > 0.0) {

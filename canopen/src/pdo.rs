@@ -30,7 +30,7 @@
 use super::cob_id::{DRIVES, RPDO_SETPOINTS, TPDO1_BASE};
 use super::sync::MAX_OVERFLOW;
 use super::{data_frame, exact_data, DecodeError, EncodeError, NodeId, Signal};
-use crate::Real;
+use shoulder_core::Real;
 
 /// Force resolution: newton per bit.
 pub const FORCE_FACTOR_N: f64 = 0.1;
@@ -292,7 +292,7 @@ impl Feedback {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::CanFrame;
+    use crate::CanFrame;
     use embedded_can::Frame;
 
     fn n(i: u8) -> NodeId {

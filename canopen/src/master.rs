@@ -42,7 +42,7 @@
 //!      [`MasterConfig::saturation_cycles`] consecutive cycles;
 //!    - a fault reported by the application ([`Master::report_fault`]).
 //!
-//!    The reaction is the application's: [`crate::safety::SafeStop`] through
+//!    The reaction is the application's: [`crate::supervision::SafeStop`] through
 //!    [`Master::safe_setpoints`], then [`Master::shutdown`].
 //!
 //! Every setpoint frame is made by one function,
@@ -60,8 +60,8 @@ use super::pdo::{self, Feedback, RawSetpoints};
 use super::sdo::{object, ObjectAddress, SdoData, SdoRequest, SdoResponse};
 use super::sync::{Sync, SyncCounter};
 use super::{standard_id, DecodeError, EncodeError, NodeId};
-use crate::safety::{classify_emcy, ControlFault, EmcyClass, ErrorBudget};
-use crate::Real;
+use crate::supervision::{classify_emcy, ControlFault, EmcyClass, ErrorBudget};
+use shoulder_core::Real;
 
 /// Master configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -1057,7 +1057,7 @@ impl Master {
         self.upstream_saturated = true;
     }
 
-    /// A setpoint frame of the safe stop ([`crate::safety::SafeStop`]),
+    /// A setpoint frame of the safe stop ([`crate::supervision::SafeStop`]),
     /// through [`Master::encode_setpoints`]: only in [`Phase::Fault`] or
     /// [`Phase::Operational`] (the drives apply setpoints only while
     /// Operational).

@@ -91,7 +91,7 @@ impl SyncCounter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::CanFrame;
+    use crate::CanFrame;
 
     #[test]
     fn counter_wraps_after_overflow_to_one() {

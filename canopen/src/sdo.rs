@@ -283,7 +283,7 @@ impl SdoResponse {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::CanFrame;
+    use crate::CanFrame;
     use embedded_can::Frame;
 
     fn n(i: u8) -> NodeId {

@@ -89,7 +89,7 @@ impl Emcy {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::CanFrame;
+    use crate::CanFrame;
     use embedded_can::Frame;
 
     #[test]

@@ -148,7 +148,7 @@ impl HeartbeatConsumer {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::CanFrame;
+    use crate::CanFrame;
     use embedded_can::Frame;
 
     #[test]

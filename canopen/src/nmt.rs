@@ -129,7 +129,7 @@ impl NmtState {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::{CanFrame, Malformed};
+    use crate::{CanFrame, Malformed};
     use embedded_can::Frame;
 
     #[test]

@@ -1,10 +1,10 @@
 //! Fault supervision helpers and the safe state (issue 7).
 //!
 //! The detection rules live where the facts are: the bus faults in
-//! [`crate::protocol::master::Master`] (stale, duplicated, out-of-order
+//! [`crate::master::Master`] (stale, duplicated, out-of-order
 //! feedback, malformed frames, EMCY, bus state, flooding, saturation,
 //! non-finite setpoints), the controller faults in
-//! [`crate::control::Controller`] (FK status, non-finite values). This module
+//! [`shoulder_core::control::Controller`] (FK status, non-finite values). This module
 //! holds what they share:
 //!
 //! * [`classify_emcy`]: which EMCY codes stop the machine;
@@ -19,9 +19,9 @@
 //!
 //! Everything is `no_std`, allocation-free and integer or generic-float only.
 
-use crate::fk::FkStatus;
-use crate::protocol::emcy::code;
-use crate::Real;
+use crate::emcy::code;
+use shoulder_core::fk::FkStatus;
+use shoulder_core::Real;
 
 /// How the master treats an EMCY code.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -114,7 +114,7 @@ impl ErrorBudget {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ControlFault {
     /// The FK could not be trusted for more than
-    /// [`crate::ControllerParams::max_fk_failures`] consecutive cycles; the
+    /// [`shoulder_core::ControllerParams::max_fk_failures`] consecutive cycles; the
     /// status of the last solve.
     Fk(FkStatus),
     /// A non-finite value (sensor, FK, desired state, control output).

@@ -8,7 +8,7 @@ use super::emcy::Emcy;
 use super::master::{BusState, Master, MasterConfig, MasterFault, Phase};
 use super::pdo::{Feedback, RawSetpoints};
 use super::{CanFrame, NodeId};
-use crate::safety::{ErrorBudget, SafeAction, SafeStop, SAFE_STOP_CYCLES};
+use crate::supervision::{ErrorBudget, SafeAction, SafeStop, SAFE_STOP_CYCLES};
 use std::vec::Vec;
 
 fn n(i: u8) -> NodeId {

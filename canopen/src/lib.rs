@@ -1,4 +1,11 @@
-//! The CAN protocol of the shoulder: a CANopen (CiA 301) subset, sans-I/O.
+//! # shoulder-canopen
+//!
+//! The CAN protocol of the Hydraulic Shoulder: a CANopen (CiA 301) subset,
+//! sans-I/O and `no_std`, allocation-free. It is the one definition of the
+//! wire protocol that both sides import (the drives' firmware and the
+//! master): codecs, the drive and master state machines, and the
+//! supervision rules they share ([`supervision`]).
+//!
 //!
 //! Nothing here touches a bus. Every codec turns a typed message into a
 //! frame of any type implementing [`embedded_can::Frame`] and back, and the
@@ -39,6 +46,14 @@
 //! saturates (the `saturating_` constructors) or refuses with an
 //! [`EncodeError`].
 
+#![cfg_attr(not(any(test, feature = "std")), no_std)]
+#![deny(missing_docs)]
+#![forbid(unsafe_code)]
+// Index loops over the four legs read like the equations they implement.
+#![allow(clippy::needless_range_loop)]
+// `!(x > y)` is deliberate throughout: it is true for NaN, which is the point.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod busload;
 pub mod cob_id;
 pub mod drive;
@@ -50,6 +65,7 @@ pub mod message;
 pub mod nmt;
 pub mod pdo;
 pub mod sdo;
+pub mod supervision;
 pub mod sync;
 
 pub use cob_id::{CobId, NodeId, MASTER_NODE_ID};

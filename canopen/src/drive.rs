@@ -32,7 +32,7 @@ use super::pdo::{self, status, Feedback, RawSetpoints};
 use super::sdo::{abort, ObjectAddress, SdoData, SdoRequest, SdoResponse};
 use super::sync::Sync;
 use super::{standard_id, DecodeError, NodeId};
-use crate::Real;
+use shoulder_core::Real;
 
 /// Frames a call hands back to send (at most four).
 pub type Outbox<F> = heapless::Vec<F, 4>;
