@@ -1,34 +1,18 @@
-//! The host's error type: one variant per kind of outside input that can be
-//! wrong, each printed as one line by the binary.
+//! The host's error type: the library crates' errors, and the CLI's own
+//! argument errors, each printed as one line by the binary.
 
 use std::path::PathBuf;
 
-/// Everything that can go wrong in the host, with context.
+/// Everything that can go wrong in a `host` command, with context.
 #[derive(Debug, thiserror::Error)]
 pub enum HostError {
-    /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    /// A file could not be written (an output of the command).
+    #[error("{}: {source}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The OS error.
         source: std::io::Error,
-    },
-    /// A parameter file is not valid TOML or has unknown or mistyped keys.
-    #[error("{path}: {message}")]
-    ParamSyntax {
-        /// The file.
-        path: PathBuf,
-        /// What the TOML parser said (first line).
-        message: String,
-    },
-    /// A parameter file parses but describes an impossible machine.
-    #[error("{path}: {message}")]
-    ParamValue {
-        /// The file (or `<defaults>`).
-        path: PathBuf,
-        /// What is wrong.
-        message: String,
     },
     /// A command-line value that clap accepted but that is wrong.
     #[error("invalid argument {arg}: {message}")]
@@ -38,12 +22,56 @@ pub enum HostError {
         /// What is wrong.
         message: String,
     },
+    /// An input file that cannot be used.
+    #[error(transparent)]
+    File(#[from] shoulder_params::FileError),
+    /// The parameter file.
+    #[error(transparent)]
+    Params(#[from] shoulder_params::ParamsError),
     /// A CAN transport error.
     #[error(transparent)]
-    Bus(#[from] crate::can::BusError),
-    /// Anything else, already formatted.
+    Bus(#[from] shoulder_bus::BusError),
+    /// A candump log that cannot be used.
+    #[error(transparent)]
+    Log(#[from] shoulder_bus::candump::LogFileError),
+    /// The master loop.
+    #[error(transparent)]
+    Loop(#[from] shoulder_bus::master_loop::LoopError),
+    /// The clock or the real-time settings.
+    #[error(transparent)]
+    Clock(#[from] shoulder_bus::clock::ClockError),
+    /// The simulated shoulder or the campaign.
+    #[error(transparent)]
+    Sim(#[from] shoulder_sim::SimError),
+    /// Training, model files, export, evaluation.
+    #[error(transparent)]
+    Train(#[from] shoulder_train::TrainError),
+    /// A frame that cannot be encoded.
     #[error("{0}")]
-    Other(String),
+    Encode(shoulder_canopen::EncodeError),
+    /// The robust-stability check could not be evaluated.
+    #[error("robust check: {0}")]
+    Robust(shoulder_core::robust::RobustError),
+    /// The sample trajectory is impossible for this geometry.
+    #[error("trajectory: {0}")]
+    Trajectory(shoulder_core::trajectory::TrajectoryError),
+    /// An input file line that is not valid.
+    #[error("{}:{line}: {message}", path.display())]
+    Line {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A worker thread of the command panicked.
+    #[error("{0} thread panicked")]
+    ThreadPanicked(&'static str),
+    /// A check the command makes failed (e.g. campaign scenarios failed, a
+    /// decoded log does not check out); the message says which.
+    #[error("{0}")]
+    Check(String),
 }
 
 impl HostError {

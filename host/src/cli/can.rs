@@ -11,10 +11,10 @@
 //! "stale_feedback", "syncs", "per_node": {"1": count, ...}}`.
 
 use super::write_out;
-use crate::can::candump::{format_line, parse_frame};
-use crate::can::describe::describe;
-use crate::can::stats::TrafficStats;
-use crate::can::{now, BusCondition, Filter, Received, TimedFrame, Transport};
+use shoulder_bus::candump::{format_line, parse_frame};
+use shoulder_bus::describe::describe;
+use shoulder_bus::stats::TrafficStats;
+use shoulder_bus::{now, BusCondition, Filter, Received, TimedFrame, Transport};
 use crate::error::{HostError, Result};
 use clap::Args;
 use serde_json::json;
@@ -217,18 +217,18 @@ pub fn replay(bus: &mut dyn Transport, args: &ReplayArgs, out: &mut dyn Write) -
 
 /// Checks the `replay` arguments and reads the whole log: done before any
 /// interface is opened, so that a bad log sends nothing.
-pub fn load_replay(args: &ReplayArgs) -> Result<Vec<crate::can::candump::LogEntry>> {
+pub fn load_replay(args: &ReplayArgs) -> Result<Vec<shoulder_bus::candump::LogEntry>> {
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         return Err(HostError::arg("--speed", "must be a non-negative number"));
     }
-    crate::can::candump::read_log(&args.file)
+    Ok(shoulder_bus::candump::read_log(&args.file)?)
 }
 
 /// Sends checked log entries with their original spacing divided by `speed`
 /// (0 = as fast as possible).
 pub fn replay_log(
     bus: &mut dyn Transport,
-    log: &[crate::can::candump::LogEntry],
+    log: &[shoulder_bus::candump::LogEntry],
     speed: f64,
     out: &mut dyn Write,
 ) -> Result<()> {
@@ -287,7 +287,7 @@ fn sdo_read(
 ) -> Result<Option<u32>> {
     let req: CanFrame = SdoRequest::Upload(a)
         .encode(node)
-        .map_err(|e| HostError::Other(e.to_string()))?;
+        .map_err(HostError::Encode)?;
     bus.send(&req)?;
     let end = Instant::now() + timeout;
     while let Some(left) = end.checked_duration_since(Instant::now()) {
@@ -389,7 +389,7 @@ pub fn scan(
 /// Decodes a candump log offline: every frame (unless `--summary`), then
 /// the summary and the continuity checks.
 pub fn decode(args: &DecodeArgs, json: bool, out: &mut dyn Write) -> Result<()> {
-    let log = crate::can::candump::read_log(&args.file)?;
+    let log = shoulder_bus::candump::read_log(&args.file)?;
     let mut stats = TrafficStats::default();
     let t0 = log.first().map(|e| e.frame.time).unwrap_or_default();
     let mut body = String::new();
@@ -420,7 +420,7 @@ pub fn decode(args: &DecodeArgs, json: bool, out: &mut dyn Write) -> Result<()> 
         write_out(out, &body)?;
     }
     if args.strict && stats.malformed + stats.sync_gaps + stats.stale_feedback > 0 {
-        return Err(HostError::Other(format!(
+        return Err(HostError::Check(format!(
             "{}: {} malformed frames, {} SYNC counter gaps, {} stale feedback frames",
             args.file.display(),
             stats.malformed,
@@ -433,7 +433,7 @@ pub fn decode(args: &DecodeArgs, json: bool, out: &mut dyn Write) -> Result<()> 
 
 /// The frames of a log as timed frames (for tests and tools).
 pub fn load_log(path: &std::path::Path) -> Result<Vec<TimedFrame>> {
-    let log = crate::can::candump::read_log(path)?;
+    let log = shoulder_bus::candump::read_log(path)?;
     Ok(log.into_iter().map(|e| e.frame).collect())
 }
 

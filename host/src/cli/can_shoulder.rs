@@ -14,7 +14,7 @@
 //! "time_scale", "lockstep"}`.
 //!
 //! `--time-scale S` (both commands, 0 < S <= 1, default 1): simulated time
-//! is S x wall time ([`crate::rt::SimClock`]), for machines that cannot keep
+//! is S x wall time ([`shoulder_bus::clock::SimClock`]), for machines that cannot keep
 //! up in real time (emulators). `run` then sends SYNC every `1 / rate / S`
 //! wall seconds, gives the master and the controller simulated time (the
 //! controller's dt stays `1 / rate`); `sim` integrates the plant to S x the
@@ -25,7 +25,7 @@
 //!
 //! `run --lockstep` (with `--iface virtual` only): the master loop and the
 //! simulated shoulder in simulated time on one thread
-//! ([`crate::lockstep`]): the same master, drives, frames and bus, but time
+//! ([`shoulder_sim::lockstep`]): the same master, drives, frames and bus, but time
 //! advances only while the master waits, so the run does not depend on the
 //! machine's load and gives the same CSV every time. Latencies and
 //! lateness are then simulated time (0).
@@ -36,16 +36,17 @@
 //! "decode_errors", "hold_steps", "theta_rad", "lengths_m", "time_scale"}`; the "waiting
 //! for the master" notice then goes to stderr).
 
+use super::args::{FkArg, LawArg};
 use super::write_out;
-use crate::can::candump::format_line;
-use crate::can::virtual_bus::VirtualBus;
-use crate::can::{Received, Transport, VIRTUAL};
+use shoulder_bus::candump::format_line;
+use shoulder_bus::virtual_bus::VirtualBus;
+use shoulder_bus::{Received, Transport, VIRTUAL};
 use crate::error::{HostError, Result};
-use crate::master_loop::{run_loop, run_loop_with_clock, LoopConfig, LoopReport};
-use crate::params::Params;
-use crate::shoulder_bus::{PlantLegs, ShoulderModel, Tracking};
-use crate::sim_drives::{run_sim, SimConfig, SimReport};
-use clap::{Args, ValueEnum};
+use shoulder_bus::master_loop::{run_loop, run_loop_with_clock, LoopConfig, LoopReport};
+use shoulder_params::Params;
+use shoulder_sim::model::{ShoulderModel, Tracking};
+use shoulder_sim::virtual_sim::{run_shoulder, sim_config, VirtualSim};
+use clap::Args;
 use serde_json::json;
 use shoulder_core::control::{ControlLaw, FkMethod};
 use std::io::Write;
@@ -76,24 +77,6 @@ pub struct SimArgs {
     pub rt_priority: Option<u8>,
 }
 
-/// Control law.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Law {
-    /// Computed torque (seed 001 eq. 18).
-    Ct,
-    /// PD with the same gains.
-    Pd,
-}
-
-/// FK engine in the loop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Fk {
-    /// Closed form.
-    ClosedForm,
-    /// Least squares seeded by the previous estimate.
-    LeastSquares,
-}
-
 /// `run` options.
 #[derive(Debug, Clone, Args)]
 pub struct RunArgs {
@@ -101,11 +84,11 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 1000.0)]
     pub rate: f64,
     /// Control law.
-    #[arg(long, value_enum, default_value_t = Law::Ct)]
-    pub law: Law,
+    #[arg(long, value_enum, default_value_t = LawArg::Ct)]
+    pub law: LawArg,
     /// FK engine.
-    #[arg(long, value_enum, default_value_t = Fk::ClosedForm)]
-    pub fk: Fk,
+    #[arg(long, value_enum, default_value_t = FkArg::ClosedForm)]
+    pub fk: FkArg,
     /// Hold the trajectory's end this long before stopping (s).
     #[arg(long, default_value_t = 0.5)]
     pub settle: f64,
@@ -135,53 +118,13 @@ pub struct RunArgs {
     pub lockstep: bool,
 }
 
-fn law_name(l: Law) -> &'static str {
-    match l {
-        Law::Ct => "ct",
-        Law::Pd => "pd",
-    }
-}
-
-fn fk_name(f: Fk) -> &'static str {
-    match f {
-        Fk::ClosedForm => "closed-form",
-        Fk::LeastSquares => "least-squares",
-    }
-}
-
 fn model(params: &Params) -> Result<ShoulderModel> {
-    ShoulderModel::from_params(params)
-}
-
-/// The simulation of `model`: the plant step is the model's integration
-/// step (`[plant] dt`), the force limit its drives'.
-pub(crate) fn sim_config(model: &ShoulderModel) -> SimConfig {
-    SimConfig {
-        step: model.plant.dt,
-        force_limit: model.plant.force_limit,
-        ..SimConfig::default()
-    }
-}
-
-fn sim_on(
-    bus: &mut dyn Transport,
-    model: &ShoulderModel,
-    config: &SimConfig,
-    stop: &dyn Fn() -> bool,
-) -> Result<(SimReport, PlantLegs)> {
-    let start = model
-        .sample_trajectory()
-        .map_err(HostError::Other)?
-        .sample(0.0)
-        .theta;
-    let mut legs = PlantLegs::new(model.dynamics, model.plant, start).map_err(HostError::Other)?;
-    let r = run_sim(bus, &mut legs, config, stop)?;
-    Ok((r, legs))
+    Ok(ShoulderModel::from_params(params)?)
 }
 
 /// `--time-scale`: a number in (0, 1].
 fn time_scale(s: f64) -> Result<f64> {
-    crate::rt::check_time_scale(s).map_err(|_| {
+    shoulder_bus::clock::check_time_scale(s).map_err(|_| {
         HostError::arg(
             "--time-scale",
             "must be a number in (0, 1] (simulated per wall time)",
@@ -243,8 +186,8 @@ pub fn sim(
             ))
         }
     };
-    config.validate().map_err(HostError::Other)?;
-    let mut bus = crate::can::open(iface)?;
+    config.validate().map_err(shoulder_sim::SimError::Config)?;
+    let mut bus = shoulder_bus::open(iface)?;
     let ready = format!("sim: four drives (nodes 1-4) on {iface}, waiting for the master\n");
     if json {
         // stdout carries the one JSON object; the notice goes to stderr.
@@ -252,10 +195,11 @@ pub fn sim(
     } else {
         write_out(out, &ready)?;
     }
-    crate::rt::configure(args.rt_priority).map_err(|e| HostError::arg("--rt-priority", e))?;
+    shoulder_bus::clock::configure(args.rt_priority)
+        .map_err(|e| HostError::arg("--rt-priority", e.to_string()))?;
     let stop = AtomicBool::new(false);
     stop_on_signals();
-    let (r, legs) = sim_on(bus.as_mut(), &model, &config, &|| {
+    let (r, legs) = run_shoulder(bus.as_mut(), &model, &config, &|| {
         stop.load(Ordering::Relaxed) || INTERRUPTED.load(Ordering::Relaxed)
     })?;
     let th = legs.theta();
@@ -315,55 +259,6 @@ fn stop_on_signals() {
     }
 }
 
-/// The simulated shoulder on an in-process [`VirtualBus`], in a thread of
-/// its own: what `host --iface virtual run` (and `firmware-sim can --iface
-/// virtual`) drive.
-pub struct VirtualSim {
-    stop: Arc<AtomicBool>,
-    thread: std::thread::JoinHandle<Result<(SimReport, PlantLegs)>>,
-}
-
-impl VirtualSim {
-    /// Four drives around the plant of `params` on `bus`, at the sample
-    /// trajectory's start; with `rt_priority` the thread runs with
-    /// SCHED_FIFO one level below it ([`crate::rt::configure`]), so that the
-    /// controller at `rt_priority` preempts a catching-up plant.
-    pub fn start(bus: &VirtualBus, params: &Params, rt_priority: Option<u8>) -> Result<VirtualSim> {
-        Self::start_scaled(bus, params, rt_priority, 1.0)
-    }
-
-    /// [`VirtualSim::start`] at a time scale (simulated per wall time,
-    /// 0 < S <= 1; [`crate::rt::SimClock`]): the master must use the same.
-    pub fn start_scaled(
-        bus: &VirtualBus,
-        params: &Params,
-        rt_priority: Option<u8>,
-        time_scale: f64,
-    ) -> Result<VirtualSim> {
-        let model = ShoulderModel::from_params(params)?;
-        let mut config = sim_config(&model);
-        config.time_scale = time_scale;
-        config.validate().map_err(HostError::Other)?;
-        let stop = Arc::new(AtomicBool::new(false));
-        let s = stop.clone();
-        let mut ep = bus.endpoint();
-        let thread = std::thread::spawn(move || {
-            let below = rt_priority.map(|p| p.saturating_sub(1).max(1));
-            crate::rt::configure(below).map_err(|e| HostError::arg("--rt-priority", e))?;
-            sim_on(&mut ep, &model, &config, &|| s.load(Ordering::Relaxed))
-        });
-        Ok(VirtualSim { stop, thread })
-    }
-
-    /// Stops the simulation: its report and the plant (true state).
-    pub fn stop(self) -> Result<(SimReport, PlantLegs)> {
-        self.stop.store(true, Ordering::Relaxed);
-        self.thread
-            .join()
-            .map_err(|_| HostError::Other("simulation thread panicked".into()))?
-    }
-}
-
 fn recorder(
     mut ep: Box<dyn Transport>,
     path: PathBuf,
@@ -412,18 +307,10 @@ pub fn run(
         check_lockstep(iface, time_scale)?;
     }
     let model = model(params)?;
-    let law = match args.law {
-        Law::Ct => ControlLaw::ComputedTorque,
-        Law::Pd => ControlLaw::Pd,
-    };
-    let fk = match args.fk {
-        Fk::ClosedForm => FkMethod::ClosedForm,
-        Fk::LeastSquares => FkMethod::LeastSquares,
-    };
-    let controller = model
-        .controller(law, fk, args.rate)
-        .map_err(HostError::Other)?;
-    let trajectory = model.sample_trajectory().map_err(HostError::Other)?;
+    let law = ControlLaw::from(args.law);
+    let fk = FkMethod::from(args.fk);
+    let controller = model.controller(law, fk, args.rate)?;
+    let trajectory = model.sample_trajectory()?;
     if !(1..=1000).contains(&args.repeat) {
         return Err(HostError::arg("--repeat", "must be 1..=1000"));
     }
@@ -434,7 +321,8 @@ pub fn run(
         ..LoopConfig::at_rate(args.rate).with_force_limit(model.plant.force_limit)
     };
 
-    crate::rt::configure(args.rt_priority).map_err(|e| HostError::arg("--rt-priority", e))?;
+    shoulder_bus::clock::configure(args.rt_priority)
+        .map_err(|e| HostError::arg("--rt-priority", e.to_string()))?;
     let stop_rec = Arc::new(AtomicBool::new(false));
     let (report, sim_thread, rec) = if args.lockstep {
         let bus = VirtualBus::new();
@@ -442,7 +330,7 @@ pub fn run(
             .capture
             .clone()
             .map(|p| recorder(Box::new(bus.endpoint()), p, stop_rec.clone()));
-        let mut lb = crate::lockstep::shoulder(&bus, params)?;
+        let mut lb = shoulder_sim::lockstep::shoulder(&bus, params)?;
         let clock = lb.clock();
         let report = run_loop_with_clock(&mut lb, &mut tracking, &config, clock);
         (report, None, rec)
@@ -457,10 +345,10 @@ pub fn run(
         let report = run_loop(&mut ep, &mut tracking, &config);
         (report, Some(sim), rec)
     } else {
-        let mut bus = crate::can::open(iface)?;
+        let mut bus = shoulder_bus::open(iface)?;
         let rec = match &args.capture {
             Some(p) => Some(recorder(
-                crate::can::open(iface)?,
+                shoulder_bus::open(iface)?,
                 p.clone(),
                 stop_rec.clone(),
             )),
@@ -474,7 +362,7 @@ pub fn run(
     stop_rec.store(true, Ordering::Relaxed);
     let captured = match rec.map(|h| h.join()) {
         Some(Ok(r)) => Some(r?),
-        Some(Err(_)) => return Err(HostError::Other("capture thread panicked".into())),
+        Some(Err(_)) => return Err(HostError::ThreadPanicked("capture")),
         None => None,
     };
     let report = report?;
@@ -488,7 +376,7 @@ pub fn run(
     // The summary (and CSV) are written either way; a run that ended in a
     // safe stop on a fault is a failure for the shell (exit code 1).
     match &report.stopped_early {
-        Some(why) => Err(HostError::Other(format!(
+        Some(why) => Err(HostError::Check(format!(
             "run stopped early (safe stop): {why}"
         ))),
         None => Ok(()),
@@ -523,7 +411,7 @@ fn summary(
     let rms = t.rms_error(r.cycles);
     if json {
         let v = json!({
-            "rate_hz": args.rate, "law": law_name(args.law), "fk": fk_name(args.fk), "bring_up_s": r.bring_up_s,
+            "rate_hz": args.rate, "law": ControlLaw::from(args.law).as_str(), "fk": FkMethod::from(args.fk).as_str(), "bring_up_s": r.bring_up_s,
             "cycles": r.cycles, "missed_cycles": r.missed_cycles, "late_feedback": r.late_feedback,
             "late_syncs": r.late_syncs, "malformed": r.malformed,
             "latency_us": {"p50": p50, "p99": p99, "max": max},
@@ -545,8 +433,8 @@ fn summary(
         r.bring_up_s,
         r.cycles,
         args.rate,
-        law_name(args.law),
-        fk_name(args.fk),
+        ControlLaw::from(args.law).as_str(),
+        FkMethod::from(args.fk).as_str(),
         r.missed_cycles,
         r.late_feedback,
         r.late_syncs,

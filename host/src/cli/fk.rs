@@ -14,29 +14,29 @@
 //! * `sweep`: `{"rows": [{"label", "parameters", "train_time_s", "test_mse",
 //!   "test_mae", "test_emax", "trajectory_emax", "paper": {..}|null}]}`.
 
-use super::kin::parse_list;
+use super::args::{parse_floats, parse_list, parse_sizes};
 use super::write_out;
 use crate::error::{HostError, Result};
-use crate::learned::anfis_train::AnfisConfig;
-use crate::learned::data::DataConfig;
-use crate::learned::export::{self, Scalar};
-use crate::learned::fit::{self, Fitted, Learner};
-use crate::learned::metrics::ErrorStats;
-use crate::learned::mlp_train::MlpConfig;
-use crate::learned::model::{ActivationKind, Model, Network};
-use crate::learned::paper::{self, TrackingRow, TrainingRow};
-use crate::learned::pnn_train::{PdSchedule, PnnConfig, PnnInputs};
-use crate::learned::rbf_train::RbfConfig;
-use crate::learned::trajectory::{self, TrajectoryPoint};
-use crate::learned::{file, Progress};
-use crate::params::Params;
+use shoulder_train::anfis_train::AnfisConfig;
+use shoulder_train::data::DataConfig;
+use shoulder_train::eval::{inference_ns, load_for, model_geometry, paper_row, trajectory_stats};
+use shoulder_train::export::{self, Scalar};
+use shoulder_train::fit::{self, Fitted, Learner};
+use shoulder_train::metrics::ErrorStats;
+use shoulder_train::mlp_train::MlpConfig;
+use shoulder_train::model::{ActivationKind, Model};
+use shoulder_train::paper::{self, TrackingRow, TrainingRow};
+use shoulder_train::pnn_train::{PdSchedule, PnnConfig, PnnInputs};
+use shoulder_train::rbf_train::RbfConfig;
+use shoulder_train::trajectory::{self, TrajectoryPoint};
+use shoulder_train::{file, Progress};
+use shoulder_params::Params;
 use clap::{Args, Subcommand, ValueEnum};
 use serde_json::{json, Value};
-use shoulder_core::{kinematics, Geometry, LegLengths, Pose};
+use shoulder_core::{kinematics, Pose};
 use std::fmt::Write as _;
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::path::PathBuf;
 
 /// Learned forward-kinematics commands.
 #[derive(Debug, Subcommand)]
@@ -96,8 +96,8 @@ pub enum FkCommand {
         #[arg(long, value_name = "OUT.rs")]
         rust: PathBuf,
         /// Scalar type of the constants.
-        #[arg(long, value_enum, default_value_t = Scalar::F32)]
-        scalar: Scalar,
+        #[arg(long, value_enum, default_value_t = ScalarArg::F32)]
+        scalar: ScalarArg,
     },
 }
 
@@ -124,8 +124,8 @@ pub struct TrainArgs {
     #[arg(long, default_value = "12,15", value_name = "S[,S2]")]
     pub hidden: String,
     /// MLP hidden-unit transfer function.
-    #[arg(long, value_enum, default_value_t = ActivationKind::Tanh)]
-    pub activation: ActivationKind,
+    #[arg(long, value_enum, default_value_t = ActivationArg::Tanh)]
+    pub activation: ActivationArg,
     /// MLP: maximum number of Levenberg-Marquardt epochs.
     #[arg(long, default_value_t = 500)]
     pub epochs: usize,
@@ -246,26 +246,40 @@ impl PdArg {
     }
 }
 
-fn parse_sizes(text: &str) -> Result<Vec<usize>> {
-    text.split(',')
-        .map(|p| {
-            p.trim()
-                .parse::<usize>()
-                .map_err(|_| HostError::arg("--hidden", format!("`{p}` is not a layer size")))
-        })
-        .collect()
+/// Scalar type of exported constants (`shoulder_train::export::Scalar`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ScalarArg {
+    /// Single precision (MCU with a single-precision FPU).
+    F32,
+    /// Double precision.
+    F64,
 }
 
-fn parse_floats(arg: &'static str, text: &str) -> Result<Vec<f64>> {
-    text.split(',')
-        .map(|p| {
-            p.trim()
-                .parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| HostError::arg(arg, format!("`{p}` is not a number")))
-        })
-        .collect()
+impl From<ScalarArg> for Scalar {
+    fn from(s: ScalarArg) -> Self {
+        match s {
+            ScalarArg::F32 => Scalar::F32,
+            ScalarArg::F64 => Scalar::F64,
+        }
+    }
+}
+
+/// Hidden-unit transfer function (`shoulder_train::model::ActivationKind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ActivationArg {
+    /// Hyperbolic tangent.
+    Tanh,
+    /// Logistic sigmoid.
+    Logistic,
+}
+
+impl From<ActivationArg> for ActivationKind {
+    fn from(a: ActivationArg) -> Self {
+        match a {
+            ActivationArg::Tanh => ActivationKind::Tanh,
+            ActivationArg::Logistic => ActivationKind::Logistic,
+        }
+    }
 }
 
 impl TrainArgs {
@@ -290,7 +304,7 @@ impl TrainArgs {
                 }
                 Learner::Mlp(MlpConfig {
                     hidden: parse_sizes(&self.hidden)?,
-                    activation: self.activation,
+                    activation: self.activation.into(),
                     epochs: self.epochs,
                     seed: self.seed,
                     time_limit_s: self.time_limit.unwrap_or(f64::INFINITY),
@@ -416,63 +430,6 @@ impl Reporter {
     }
 }
 
-/// The Table V row that corresponds to a model.
-pub fn paper_row(model: &Model) -> TrackingRow {
-    match (&model.network, model.hidden_sizes().len()) {
-        (Network::Rbf { .. }, _) => paper::TABLE_V_RBF,
-        (Network::Pnn { .. }, _) => paper::TABLE_V_PNN,
-        (Network::Anfis { .. }, _) => paper::TABLE_V_ANFIS,
-        (_, 1) => paper::TABLE_V_MLP1,
-        _ => paper::TABLE_V_MLP2,
-    }
-}
-
-/// Statistics of a model on a trajectory (lengths by the model's geometry).
-pub fn trajectory_stats(model: &Model, traj: &[TrajectoryPoint]) -> Result<ErrorStats> {
-    let g = model_geometry(model)?;
-    Ok(ErrorStats::of_model(
-        model,
-        traj.iter().map(|p| {
-            let pose = Pose::new(p.theta[0], p.theta[1], p.theta[2]);
-            (kinematics::inverse_kinematics(&g, &pose).0, p.theta)
-        }),
-    ))
-}
-
-fn model_geometry(model: &Model) -> Result<Geometry<f64>> {
-    Geometry::new(&model.geometry.to_core())
-        .map_err(|e| HostError::Other(format!("invalid model: geometry: {e}")))
-}
-
-/// Loads a model and checks that it was trained for the geometry in `params`.
-pub fn load_for(path: &Path, params: &Params) -> Result<Model> {
-    let model = file::load(path)?;
-    if model.geometry != params.geometry {
-        return Err(HostError::Other(format!(
-            "{}: the model was trained for a different geometry than the parameter file's \
-             [geometry] (pass the --params it was trained with)",
-            path.display()
-        )));
-    }
-    Ok(model)
-}
-
-/// Host inference time per call (ns), measured over repeated passes.
-pub fn inference_ns(model: &Model, inputs: &[[f64; 4]]) -> f64 {
-    if inputs.is_empty() {
-        return f64::NAN;
-    }
-    let start = Instant::now();
-    let mut calls = 0usize;
-    while calls < 2000 || start.elapsed().as_secs_f64() < 0.2 {
-        for l in inputs {
-            std::hint::black_box(model.predict(std::hint::black_box(l)));
-        }
-        calls += inputs.len();
-    }
-    start.elapsed().as_secs_f64() * 1e9 / calls as f64
-}
-
 fn stats_json(s: &ErrorStats) -> Value {
     serde_json::to_value(s).unwrap_or(Value::Null)
 }
@@ -533,7 +490,7 @@ fn stats_table(s: &mut String, st: &ErrorStats, paper: Option<&TrackingRow>) {
 
 fn test_stats(model: &Model) -> Result<ErrorStats> {
     let g = model_geometry(model)?;
-    let data = crate::learned::data::generate(&g, &fit::data_config_of(model))?;
+    let data = shoulder_train::data::generate(&g, &fit::data_config_of(model))?;
     Ok(ErrorStats::of_model(
         model,
         data.test.iter().map(|s| (s.lengths, s.theta)),
@@ -674,7 +631,7 @@ pub fn run(
             };
             let mut text = eval_report(&m, &traj, &source, json)?;
             if *fixed_point {
-                let r = super::fk_fixed::fixed_point_report(&m, &model_geometry(&m)?, &traj)?;
+                let r = shoulder_train::fixed_eval::fixed_point_report(&m, &model_geometry(&m)?, &traj)?;
                 if json {
                     text.push_str(
                         &(json!({"fixed_point": {"frac": r.frac, "emax_f32": r.emax_f32, "emax_fixed": r.emax_fixed}})
@@ -704,7 +661,7 @@ pub fn run(
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_default();
             let m = file::from_bytes(&bytes, &model.display().to_string())?;
-            let src = export::rust_source_of_file(&bytes, &name, *scalar)?;
+            let src = export::rust_source_of_file(&bytes, &name, (*scalar).into())?;
             std::fs::write(rust, src).map_err(|source| HostError::Io {
                 path: rust.clone(),
                 source,
@@ -945,47 +902,3 @@ fn sweep(
     Ok(s)
 }
 
-/// `host kin fk --engine FILE`: the learned model as the FK engine.
-pub fn engine_fk(
-    path: &Path,
-    lengths: &LegLengths<f64>,
-    params: &Params,
-    json: bool,
-) -> Result<String> {
-    let model = load_for(path, params)?;
-    let (theta, status) = model.predict(&lengths.0);
-    let g = params.geometry::<f64>()?;
-    let back = kinematics::inverse_kinematics(&g, &Pose::new(theta[0], theta[1], theta[2]));
-    let residuals: Vec<f64> = back.0.iter().zip(&lengths.0).map(|(a, b)| a - b).collect();
-    let rms = (residuals.iter().map(|r| r * r).sum::<f64>() / 4.0).sqrt();
-    Ok(if json {
-        json!({
-            "lengths": lengths.0,
-            "method": "learned",
-            "engine": model.describe(),
-            "theta": theta,
-            "residuals": residuals,
-            "rms_residual": rms,
-            "status": status.as_str(),
-        })
-        .to_string()
-            + "\n"
-    } else {
-        format!(
-            "method    learned ({})\ntheta     {:.9} {:.9} {:.9} rad ({:.5} {:.5} {:.5} deg)\n\
-             residuals {:.3e} {:.3e} {:.3e} {:.3e} m\nstatus    {}\n",
-            model.describe(),
-            theta[0],
-            theta[1],
-            theta[2],
-            theta[0].to_degrees(),
-            theta[1].to_degrees(),
-            theta[2].to_degrees(),
-            residuals[0],
-            residuals[1],
-            residuals[2],
-            residuals[3],
-            status.as_str()
-        )
-    })
-}

@@ -13,8 +13,8 @@
 //! engine `--calls` times and nothing else, for that script).
 
 use crate::error::{HostError, Result};
-use crate::learned::model::{Model, Network};
-use crate::params::Params;
+use shoulder_train::model::{Model, Network};
+use shoulder_params::Params;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -104,11 +104,13 @@ fn integer<N: FixedNetwork + 'static>(m: Box<FixedLearnedFk<N>>) -> Run {
 }
 
 fn load(dir: &Path, name: &str, params: &Params) -> Result<Model> {
-    super::fk::load_for(&dir.join(name), params)
+    Ok(shoulder_train::eval::load_for(&dir.join(name), params)?)
 }
 
 fn fixed_err(e: fixed::RangeError) -> HostError {
-    HostError::Other(format!("integer path: the model does not fit: {e:?}"))
+    HostError::Train(shoulder_train::TrainError::Training(format!(
+        "integer path: the model does not fit: {e:?}"
+    )))
 }
 
 /// The MLP's f32 path: the core's const-generic 4-12-15-3 when the model
@@ -200,7 +202,7 @@ fn engines(dir: &Path, params: &Params, only: Option<&str>) -> Result<Vec<Engine
                     fixed::quantize::mlp2(&m.to_core_mlp2::<f64, 12, 15>()?).map_err(fixed_err)?;
                 integer(Box::new(f))
             } else {
-                integer(super::fk_fixed::fixed_mlp(&m)?)
+                integer(shoulder_train::fixed_eval::fixed_mlp(&m)?)
             };
             v.push(Engine {
                 id: "mlp_fixed",
@@ -397,11 +399,11 @@ fn read_instructions(path: &Path) -> Result<Vec<(String, u64)>> {
         ) {
             (Some(id), Some(c), None) => v.push((id.to_string(), c)),
             _ => {
-                return Err(HostError::Other(format!(
-                    "{}:{}: expected `ENGINE COUNT`",
-                    path.display(),
-                    n + 1
-                )))
+                return Err(HostError::Line {
+                    path: path.to_path_buf(),
+                    line: n + 1,
+                    message: "expected `ENGINE COUNT`".into(),
+                })
             }
         }
     }
@@ -439,7 +441,7 @@ pub fn run(args: &TableArgs, params: &Params, json: bool) -> Result<String> {
         let mut noisy = [Acc::default(); 2];
         for (a, sigma) in noisy.iter_mut().zip([1e-6, 1e-5]) {
             let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
-            let normal = Normal::new(0.0, sigma).map_err(|e| HostError::Other(e.to_string()))?;
+            let normal = Normal::new(0.0, sigma).map_err(|e| HostError::Check(format!("noise model: {e}")))?;
             for _ in 0..args.noise_reps {
                 for (t, l) in &traj {
                     let ln = l.map(|v| v + normal.sample(&mut rng));

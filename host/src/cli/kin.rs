@@ -13,10 +13,13 @@
 //! * `jacobian`: `{"theta": [..3], "j": [[..3] x4], "j_theta": [[..3] x4],
 //!   "condition": c, "condition_theta": c}` (rows are legs 1..4).
 
+use super::args::{parse_list, FkArg};
 use super::write_out;
-use crate::error::{HostError, Result};
-use crate::params::Params;
-use clap::{Subcommand, ValueEnum};
+use crate::error::Result;
+use shoulder_params::Params;
+use clap::Subcommand;
+use shoulder_train::eval::load_for;
+use std::path::Path;
 use serde_json::json;
 use shoulder_core::{fk, kinematics, LegLengths, Pose};
 use std::fmt::Write as _;
@@ -39,8 +42,8 @@ pub enum KinCommand {
         #[arg(long, value_name = "L1,L2,L3,L4", allow_hyphen_values = true)]
         lengths: String,
         /// Solver.
-        #[arg(long, value_enum, default_value_t = FkMethod::ClosedForm)]
-        method: FkMethod,
+        #[arg(long, value_enum, default_value_t = FkArg::ClosedForm)]
+        method: FkArg,
         /// Use a trained model file (`host fk train`) as the FK engine
         /// instead of `--method`.
         #[arg(long, value_name = "FILE")]
@@ -55,46 +58,6 @@ pub enum KinCommand {
         #[arg(long)]
         deg: bool,
     },
-}
-
-/// Forward-kinematics solver choice.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum FkMethod {
-    /// The exact closed form.
-    ClosedForm,
-    /// Damped Gauss-Newton on all four legs, seeded by the closed form.
-    LeastSquares,
-}
-
-impl FkMethod {
-    fn name(self) -> &'static str {
-        match self {
-            FkMethod::ClosedForm => "closed-form",
-            FkMethod::LeastSquares => "least-squares",
-        }
-    }
-}
-
-/// Parses `N` comma-separated finite numbers.
-pub fn parse_list<const N: usize>(arg: &'static str, text: &str) -> Result<[f64; N]> {
-    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
-    if parts.len() != N {
-        return Err(HostError::arg(
-            arg,
-            format!("expected {N} comma-separated numbers, got {}", parts.len()),
-        ));
-    }
-    let mut v = [0.0; N];
-    for (slot, p) in v.iter_mut().zip(parts) {
-        let x: f64 = p
-            .parse()
-            .map_err(|_| HostError::arg(arg, format!("`{p}` is not a number")))?;
-        if !x.is_finite() {
-            return Err(HostError::arg(arg, format!("`{p}` is not finite")));
-        }
-        *slot = x;
-    }
-    Ok(v)
 }
 
 fn parse_theta(text: &str, deg: bool) -> Result<Pose<f64>> {
@@ -122,7 +85,7 @@ pub fn run(
     } = cmd
     {
         let l = LegLengths(parse_list::<4>("--lengths", lengths)?);
-        return write_out(out, &super::fk::engine_fk(path, &l, params, json)?);
+        return write_out(out, &engine_fk(path, &l, params, json)?);
     }
     let text = match cmd {
         KinCommand::Ik { theta, deg } => {
@@ -150,13 +113,13 @@ pub fn run(
             let l = LegLengths(parse_list::<4>("--lengths", lengths)?);
             let opts = params.fk_options::<f64>();
             let sol = match method {
-                FkMethod::ClosedForm => fk::closed_form(&g, &l, &opts),
-                FkMethod::LeastSquares => fk::least_squares(&g, &l, None, &opts),
+                FkArg::ClosedForm => fk::closed_form(&g, &l, &opts),
+                FkArg::LeastSquares => fk::least_squares(&g, &l, None, &opts),
             };
             if json {
                 json!({
                     "lengths": l.0,
-                    "method": method.name(),
+                    "method": shoulder_core::control::FkMethod::from(*method).as_str(),
                     "theta": sol.pose.to_array(),
                     "residuals": sol.residuals,
                     "rms_residual": sol.rms_residual(),
@@ -169,7 +132,7 @@ pub fn run(
             } else {
                 let p = sol.pose;
                 let mut s = String::new();
-                let _ = writeln!(s, "method    {}", method.name());
+                let _ = writeln!(s, "method    {}", shoulder_core::control::FkMethod::from(*method).as_str());
                 let _ = writeln!(
                     s,
                     "theta     {:.9} {:.9} {:.9} rad ({:.5} {:.5} {:.5} deg)",
@@ -230,4 +193,49 @@ pub fn run(
         }
     };
     write_out(out, &text)
+}
+
+/// `host kin fk --engine FILE`: the learned model as the FK engine.
+pub fn engine_fk(
+    path: &Path,
+    lengths: &LegLengths<f64>,
+    params: &Params,
+    json: bool,
+) -> Result<String> {
+    let model = load_for(path, params)?;
+    let (theta, status) = model.predict(&lengths.0);
+    let g = params.geometry::<f64>()?;
+    let back = kinematics::inverse_kinematics(&g, &Pose::new(theta[0], theta[1], theta[2]));
+    let residuals: Vec<f64> = back.0.iter().zip(&lengths.0).map(|(a, b)| a - b).collect();
+    let rms = (residuals.iter().map(|r| r * r).sum::<f64>() / 4.0).sqrt();
+    Ok(if json {
+        json!({
+            "lengths": lengths.0,
+            "method": "learned",
+            "engine": model.describe(),
+            "theta": theta,
+            "residuals": residuals,
+            "rms_residual": rms,
+            "status": status.as_str(),
+        })
+        .to_string()
+            + "\n"
+    } else {
+        format!(
+            "method    learned ({})\ntheta     {:.9} {:.9} {:.9} rad ({:.5} {:.5} {:.5} deg)\n\
+             residuals {:.3e} {:.3e} {:.3e} {:.3e} m\nstatus    {}\n",
+            model.describe(),
+            theta[0],
+            theta[1],
+            theta[2],
+            theta[0].to_degrees(),
+            theta[1].to_degrees(),
+            theta[2].to_degrees(),
+            residuals[0],
+            residuals[1],
+            residuals[2],
+            residuals[3],
+            status.as_str()
+        )
+    })
 }

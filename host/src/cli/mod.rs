@@ -1,17 +1,17 @@
 //! The `host` command line. Each command group has its own module; this one
 //! only holds the top-level parser and the dispatch.
 
+pub mod args;
 pub mod campaign;
 pub mod can;
 pub mod can_shoulder;
 pub mod fk;
-pub mod fk_fixed;
 pub mod fk_table;
 pub mod kin;
 pub mod robust;
 
 use crate::error::Result;
-use crate::params::Params;
+use shoulder_params::Params;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
@@ -74,19 +74,19 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
     let params = Params::load_or_default(cli.params.as_deref())?;
     match &cli.command {
         Command::Kin(cmd) => kin::run(cmd, &params, cli.json, out),
-        Command::Monitor(a) => can::monitor(crate::can::open(&cli.iface)?.as_mut(), a, out),
-        Command::Dump(a) => can::dump(crate::can::open(&cli.iface)?.as_mut(), a, out),
+        Command::Monitor(a) => can::monitor(shoulder_bus::open(&cli.iface)?.as_mut(), a, out),
+        Command::Dump(a) => can::dump(shoulder_bus::open(&cli.iface)?.as_mut(), a, out),
         Command::Replay(a) => {
             // The whole log is checked before the interface is opened.
             let log = can::load_replay(a)?;
-            can::replay_log(crate::can::open(&cli.iface)?.as_mut(), &log, a.speed, out)
+            can::replay_log(shoulder_bus::open(&cli.iface)?.as_mut(), &log, a.speed, out)
         }
         Command::Send(a) => {
             let frame = can::parse_send(a)?;
-            crate::can::open(&cli.iface)?.send(&frame)?;
+            shoulder_bus::open(&cli.iface)?.send(&frame)?;
             Ok(())
         }
-        Command::Scan(a) => can::scan(crate::can::open(&cli.iface)?.as_mut(), a, cli.json, out),
+        Command::Scan(a) => can::scan(shoulder_bus::open(&cli.iface)?.as_mut(), a, cli.json, out),
         Command::Decode(a) => can::decode(a, cli.json, out),
         Command::Busload(a) => can::busload(a, cli.json, out),
         Command::Sim(a) => can_shoulder::sim(&cli.iface, &params, a, cli.json, out),

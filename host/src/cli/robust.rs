@@ -21,7 +21,7 @@
 
 use super::write_out;
 use crate::error::{HostError, Result};
-use crate::params::Params;
+use shoulder_params::Params;
 use clap::Args;
 use nalgebra::Vector3;
 use serde_json::json;
@@ -145,7 +145,7 @@ pub fn run(
     // Desired-motion bounds: the sample trajectory's unless given.
     let (mut vd, mut ad) = (0.0f64, 0.0f64);
     if args.vel_max.is_none() || args.acc_max.is_none() {
-        let traj = trajectory::sample(&g).map_err(|e| HostError::Other(e.to_string()))?;
+        let traj = trajectory::sample(&g).map_err(HostError::Trajectory)?;
         let mut t = 0.0;
         while t <= traj.end_time() {
             let s = traj.sample(t);
@@ -164,7 +164,7 @@ pub fn run(
     };
     let mut bounds = bounds_from_model(&d, u, vd, ad);
     if let Some(text) = &args.bounds {
-        let v = super::kin::parse_list::<8>("--bounds", text)?;
+        let v = super::args::parse_list::<8>("--bounds", text)?;
         bounds = RobustBounds {
             m_l: v[0],
             m_u: v[1],
@@ -190,7 +190,7 @@ pub fn run(
         Some(v) => check_num("--kv", v, true)?,
         None => c.kv.iter().fold(f64::INFINITY, |m, x| m.min(*x)) * m_home,
     };
-    let bad = |e: robust::RobustError| HostError::Other(format!("robust check: {e}"));
+    let bad = HostError::Robust;
     let report_for = |alpha: f64| robust::check(&bounds, &RobustGains { alpha, kp, kv }, x0);
     let (alpha, report): (f64, RobustReport) = match args.alpha {
         Some(a) => {
@@ -219,7 +219,7 @@ pub fn run(
                     best = Some((a, r));
                 }
             }
-            best.ok_or_else(|| HostError::Other("no alpha evaluated".into()))?
+            best.ok_or_else(|| HostError::Check("no alpha evaluated".into()))?
         }
     };
     let text = if json {

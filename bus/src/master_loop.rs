@@ -1,0 +1,777 @@
+//! The controller node on a CAN bus, in real time (or in lockstep,
+//! simulated time, on a lockstep clock: [`run_loop_with_clock`],
+//! [`shoulder_sim::lockstep`]): the core's
+//! [`Master`] (bring-up, SYNC, setpoints, shutdown) around a
+//! [`CycleController`] (FK + control law), over any [`Transport`].
+//!
+//! One cycle: wait for the cycle's start, send SYNC, collect the four
+//! feedback TPDOs (up to [`LoopConfig::feedback_deadline`] of the period),
+//! run the controller, send the setpoint RPDO. A cycle whose feedback is
+//! incomplete at the deadline is a missed cycle: the controller is not run,
+//! no setpoint is sent (the drives keep the last one, for at most 3 SYNCs),
+//! and the controller is told ([`CycleController::missed_cycle`]) so that
+//! its next rate estimate spans the true elapsed time. Persisting misses are
+//! the master's stale-feedback fault.
+//!
+//! Faults (docs/reliability.md): any [`MasterFault`] found by the core
+//! master (bus faults, EMCY, bus state, saturation, a non-finite setpoint),
+//! a controller error ([`Master::report_fault`]), a bus-off on sending. The
+//! reaction is the core's [`SafeStop`]: the setpoints are ramped from the
+//! last ones sent to the controller's hold forces
+//! ([`CycleController::hold_forces`], the gravity hold) in two cycles, then
+//! NMT stop (the drives hold), at most
+//! [`SAFE_STOP_CYCLES`](shoulder_canopen::supervision::SAFE_STOP_CYCLES) + 1 cycles after the
+//! cycle of detection. The master also stops at the end of the run.
+
+use crate::clock::SimClock;
+use crate::{BusCondition, BusError, Received, Transport};
+use shoulder_canopen::EncodeError;
+use shoulder_core::fk::FkStatus;
+use shoulder_canopen::master::{BusState, Master, MasterConfig, MasterFault, Phase};
+use shoulder_canopen::pdo;
+use shoulder_canopen::supervision::{ControlFault, SafeAction, SafeStop};
+use shoulder_canopen::CanFrame;
+use std::time::Duration;
+
+/// Result with [`LoopError`].
+pub type Result<T> = std::result::Result<T, LoopError>;
+
+/// Why the loop could not run or went wrong outside the fault reactions
+/// (which end a run with a report, not an error).
+#[derive(Debug, thiserror::Error)]
+pub enum LoopError {
+    /// A loop setting out of its range (named as the command-line argument
+    /// that sets it).
+    #[error("invalid argument {arg}: {message}")]
+    Config {
+        /// The argument.
+        arg: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+    /// The transport failed.
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    /// The master faulted during bring-up (no safe stop needed: nothing moved).
+    #[error("bring-up failed: {}", fault_text(.0))]
+    BringUp(MasterFault),
+    /// The drives did not all reach Operational in time.
+    #[error("bring-up timed out")]
+    BringUpTimeout,
+    /// The master left Operational without a fault.
+    #[error("master left operational")]
+    LeftOperational,
+    /// A setpoint could not be encoded and the master raised no fault.
+    #[error("setpoints not sent: {0}")]
+    Setpoints(EncodeError),
+}
+
+impl LoopError {
+    /// Shorthand for [`LoopError::Config`].
+    pub fn config(arg: &'static str, message: impl ToString) -> Self {
+        LoopError::Config {
+            arg,
+            message: message.to_string(),
+        }
+    }
+}
+
+/// Why a [`CycleController`] stopped the run (the master then reports a
+/// control fault and stops safely).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum ControlError {
+    /// The measured leg lengths moved faster than the legs can.
+    #[error("implausible leg lengths at t = {t:.3} s")]
+    ImplausibleLengths {
+        /// Time of the cycle, s.
+        t: f64,
+    },
+    /// The controller flagged a fault (FK failure, non-finite values).
+    #[error("controller fault at t = {t:.3} s (FK {fk:?}, fallback {fallback})")]
+    Controller {
+        /// Time of the cycle, s.
+        t: f64,
+        /// The FK status of the cycle.
+        fk: FkStatus,
+        /// Whether the FK fell back to the previous estimate.
+        fallback: bool,
+    },
+}
+
+/// What the control loop computes each cycle.
+pub trait CycleController {
+    /// How long the run lasts (s, from the first cycle).
+    fn duration(&self) -> f64;
+    /// One cycle at time `t` (s since the first cycle's nominal start; the
+    /// time the SYNC went out, so it jitters) from the measured leg
+    /// lengths (m) and forces (N): the force setpoints (N). An error stops
+    /// the run safely.
+    fn update(
+        &mut self,
+        t: f64,
+        lengths: &[f64; 4],
+        forces: &[f64; 4],
+    ) -> std::result::Result<[f64; 4], ControlError>;
+    /// The cycle's feedback was incomplete: no update this cycle.
+    fn missed_cycle(&mut self) {}
+    /// The forces that hold the machine still at the last trusted pose (the
+    /// target of the safe stop's ramp); `None`: hold the last setpoints.
+    fn hold_forces(&self) -> Option<[f64; 4]> {
+        None
+    }
+    /// `true` when the last update had to clip its forces at the limit
+    /// (counted by the master's sustained-saturation rule).
+    fn saturated(&self) -> bool {
+        false
+    }
+    /// What kind of fault the last error of [`CycleController::update`] was.
+    fn fault_kind(&self) -> ControlFault {
+        ControlFault::Other
+    }
+}
+
+/// A fault during the run and the reaction to it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FaultRecord {
+    /// Short name ([`MasterFault::kind`], or `bus-off-send`).
+    pub kind: &'static str,
+    /// Readable description.
+    pub text: String,
+    /// The cycle of detection (cycle 1 is the first SYNC).
+    pub detected_cycle: u64,
+    /// The cycle in which NMT stop went out (the safe state), if it could.
+    pub safe_state_cycle: Option<u64>,
+    /// Setpoint frames of the ramp that were sent.
+    pub ramp_frames: u32,
+    /// What was done.
+    pub reaction: String,
+}
+
+/// Loop timing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopConfig {
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    /// Fraction of the period to wait for the feedback.
+    pub feedback_deadline: f64,
+    /// Master (bring-up) configuration.
+    pub master: MasterConfig,
+    /// Time allowed for bring-up (s).
+    pub bring_up_timeout: f64,
+    /// Simulated time per wall time (0 < S <= 1, `--time-scale`): the
+    /// SYNC period in wall time is `1 / rate_hz / S`, every time given to
+    /// the master (heartbeats, timeouts, SDO, bring-up, stop deadline) and
+    /// to the controller is simulated time ([`SimClock`]); the controller's
+    /// dt stays `1 / rate_hz`. The drives must run at the same scale.
+    pub time_scale: f64,
+}
+
+/// The master configuration for a control rate: the defaults, with the
+/// stale-feedback rule at 10 ms but at least 5 cycles (a simulated drive
+/// on a loaded host is descheduled for several ms; the drives hold by
+/// themselves after 3 SYNCs without a setpoint in any case).
+pub fn master_config_for_rate(rate_hz: f64) -> MasterConfig {
+    let d = MasterConfig::default();
+    let ten_ms = (0.010 * rate_hz).ceil().clamp(0.0, 255.0) as u8;
+    MasterConfig {
+        stale_cycles: d.stale_cycles.max(ten_ms),
+        ..d
+    }
+}
+
+/// The communication cycle period (`0x1006`, µs, simulated time) of a loop
+/// at `rate_hz`; 0 (no SYNC supervision by the drives) for a rate that is
+/// not a positive number.
+pub fn cycle_period_us(rate_hz: f64) -> u32 {
+    if rate_hz.is_finite() && rate_hz > 0.0 {
+        (1e6 / rate_hz).round().clamp(1.0, f64::from(u32::MAX)) as u32
+    } else {
+        0
+    }
+}
+
+impl LoopConfig {
+    /// The defaults at `rate_hz` (see [`master_config_for_rate`]).
+    pub fn at_rate(rate_hz: f64) -> Self {
+        LoopConfig {
+            rate_hz,
+            master: master_config_for_rate(rate_hz),
+            ..LoopConfig::default()
+        }
+    }
+
+    /// The same, with the drives' force limit (object `0x2000`, written at
+    /// bring-up, and the master's own saturation) set to `limit_n` (N),
+    /// rounded down to the 0.1 N step and clamped to the protocol's range
+    /// (a non-finite or negative limit gives 0 N: nothing is commanded).
+    pub fn with_force_limit(mut self, limit_n: f64) -> Self {
+        let raw = if limit_n.is_finite() {
+            (limit_n * 10.0)
+                .floor()
+                .clamp(0.0, f64::from(pdo::FORCE_RAW_MAX))
+        } else {
+            0.0
+        };
+        self.master.force_limit_raw = raw as u16;
+        self
+    }
+}
+
+impl Default for LoopConfig {
+    fn default() -> Self {
+        LoopConfig {
+            rate_hz: 1000.0,
+            feedback_deadline: 0.8,
+            master: MasterConfig::default(),
+            bring_up_timeout: 5.0,
+            time_scale: 1.0,
+        }
+    }
+}
+
+/// What happened in a run.
+#[derive(Debug, Clone, Default)]
+pub struct LoopReport {
+    /// Bring-up time (s, simulated).
+    pub bring_up_s: f64,
+    /// Cycles run (SYNCs sent).
+    pub cycles: u64,
+    /// Cycles whose feedback was incomplete at the deadline.
+    pub missed_cycles: u64,
+    /// Feedback frames that arrived after their cycle.
+    pub late_feedback: u64,
+    /// Frames for the master that did not decode.
+    pub malformed: u64,
+    /// Cycles whose SYNC went out more than half a period late.
+    pub late_syncs: u64,
+    /// SYNC-sent to setpoint-sent times (µs, wall time), one per completed cycle.
+    pub latency_us: Vec<u32>,
+    /// How late each SYNC went out after its due time (µs, wall time), one per cycle.
+    pub sync_late_us: Vec<u32>,
+    /// Largest setpoint magnitude sent (N).
+    pub max_force: f64,
+    /// Setpoints saturated at the force limit.
+    pub saturated: u64,
+    /// Why the run ended early, if it did.
+    pub stopped_early: Option<String>,
+    /// The drives did not all confirm the stop.
+    pub stop_timed_out: bool,
+    /// Bus conditions reported by error frames.
+    pub bus_errors: Vec<BusCondition>,
+    /// The fault that ended the run, if one did.
+    pub fault: Option<FaultRecord>,
+    /// Non-finite setpoints the controller asked for (none was sent).
+    pub nan_refused: u64,
+    /// The master's counters at the end.
+    pub master_stats: shoulder_canopen::master::MasterStats,
+}
+
+impl LoopReport {
+    /// The `p`-quantile (0..=1) of the latency (µs).
+    pub fn latency_quantile(&self, p: f64) -> Option<u32> {
+        if self.latency_us.is_empty() {
+            return None;
+        }
+        let mut v = self.latency_us.clone();
+        v.sort_unstable();
+        let i = ((v.len() - 1) as f64 * p.clamp(0.0, 1.0)).round() as usize;
+        v.get(i).copied()
+    }
+}
+
+fn fault_text(f: &MasterFault) -> String {
+    match f {
+        MasterFault::BootTimeout { missing } => {
+            format!("no boot-up from drives (mask 0b{missing:04b})")
+        }
+        MasterFault::SdoAbort {
+            node,
+            address,
+            code,
+        } => format!(
+            "drive {} aborted SDO 0x{:04X}:{:02X} with 0x{code:08X} ({})",
+            node.get(),
+            address.index,
+            address.sub,
+            shoulder_canopen::sdo::abort::describe(*code)
+        ),
+        MasterFault::SdoTimeout { node, address } => format!(
+            "drive {} did not answer SDO 0x{:04X}:{:02X}",
+            node.get(),
+            address.index,
+            address.sub
+        ),
+        MasterFault::ScaleMismatch {
+            node,
+            address,
+            value,
+        } => format!(
+            "drive {} uses another PDO scale (0x{:04X}:{:02X} = {value})",
+            node.get(),
+            address.index,
+            address.sub
+        ),
+        MasterFault::StateTimeout { missing } => {
+            format!("drives did not reach the state in time (mask 0b{missing:04b})")
+        }
+        MasterFault::HeartbeatLost { node } => format!("heartbeat of drive {} lost", node.get()),
+        MasterFault::DriveLeftOperational { node, state } => {
+            format!("drive {} left operational ({})", node.get(), state.name())
+        }
+        MasterFault::Emcy { node, code } => format!("EMCY 0x{code:04X} from drive {}", node.get()),
+        MasterFault::FeedbackStale { node, cycles } => {
+            format!(
+                "no fresh feedback from drive {} for {cycles} cycles",
+                node.get()
+            )
+        }
+        MasterFault::FeedbackConflict { node } => {
+            format!(
+                "two different feedback frames of drive {} for one SYNC",
+                node.get()
+            )
+        }
+        MasterFault::ProtocolErrors { count } => {
+            format!("protocol error rate too high ({count} errors: malformed, foreign, duplicate, out of order)")
+        }
+        MasterFault::MissedCycles { count } => {
+            format!("too many cycles without complete feedback ({count} missed)")
+        }
+        MasterFault::BusFlood { frames } => format!("bus flooded ({frames} frames in one cycle)"),
+        MasterFault::Bus { state } => match state {
+            BusState::Warning => "CAN error warning".into(),
+            BusState::Passive => "CAN controller error passive".into(),
+            BusState::BusOff => "CAN controller bus-off".into(),
+        },
+        MasterFault::Saturation { cycles } => {
+            format!("setpoints saturated at the force limit for {cycles} cycles")
+        }
+        MasterFault::NonFiniteSetpoint { drive } => {
+            format!("non-finite setpoint for drive {} (not sent)", drive + 1)
+        }
+        MasterFault::Control(c) => match c {
+            ControlFault::Fk(s) => format!("FK not trusted ({s:?})"),
+            ControlFault::NonFinite => "non-finite value in the controller".into(),
+            ControlFault::ForceSensor => "force sensor fault".into(),
+            ControlFault::SensorJump { leg } => {
+                format!("leg {} length jumped faster than a leg can move", leg + 1)
+            }
+            ControlFault::Other => "controller fault".into(),
+        },
+    }
+}
+
+fn bus_state(c: BusCondition) -> Option<BusState> {
+    match c {
+        BusCondition::Warning => Some(BusState::Warning),
+        BusCondition::Passive => Some(BusState::Passive),
+        BusCondition::BusOff => Some(BusState::BusOff),
+        _ => None,
+    }
+}
+
+struct Io<'a> {
+    bus: &'a mut dyn Transport,
+    master: Master,
+    clock: SimClock,
+    report: LoopReport,
+    last_sent: Option<[f64; 4]>,
+    control_error: Option<ControlError>,
+}
+
+impl Io<'_> {
+    /// Records a setpoint sent (clamped as the encoder clamps it).
+    fn note_sent(&mut self, sp: &[f64; 4]) {
+        let lim = self.master.force_limit::<f64>();
+        let c = sp.map(|f| f.clamp(-lim, lim));
+        self.report.max_force = c.iter().fold(self.report.max_force, |m, f| m.max(f.abs()));
+        self.last_sent = Some(c);
+    }
+
+    fn now_us(&self) -> u64 {
+        self.clock.now_us()
+    }
+
+    fn send(&mut self, f: &CanFrame) -> Result<()> {
+        match self.bus.send(f) {
+            Ok(()) => Ok(()),
+            Err(e) => {
+                if matches!(e, BusError::BusOff { .. }) {
+                    let now = self.now_us();
+                    self.master.on_bus_state(BusState::BusOff, now);
+                }
+                Err(e.into())
+            }
+        }
+    }
+
+    fn poll(&mut self) -> Result<()> {
+        let now = self.now_us();
+        let (out, _) = self.master.poll::<CanFrame>(now);
+        for f in &out {
+            self.send(f)?;
+        }
+        Ok(())
+    }
+
+    /// Receives for up to `wait`; feeds the master.
+    fn pump(&mut self, wait: Duration) -> Result<bool> {
+        match self.bus.recv(wait)? {
+            Some(Received::Frame(f)) => {
+                let now = self.now_us();
+                self.master.on_frame(&f.frame, now);
+                Ok(true)
+            }
+            Some(Received::Error(_, c)) => {
+                self.report.bus_errors.push(c);
+                if let Some(state) = bus_state(c) {
+                    let now = self.now_us();
+                    self.master.on_bus_state(state, now);
+                }
+                Ok(true)
+            }
+            None => Ok(false),
+        }
+    }
+}
+
+/// Brings the drives up, runs `controller` at `config.rate_hz`, stops the
+/// drives. Bring-up failures are errors; faults during the run end it early
+/// (reported in [`LoopReport::stopped_early`]) after a safe stop. Real
+/// time, at `config.time_scale`.
+pub fn run_loop(
+    bus: &mut dyn Transport,
+    controller: &mut dyn CycleController,
+    config: &LoopConfig,
+) -> Result<LoopReport> {
+    let clock =
+        SimClock::start(config.time_scale).map_err(|e| LoopError::config("--time-scale", e))?;
+    run_loop_with_clock(bus, controller, config, clock)
+}
+
+/// [`run_loop`] on `clock`: every time the loop reads or waits for is that
+/// clock's simulated time. With a lockstep clock ([`SimClock::manual`]) the
+/// transport advances the time while the loop waits in a receive
+/// (`shoulder_sim::lockstep::LockstepBus`): the same loop, the same frames, in
+/// simulated time. The clock's scale must be `config.time_scale`.
+pub fn run_loop_with_clock(
+    bus: &mut dyn Transport,
+    controller: &mut dyn CycleController,
+    config: &LoopConfig,
+    clock: SimClock,
+) -> Result<LoopReport> {
+    if !(config.rate_hz.is_finite() && config.rate_hz > 0.0 && config.rate_hz <= 2000.0) {
+        return Err(LoopError::config("--rate", "must be a number in (0, 2000] Hz"));
+    }
+    if clock.scale() != config.time_scale {
+        return Err(LoopError::config(
+            "--time-scale",
+            format!(
+                "the clock runs at {} but the loop is configured for {}",
+                clock.scale(),
+                config.time_scale
+            ),
+        ));
+    }
+    let mut io = Io {
+        bus,
+        // The drives supervise the SYNC at this loop's period (0x1006).
+        master: Master::new(MasterConfig {
+            cycle_period_us: cycle_period_us(config.rate_hz),
+            ..config.master
+        }),
+        clock,
+        report: LoopReport::default(),
+        last_sent: None,
+        control_error: None,
+    };
+    // Bring-up.
+    let now = io.now_us();
+    io.master.begin(now);
+    let deadline = io.clock.now_s() + config.bring_up_timeout;
+    loop {
+        io.poll()?;
+        if let Phase::Fault(f) = io.master.phase() {
+            return Err(LoopError::BringUp(f));
+        }
+        if io.master.phase() == Phase::Operational {
+            break;
+        }
+        if io.clock.now_s() > deadline {
+            return Err(LoopError::BringUpTimeout);
+        }
+        // 500 µs of wall time (real time, as before the lockstep clock);
+        // of simulated time in lockstep.
+        while io.pump(Duration::from_micros(500))? {}
+    }
+    io.report.bring_up_s = io.clock.now_s();
+    log::info!("bring-up done in {:.3} s", io.report.bring_up_s);
+
+    let result = cycles(&mut io, controller, config);
+    let mut slot_next = match &result {
+        Ok(CyclesEnd::Done) => None,
+        Ok(CyclesEnd::Fault { next_slot, cycle }) => Some((*next_slot, *cycle)),
+        Err(_) => None,
+    };
+    if slot_next.is_none() && io.master.fault().is_some() {
+        // A fault found while the cycle failed for another reason (e.g.
+        // the bus-off send error): react the same way.
+        slot_next = Some((io.clock.now_s(), io.master.stats().syncs));
+    }
+    let stop_sent = match slot_next {
+        Some((next, cycle)) => safe_stop(&mut io, controller, config, next, cycle),
+        None => false,
+    };
+    if !stop_sent {
+        // End of the run (or an error without a master fault): stop now.
+        let now = io.now_us();
+        io.master.shutdown(now);
+    }
+    let stop_deadline = io.clock.now_s() + 2.0;
+    let wait = Duration::from_micros(500);
+    while !matches!(io.master.phase(), Phase::Stopped) && io.clock.now_s() < stop_deadline {
+        // Sending may fail (bus-off): keep listening until the deadline.
+        let _ = io.poll();
+        match io.pump(wait) {
+            Ok(true) => while let Ok(true) = io.pump(wait) {},
+            Ok(false) => {}
+            Err(_) => break,
+        }
+    }
+    io.report.stop_timed_out = io.master.phase() != Phase::Stopped || io.master.stop_timed_out();
+    let s = io.master.stats();
+    io.report.late_feedback = s.late_feedback;
+    io.report.malformed = s.malformed;
+    io.report.master_stats = s;
+    match result {
+        Err(e) => io.report.stopped_early = Some(e.to_string()),
+        Ok(CyclesEnd::Fault { .. }) => {
+            io.report.stopped_early = io.report.fault.as_ref().map(|f| f.text.clone())
+        }
+        Ok(CyclesEnd::Done) => {}
+    }
+    Ok(io.report)
+}
+
+/// How the cyclic phase ended.
+enum CyclesEnd {
+    /// All cycles run.
+    Done,
+    /// The master is in [`Phase::Fault`]; it is now cycle `cycle`, the next
+    /// cycle slot starts at `next_slot` (s, simulated).
+    Fault { next_slot: f64, cycle: u64 },
+}
+
+/// The safe stop after a fault: ramp, then NMT stop, one action per cycle
+/// slot, the first one at once. Returns whether NMT stop was issued.
+fn safe_stop(
+    io: &mut Io<'_>,
+    controller: &dyn CycleController,
+    config: &LoopConfig,
+    mut next: f64,
+    mut cycle: u64,
+) -> bool {
+    let Some(fault) = io.master.fault() else {
+        return false;
+    };
+    let detected = io.master.fault_cycle().unwrap_or(io.master.stats().syncs);
+    let period = 1.0 / config.rate_hz;
+    let hold = controller.hold_forces();
+    let last = io.last_sent;
+    let from = last.or(hold).unwrap_or([0.0; 4]);
+    let to = hold.or(last).unwrap_or([0.0; 4]);
+    let mut stop = SafeStop::new(from, to);
+    let mut record = FaultRecord {
+        kind: fault.kind(),
+        text: match (&fault, &io.control_error) {
+            (MasterFault::Control(_), Some(e)) => format!("{}: {e}", fault_text(&fault)),
+            _ => fault_text(&fault),
+        },
+        detected_cycle: detected,
+        safe_state_cycle: None,
+        ramp_frames: 0,
+        reaction: String::new(),
+    };
+    let mut send_failed = false;
+    let mut first = true;
+    loop {
+        if !first {
+            while let Some(left) = io.clock.until(next) {
+                if io.pump(left).is_err() {
+                    break;
+                }
+            }
+            next += period;
+            cycle += 1;
+        }
+        first = false;
+        let _ = io.poll();
+        match stop.next_action() {
+            SafeAction::Setpoints(f) => match io.master.safe_setpoints::<CanFrame, f64>(&f) {
+                Ok(frame) => {
+                    if io.send(&frame).is_ok() {
+                        record.ramp_frames += 1;
+                        io.note_sent(&f);
+                    } else {
+                        send_failed = true;
+                    }
+                }
+                Err(_) => send_failed = true,
+            },
+            SafeAction::Stop => {
+                let now = io.now_us();
+                io.master.shutdown(now);
+                // The NMT stop goes out with this poll.
+                send_failed |= io.poll().is_err();
+                record.safe_state_cycle = Some(cycle);
+                break;
+            }
+            SafeAction::Done => break,
+        }
+    }
+    record.reaction = if send_failed {
+        "safe stop attempted, frames could not be sent (the drives hold when the master \
+         heartbeat stops)"
+            .into()
+    } else {
+        format!(
+            "ramp to {} in {} cycles, NMT stop (drives hold)",
+            if hold.is_some() {
+                "gravity hold"
+            } else {
+                "last setpoints"
+            },
+            record.ramp_frames
+        )
+    };
+    if send_failed {
+        record.safe_state_cycle = None;
+    }
+    log::warn!(
+        "fault at cycle {detected}: {}; {}",
+        record.text,
+        record.reaction
+    );
+    io.report.fault = Some(record);
+    true
+}
+
+fn cycles(
+    io: &mut Io<'_>,
+    controller: &mut dyn CycleController,
+    config: &LoopConfig,
+) -> Result<CyclesEnd> {
+    // Simulated time (s) from here on, read and waited for through
+    // `io.clock` only.
+    let period = 1.0 / config.rate_hz;
+    let deadline = period * config.feedback_deadline.clamp(0.1, 0.95);
+    let n = (controller.duration() * config.rate_hz).ceil().max(0.0) as u64;
+    let start = io.clock.now_s() + period;
+    // Found in slot k (cycle k + 1, its SYNC sent or due).
+    let fault_end = |k: u64| CyclesEnd::Fault {
+        next_slot: start + period * (k + 1) as f64,
+        cycle: k + 1,
+    };
+    // Simulated to wall µs (the latency and lateness figures are wall time
+    // in real time; in lockstep they are simulated time, 0 but for waits).
+    let scale = io.clock.scale();
+    let us = |sim_s: f64| (sim_s.max(0.0) / scale * 1e6).min(u32::MAX as f64) as u32;
+    for k in 0..n {
+        let due = start + period * k as f64;
+        // Wait for the cycle, receiving meanwhile. No busy wait: the SYNC
+        // jitters by the timer slack (tens of µs), and the drives sample at
+        // the SYNC they receive, so the controller sees the true time. A
+        // fault found meanwhile is reacted to at once.
+        while let Some(left) = io.clock.until(due) {
+            io.pump(left)?;
+            if io.master.fault().is_some() {
+                // Still in cycle k (slot k - 1).
+                return Ok(CyclesEnd::Fault {
+                    next_slot: due,
+                    cycle: k,
+                });
+            }
+        }
+        io.poll()?;
+        if io.master.fault().is_some() {
+            return Ok(fault_end(k));
+        }
+        if io.clock.now_s() - due > period / 2.0 {
+            io.report.late_syncs += 1;
+        }
+        let now = io.now_us();
+        let Some(sync) = io.master.sync::<CanFrame>(now) else {
+            if io.master.fault().is_some() {
+                return Ok(fault_end(k));
+            }
+            return Err(LoopError::LeftOperational);
+        };
+        let t_sync = io.clock.now_s();
+        io.send(&sync)?;
+        io.report.sync_late_us.push(us(t_sync - due));
+        io.report.cycles += 1;
+        while !io.master.cycle_complete() {
+            let Some(left) = io.clock.until(t_sync + deadline) else {
+                break;
+            };
+            if io.master.fault().is_some() {
+                break;
+            }
+            io.pump(left)?;
+        }
+        if io.master.fault().is_some() {
+            return Ok(fault_end(k));
+        }
+        if !io.master.cycle_complete() {
+            io.report.missed_cycles += 1;
+            controller.missed_cycle();
+            continue;
+        }
+        let mut lengths = [0.0; 4];
+        let mut forces = [0.0; 4];
+        for (i, fb) in io.master.feedback().iter().enumerate() {
+            if let Some(fb) = fb {
+                lengths[i] = fb.position::<f64>();
+                forces[i] = fb.force::<f64>();
+            }
+        }
+        // The drives sampled at the SYNC: evaluate the controller there.
+        // Never before the start (a lockstep clock lands on the due time to
+        // the ns, which may round a few 1e-18 s below it).
+        let t = (t_sync - start).max(0.0);
+        let sp = match controller.update(t, &lengths, &forces) {
+            Ok(sp) => sp,
+            Err(e) => {
+                log::warn!("controller: {e}");
+                io.control_error = Some(e);
+                let now = io.now_us();
+                io.master.report_fault(controller.fault_kind(), now);
+                return Ok(fault_end(k));
+            }
+        };
+        if controller.saturated() {
+            io.master.note_upstream_saturation();
+        }
+        let now = io.now_us();
+        let (frame, saturated) = match io.master.setpoints::<CanFrame, f64>(&sp, now) {
+            Ok(r) => r,
+            Err(e) => {
+                io.report.nan_refused += 1;
+                if io.master.fault().is_some() {
+                    return Ok(fault_end(k));
+                }
+                return Err(LoopError::Setpoints(e));
+            }
+        };
+        io.send(&frame)?;
+        io.note_sent(&sp);
+        let latency = us(io.clock.now_s() - t_sync);
+        io.report.latency_us.push(latency);
+        io.report.saturated += saturated as u64;
+        if io.master.fault().is_some() {
+            // Sustained saturation: this cycle's (limited) frame went out.
+            return Ok(fault_end(k));
+        }
+    }
+    Ok(CyclesEnd::Done)
+}

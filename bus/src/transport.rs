@@ -1,0 +1,148 @@
+//! CAN transports: one narrow trait ([`Transport`]) with two
+//! implementations, SocketCAN ([`crate::socketcan_bus::SocketCanBus`], Linux)
+//! and an in-process virtual bus ([`crate::virtual_bus::VirtualBus`]) with the
+//! same behaviour.
+
+use shoulder_canopen::CanFrame;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+/// The interface name that selects the in-process virtual bus.
+pub const VIRTUAL: &str = "virtual";
+
+/// A frame with the time it was received (or sent), since the Unix epoch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TimedFrame {
+    /// Receive time since 1970-01-01 UTC.
+    pub time: Duration,
+    /// The frame.
+    pub frame: CanFrame,
+}
+
+/// A bus condition the controller reports with an error frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BusCondition {
+    /// Error counters reached the warning level (96).
+    Warning,
+    /// Error passive (counter >= 128).
+    Passive,
+    /// Bus-off: the controller no longer takes part in bus traffic.
+    BusOff,
+    /// The controller was restarted after bus-off.
+    Restarted,
+    /// Back to error active.
+    Active,
+    /// Another bus error (no ACK, stuff error, lost arbitration, ...).
+    Other(u32),
+}
+
+impl std::fmt::Display for BusCondition {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BusCondition::Warning => f.write_str("error warning"),
+            BusCondition::Passive => f.write_str("error passive"),
+            BusCondition::BusOff => f.write_str("bus-off"),
+            BusCondition::Restarted => f.write_str("controller restarted"),
+            BusCondition::Active => f.write_str("error active"),
+            BusCondition::Other(bits) => write!(f, "bus error (class 0x{bits:08X})"),
+        }
+    }
+}
+
+/// What a receive call returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Received {
+    /// A data or remote frame.
+    Frame(TimedFrame),
+    /// An error frame.
+    Error(Duration, BusCondition),
+}
+
+/// An acceptance filter: a frame passes when `id & mask == self.id & mask`
+/// (SocketCAN semantics, 11-bit ids).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Filter {
+    /// Identifier.
+    pub id: u32,
+    /// Mask.
+    pub mask: u32,
+}
+
+impl Filter {
+    /// `true` when the identifier passes.
+    pub fn accepts(&self, id: u32) -> bool {
+        id & self.mask == self.id & self.mask
+    }
+}
+
+/// Transport errors.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    /// The interface could not be opened.
+    #[error("cannot open CAN interface {iface}: {reason}")]
+    Open {
+        /// The interface.
+        iface: String,
+        /// Why.
+        reason: String,
+    },
+    /// An I/O error on an open interface.
+    #[error("CAN interface {iface}: {source}")]
+    Io {
+        /// The interface.
+        iface: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The controller is bus-off: frames cannot be sent.
+    #[error("CAN interface {iface} is bus-off")]
+    BusOff {
+        /// The interface.
+        iface: String,
+    },
+    /// The virtual bus has no other endpoint left.
+    #[error("virtual bus closed")]
+    Closed,
+    /// The simulation behind a lockstep bus failed (`shoulder_sim::lockstep`).
+    #[error("simulation: {0}")]
+    Simulation(String),
+}
+
+/// A CAN interface: send, receive with a timeout, filter.
+///
+/// Frames sent by one endpoint are received by every other endpoint of the
+/// same bus (not by the sender itself unless [`Transport::set_receive_own`]
+/// asked for it), as on a real bus with SocketCAN's default loopback.
+pub trait Transport: Send {
+    /// Sends one frame (blocking up to the transport's write timeout).
+    fn send(&mut self, frame: &CanFrame) -> Result<(), BusError>;
+    /// Receives one frame or error frame; `Ok(None)` when `timeout` passed.
+    fn recv(&mut self, timeout: Duration) -> Result<Option<Received>, BusError>;
+    /// Replaces the acceptance filters (empty: accept everything).
+    fn set_filters(&mut self, filters: &[Filter]) -> Result<(), BusError>;
+    /// Also receive the frames this endpoint sends.
+    fn set_receive_own(&mut self, on: bool) -> Result<(), BusError>;
+    /// The interface name.
+    fn name(&self) -> &str;
+}
+
+/// Now, since the Unix epoch.
+pub fn now() -> Duration {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default()
+}
+
+/// Opens `iface`: [`VIRTUAL`] is refused here (an in-process bus must be
+/// shared by endpoints of one process: use [`crate::virtual_bus::VirtualBus`]),
+/// anything else is a SocketCAN interface.
+pub fn open(iface: &str) -> Result<Box<dyn Transport>, BusError> {
+    if iface == VIRTUAL {
+        return Err(BusError::Open {
+            iface: iface.into(),
+            reason: "the virtual bus exists only inside one process; this command needs a \
+                     SocketCAN interface (e.g. vcan0)"
+                .into(),
+        });
+    }
+    Ok(Box::new(crate::socketcan_bus::SocketCanBus::open(iface)?))
+}

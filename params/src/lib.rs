@@ -1,0 +1,462 @@
+//! # shoulder-params
+//!
+//! The parameter file (TOML): every parameter of the machine in one place,
+//! turned into the core's parameter structs; and [`files`], the guarded
+//! reading of every file the tools take from outside.
+//!
+//! `host params` prints the defaults; any section or key may be left out and
+//! takes its default. Unknown keys are an error (a typo must not silently
+//! fall back to a default). Sections are added by the modules that own them.
+
+pub mod error;
+pub mod files;
+
+pub use error::{FileError, ParamsError};
+
+/// Result with [`ParamsError`].
+pub type Result<T> = std::result::Result<T, ParamsError>;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use shoulder_core::control::{ControlLaw, ControllerParams, FkMethod};
+use shoulder_core::distribution::{DistributionMode, DistributionOptions};
+use shoulder_core::dynamics::{Dynamics, DynamicsParams};
+use shoulder_core::fk::FkOptions;
+use shoulder_core::geometry::GeometryParams;
+use shoulder_core::plant::{PlantParams, SensorParams};
+use shoulder_core::Geometry;
+use std::path::{Path, PathBuf};
+
+/// `[geometry]`: DESIGN.md §1, metres and radians.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GeometrySection {
+    /// Distance from C to each base point (m).
+    pub lb: f64,
+    /// Distance from C to the platform centre C1 (m).
+    pub lp: f64,
+    /// Half distance between P1 and P2 (m).
+    pub ld: f64,
+    /// Offset of P1, P2 below C1 (m).
+    pub lk: f64,
+    /// Angle between C-A4 and y0 (rad).
+    pub alpha: f64,
+    /// Workspace half-width per angle (rad).
+    pub workspace_limit: f64,
+}
+
+impl Default for GeometrySection {
+    fn default() -> Self {
+        let p = GeometryParams::default();
+        GeometrySection {
+            lb: p.lb,
+            lp: p.lp,
+            ld: p.ld,
+            lk: p.lk,
+            alpha: p.alpha,
+            workspace_limit: p.workspace_limit,
+        }
+    }
+}
+
+impl GeometrySection {
+    /// The core's raw parameter struct.
+    pub fn to_core(&self) -> GeometryParams {
+        GeometryParams {
+            lb: self.lb,
+            lp: self.lp,
+            ld: self.ld,
+            lk: self.lk,
+            alpha: self.alpha,
+            workspace_limit: self.workspace_limit,
+        }
+    }
+}
+
+/// `[fk]`: tolerances of the forward kinematics.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FkSection {
+    /// Largest RMS leg residual of consistent lengths (m).
+    pub max_residual: f64,
+    /// Largest Jacobian condition number of a pose that is not near-singular.
+    pub max_condition: f64,
+    /// Least-squares iteration limit.
+    pub max_iterations: u8,
+}
+
+impl Default for FkSection {
+    fn default() -> Self {
+        let o = FkOptions::<f64>::default();
+        FkSection {
+            max_residual: o.max_residual,
+            max_condition: o.max_condition,
+            max_iterations: o.max_iterations,
+        }
+    }
+}
+
+/// `[dynamics]`: inertial parameters (DESIGN.md §2), kg, m, kg m^2, m/s^2.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DynamicsSection {
+    /// Platform mass (kg).
+    pub platform_mass: f64,
+    /// Platform principal inertia about C1, platform axes (kg m^2).
+    pub platform_inertia: [f64; 3],
+    /// Mass of each cylinder (kg); 0 allowed.
+    pub cylinder_mass: f64,
+    /// Cylinder centre of mass from a_i along the leg (m).
+    pub cylinder_com: f64,
+    /// Mass of each piston rod (kg); 0 allowed.
+    pub rod_mass: f64,
+    /// Rod centre of mass from P_i along the leg (m).
+    pub rod_com: f64,
+    /// Gravity along -z0 (m/s^2).
+    pub gravity: f64,
+}
+
+impl Default for DynamicsSection {
+    fn default() -> Self {
+        let p = DynamicsParams::default();
+        DynamicsSection {
+            platform_mass: p.platform_mass,
+            platform_inertia: p.platform_inertia,
+            cylinder_mass: p.cylinder_mass,
+            cylinder_com: p.cylinder_com,
+            rod_mass: p.rod_mass,
+            rod_com: p.rod_com,
+            gravity: p.gravity,
+        }
+    }
+}
+
+impl DynamicsSection {
+    /// The core's parameter struct.
+    pub fn to_core(&self) -> DynamicsParams {
+        DynamicsParams {
+            platform_mass: self.platform_mass,
+            platform_inertia: self.platform_inertia,
+            cylinder_mass: self.cylinder_mass,
+            cylinder_com: self.cylinder_com,
+            rod_mass: self.rod_mass,
+            rod_com: self.rod_com,
+            gravity: self.gravity,
+        }
+    }
+}
+
+/// `[plant]`: the simulated drives and the integrator.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlantSection {
+    /// RK4 step (s).
+    pub dt: f64,
+    /// Force-loop time constant of each drive (s); 0 = ideal drives.
+    pub force_lag: f64,
+    /// Drive force limit (N).
+    pub force_limit: f64,
+    /// Viscous friction of each actuator (N s/m).
+    pub actuator_damping: f64,
+}
+
+impl Default for PlantSection {
+    fn default() -> Self {
+        let p = PlantParams::default();
+        PlantSection {
+            dt: p.dt,
+            force_lag: p.force_lag,
+            force_limit: p.force_limit,
+            actuator_damping: p.actuator_damping,
+        }
+    }
+}
+
+/// `[sensors]`: LVDT and force sensor models.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensorsSection {
+    /// LVDT resolution (m); 0 = no quantisation.
+    pub length_resolution: f64,
+    /// LVDT noise standard deviation (m).
+    pub length_noise: f64,
+    /// Force sensor resolution (N); 0 = no quantisation.
+    pub force_resolution: f64,
+    /// Force sensor noise standard deviation (N).
+    pub force_noise: f64,
+    /// Seed of the noise stream.
+    pub seed: u64,
+}
+
+impl Default for SensorsSection {
+    fn default() -> Self {
+        let s = SensorParams::default();
+        SensorsSection {
+            length_resolution: s.length_resolution,
+            length_noise: s.length_noise,
+            force_resolution: s.force_resolution,
+            force_noise: s.force_noise,
+            seed: s.seed,
+        }
+    }
+}
+
+/// `[control]`: gains, rate and force distribution of the controller.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControlSection {
+    /// Position gains Kp (1/s^2), per angle.
+    pub kp: [f64; 3],
+    /// Velocity gains Kv (1/s), per angle.
+    pub kv: [f64; 3],
+    /// Control rate (Hz).
+    pub rate: f64,
+    /// Time constant of the rate estimate's low-pass (s).
+    pub velocity_filter: f64,
+    /// `min-two-norm` or `min-inf-norm`.
+    pub distribution: DistributionSetting,
+    /// Internal preload along the null space (N), min-two-norm only.
+    pub preload: f64,
+    /// Consecutive FK failures tolerated before the controller faults.
+    pub max_fk_failures: u16,
+    /// Relative error of the controller's model masses and inertias
+    /// (0.2 = the nominal model is 20 % heavier than the machine).
+    pub model_error: f64,
+}
+
+/// The force distribution mode as it appears in the parameter file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum DistributionSetting {
+    /// Minimum 2-norm (pseudo-inverse).
+    #[default]
+    MinTwoNorm,
+    /// Minimum infinity norm.
+    MinInfNorm,
+}
+
+impl Default for ControlSection {
+    fn default() -> Self {
+        let c = ControllerParams::<f64>::default();
+        ControlSection {
+            kp: c.kp.into(),
+            kv: c.kv.into(),
+            rate: 1.0 / c.period,
+            velocity_filter: c.velocity_filter,
+            distribution: DistributionSetting::MinTwoNorm,
+            preload: c.distribution.preload,
+            max_fk_failures: c.max_fk_failures,
+            model_error: 0.0,
+        }
+    }
+}
+
+/// The whole parameter file.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Params {
+    /// `[geometry]`
+    pub geometry: GeometrySection,
+    /// `[fk]`
+    pub fk: FkSection,
+    /// `[dynamics]`
+    pub dynamics: DynamicsSection,
+    /// `[plant]`
+    pub plant: PlantSection,
+    /// `[sensors]`
+    pub sensors: SensorsSection,
+    /// `[control]`
+    pub control: ControlSection,
+}
+
+impl Params {
+    /// Reads and validates a parameter file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = crate::files::read_text(path, "parameter file", crate::files::PARAMS_MAX_BYTES)?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and validates parameter text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &Path) -> Result<Self> {
+        // A 0-byte file is a failed copy far more often than a wish for the
+        // defaults (which leaving out --params gives).
+        if text.trim().is_empty() {
+            return Err(ParamsError::Value {
+                path: origin.to_path_buf(),
+                message: "empty parameter file (leave out --params for the defaults)".into(),
+            });
+        }
+        let params: Params = toml::from_str(text).map_err(|e| ParamsError::Syntax {
+            path: origin.to_path_buf(),
+            message: crate::files::printable(&one_line(&e.to_string())),
+        })?;
+        params.validate(origin)?;
+        Ok(params)
+    }
+
+    /// Loads `path` when given, the defaults otherwise.
+    pub fn load_or_default(path: Option<&Path>) -> Result<Self> {
+        match path {
+            Some(p) => Self::load(p),
+            None => Ok(Params::default()),
+        }
+    }
+
+    /// Checks every section; the first problem found is the error.
+    pub fn validate(&self, origin: &Path) -> Result<()> {
+        let bad = |message: String| ParamsError::Value {
+            path: origin.to_path_buf(),
+            message,
+        };
+        Geometry::<f64>::new(&self.geometry.to_core())
+            .map_err(|e| bad(format!("[geometry] {e}")))?;
+        let fk = &self.fk;
+        if !(fk.max_residual.is_finite() && fk.max_residual > 0.0) {
+            return Err(bad("[fk] max_residual must be a positive number (m)".into()));
+        }
+        if !(fk.max_condition.is_finite() && fk.max_condition >= 1.0) {
+            return Err(bad("[fk] max_condition must be a number >= 1".into()));
+        }
+        if fk.max_iterations == 0 {
+            return Err(bad("[fk] max_iterations must be at least 1".into()));
+        }
+        let g = Geometry::<f64>::new(&self.geometry.to_core())
+            .map_err(|e| bad(format!("[geometry] {e}")))?;
+        check_leg_range(&g).map_err(bad)?;
+        Dynamics::new(g, &self.dynamics.to_core()).map_err(|e| bad(format!("[dynamics] {e}")))?;
+        self.plant_params()
+            .validate()
+            .map_err(|e| bad(format!("[plant]/[sensors] {e}")))?;
+        let c = &self.control;
+        if !(c.rate.is_finite() && c.rate > 0.0 && c.rate <= 100_000.0) {
+            return Err(bad("[control] rate must be in (0, 100000] Hz".into()));
+        }
+        if !(c.model_error.is_finite() && c.model_error > -1.0 && c.model_error < 10.0) {
+            return Err(bad("[control] model_error must be in (-1, 10)".into()));
+        }
+        shoulder_core::Controller::new(
+            Dynamics::new(g, &self.dynamics.to_core())
+                .map_err(|e| bad(format!("[dynamics] {e}")))?,
+            self.controller_params::<f64>(),
+        )
+        .map_err(|e| bad(format!("[control] {e}")))?;
+        Ok(())
+    }
+
+    /// The dynamic model of the machine.
+    pub fn dynamics<T: shoulder_core::Real>(&self) -> Result<Dynamics<T>> {
+        let g = self.geometry::<T>()?;
+        Dynamics::new(g, &self.dynamics.to_core()).map_err(|e| ParamsError::Value {
+            path: PathBuf::from("<params>"),
+            message: format!("[dynamics] {e}"),
+        })
+    }
+
+    /// Plant and sensor parameters.
+    pub fn plant_params(&self) -> PlantParams {
+        let p = &self.plant;
+        let s = &self.sensors;
+        PlantParams {
+            dt: p.dt,
+            force_lag: p.force_lag,
+            force_limit: p.force_limit,
+            actuator_damping: p.actuator_damping,
+            sensors: SensorParams {
+                length_resolution: s.length_resolution,
+                length_noise: s.length_noise,
+                force_resolution: s.force_resolution,
+                force_noise: s.force_noise,
+                seed: s.seed,
+            },
+        }
+    }
+
+    /// Controller settings (law and FK engine default to computed torque and
+    /// closed form; callers set them). The force limit is the plant's.
+    pub fn controller_params<T: shoulder_core::Real>(&self) -> ControllerParams<T> {
+        let c = &self.control;
+        let v = |a: [f64; 3]| Vector3::new(T::c(a[0]), T::c(a[1]), T::c(a[2]));
+        ControllerParams {
+            law: ControlLaw::ComputedTorque,
+            fk: FkMethod::ClosedForm,
+            fk_options: shoulder_core::fk::FkOptions {
+                check_singularity: false,
+                ..self.fk_options()
+            },
+            kp: v(c.kp),
+            kv: v(c.kv),
+            period: T::c(1.0 / c.rate),
+            velocity_filter: T::c(c.velocity_filter),
+            distribution: DistributionOptions {
+                mode: match c.distribution {
+                    DistributionSetting::MinTwoNorm => DistributionMode::MinTwoNorm,
+                    DistributionSetting::MinInfNorm => DistributionMode::MinInfNorm,
+                },
+                preload: T::c(c.preload),
+                limit: T::c(self.plant.force_limit),
+            },
+            max_fk_failures: c.max_fk_failures,
+        }
+    }
+
+    /// The validated geometry in scalar `T`.
+    pub fn geometry<T: shoulder_core::Real>(&self) -> Result<Geometry<T>> {
+        Geometry::new(&self.geometry.to_core()).map_err(|e| ParamsError::Value {
+            path: PathBuf::from("<params>"),
+            message: format!("[geometry] {e}"),
+        })
+    }
+
+    /// The FK options in scalar `T`.
+    pub fn fk_options<T: shoulder_core::Real>(&self) -> FkOptions<T> {
+        FkOptions {
+            max_residual: T::c(self.fk.max_residual),
+            max_condition: T::c(self.fk.max_condition),
+            max_iterations: self.fk.max_iterations,
+            ..FkOptions::default()
+        }
+    }
+
+    /// The parameter file text of these parameters, with a header comment.
+    pub fn to_toml(&self) -> String {
+        let body = toml::to_string(self).unwrap_or_default();
+        format!(
+            "# Hydraulic Shoulder parameter file (units: m, rad, kg, N, s).\n\
+             # Every key is optional and defaults to the value shown.\n\n{body}"
+        )
+    }
+}
+
+/// The leg lengths at the home pose and at the corners of the workspace must
+/// fit the feedback position signal of the CAN layout (0 to 1.048575 m): a
+/// geometry beyond it is not a machine this bus can run.
+fn check_leg_range(g: &Geometry<f64>) -> std::result::Result<(), String> {
+    use shoulder_canopen::pdo::{POSITION_FACTOR_M, POSITION_RAW_MAX};
+    use shoulder_core::kinematics::{inverse_kinematics, Pose};
+    let max = POSITION_RAW_MAX as f64 * POSITION_FACTOR_M;
+    let w = g.workspace_limit();
+    let mut poses = vec![Pose::home()];
+    for k in 0..8 {
+        let s = |bit: u32| if k & (1 << bit) != 0 { w } else { -w };
+        poses.push(Pose::new(s(0), s(1), s(2)));
+    }
+    for p in poses {
+        let l = inverse_kinematics(g, &p);
+        if let Some(x) =
+            l.0.iter()
+                .find(|x| !(x.is_finite() && **x > 0.0 && **x <= max))
+        {
+            return Err(format!(
+                "[geometry] a leg length of {x:.6} m (pose {:.3} {:.3} {:.3} rad) is outside \
+                 the CAN feedback position range (0, {max}] m",
+                p.theta_x, p.theta_y, p.theta_z
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The first line of a (possibly multi-line) message, trimmed.
+fn one_line(s: &str) -> String {
+    let joined: Vec<&str> = s.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+    joined.join(" ")
+}

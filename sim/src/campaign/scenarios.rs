@@ -1,0 +1,372 @@
+//! The scenario table (data): every fault the campaign injects, with the
+//! detection bound derived from the configuration.
+
+use super::{Bound, ControlInjection, Expect, Scenario, Side};
+use crate::fault_inject::{Corruption, Direction, FaultAction, FaultSpec, Match, SensorFault};
+use shoulder_canopen::emcy::code;
+use shoulder_canopen::master::MasterConfig;
+use shoulder_canopen::supervision::ErrorBudget;
+use shoulder_canopen::CanFrame;
+use std::time::Duration;
+
+fn frame(id: u16, d: &[u8]) -> CanFrame {
+    // Only constant, valid ids and lengths are used here.
+    CanFrame::standard(id, d).unwrap_or_else(|| unreachable!("valid frame"))
+}
+
+fn emcy(node: u8, c: u16) -> CanFrame {
+    let b = c.to_le_bytes();
+    frame(0x080 + node as u16, &[b[0], b[1], 0x01, 0, 0, 0, 0, 0])
+}
+
+/// Every scenario, with bounds derived from `m` (the master's
+/// configuration) and `max_fk_failures` (the controller's).
+pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenario> {
+    use Direction::{Rx, Tx};
+    use Side::{Drives, Master};
+    let stale = Bound::Cycles(m.stale_cycles as u64 + 1);
+    let budget = ErrorBudget::new(m.error_weight, m.error_limit);
+    let per_cycle = budget
+        .cycles_to_fault_at_one_per_cycle()
+        .unwrap_or(u16::MAX) as u64;
+    let errors = Bound::Cycles(per_cycle.max(m.stale_cycles as u64) + 1);
+    let fk = Bound::Cycles(max_fk_failures as u64 + 2);
+    let immediate = Bound::Cycles(1);
+    // A jump shows in the first cycle after it; noise of sigma 20 mm passes
+    // the 4 mm check (2 m/s at 500 Hz) with probability 0.11 per cycle:
+    // 5 cycles (p < 2e-5).
+    let jump = Bound::Cycles(5);
+    // Every other cycle missed: (limit + 1) / (weight / 2 - 1) cycles.
+    let half = (m.missed_limit as f64 + 1.0) / (m.missed_weight as f64 * 0.5 - 1.0).max(1e-9);
+    let missed = Bound::Cycles(half.ceil() as u64 + 2);
+    let fb = |n: u16| Match::Id(0x180 + n as u32);
+    vec![
+        Scenario::new("baseline", "no fault", Expect::Completes),
+        Scenario::new(
+            "node-killed",
+            "drive 3 stops sending (all its frames)",
+            Expect::Fault(&["feedback-stale"], stale),
+        )
+        .bus(Drives, Tx, at, FaultAction::Kill { node: 3 }),
+        Scenario::new(
+            "feedback-dropped",
+            "drive 1's feedback lost on the way to the master",
+            Expect::Fault(&["feedback-stale"], stale),
+        )
+        .bus(
+            Master,
+            Rx,
+            at,
+            FaultAction::Drop {
+                frames: fb(1),
+                every: 1,
+            },
+        ),
+        Scenario::new(
+            "feedback-sporadic-loss",
+            "one feedback frame of drive 2 in 10 lost",
+            Expect::Completes,
+        )
+        .bus(
+            Master,
+            Rx,
+            at,
+            FaultAction::Drop {
+                frames: fb(2),
+                every: 10,
+            },
+        ),
+        Scenario::new(
+            "feedback-delayed",
+            "drive 4's feedback 1.5 periods late (stale counter echo)",
+            Expect::Fault(&["feedback-stale", "missed-cycles"], stale),
+        ),
+        Scenario::new(
+            "feedback-duplicated",
+            "every feedback frame of drive 2 twice",
+            Expect::Fault(&["protocol-errors"], errors),
+        )
+        .bus(Master, Rx, at, FaultAction::Duplicate { frames: fb(2) }),
+        Scenario::new(
+            "feedback-reordered",
+            "drive 1's feedback frames swapped in pairs (every other cycle late)",
+            Expect::Fault(&["missed-cycles"], missed),
+        )
+        .bus(Master, Rx, at, FaultAction::Reorder { frames: fb(1) }),
+        Scenario::new(
+            "feedback-truncated",
+            "drive 4's feedback one byte short (wrong length)",
+            Expect::Fault(&["protocol-errors", "feedback-stale"], errors),
+        )
+        .bus(
+            Master,
+            Rx,
+            at,
+            FaultAction::Corrupt {
+                frames: fb(4),
+                how: Corruption::Truncate,
+            },
+        ),
+        Scenario::new(
+            "feedback-out-of-range",
+            "drive 4's force field 0x7FFF (beyond +-20000)",
+            Expect::Fault(&["protocol-errors", "feedback-stale"], errors),
+        )
+        .bus(
+            Master,
+            Rx,
+            at,
+            FaultAction::Corrupt {
+                frames: fb(4),
+                how: Corruption::OutOfRange(4),
+            },
+        ),
+        Scenario::new(
+            "feedback-bit-flips",
+            "one random bit flipped in each of drive 2's feedback frames",
+            Expect::Either,
+        )
+        .bus(
+            Master,
+            Rx,
+            at,
+            FaultAction::Corrupt {
+                frames: fb(2),
+                how: Corruption::FlipBits(1),
+            },
+        ),
+        Scenario::new(
+            "unknown-ids",
+            "a frame with unknown id 0x123 every cycle",
+            Expect::Fault(&["protocol-errors"], errors),
+        )
+        .bus(
+            Master,
+            Rx,
+            at,
+            FaultAction::Inject {
+                frame: frame(0x123, &[0xAA; 8]),
+                per_cycle: 1,
+            },
+        ),
+        Scenario::new(
+            "flood",
+            "drive 2 babbles: its heartbeat 40 times per cycle",
+            Expect::Fault(&["bus-flood"], Bound::Cycles(m.flood_cycles as u64 + 1)),
+        )
+        .bus(
+            Drives,
+            Tx,
+            at,
+            FaultAction::Inject {
+                frame: frame(0x702, &[0x05]),
+                per_cycle: 40,
+            },
+        ),
+        Scenario::new(
+            "emcy-fault",
+            "EMCY 0x5000 (hardware) from drive 2, once",
+            Expect::Fault(&["emcy"], immediate),
+        )
+        .bus(
+            Drives,
+            Tx,
+            at,
+            FaultAction::Inject {
+                frame: emcy(2, code::HARDWARE),
+                per_cycle: 1,
+            },
+        ),
+        Scenario::new(
+            "emcy-warning-once",
+            "EMCY 0xFF01 (force limited) from drive 1, once",
+            Expect::Completes,
+        ),
+        Scenario::new(
+            "emcy-warning-stream",
+            "EMCY 0xFF01 from drive 1 every cycle",
+            Expect::Fault(&["protocol-errors"], errors),
+        )
+        .bus(
+            Drives,
+            Tx,
+            at,
+            FaultAction::Inject {
+                frame: emcy(1, code::FORCE_LIMIT),
+                per_cycle: 1,
+            },
+        ),
+        Scenario::new(
+            "master-heartbeat-lost",
+            "the master's heartbeat no longer reaches the drives",
+            Expect::Fault(
+                &["emcy", "drive-left-operational"],
+                Bound::Millis(m.drive_master_timeout_ms as f64, 2),
+            ),
+        )
+        .bus(
+            Master,
+            Tx,
+            at,
+            FaultAction::Drop {
+                frames: Match::Id(0x77F),
+                every: 1,
+            },
+        ),
+        Scenario::new(
+            "drive-heartbeat-lost",
+            "drive 3's heartbeat lost (its feedback still arrives)",
+            Expect::Fault(
+                &["heartbeat-lost"],
+                Bound::Millis(m.drive_timeout_ms as f64, 2),
+            ),
+        )
+        .bus(
+            Drives,
+            Tx,
+            at,
+            FaultAction::Drop {
+                frames: Match::Id(0x703),
+                every: 1,
+            },
+        ),
+        Scenario::new(
+            "error-passive",
+            "the master's CAN controller reports error passive",
+            Expect::Fault(&["bus-state"], immediate),
+        )
+        .bus(
+            Master,
+            Rx,
+            at,
+            FaultAction::Condition {
+                condition: shoulder_bus::BusCondition::Passive,
+            },
+        ),
+        Scenario::new(
+            "bus-off",
+            "the master's CAN controller goes bus-off",
+            Expect::BusOff(immediate),
+        )
+        .bus(Master, Tx, at, FaultAction::BusOff),
+        sensor(
+            "sensor-nan",
+            "leg 2's LVDT reads NaN",
+            SensorFault::Nan { leg: 1 },
+            Expect::Fault(&["emcy"], immediate),
+        ),
+        sensor(
+            "sensor-out-of-range",
+            "leg 1's LVDT reads 2.0 m",
+            SensorFault::OutOfRange { leg: 0, value: 2.0 },
+            Expect::Fault(&["sensor-jump", "fk"], fk),
+        ),
+        sensor(
+            "sensor-inconsistent",
+            "leg 3's LVDT reads 5 mm long",
+            SensorFault::Offset {
+                leg: 2,
+                offset: 5e-3,
+            },
+            Expect::Fault(&["sensor-jump", "fk"], fk),
+        ),
+        sensor(
+            "sensor-stuck",
+            "leg 4's LVDT frozen",
+            SensorFault::Stuck { leg: 3 },
+            Expect::Either,
+        ),
+        {
+            let mut s = sensor(
+                "sensor-noise-burst",
+                "20 mm noise on leg 1 for 20 cycles",
+                SensorFault::Noise {
+                    leg: 0,
+                    sigma: 20e-3,
+                },
+                Expect::Fault(&["sensor-jump", "fk"], jump),
+            );
+            s.sensor = s.sensor.map(|(f, _)| (f, Some(at + 20)));
+            s
+        },
+        {
+            let mut s = Scenario::new(
+                "control-nan",
+                "the controller outputs NaN for drive 2",
+                Expect::Fault(&["non-finite-setpoint"], immediate),
+            );
+            s.control = Some(ControlInjection::Nan);
+            s
+        },
+        {
+            let mut s = Scenario::new(
+                "saturation",
+                "controller fault: 1500 N internal force (null space), all legs at the limit",
+                // A saturated platform of 1 kg accelerates hard: the legs'
+                // speed limit (sensor-jump) may trip first.
+                Expect::Fault(
+                    &["saturation", "sensor-jump"],
+                    Bound::Cycles(m.saturation_cycles as u64 + 1),
+                ),
+            );
+            s.control = Some(ControlInjection::Preload(1500.0));
+            s
+        },
+        {
+            let mut s = Scenario::new(
+                "trajectory-outside",
+                "a via point at 0.7 rad (workspace +-pi/6)",
+                Expect::Rejected,
+            );
+            s.bad_trajectory = true;
+            s
+        },
+    ]
+    .into_iter()
+    .map(|s| finish(s, at))
+    .collect()
+}
+
+/// The scenarios whose faults need the injection cycle in a frame.
+fn finish(mut s: Scenario, at: u64) -> Scenario {
+    match s.name {
+        "feedback-delayed" => {
+            s.bus.push((
+                Side::Master,
+                FaultSpec {
+                    direction: Direction::Rx,
+                    start: at,
+                    end: None,
+                    // Replaced by the period-dependent delay in `run_one`.
+                    action: FaultAction::Delay {
+                        frames: Match::Id(0x184),
+                        by: Duration::ZERO,
+                    },
+                },
+            ));
+        }
+        "emcy-warning-once" => {
+            s.bus.push((
+                Side::Drives,
+                FaultSpec {
+                    direction: Direction::Tx,
+                    start: at,
+                    end: Some(at + 1),
+                    action: FaultAction::Inject {
+                        frame: emcy(1, code::FORCE_LIMIT),
+                        per_cycle: 1,
+                    },
+                },
+            ));
+        }
+        _ => {}
+    }
+    s
+}
+
+fn sensor(name: &'static str, what: &'static str, f: SensorFault, e: Expect) -> Scenario {
+    let mut s = Scenario::new(name, what, e);
+    s.sensor = Some((f, None));
+    s
+}
+

@@ -1,0 +1,156 @@
+//! Training data: poses uniform in the workspace cube, mapped through the
+//! inverse kinematics to leg lengths (seed 000 §IV.A), seeded and split.
+
+use crate::error::{Result, TrainError};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use shoulder_core::{kinematics, Geometry, Pose};
+
+/// One input/target pair.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Leg lengths l1..l4 (m), possibly with noise.
+    pub lengths: [f64; 4],
+    /// True angles (rad).
+    pub theta: [f64; 3],
+}
+
+/// How to generate a data set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DataConfig {
+    /// Total number of samples (all splits).
+    pub samples: usize,
+    /// Seed of the ChaCha8 generator: same seed, same data.
+    pub seed: u64,
+    /// Standard deviation of the Gaussian noise added to each length (m); 0
+    /// for exact lengths.
+    pub noise_std: f64,
+    /// Fraction of the samples held out for validation.
+    pub val_fraction: f64,
+    /// Fraction of the samples held out for testing.
+    pub test_fraction: f64,
+}
+
+impl Default for DataConfig {
+    fn default() -> Self {
+        DataConfig {
+            samples: 3000,
+            seed: 1,
+            noise_std: 0.0,
+            val_fraction: 0.15,
+            test_fraction: 0.15,
+        }
+    }
+}
+
+/// A split data set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dataset {
+    /// Training samples.
+    pub train: Vec<Sample>,
+    /// Validation samples (reported; Bayesian regularisation needs no early
+    /// stopping).
+    pub val: Vec<Sample>,
+    /// Test samples (never seen in training).
+    pub test: Vec<Sample>,
+}
+
+/// Generates a data set: angles uniform in `[-limit, limit]^3`, lengths by
+/// the IK, then noise; the first `train` samples train, the next validate,
+/// the rest test.
+pub fn generate(g: &Geometry<f64>, cfg: &DataConfig) -> Result<Dataset> {
+    let fr_ok = |f: f64| f.is_finite() && (0.0..0.9).contains(&f);
+    if !fr_ok(cfg.val_fraction)
+        || !fr_ok(cfg.test_fraction)
+        || cfg.val_fraction + cfg.test_fraction >= 0.9
+    {
+        return Err(TrainError::arg(
+            "--split",
+            "validation and test fractions must be in [0, 0.9) and sum below 0.9",
+        ));
+    }
+    if !(cfg.noise_std.is_finite() && cfg.noise_std >= 0.0 && cfg.noise_std < 0.01) {
+        return Err(TrainError::arg(
+            "--noise",
+            "length noise must be a standard deviation in [0, 0.01) m",
+        ));
+    }
+    let n_val = (cfg.samples as f64 * cfg.val_fraction).round() as usize;
+    let n_test = (cfg.samples as f64 * cfg.test_fraction).round() as usize;
+    let n_train = cfg.samples.saturating_sub(n_val + n_test);
+    if n_train < 10 {
+        return Err(TrainError::arg(
+            "--samples",
+            "need at least 10 training samples",
+        ));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let noise = Normal::new(0.0, cfg.noise_std.max(f64::MIN_POSITIVE))
+        .map_err(|e| TrainError::arg("--noise", e.to_string()))?;
+    let lim = g.workspace_limit();
+    let mut all = Vec::with_capacity(cfg.samples);
+    for _ in 0..cfg.samples {
+        let theta = [
+            rng.gen_range(-lim..=lim),
+            rng.gen_range(-lim..=lim),
+            rng.gen_range(-lim..=lim),
+        ];
+        let mut lengths =
+            kinematics::inverse_kinematics(g, &Pose::new(theta[0], theta[1], theta[2])).0;
+        if cfg.noise_std > 0.0 {
+            for l in &mut lengths {
+                *l += noise.sample(&mut rng);
+            }
+        }
+        all.push(Sample { lengths, theta });
+    }
+    let test = all.split_off(n_train + n_val);
+    let val = all.split_off(n_train);
+    Ok(Dataset {
+        train: all,
+        val,
+        test,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seeded_split_and_ik_consistent() {
+        let g = Geometry::<f64>::default();
+        let cfg = DataConfig {
+            samples: 200,
+            ..DataConfig::default()
+        };
+        let a = generate(&g, &cfg).unwrap();
+        let b = generate(&g, &cfg).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.train.len() + a.val.len() + a.test.len(), 200);
+        assert_eq!(a.val.len(), 30);
+        let c = generate(&g, &DataConfig { seed: 2, ..cfg }).unwrap();
+        assert_ne!(a.train[0], c.train[0]);
+        // exact lengths: the closed-form FK recovers the angles
+        for s in &a.test {
+            let sol = shoulder_core::fk::closed_form(
+                &g,
+                &shoulder_core::LegLengths(s.lengths),
+                &Default::default(),
+            );
+            for (x, y) in sol.pose.to_array().iter().zip(&s.theta) {
+                assert!((x - y).abs() < 1e-9);
+            }
+        }
+        assert!(generate(
+            &g,
+            &DataConfig {
+                noise_std: -1.0,
+                ..cfg
+            }
+        )
+        .is_err());
+        assert!(generate(&g, &DataConfig { samples: 5, ..cfg }).is_err());
+    }
+}
