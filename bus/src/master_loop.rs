@@ -25,12 +25,12 @@
 
 use crate::clock::SimClock;
 use crate::{BusCondition, BusError, Received, Transport};
-use shoulder_canopen::EncodeError;
-use shoulder_core::fk::FkStatus;
 use shoulder_canopen::master::{BusState, Master, MasterConfig, MasterFault, Phase};
 use shoulder_canopen::pdo;
 use shoulder_canopen::supervision::{ControlFault, SafeAction, SafeStop};
 use shoulder_canopen::CanFrame;
+use shoulder_canopen::EncodeError;
+use shoulder_core::fk::FkStatus;
 use std::time::Duration;
 
 /// Result with [`LoopError`].
@@ -461,7 +461,10 @@ pub fn run_loop_with_clock(
     clock: SimClock,
 ) -> Result<LoopReport> {
     if !(config.rate_hz.is_finite() && config.rate_hz > 0.0 && config.rate_hz <= 2000.0) {
-        return Err(LoopError::config("--rate", "must be a number in (0, 2000] Hz"));
+        return Err(LoopError::config(
+            "--rate",
+            "must be a number in (0, 2000] Hz",
+        ));
     }
     if clock.scale() != config.time_scale {
         return Err(LoopError::config(

@@ -1,7 +1,7 @@
 //! The firmware's controller as the controller node on a CAN bus
 //! (`firmware-sim can`): the core's [`Master`](shoulder_canopen::master::Master)
 //! (bring-up, SYNC, setpoints, safe stop; run by the host's real-time loop
-//! [`shoulder_host::master_loop::run_loop`]) around the same
+//! [`shoulder_bus::master_loop::run_loop`]) around the same
 //! [`Controller`] in the same scalar as `firmware-sim run`
 //! ([`build_controller`]), fed only with what the drives report over the
 //! bus.
@@ -13,11 +13,13 @@
 
 use crate::{build_controller, desired_t, Precision, Sample, Setup, SimError, Summary};
 use crate::{thread_cpu_time, TimingStats};
+use shoulder_bus::clock::SimClock;
+use shoulder_bus::master_loop::{
+    run_loop_with_clock, ControlError, CycleController, LoopConfig, LoopReport,
+};
+use shoulder_bus::Transport;
 use shoulder_core::trajectory::Trajectory;
 use shoulder_core::{Controller, LegLengths, Real};
-use shoulder_host::can::Transport;
-use shoulder_host::master_loop::{run_loop_with_clock, CycleController, LoopConfig, LoopReport};
-use shoulder_host::rt::SimClock;
 use std::time::Instant;
 
 /// The controller of a [`Setup`] as a [`CycleController`] of the master
@@ -55,7 +57,7 @@ impl<T: Real> CycleController for BusController<T> {
         t: f64,
         lengths: &[f64; 4],
         forces: &[f64; 4],
-    ) -> Result<[f64; 4], String> {
+    ) -> Result<[f64; 4], ControlError> {
         let desired = self.trajectory.sample(self.trajectory.start_time() + t);
         let l = LegLengths(lengths.map(T::c));
         let f = forces.map(T::c);
@@ -65,10 +67,11 @@ impl<T: Real> CycleController for BusController<T> {
         let compute_us = c0.elapsed().as_secs_f64() * 1e6;
         if out.status.fault {
             self.faults += 1;
-            return Err(format!(
-                "controller fault at t = {t:.3} s (FK {:?}, fallback {})",
-                out.status.fk, out.status.fk_fallback
-            ));
+            return Err(ControlError::Controller {
+                t,
+                fk: out.status.fk,
+                fallback: out.status.fk_fallback,
+            });
         }
         let setpoints = out.setpoints.0.map(|x| x.to_f64());
         let estimate: [f64; 3] = out.estimate.theta.map(|x| x.to_f64()).into();
@@ -114,7 +117,7 @@ pub fn run_on_bus(
 }
 
 /// [`run_on_bus`] on `clock`: a lockstep clock with a lockstep bus
-/// (`shoulder_host::lockstep`) runs the same loop in simulated time. The
+/// (`shoulder_sim::lockstep`) runs the same loop in simulated time. The
 /// summary is then a lockstep one (`realtime` false: no jitter, no
 /// deadline misses for want of CPU; missed cycles are still reported).
 pub fn run_on_bus_with_clock(
@@ -145,8 +148,7 @@ fn run_in<T: Real>(
     };
     let cpu0 = thread_cpu_time();
     let wall0 = Instant::now();
-    let report = run_loop_with_clock(bus, &mut ctl, &config, clock)
-        .map_err(|e| SimError::Config(e.to_string()))?;
+    let report = run_loop_with_clock(bus, &mut ctl, &config, clock)?;
     let wall = wall0.elapsed().as_secs_f64();
     let cpu = match (cpu0, thread_cpu_time()) {
         (Some(a), Some(b)) if b > a => Some(b - a),

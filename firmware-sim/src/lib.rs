@@ -46,6 +46,18 @@ pub enum SimError {
         /// What is wrong.
         message: String,
     },
+    /// The parameter file.
+    #[error(transparent)]
+    Params(#[from] shoulder_params::ParamsError),
+    /// The simulated shoulder on the bus.
+    #[error(transparent)]
+    Shoulder(#[from] shoulder_sim::SimError),
+    /// The CAN transport.
+    #[error(transparent)]
+    Bus(#[from] shoulder_bus::BusError),
+    /// The master loop.
+    #[error(transparent)]
+    Loop(#[from] shoulder_bus::master_loop::LoopError),
     /// An output file could not be written.
     #[error("{path}: {source}")]
     Io {

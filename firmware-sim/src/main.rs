@@ -3,13 +3,13 @@
 
 use clap::{Parser, Subcommand, ValueEnum};
 use firmware_sim::{can_node, Precision, Sample, Setup, SimError, Summary};
+use shoulder_bus::master_loop::LoopConfig;
+use shoulder_bus::virtual_bus::VirtualBus;
+use shoulder_bus::VIRTUAL;
 use shoulder_core::control::{ControlLaw, FkMethod};
 use shoulder_core::{trajectory, Geometry};
-use shoulder_host::can::virtual_bus::VirtualBus;
-use shoulder_host::can::VIRTUAL;
-use shoulder_host::cli::can_shoulder::VirtualSim;
-use shoulder_host::master_loop::LoopConfig;
-use shoulder_host::Params;
+use shoulder_params::Params;
+use shoulder_sim::virtual_sim::VirtualSim;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -279,9 +279,8 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
 }
 
 fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
-    let host_err = |e: shoulder_host::HostError| SimError::Config(e.to_string());
     if args.lockstep {
-        shoulder_host::cli::can_shoulder::check_lockstep(&args.iface, 1.0).map_err(host_err)?;
+        shoulder_sim::lockstep::check_lockstep(&args.iface, 1.0)?;
     }
     let c = common(params, &args.common)?;
     let law = match args.controller {
@@ -320,21 +319,20 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
         }
         let bus = VirtualBus::new();
         if args.lockstep {
-            let mut lb = shoulder_host::lockstep::shoulder(&bus, params).map_err(host_err)?;
+            let mut lb = shoulder_sim::lockstep::shoulder(&bus, params)?;
             let clock = lb.clock();
             let run = can_node::run_on_bus_with_clock(&setup, &c.traj, &mut lb, &config, clock)?;
             let (sim_report, legs) = lb.into_parts();
             (run, Some((sim_report, legs.theta())))
         } else {
-            let sim = VirtualSim::start(&bus, params, None).map_err(host_err)?;
+            let sim = VirtualSim::start(&bus, params, None)?;
             let mut ep = bus.endpoint();
             let run = can_node::run_on_bus(&setup, &c.traj, &mut ep, &config);
-            let (sim_report, legs) = sim.stop().map_err(host_err)?;
+            let (sim_report, legs) = sim.stop()?;
             (run?, Some((sim_report, legs.theta())))
         }
     } else {
-        let mut bus =
-            shoulder_host::can::open(&args.iface).map_err(|e| SimError::Config(e.to_string()))?;
+        let mut bus = shoulder_bus::open(&args.iface)?;
         (
             can_node::run_on_bus(&setup, &c.traj, bus.as_mut(), &config)?,
             None,

@@ -8,11 +8,11 @@
 //! virtual-bus path is covered by `host/tests/can_shoulder.rs`.
 
 use firmware_sim::{can_node, Precision, Sample, Setup};
+use shoulder_bus::master_loop::LoopConfig;
+use shoulder_bus::virtual_bus::VirtualBus;
 use shoulder_core::control::ControlLaw;
 use shoulder_core::{trajectory, Geometry};
-use shoulder_host::can::virtual_bus::VirtualBus;
-use shoulder_host::master_loop::LoopConfig;
-use shoulder_host::Params;
+use shoulder_params::Params;
 use std::process::Command;
 
 const RATE_HZ: f64 = 500.0;
@@ -57,7 +57,7 @@ fn both(
     firmware_sim::run_quantised(&setup(params, false), &traj, step, &mut |s| direct.push(*s))
         .unwrap();
     let bus = VirtualBus::new();
-    let mut lb = shoulder_host::lockstep::shoulder(&bus, params).unwrap();
+    let mut lb = shoulder_sim::lockstep::shoulder(&bus, params).unwrap();
     let clock = lb.clock();
     let config = LoopConfig::default().with_force_limit(params.plant.force_limit);
     let run =

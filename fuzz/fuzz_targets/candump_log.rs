@@ -3,7 +3,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use shoulder_host::can::candump::{format_line, parse_frame, parse_line, parse_log};
+use shoulder_bus::candump::{format_line, parse_frame, parse_line, parse_log};
 
 fuzz_target!(|data: &[u8]| {
     // The host reads logs with read_to_string: non-UTF-8 is refused there.

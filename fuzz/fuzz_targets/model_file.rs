@@ -8,7 +8,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use shoulder_host::learned::file::{crc32, from_bytes, to_bytes, MAGIC, VERSION};
+use shoulder_train::file::{crc32, from_bytes, to_bytes, MAGIC, VERSION};
 
 fuzz_target!(|data: &[u8]| {
     let Some((&mode, rest)) = data.split_first() else {

@@ -3,7 +3,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use shoulder_host::Params;
+use shoulder_params::Params;
 use std::path::Path;
 
 fuzz_target!(|data: &[u8]| {

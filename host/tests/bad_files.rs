@@ -5,9 +5,9 @@
 //! lines), and the binary must exit 1 before it opens a bus or writes an
 //! output file (nothing half-applied).
 
-use shoulder_host::can::candump;
-use shoulder_host::learned::{file as model_file, trajectory};
-use shoulder_host::{HostError, Params};
+use shoulder_bus::candump;
+use shoulder_params::Params;
+use shoulder_train::{file as model_file, trajectory};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -44,7 +44,11 @@ impl Dir {
 
 /// The error of `r`: one line, starting with the file name, containing
 /// every fragment of `want`.
-fn bad<T: std::fmt::Debug>(r: Result<T, HostError>, path: &Path, want: &[&str]) -> String {
+fn bad<T: std::fmt::Debug, E: std::fmt::Display>(
+    r: Result<T, E>,
+    path: &Path,
+    want: &[&str],
+) -> String {
     let e = r.expect_err("a damaged file must be an error").to_string();
     assert!(!e.contains('\n'), "multi-line error: {e}");
     assert!(

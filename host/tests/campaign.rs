@@ -4,11 +4,11 @@
 //! here as numbers), the safe state within 3 cycles of detection, zero
 //! malformed/NaN setpoint frames and zero forces beyond the limit on the
 //! bus, no false alarm before the injection. The campaign runs in lockstep
-//! (simulated time, `shoulder_host::lockstep`): a false alarm is a real
+//! (simulated time, `shoulder_sim::lockstep`): a false alarm is a real
 //! failure, not the machine's load, so there is no retry.
 
-use shoulder_host::cli::campaign::{loop_config, run_one, scenarios, CampaignArgs};
-use shoulder_host::Params;
+use shoulder_params::Params;
+use shoulder_sim::campaign::{loop_config, run_one, scenarios, CampaignSettings};
 
 /// The detection bounds at 500 Hz as docs/reliability.md states them
 /// (from the default configuration; not measured).
@@ -42,14 +42,12 @@ const DOC_BOUNDS_500HZ: &[(&str, Option<u64>)] = &[
     ("trajectory-outside", None),
 ];
 
-fn args() -> CampaignArgs {
-    CampaignArgs {
+fn args() -> CampaignSettings {
+    CampaignSettings {
         rate: 500.0,
         duration: 0.6,
         inject_at: 80,
-        only: None,
         seed: 1,
-        list: false,
         realtime: false,
     }
 }

@@ -2,12 +2,12 @@
 //! binary runs the same functions over SocketCAN), and the binary's errors
 //! on this machine, whose kernel has no CAN.
 
+use shoulder_bus::candump::{format_frame, parse_log};
+use shoulder_bus::virtual_bus::VirtualBus;
+use shoulder_bus::{Received, Transport};
 use shoulder_canopen::CanFrame;
-use shoulder_host::can::candump::{format_frame, parse_log};
-use shoulder_host::can::virtual_bus::VirtualBus;
-use shoulder_host::can::{Received, Transport};
 use shoulder_host::cli::can::{self, DumpArgs, MonitorArgs, ReplayArgs, ScanArgs, SendArgs};
-use shoulder_host::sim_drives::{run_sim, Legs, SimConfig};
+use shoulder_sim::drives::{run_sim, Legs, SimConfig};
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;

@@ -6,10 +6,10 @@
 //! that this test checks the bus machinery alone; the shoulder itself is
 //! tested in `can_shoulder.rs`.
 
-use shoulder_host::can::virtual_bus::VirtualBus;
-use shoulder_host::can::Transport;
-use shoulder_host::master_loop::{run_loop, CycleController, LoopConfig};
-use shoulder_host::sim_drives::{run_sim, Legs, SimConfig};
+use shoulder_bus::master_loop::{run_loop, ControlError, CycleController, LoopConfig};
+use shoulder_bus::virtual_bus::VirtualBus;
+use shoulder_bus::Transport;
+use shoulder_sim::drives::{run_sim, Legs, SimConfig};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -59,9 +59,13 @@ impl CycleController for Tracker {
     fn duration(&self) -> f64 {
         self.duration
     }
-    fn update(&mut self, t: f64, l: &[f64; 4], _f: &[f64; 4]) -> Result<[f64; 4], String> {
+    fn update(&mut self, t: f64, l: &[f64; 4], _f: &[f64; 4]) -> Result<[f64; 4], ControlError> {
         if self.fail_at.is_some_and(|x| t >= x) {
-            return Err("injected controller failure".into());
+            return Err(ControlError::Controller {
+                t,
+                fk: shoulder_core::fk::FkStatus::Ok,
+                fallback: false,
+            });
         }
         let mut out = [0.0; 4];
         for i in 0..4 {
@@ -83,7 +87,7 @@ impl CycleController for Tracker {
 fn start_sim(
     bus: &VirtualBus,
     stop: Arc<AtomicBool>,
-) -> std::thread::JoinHandle<shoulder_host::sim_drives::SimReport> {
+) -> std::thread::JoinHandle<shoulder_sim::drives::SimReport> {
     let mut ep = bus.endpoint();
     std::thread::spawn(move || {
         let mut legs = Sliders {
@@ -145,8 +149,8 @@ fn bring_up_track_and_stop_over_the_virtual_bus() {
         sim.slipped_s
     );
     // The capture: every frame decodes; SYNC counters continuous.
-    let mut stats = shoulder_host::can::stats::TrafficStats::default();
-    while let Ok(Some(shoulder_host::can::Received::Frame(f))) =
+    let mut stats = shoulder_bus::stats::TrafficStats::default();
+    while let Ok(Some(shoulder_bus::Received::Frame(f))) =
         spy.recv(std::time::Duration::from_millis(1))
     {
         stats.add(&f);

@@ -6,11 +6,11 @@
 //! true plant state is checked against the trajectory at the end and the
 //! estimate during the run.
 
+use shoulder_bus::master_loop::{run_loop, run_loop_with_clock, LoopConfig};
+use shoulder_bus::virtual_bus::VirtualBus;
 use shoulder_core::control::{ControlLaw, FkMethod};
-use shoulder_host::can::virtual_bus::VirtualBus;
-use shoulder_host::master_loop::{run_loop, run_loop_with_clock, LoopConfig};
-use shoulder_host::shoulder_bus::{PlantLegs, ShoulderModel, Tracking};
-use shoulder_host::sim_drives::{run_sim, SimConfig};
+use shoulder_sim::drives::{run_sim, SimConfig};
+use shoulder_sim::model::{PlantLegs, ShoulderModel, Tracking};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -18,12 +18,12 @@ use std::sync::Arc;
 /// and frames on the virtual bus, in simulated time.
 #[test]
 fn sim_and_run_track_the_sample_trajectory_over_the_virtual_bus() {
-    let params = shoulder_host::Params::default();
+    let params = shoulder_params::Params::default();
     let model = ShoulderModel::from_params(&params).unwrap();
     let traj = model.sample_trajectory().unwrap();
     let rate = 500.0;
     let bus = VirtualBus::new();
-    let mut lb = shoulder_host::lockstep::shoulder(&bus, &params).unwrap();
+    let mut lb = shoulder_sim::lockstep::shoulder(&bus, &params).unwrap();
     let clock = lb.clock();
     let mut ctl = Tracking::new(
         model
@@ -148,7 +148,7 @@ fn two_lockstep_runs_give_identical_output() {
 
 /// `scale`: `--time-scale` of both sides (simulated per wall time).
 fn track_scaled(rate: f64, law: ControlLaw, fk: FkMethod, scale: f64) {
-    let model = ShoulderModel::from_params(&shoulder_host::Params::default()).unwrap();
+    let model = ShoulderModel::from_params(&shoulder_params::Params::default()).unwrap();
     let traj = model.sample_trajectory().unwrap();
     let bus = VirtualBus::new();
     let stop = Arc::new(AtomicBool::new(false));

@@ -25,7 +25,9 @@ pub enum FileError {
         limit: u64,
     },
     /// The file is not UTF-8 text.
-    #[error("{origin}:{line}: not UTF-8 text (bad byte 0x{byte:02x} at offset {offset}): not a {what}?")]
+    #[error(
+        "{origin}:{line}: not UTF-8 text (bad byte 0x{byte:02x} at offset {offset}): not a {what}?"
+    )]
     NotText {
         /// The file (or another origin of the text).
         origin: String,

@@ -44,6 +44,9 @@ pub enum SimError {
     /// The trajectory is impossible.
     #[error("trajectory: {0:?}")]
     Trajectory(TrajectoryError),
+    /// A trajectory the machine refuses to follow (it leaves the workspace).
+    #[error("{0}")]
+    TrajectoryRejected(TrajectoryError),
     /// The plant's state went non-finite or left any plausible range.
     #[error("simulation: the plant diverged at t = {t:.4} s (plant time, {slipped:.3} s slipped); stopped")]
     Diverged {

@@ -15,10 +15,10 @@
 //! deterministic in lockstep (`crate::lockstep`, the wrapper's delays then
 //! in simulated time: [`FaultyTransport::with_clock`]).
 
-use shoulder_bus::{BusCondition, BusError, Filter, Received, TimedFrame, Transport};
 use crate::drives::Legs;
-use shoulder_bus::clock::SimClock;
 use embedded_can::Frame;
+use shoulder_bus::clock::SimClock;
+use shoulder_bus::{BusCondition, BusError, Filter, Received, TimedFrame, Transport};
 use shoulder_canopen::CanFrame;
 use shoulder_core::noise::NoiseRng;
 use std::collections::VecDeque;

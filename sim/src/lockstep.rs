@@ -32,8 +32,8 @@ use crate::model::{PlantLegs, ShoulderModel};
 use shoulder_bus::clock::{ManualClock, SimClock};
 use shoulder_bus::virtual_bus::{VirtualBus, VirtualEndpoint};
 use shoulder_bus::{BusError, Filter, Received, Transport};
-use shoulder_params::Params;
 use shoulder_canopen::CanFrame;
+use shoulder_params::Params;
 use std::time::Duration;
 
 /// The master's side of a lockstep run: its bus endpoint, and the simulated
@@ -243,6 +243,29 @@ pub fn shoulder(
     // A capture on this bus is stamped in simulated time (deterministic).
     bus.stamp_with(lb.clock());
     Ok(lb)
+}
+
+/// `--lockstep` is for the in-process bus at the real-time scale only.
+pub fn check_lockstep(iface: &str, time_scale: f64) -> Result<()> {
+    if iface != shoulder_bus::VIRTUAL {
+        return Err(SimError::Argument {
+            arg: "--lockstep",
+            message: format!(
+                "needs --iface virtual: lockstep runs the simulated drives in simulated time \
+                 inside this process, which a real CAN interface ({iface}) cannot"
+            ),
+        });
+    }
+    if time_scale != 1.0 {
+        return Err(SimError::Argument {
+            arg: "--lockstep",
+            message:
+                "cannot be combined with --time-scale (lockstep time is simulated, not scaled \
+                      wall time)"
+                    .into(),
+        });
+    }
+    Ok(())
 }
 
 #[cfg(test)]

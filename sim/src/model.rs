@@ -4,12 +4,12 @@
 
 use crate::drives::Legs;
 use crate::error::{Result, SimError};
-use shoulder_bus::master_loop::{ControlError, CycleController};
-use shoulder_params::Params;
 use nalgebra::Vector3;
+use shoulder_bus::master_loop::{ControlError, CycleController};
 use shoulder_canopen::supervision::{ControlFault, LegRateCheck};
 use shoulder_core::control::{ControlLaw, Controller, ControllerParams, FkMethod};
 use shoulder_core::fk::FkStatus;
+use shoulder_params::Params;
 
 use shoulder_core::distribution::min_two_norm;
 use shoulder_core::dynamics::Dynamics;
@@ -43,11 +43,7 @@ pub struct PlantLegs {
 impl PlantLegs {
     /// A plant at rest at `theta0`, its drives already holding it against
     /// gravity.
-    pub fn new(
-        dynamics: Dynamics<f64>,
-        params: PlantParams,
-        theta0: Vector3<f64>,
-    ) -> Result<Self> {
+    pub fn new(dynamics: Dynamics<f64>, params: PlantParams, theta0: Vector3<f64>) -> Result<Self> {
         let hold = gravity_hold(&dynamics, &theta0);
         let mut plant = Plant::new(dynamics, params, theta0).map_err(SimError::Plant)?;
         plant.set_forces(&ForceSetpoints(hold));

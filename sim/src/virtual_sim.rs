@@ -82,9 +82,6 @@ impl VirtualSim {
     /// Stops the simulation: its report and the plant (true state).
     pub fn stop(self) -> Result<(SimReport, PlantLegs)> {
         self.stop.store(true, Ordering::Relaxed);
-        self.thread
-            .join()
-            .map_err(|_| SimError::ThreadPanicked)?
+        self.thread.join().map_err(|_| SimError::ThreadPanicked)?
     }
 }
-

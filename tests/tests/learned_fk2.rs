@@ -9,15 +9,15 @@ use shoulder_core::learned::fixed_anfis;
 use shoulder_core::learned::pnn::eval_nodes_on;
 use shoulder_core::learned::{LearnedFk, LearnedStatus, Network};
 use shoulder_core::LegLengths;
-use shoulder_host::cli::fk_fixed;
-use shoulder_host::learned::anfis_train::AnfisConfig;
-use shoulder_host::learned::data::{DataConfig, Sample};
-use shoulder_host::learned::file;
-use shoulder_host::learned::fit::{self, Fitted, Learner};
-use shoulder_host::learned::mlp_train::MlpConfig;
-use shoulder_host::learned::model::{Network as ModelNetwork, PnnFeatureData};
-use shoulder_host::learned::pnn_train::{PdSchedule, PnnConfig, PnnInputs};
-use shoulder_host::params::GeometrySection;
+use shoulder_params::GeometrySection;
+use shoulder_train::anfis_train::AnfisConfig;
+use shoulder_train::data::{DataConfig, Sample};
+use shoulder_train::file;
+use shoulder_train::fit::{self, Fitted, Learner};
+use shoulder_train::fixed_eval;
+use shoulder_train::mlp_train::MlpConfig;
+use shoulder_train::model::{Network as ModelNetwork, PnnFeatureData};
+use shoulder_train::pnn_train::{PdSchedule, PnnConfig, PnnInputs};
 
 fn fit_with(learner: Learner, samples: usize, seed: u64) -> Fitted {
     let data = DataConfig {
@@ -221,7 +221,7 @@ fn mlp_of_any_shape_runs_the_integer_path() {
         600,
         26,
     );
-    let fx = fk_fixed::fixed_mlp(&f.model).expect("quantises");
+    let fx = fixed_eval::fixed_mlp(&f.model).expect("quantises");
     assert_eq!(fx.check_ranges(), Ok(()));
     let core32 = f.model.to_core_mlp1::<f32, 9>().expect("mlp1");
     let (e32, efx, e_host) = compare(&f, &core32, &*fx);
@@ -253,11 +253,11 @@ fn mlp_of_any_shape_runs_the_integer_path() {
     // Wider than the command line's capacity: a clear error, not a panic.
     let mut wide = f.model.clone();
     if let ModelNetwork::Mlp { layers, .. } = &mut wide.network {
-        layers[0].weights = vec![vec![0.0; 4]; fk_fixed::FIXED_MLP_CAP + 1];
-        layers[0].bias = vec![0.0; fk_fixed::FIXED_MLP_CAP + 1];
-        layers[1].weights = vec![vec![0.0; fk_fixed::FIXED_MLP_CAP + 1]; 3];
+        layers[0].weights = vec![vec![0.0; 4]; fixed_eval::FIXED_MLP_CAP + 1];
+        layers[0].bias = vec![0.0; fixed_eval::FIXED_MLP_CAP + 1];
+        layers[1].weights = vec![vec![0.0; fixed_eval::FIXED_MLP_CAP + 1]; 3];
     }
-    assert!(fk_fixed::fixed_mlp(&wide).is_err());
+    assert!(fixed_eval::fixed_mlp(&wide).is_err());
 }
 
 /// The `planar` engineered inputs are the closed form's end-point
@@ -537,7 +537,7 @@ fn trajectory_emax(f: &Fitted) -> f64 {
     use shoulder_core::{kinematics, Geometry, Pose};
     let g = Geometry::<f64>::default();
     let mut worst = 0.0f64;
-    for p in shoulder_host::learned::trajectory::builtin() {
+    for p in shoulder_train::trajectory::builtin() {
         let pose = Pose::new(p.theta[0], p.theta[1], p.theta[2]);
         let lengths = kinematics::inverse_kinematics(&g, &pose).0;
         let (est, _) = f.model.predict(&lengths);

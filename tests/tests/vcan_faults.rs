@@ -27,14 +27,14 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use shoulder_bus::master_loop::{run_loop, CycleController, LoopConfig, LoopReport};
+use shoulder_bus::socketcan_bus::SocketCanBus;
+use shoulder_bus::{Received, Transport};
 use shoulder_canopen::drive::{DriveConfig, DriveNode, DriveSample};
 use shoulder_canopen::master::MasterConfig;
 use shoulder_canopen::message::Message;
 use shoulder_canopen::supervision::SAFE_STOP_CYCLES;
 use shoulder_canopen::{CanFrame, NodeId};
-use shoulder_host::can::socketcan_bus::SocketCanBus;
-use shoulder_host::can::{Received, Transport};
-use shoulder_host::master_loop::{run_loop, CycleController, LoopConfig, LoopReport};
 use shoulder_tests::vcan::{run, workspace_bin, Vcan};
 
 /// Control rate in the emulated guest.
@@ -112,7 +112,12 @@ impl CycleController for Hold {
         self.0
     }
 
-    fn update(&mut self, _t: f64, _l: &[f64; 4], _f: &[f64; 4]) -> Result<[f64; 4], String> {
+    fn update(
+        &mut self,
+        _t: f64,
+        _l: &[f64; 4],
+        _f: &[f64; 4],
+    ) -> Result<[f64; 4], shoulder_bus::master_loop::ControlError> {
         Ok([10.0, -10.0, 10.0, -10.0])
     }
 }

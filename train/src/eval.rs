@@ -67,4 +67,3 @@ pub fn inference_ns(model: &Model, inputs: &[[f64; 4]]) -> f64 {
     }
     start.elapsed().as_secs_f64() * 1e9 / calls as f64
 }
-

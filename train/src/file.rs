@@ -38,8 +38,8 @@ pub fn crc32(data: &[u8]) -> u32 {
 /// The file bytes of a model.
 pub fn to_bytes(model: &Model) -> Result<Vec<u8>> {
     model.validate()?;
-    let payload = serde_json::to_vec_pretty(model)
-        .map_err(|e| TrainError::Encode(e.to_string()))?;
+    let payload =
+        serde_json::to_vec_pretty(model).map_err(|e| TrainError::Encode(e.to_string()))?;
     let mut out = format!(
         "{MAGIC} {VERSION} bytes={} crc32={:08x}\n",
         payload.len(),
@@ -124,7 +124,11 @@ pub fn save(model: &Model, path: &Path) -> Result<()> {
 
 /// Reads a model file.
 pub fn load(path: &Path) -> Result<Model> {
-    let bytes = shoulder_params::files::read_bytes(path, "model file", shoulder_params::files::MODEL_MAX_BYTES)?;
+    let bytes = shoulder_params::files::read_bytes(
+        path,
+        "model file",
+        shoulder_params::files::MODEL_MAX_BYTES,
+    )?;
     from_bytes(&bytes, &path.display().to_string())
 }
 

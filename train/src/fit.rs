@@ -10,8 +10,8 @@ use super::pnn_train::{self, PnnConfig};
 use super::rbf_train::{self, RbfConfig};
 use super::Progress;
 use crate::error::{Result, TrainError};
-use shoulder_params::GeometrySection;
 use shoulder_core::Geometry;
+use shoulder_params::GeometrySection;
 use std::time::Instant;
 
 /// Fraction of the half range an input may lie outside the training box
@@ -119,9 +119,11 @@ pub fn fit(
     learner: &Learner,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Fitted> {
-    let g = Geometry::<f64>::new(&geometry.to_core()).map_err(|e| shoulder_params::ParamsError::Value {
-        path: "<params>".into(),
-        message: format!("[geometry] {e}"),
+    let g = Geometry::<f64>::new(&geometry.to_core()).map_err(|e| {
+        shoulder_params::ParamsError::Value {
+            path: "<params>".into(),
+            message: format!("[geometry] {e}"),
+        }
     })?;
     let data = data::generate(&g, data_cfg)?;
     let limit = geometry.workspace_limit;
@@ -257,8 +259,9 @@ pub fn fit(
             );
         }
         Learner::Anfis(cfg) => {
-            let nets = anfis_train::train(&train, &val, cfg)
-                .ok_or_else(|| TrainError::Training("ANFIS: the least-squares step failed".into()))?;
+            let nets = anfis_train::train(&train, &val, cfg).ok_or_else(|| {
+                TrainError::Training("ANFIS: the least-squares step failed".into())
+            })?;
             for (k, n) in nets.iter().enumerate() {
                 for (e, r) in n.curve.iter().enumerate() {
                     log::info!(

@@ -8,7 +8,6 @@
 //! recomputed from the pruned node lists).
 
 use crate::error::{Result, TrainError};
-use shoulder_params::GeometrySection;
 use serde::{Deserialize, Serialize};
 use shoulder_core::learned::anfis::{Anfis, AnfisFk, BellMf};
 use shoulder_core::learned::mlp::{Activation, Dense, Mlp1, Mlp2};
@@ -17,6 +16,7 @@ use shoulder_core::learned::pnn::{eval_nodes_on, Feature, PdKind, PdNode};
 use shoulder_core::learned::rbf::Rbf;
 use shoulder_core::learned::{LearnedFk, LearnedStatus};
 use shoulder_core::Real;
+use shoulder_params::GeometrySection;
 
 /// Hidden-unit transfer function (file form of the core's [`Activation`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

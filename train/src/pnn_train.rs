@@ -12,9 +12,9 @@
 
 use super::mlp_train::Problem;
 use super::model::ScalingData;
-use shoulder_params::GeometrySection;
 use nalgebra::{DMatrix, DVector};
 use shoulder_core::learned::pnn::{Feature, PdKind, PdNode, NODE_LIMIT, PD_TERMS};
+use shoulder_params::GeometrySection;
 
 /// The polynomial schedule of a PNN (Table III's rows).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

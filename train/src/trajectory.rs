@@ -34,12 +34,10 @@ pub fn builtin() -> Vec<TrajectoryPoint> {
 /// Parses CSV text; `origin` names it in errors.
 pub fn parse_csv(text: &str, origin: &str) -> Result<Vec<TrajectoryPoint>> {
     // Messages quote fields of the file: control characters are escaped.
-    let err = |line: usize, m: String| {
-        TrainError::TrajectoryCsv {
-            origin: origin.to_string(),
-            line,
-            message: shoulder_params::files::printable(&m),
-        }
+    let err = |line: usize, m: String| TrainError::TrajectoryCsv {
+        origin: origin.to_string(),
+        line,
+        message: shoulder_params::files::printable(&m),
     };
     let mut lines = text
         .lines()
@@ -102,7 +100,11 @@ pub fn parse_csv(text: &str, origin: &str) -> Result<Vec<TrajectoryPoint>> {
 
 /// Reads a CSV trajectory file.
 pub fn load_csv(path: &std::path::Path) -> Result<Vec<TrajectoryPoint>> {
-    let text = shoulder_params::files::read_text(path, "trajectory CSV", shoulder_params::files::TRAJECTORY_MAX_BYTES)?;
+    let text = shoulder_params::files::read_text(
+        path,
+        "trajectory CSV",
+        shoulder_params::files::TRAJECTORY_MAX_BYTES,
+    )?;
     parse_csv(&text, &path.display().to_string())
 }
 

@@ -11,13 +11,13 @@
 //! "stale_feedback", "syncs", "per_node": {"1": count, ...}}`.
 
 use super::write_out;
+use crate::error::{HostError, Result};
+use clap::Args;
+use serde_json::json;
 use shoulder_bus::candump::{format_line, parse_frame};
 use shoulder_bus::describe::describe;
 use shoulder_bus::stats::TrafficStats;
 use shoulder_bus::{now, BusCondition, Filter, Received, TimedFrame, Transport};
-use crate::error::{HostError, Result};
-use clap::Args;
-use serde_json::json;
 use shoulder_canopen::cob_id::{CobId, HEARTBEAT_BASE, SDO_TX_BASE};
 use shoulder_canopen::heartbeat::Heartbeat;
 use shoulder_canopen::nmt::NmtState;

@@ -38,17 +38,17 @@
 
 use super::args::{FkArg, LawArg};
 use super::write_out;
+use crate::error::{HostError, Result};
+use clap::Args;
+use serde_json::json;
 use shoulder_bus::candump::format_line;
+use shoulder_bus::master_loop::{run_loop, run_loop_with_clock, LoopConfig, LoopReport};
 use shoulder_bus::virtual_bus::VirtualBus;
 use shoulder_bus::{Received, Transport, VIRTUAL};
-use crate::error::{HostError, Result};
-use shoulder_bus::master_loop::{run_loop, run_loop_with_clock, LoopConfig, LoopReport};
+use shoulder_core::control::{ControlLaw, FkMethod};
 use shoulder_params::Params;
 use shoulder_sim::model::{ShoulderModel, Tracking};
 use shoulder_sim::virtual_sim::{run_shoulder, sim_config, VirtualSim};
-use clap::Args;
-use serde_json::json;
-use shoulder_core::control::{ControlLaw, FkMethod};
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -131,26 +131,6 @@ fn time_scale(s: f64) -> Result<f64> {
         )
     })?;
     Ok(s)
-}
-
-/// `--lockstep` is for the in-process bus at the real-time scale only.
-pub fn check_lockstep(iface: &str, time_scale: f64) -> Result<()> {
-    if iface != VIRTUAL {
-        return Err(HostError::arg(
-            "--lockstep",
-            format!(
-                "needs --iface virtual: lockstep runs the simulated drives in simulated time \
-                 inside this process, which a real CAN interface ({iface}) cannot"
-            ),
-        ));
-    }
-    if time_scale != 1.0 {
-        return Err(HostError::arg(
-            "--lockstep",
-            "cannot be combined with --time-scale (lockstep time is simulated, not scaled wall time)",
-        ));
-    }
-    Ok(())
 }
 
 /// `sim`.
@@ -304,7 +284,7 @@ pub fn run(
     }
     let time_scale = time_scale(args.time_scale)?;
     if args.lockstep {
-        check_lockstep(iface, time_scale)?;
+        shoulder_sim::lockstep::check_lockstep(iface, time_scale)?;
     }
     let model = model(params)?;
     let law = ControlLaw::from(args.law);

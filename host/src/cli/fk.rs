@@ -17,6 +17,10 @@
 use super::args::{parse_floats, parse_list, parse_sizes};
 use super::write_out;
 use crate::error::{HostError, Result};
+use clap::{Args, Subcommand, ValueEnum};
+use serde_json::{json, Value};
+use shoulder_core::{kinematics, Pose};
+use shoulder_params::Params;
 use shoulder_train::anfis_train::AnfisConfig;
 use shoulder_train::data::DataConfig;
 use shoulder_train::eval::{inference_ns, load_for, model_geometry, paper_row, trajectory_stats};
@@ -30,10 +34,6 @@ use shoulder_train::pnn_train::{PdSchedule, PnnConfig, PnnInputs};
 use shoulder_train::rbf_train::RbfConfig;
 use shoulder_train::trajectory::{self, TrajectoryPoint};
 use shoulder_train::{file, Progress};
-use shoulder_params::Params;
-use clap::{Args, Subcommand, ValueEnum};
-use serde_json::{json, Value};
-use shoulder_core::{kinematics, Pose};
 use std::fmt::Write as _;
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -631,7 +631,11 @@ pub fn run(
             };
             let mut text = eval_report(&m, &traj, &source, json)?;
             if *fixed_point {
-                let r = shoulder_train::fixed_eval::fixed_point_report(&m, &model_geometry(&m)?, &traj)?;
+                let r = shoulder_train::fixed_eval::fixed_point_report(
+                    &m,
+                    &model_geometry(&m)?,
+                    &traj,
+                )?;
                 if json {
                     text.push_str(
                         &(json!({"fixed_point": {"frac": r.frac, "emax_f32": r.emax_f32, "emax_fixed": r.emax_fixed}})
@@ -901,4 +905,3 @@ fn sweep(
     }
     Ok(s)
 }
-

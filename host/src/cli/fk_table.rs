@@ -13,8 +13,6 @@
 //! engine `--calls` times and nothing else, for that script).
 
 use crate::error::{HostError, Result};
-use shoulder_train::model::{Model, Network};
-use shoulder_params::Params;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -24,6 +22,8 @@ use shoulder_core::learned::fixed::{self, FixedLearnedFk, FixedNetwork};
 use shoulder_core::learned::trajectory::{sample, SAMPLE_POINTS};
 use shoulder_core::learned::{fixed_anfis, LearnedFk, Network as CoreNetwork};
 use shoulder_core::{kinematics, Geometry, LegLengths, Pose};
+use shoulder_params::Params;
+use shoulder_train::model::{Model, Network};
 use std::fmt::Write as _;
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
@@ -441,7 +441,8 @@ pub fn run(args: &TableArgs, params: &Params, json: bool) -> Result<String> {
         let mut noisy = [Acc::default(); 2];
         for (a, sigma) in noisy.iter_mut().zip([1e-6, 1e-5]) {
             let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
-            let normal = Normal::new(0.0, sigma).map_err(|e| HostError::Check(format!("noise model: {e}")))?;
+            let normal = Normal::new(0.0, sigma)
+                .map_err(|e| HostError::Check(format!("noise model: {e}")))?;
             for _ in 0..args.noise_reps {
                 for (t, l) in &traj {
                     let ln = l.map(|v| v + normal.sample(&mut rng));

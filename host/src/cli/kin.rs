@@ -16,13 +16,13 @@
 use super::args::{parse_list, FkArg};
 use super::write_out;
 use crate::error::Result;
-use shoulder_params::Params;
 use clap::Subcommand;
-use shoulder_train::eval::load_for;
-use std::path::Path;
 use serde_json::json;
 use shoulder_core::{fk, kinematics, LegLengths, Pose};
+use shoulder_params::Params;
+use shoulder_train::eval::load_for;
 use std::fmt::Write as _;
+use std::path::Path;
 
 /// Kinematics commands.
 #[derive(Debug, Subcommand)]
@@ -132,7 +132,11 @@ pub fn run(
             } else {
                 let p = sol.pose;
                 let mut s = String::new();
-                let _ = writeln!(s, "method    {}", shoulder_core::control::FkMethod::from(*method).as_str());
+                let _ = writeln!(
+                    s,
+                    "method    {}",
+                    shoulder_core::control::FkMethod::from(*method).as_str()
+                );
                 let _ = writeln!(
                     s,
                     "theta     {:.9} {:.9} {:.9} rad ({:.5} {:.5} {:.5} deg)",

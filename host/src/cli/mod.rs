@@ -11,8 +11,8 @@ pub mod kin;
 pub mod robust;
 
 use crate::error::Result;
-use shoulder_params::Params;
 use clap::{Parser, Subcommand};
+use shoulder_params::Params;
 use std::path::PathBuf;
 
 /// Host tools of the Hydraulic Shoulder.

@@ -21,13 +21,13 @@
 
 use super::write_out;
 use crate::error::{HostError, Result};
-use shoulder_params::Params;
 use clap::Args;
 use nalgebra::Vector3;
 use serde_json::json;
 use shoulder_core::dynamics::{Dynamics, JointState};
 use shoulder_core::robust::{self, RobustBounds, RobustGains, RobustReport};
 use shoulder_core::trajectory;
+use shoulder_params::Params;
 use std::fmt::Write as _;
 
 /// Arguments of `host robust`.

@@ -78,4 +78,3 @@ pub(super) fn judge(s: &Scenario, report: &LoopReport, o: &mut Outcome) {
         Expect::Rejected => {}
     }
 }
-

@@ -123,7 +123,13 @@ impl Scenario {
         }
     }
 
-    pub(crate) fn bus(mut self, side: Side, direction: Direction, at: u64, action: FaultAction) -> Self {
+    pub(crate) fn bus(
+        mut self,
+        side: Side,
+        direction: Direction,
+        at: u64,
+        action: FaultAction,
+    ) -> Self {
         self.bus.push((
             side,
             FaultSpec {
@@ -218,4 +224,3 @@ impl Outcome {
         self.detected.map(|d| d.saturating_sub(self.injected))
     }
 }
-

@@ -16,9 +16,9 @@ use shoulder_bus::master_loop::{
 };
 use shoulder_bus::virtual_bus::VirtualBus;
 use shoulder_bus::{Received, TimedFrame, Transport};
+use shoulder_canopen::emcy::code;
 use shoulder_canopen::message::Message;
 use shoulder_canopen::supervision::ControlFault;
-use shoulder_canopen::emcy::code;
 use shoulder_core::control::{ControlLaw, FkMethod};
 use shoulder_core::distribution::null_vector;
 use shoulder_core::trajectory::{Trajectory, ViaPoint};
@@ -115,7 +115,7 @@ fn bad_trajectory(model: &ShoulderModel) -> Result<Trajectory<f64>> {
         ViaPoint::new(1.0, 0.7, 0.0, 0.0),
         ViaPoint::new(2.0, 0.0, 0.0, 0.0),
     ];
-    Trajectory::new(&pts, &model.geometry).map_err(SimError::Trajectory)
+    Trajectory::new(&pts, &model.geometry).map_err(SimError::TrajectoryRejected)
 }
 
 /// Runs one scenario.
@@ -176,9 +176,8 @@ pub fn run_one(
             .push("a trajectory outside the workspace was accepted".into());
         return Ok(o);
     }
-    let controller = model
-        .controller(ControlLaw::ComputedTorque, FkMethod::ClosedForm, args.rate)
-        ?;
+    let controller =
+        model.controller(ControlLaw::ComputedTorque, FkMethod::ClosedForm, args.rate)?;
     let mut ctl = ScenarioController {
         inner: Tracking::new(controller, trajectory, 0.0, false),
         duration: args.duration,
@@ -210,11 +209,7 @@ pub fn run_one(
     let sensor = s.sensor;
     let seed = args.seed;
     let sim_ep = bus.endpoint();
-    let theta0 = model
-        .sample_trajectory()
-        ?
-        .sample(0.0)
-        .theta;
+    let theta0 = model.sample_trajectory()?.sample(0.0).theta;
     let legs = PlantLegs::new(model.dynamics, model.plant, theta0)?;
     let sim_cfg = SimConfig {
         step: model.plant.dt,
@@ -258,9 +253,7 @@ pub fn run_one(
         let report = run_loop(&mut master, &mut ctl, config);
         std::thread::sleep(linger);
         stop_sim.store(true, Ordering::Relaxed);
-        let (sim_result, max_angle) = sim
-            .join()
-            .map_err(|_| SimError::ThreadPanicked)?;
+        let (sim_result, max_angle) = sim.join().map_err(|_| SimError::ThreadPanicked)?;
         let report: LoopReport = report?;
         o.sync_losses = sim_result?.sync_losses;
         (report, max_angle)
@@ -280,9 +273,7 @@ pub fn run_one(
         (report, legs.inner().max_angle)
     };
     stop_obs.store(true, Ordering::Relaxed);
-    let frames = obs
-        .join()
-        .map_err(|_| SimError::ObserverPanicked)?;
+    let frames = obs.join().map_err(|_| SimError::ObserverPanicked)?;
     o.max_angle = max_angle;
     o.max_error = ctl.inner.max_error;
     o.cycles = report.cycles;
@@ -328,4 +319,3 @@ pub fn run_one(
 pub fn loop_config(rate_hz: f64) -> LoopConfig {
     LoopConfig::at_rate(rate_hz)
 }
-

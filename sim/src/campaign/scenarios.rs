@@ -369,4 +369,3 @@ fn sensor(name: &'static str, what: &'static str, f: SensorFault, e: Expect) -> 
     s.sensor = Some((f, None));
     s
 }
-
