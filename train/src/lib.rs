@@ -16,6 +16,9 @@
 //! * [`metrics`], [`trajectory`], [`paper`]: the evaluation harness
 //!   (Table V statistics, CSV trajectories, the paper's figures).
 
+// `!(x > y)` is deliberate: it is true for NaN, which is the point.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod anfis_train;
 pub mod data;
 mod error;
