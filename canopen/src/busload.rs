@@ -147,7 +147,7 @@ pub fn layout_frames(rate_hz: f64, drives: u32, heartbeat_ms: u16) -> [PeriodicF
     ]
 }
 
-/// The naive layout of DESIGN.md §4: a SYNC without data, an 8-byte
+/// The naive layout of docs/design.md §4: a SYNC without data, an 8-byte
 /// command and an 8-byte feedback frame per drive.
 pub fn naive_frames(rate_hz: f64, drives: u32) -> [PeriodicFrame; 2] {
     let t = 1.0 / rate_hz;

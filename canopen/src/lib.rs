@@ -13,7 +13,7 @@
 //! a time stamp in and hand frames out. The host's transports (SocketCAN, the
 //! in-process virtual bus) and an MCU's CAN peripheral drive them.
 //!
-//! # Bus layout (DESIGN.md §4; `can/shoulder.dbc` describes every frame)
+//! # Bus layout (docs/design.md §4; `can/shoulder.dbc` describes every frame)
 //!
 //! | frame | COB-ID | bytes | from | content |
 //! |---|---|---|---|---|

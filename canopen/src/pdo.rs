@@ -1,4 +1,4 @@
-//! The process data of DESIGN.md §4: one broadcast setpoint RPDO and one
+//! The process data of docs/design.md §4: one broadcast setpoint RPDO and one
 //! synchronous feedback TPDO per drive.
 //!
 //! All multi-byte values are little-endian (CANopen; `@1` in the DBC).

@@ -4,7 +4,7 @@
 //! `M(theta) theta_dd + V(theta, theta_dot) + G(theta) = tau_theta - tau_e`,
 //! `V = C(theta, theta_dot) theta_dot`, `tau_theta = J_theta^T F`.
 //!
-//! # Model (DESIGN.md §2)
+//! # Model (docs/design.md §2)
 //!
 //! * Platform: mass `m_p`, centre of mass at `C1 = R (0, 0, lp)`, principal
 //!   inertia about `C1` along the platform axes. It is represented *exactly*
@@ -79,7 +79,7 @@ impl core::fmt::Display for DynamicsError {
 impl std::error::Error for DynamicsError {}
 
 /// Raw inertial parameters in `f64` (SI units), as read from a parameter
-/// file. Defaults are DESIGN.md §2.
+/// file. Defaults are docs/design.md §2.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DynamicsParams {
     /// Platform mass (kg), centre of mass at `C1`. Must be positive.

@@ -1,4 +1,4 @@
-//! Mechanism geometry: the parameters of DESIGN.md §1, validated, with the
+//! Mechanism geometry: the parameters of docs/design.md §1, validated, with the
 //! derived base points cached.
 
 use crate::real::Real;
@@ -41,7 +41,7 @@ impl core::fmt::Display for GeometryError {
 #[cfg(feature = "std")]
 impl std::error::Error for GeometryError {}
 
-/// The geometry of the shoulder (DESIGN.md §1), in metres and radians.
+/// The geometry of the shoulder (docs/design.md §1), in metres and radians.
 ///
 /// Built only through [`Geometry::new`] (or [`Default`]), so every value is
 /// finite and physically possible, and the cached base points agree with the
@@ -88,7 +88,7 @@ impl Default for GeometryParams {
 }
 
 impl<T: Real> Default for Geometry<T> {
-    /// The default manipulator of DESIGN.md §1.
+    /// The default manipulator of docs/design.md §1.
     fn default() -> Self {
         match Geometry::new(&GeometryParams::default()) {
             Ok(g) => g,

@@ -1,5 +1,5 @@
 //! Rotation, inverse kinematics, Jacobians, singularity measure and the
-//! workspace check (DESIGN.md §1).
+//! workspace check (docs/design.md §1).
 //!
 //! Two Jacobians, and every function says which it uses:
 //!

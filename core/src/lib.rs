@@ -3,7 +3,9 @@
 //! The `no_std`, allocation-free core of the Hydraulic Shoulder, a 3-DOF
 //! spherical parallel manipulator driven by four hydraulic actuators.
 //!
-//! Conventions (see `shared/DESIGN.md` of the project):
+//! Conventions (`docs/design.md` §1 of the repository, which also names the
+//! two papers cited as "seed 000", learned FK, and "seed 001", dynamics and
+//! control):
 //!
 //! * orientation `R = Rz(tz) * Ry(ty) * Rx(tx)` (fixed-axis x, then y, then z);
 //! * base points `a1..a4` in the plane `z = 0`, platform end points
@@ -39,6 +41,7 @@
 pub mod control;
 pub mod distribution;
 pub mod dynamics;
+pub mod fast_exp;
 pub mod fk;
 pub mod geometry;
 pub mod kinematics;

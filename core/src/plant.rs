@@ -6,7 +6,7 @@
 //!   (`tau_f = J_theta^T b l_dot`) and a settable external torque `tau_e`.
 //! * Drives: each closes a force loop, modelled as a first-order lag
 //!   `F_dot = (sat(F_cmd) - F) / tau` with the command saturated at
-//!   `+-force_limit` (DESIGN.md §2: 3 ms, 1200 N).
+//!   `+-force_limit` (docs/design.md §2: 3 ms, 1200 N).
 //! * Integration: fixed-step classical RK4 on `(theta, theta_dot, F)` with
 //!   the command held over the step (zero-order hold), 10 kHz by default.
 //! * Sensors: LVDT leg lengths and Hall-effect forces, each with seeded
@@ -56,7 +56,7 @@ pub struct SensorReadings<T> {
     pub forces: [T; 4],
 }
 
-/// Sensor models (DESIGN.md §2).
+/// Sensor models (docs/design.md §2).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SensorParams {
     /// LVDT resolution (m); 0 switches quantisation off. Default 1 um.

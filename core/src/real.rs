@@ -18,7 +18,7 @@ pub trait Real: RealField + Copy {
     /// `e^x` for `x <= 0` (positive arguments count as 0), for the
     /// Gaussian units of [`crate::learned::rbf::Rbf`]: `f64` uses the same
     /// `exp` as [`nalgebra::ComplexField::exp`] (within an ulp); `f32` uses
-    /// the branch-free [`crate::learned::fast_exp::exp_nonpositive`], which
+    /// the branch-free [`crate::fast_exp::exp_nonpositive`], which
     /// vectorises (relative error <= 1e-6 down to `e^-87.3`, below that
     /// 1.2e-38 instead of a smaller number).
     fn exp_nonpositive(self) -> Self;
@@ -74,7 +74,7 @@ impl Real for f32 {
     }
     #[inline(always)]
     fn exp_nonpositive(self) -> Self {
-        crate::learned::fast_exp::exp_nonpositive(self)
+        crate::fast_exp::exp_nonpositive(self)
     }
     #[inline]
     fn sin_cos_fast(self) -> (Self, Self) {

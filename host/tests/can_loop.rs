@@ -182,7 +182,7 @@ fn a_controller_failure_stops_the_drives_which_then_hold() {
         .stopped_early
         .as_deref()
         .unwrap_or("")
-        .contains("injected"));
+        .contains("controller fault at t = "));
     assert!(!report.stop_timed_out, "drives confirmed the NMT stop");
     std::thread::sleep(std::time::Duration::from_millis(200));
     stop.store(true, Ordering::Relaxed);

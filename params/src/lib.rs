@@ -26,7 +26,7 @@ use shoulder_core::plant::{PlantParams, SensorParams};
 use shoulder_core::Geometry;
 use std::path::{Path, PathBuf};
 
-/// `[geometry]`: DESIGN.md §1, metres and radians.
+/// `[geometry]`: docs/design.md §1, metres and radians.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct GeometrySection {
@@ -95,7 +95,7 @@ impl Default for FkSection {
     }
 }
 
-/// `[dynamics]`: inertial parameters (DESIGN.md §2), kg, m, kg m^2, m/s^2.
+/// `[dynamics]`: inertial parameters (docs/design.md §2), kg, m, kg m^2, m/s^2.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DynamicsSection {

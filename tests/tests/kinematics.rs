@@ -58,7 +58,7 @@ fn ik_matches_reference_and_design_figures() {
             lmax = lmax.max(l[i]);
         }
     }
-    // DESIGN.md: lengths span about 0.160 m to 0.393 m over the cube.
+    // docs/design.md: lengths span about 0.160 m to 0.393 m over the cube.
     assert!(lmin > 0.150 && lmin < 0.175, "lmin {lmin}");
     assert!(lmax > 0.380 && lmax < 0.400, "lmax {lmax}");
 }
@@ -197,7 +197,7 @@ fn condition_number_stays_in_design_range() {
             range.1 = range.1.max(c);
         }
     }
-    // DESIGN.md: "between about 7 and 14" over the workspace; that is the
+    // docs/design.md: "between about 7 and 14" over the workspace; that is the
     // figure of J_theta (angle rates). J (angular velocity) spans 6.8 to 9.7.
     assert!(
         range_jt.0 > 6.0 && range_jt.0 < 7.5,

@@ -52,7 +52,7 @@
 //! ```
 
 pub mod anfis;
-pub mod fast_exp;
+pub use crate::fast_exp;
 pub mod fixed;
 pub mod fixed_anfis;
 pub mod fixed_mlp_n;

@@ -1,5 +1,5 @@
 //! A branch-free single-precision `exp` for the Gaussian units of
-//! [`super::rbf::Rbf`], with a proven and tested error bound.
+//! [`crate::learned::rbf::Rbf`], with a proven and tested error bound.
 //!
 //! `libm::expf` costs about 60 instructions and a call per Gaussian unit and
 //! does not vectorise; [`exp_nonpositive`] is straight-line arithmetic (no
