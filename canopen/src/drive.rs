@@ -28,8 +28,9 @@ use super::cob_id::{CobId, MASTER_NODE_ID};
 use super::emcy::{code, register, Emcy};
 use super::heartbeat::{Heartbeat, HeartbeatConsumer, HeartbeatProducer, Liveness};
 use super::nmt::{Nmt, NmtCommand, NmtState};
+use super::od::{self, Access, OdEntry, OdError};
 use super::pdo::{self, status, Feedback, RawSetpoints};
-use super::sdo::{abort, ObjectAddress, SdoData, SdoRequest, SdoResponse};
+use super::sdo::{abort, object, ObjectAddress, SdoData, SdoRequest, SdoResponse};
 use super::sync::Sync;
 use super::{standard_id, DecodeError, NodeId};
 use shoulder_core::Real;
@@ -50,14 +51,24 @@ pub struct Identity {
     pub serial: u32,
 }
 
-/// CiA 301 device type of the drives (`0x1000`): profile 408 (fluid power).
-pub const DEVICE_TYPE: u32 = 408;
+/// CiA 301 device type of the drives ([`od::DEVICE_TYPE`]): profile 408
+/// (fluid power).
+pub const DEVICE_TYPE: u32 = od::DEVICE_TYPE.const_default() as u32;
 
-/// Vendor id of the simulated drives (a private value, not a CiA assignment).
-pub const SIM_VENDOR_ID: u32 = 0x0053_484C;
+/// Vendor id of the simulated drives (a private value, not a CiA
+/// assignment; the default of [`od::VENDOR_ID`]).
+pub const SIM_VENDOR_ID: u32 = od::VENDOR_ID.const_default() as u32;
 
-/// Product code of the simulated drives.
-pub const SIM_PRODUCT_CODE: u32 = 0x0000_0408;
+/// Product code of the simulated drives (the default of
+/// [`od::PRODUCT_CODE`]).
+pub const SIM_PRODUCT_CODE: u32 = od::PRODUCT_CODE.const_default() as u32;
+
+// The other power-on values of the dictionary.
+const REVISION: u32 = od::REVISION.const_default() as u32;
+const HEARTBEAT_MS: u16 = od::HEARTBEAT_PERIOD.const_default() as u16;
+const CONSUMER: (u8, u16) =
+    od::split_consumer_heartbeat(od::CONSUMER_HEARTBEAT.const_default() as u32);
+const FORCE_LIMIT_RAW: u16 = od::FORCE_LIMIT.const_default() as u16;
 
 /// Configuration of one drive (its power-on values).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -83,24 +94,31 @@ pub struct DriveConfig {
 }
 
 impl DriveConfig {
-    /// The defaults of this project for drive `node`: heartbeat 100 ms,
-    /// master watched with 150 ms, force limit 1200 N, setpoint timeout 3.
+    /// The defaults of this project for drive `node`: the dictionary's
+    /// ([`od`]; heartbeat 100 ms, master watched with 150 ms, force limit
+    /// 1200 N, serial number 1000 + node id), setpoint timeout 3.
     pub fn new(node: NodeId) -> Self {
         DriveConfig {
             node,
             identity: Identity {
                 vendor: SIM_VENDOR_ID,
                 product: SIM_PRODUCT_CODE,
-                revision: 0x0001_0000,
-                serial: 1000 + node.get() as u32,
+                revision: REVISION,
+                serial: od::SERIAL.default_for(node).unwrap_or(0) as u32,
             },
-            heartbeat_ms: 100,
-            master: MASTER_NODE_ID,
-            master_timeout_ms: 150,
-            force_limit_raw: 12_000,
+            heartbeat_ms: HEARTBEAT_MS,
+            master: NodeId::new(CONSUMER.0).unwrap_or(MASTER_NODE_ID),
+            master_timeout_ms: CONSUMER.1,
+            force_limit_raw: FORCE_LIMIT_RAW,
             setpoint_timeout_syncs: 3,
             sync_timeout_min_us: 10_000,
         }
+    }
+
+    /// The force limit at power-on: [`DriveConfig::force_limit_raw`] within
+    /// the range of [`od::FORCE_LIMIT`].
+    fn power_on_force_limit(&self) -> u16 {
+        od::FORCE_LIMIT.saturate(self.force_limit_raw.into()) as u16
     }
 }
 
@@ -201,7 +219,7 @@ impl DriveNode {
             producer: HeartbeatProducer::new(config.heartbeat_ms, 0),
             consumer: HeartbeatConsumer::new(config.master, config.master_timeout_ms),
             consumer_timeout_ms: config.master_timeout_ms,
-            force_limit_raw: config.force_limit_raw.min(pdo::FORCE_RAW_MAX as u16),
+            force_limit_raw: config.power_on_force_limit(),
             setpoint_raw: None,
             syncs_without_setpoint: 0,
             limited: false,
@@ -436,8 +454,7 @@ impl DriveNode {
             NmtCommand::ResetNode | NmtCommand::ResetCommunication => {
                 let app = nmt.command == NmtCommand::ResetNode;
                 if app {
-                    self.force_limit_raw =
-                        self.config.force_limit_raw.min(pdo::FORCE_RAW_MAX as u16);
+                    self.force_limit_raw = self.config.power_on_force_limit();
                     self.error_register = 0;
                 }
                 self.producer = HeartbeatProducer::new(self.config.heartbeat_ms, now_us);
@@ -524,76 +541,57 @@ impl DriveNode {
         self.syncs_without_setpoint = 0;
     }
 
-    fn read(&self, a: ObjectAddress) -> Result<SdoData, u32> {
+    /// An SDO upload: the table ([`od`]) decides existence, access and size,
+    /// [`DriveNode::value`] gives the value.
+    fn read(&self, a: ObjectAddress) -> Result<SdoData, OdError> {
+        let e = od::find(a.index, a.sub)?;
+        e.check_read()?;
+        let v = match e.access {
+            Access::Const => e.default_for(self.config.node),
+            _ => self.value(e),
+        };
+        // A string (segmented, not supported) has no expedited value.
+        v.and_then(|v| e.encode(v)).ok_or(OdError::LengthMismatch)
+    }
+
+    /// The present value of a (not `const`) entry.
+    fn value(&self, e: &OdEntry) -> Option<i64> {
         let id = &self.config.identity;
-        Ok(match (a.index, a.sub) {
-            (0x1000, 0) => SdoData::u32(DEVICE_TYPE),
-            (0x1001, 0) => SdoData::u8(self.error_register),
-            (0x1006, 0) => SdoData::u32(self.cycle_period_us),
-            (0x1016, 0) => SdoData::u8(1),
-            (0x1016, 1) => {
-                SdoData::u32(((self.consumer.node.get() as u32) << 16) | self.consumer_ms() as u32)
+        Some(match e.address() {
+            object::ERROR_REGISTER => self.error_register.into(),
+            object::CYCLE_PERIOD => self.cycle_period_us.into(),
+            object::CONSUMER_HEARTBEAT => {
+                od::consumer_heartbeat(self.consumer.node, self.consumer_timeout_ms).into()
             }
-            (0x1017, 0) => SdoData::u16(self.producer.period_ms()),
-            (0x1018, 0) => SdoData::u8(4),
-            (0x1018, 1) => SdoData::u32(id.vendor),
-            (0x1018, 2) => SdoData::u32(id.product),
-            (0x1018, 3) => SdoData::u32(id.revision),
-            (0x1018, 4) => SdoData::u32(id.serial),
-            (0x2000, 0) => SdoData::u16(self.force_limit_raw),
-            (0x2001, 0) => SdoData::u8(2),
-            (0x2001, 1) => SdoData::u32((pdo::FORCE_FACTOR_N * 1000.0) as u32),
-            (0x2001, 2) => SdoData::u32((pdo::POSITION_FACTOR_M * 1e9) as u32),
-            (0x1000 | 0x1001 | 0x1006 | 0x1017 | 0x2000, _) | (0x1016 | 0x1018 | 0x2001, _) => {
-                return Err(abort::NO_SUBINDEX)
-            }
-            _ => return Err(abort::NO_OBJECT),
+            object::HEARTBEAT_PERIOD => self.producer.period_ms().into(),
+            object::VENDOR_ID => id.vendor.into(),
+            object::PRODUCT_CODE => id.product.into(),
+            object::REVISION => id.revision.into(),
+            object::SERIAL => id.serial.into(),
+            object::FORCE_LIMIT => self.force_limit_raw.into(),
+            _ => return None,
         })
     }
 
-    fn consumer_ms(&self) -> u16 {
-        self.consumer_timeout_ms
-    }
-
-    fn write(&mut self, a: ObjectAddress, d: SdoData, now_us: u64) -> Result<(), u32> {
-        let need = |n: usize| {
-            if d.len() == n {
-                Ok(())
-            } else {
-                Err(abort::LENGTH_MISMATCH)
+    /// An SDO download: the table checks existence, access, length and
+    /// range; the match stores the value.
+    fn write(&mut self, a: ObjectAddress, d: SdoData, now_us: u64) -> Result<(), OdError> {
+        let e = od::find(a.index, a.sub)?;
+        let v = e.decode_write(d.bytes())?;
+        match e.address() {
+            object::CYCLE_PERIOD => self.cycle_period_us = v as u32,
+            object::HEARTBEAT_PERIOD => self.producer.set_period(v as u16, now_us),
+            object::CONSUMER_HEARTBEAT => {
+                let (node, ms) = od::split_consumer_heartbeat(v as u32);
+                // The table's range leaves node ids 1..=127 only.
+                let node = NodeId::new(node).ok_or(OdError::ValueRange)?;
+                self.consumer_timeout_ms = ms;
+                self.consumer = HeartbeatConsumer::new(node, ms);
             }
-        };
-        match (a.index, a.sub) {
-            (0x1006, 0) => {
-                need(4)?;
-                self.cycle_period_us = d.as_u32();
-            }
-            (0x1017, 0) => {
-                need(2)?;
-                self.producer.set_period(d.as_u32() as u16, now_us);
-            }
-            (0x1016, 1) => {
-                need(4)?;
-                let v = d.as_u32();
-                let node = NodeId::new(((v >> 16) & 0xFF) as u8).ok_or(abort::VALUE_RANGE)?;
-                if v >> 24 != 0 {
-                    return Err(abort::VALUE_RANGE);
-                }
-                self.consumer_timeout_ms = (v & 0xFFFF) as u16;
-                self.consumer = HeartbeatConsumer::new(node, self.consumer_timeout_ms);
-            }
-            (0x2000, 0) => {
-                need(2)?;
-                let v = d.as_u32() as u16;
-                if v > pdo::FORCE_RAW_MAX as u16 {
-                    return Err(abort::VALUE_RANGE);
-                }
-                self.force_limit_raw = v;
-            }
-            _ => {
-                self.read(a)?;
-                return Err(abort::READ_ONLY);
-            }
+            object::FORCE_LIMIT => self.force_limit_raw = v as u16,
+            // A writable entry this drive keeps nowhere (the tests make sure
+            // there is none).
+            _ => return Err(OdError::ReadOnly),
         }
         Ok(())
     }
@@ -602,11 +600,11 @@ impl DriveNode {
         Some(match req {
             SdoRequest::Upload(a) => match self.read(a) {
                 Ok(d) => SdoResponse::Upload(a, d),
-                Err(c) => SdoResponse::Abort(a, c),
+                Err(e) => SdoResponse::Abort(a, e.abort_code()),
             },
             SdoRequest::Download(a, d) => match self.write(a, d, now_us) {
                 Ok(()) => SdoResponse::Download(a),
-                Err(c) => SdoResponse::Abort(a, c),
+                Err(e) => SdoResponse::Abort(a, e.abort_code()),
             },
             // Nothing is in progress between two expedited frames.
             SdoRequest::Abort(..) => return None,

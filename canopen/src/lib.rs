@@ -63,6 +63,7 @@ pub mod heartbeat;
 pub mod master;
 pub mod message;
 pub mod nmt;
+pub mod od;
 pub mod pdo;
 pub mod sdo;
 pub mod supervision;
@@ -273,6 +274,8 @@ pub fn exact_data<F: embedded_can::Frame>(frame: &F, len: u8) -> Result<&[u8], D
     Ok(data)
 }
 
+#[cfg(test)]
+mod od_tests;
 #[cfg(test)]
 mod supervision_tests;
 #[cfg(test)]

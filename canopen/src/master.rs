@@ -56,8 +56,9 @@ use super::drive::{Identity, Outbox};
 use super::emcy::Emcy;
 use super::heartbeat::{Heartbeat, HeartbeatConsumer, HeartbeatProducer};
 use super::nmt::{Nmt, NmtCommand, NmtState};
+use super::od::{self, OdEntry};
 use super::pdo::{self, Feedback, RawSetpoints};
-use super::sdo::{object, ObjectAddress, SdoData, SdoRequest, SdoResponse};
+use super::sdo::{object, ObjectAddress, SdoRequest, SdoResponse};
 use super::sync::{Sync, SyncCounter};
 use super::{standard_id, DecodeError, EncodeError, NodeId};
 use crate::supervision::{classify_emcy, ControlFault, EmcyClass, ErrorBudget};
@@ -327,26 +328,29 @@ pub enum MasterEvent {
     Error(DecodeError),
 }
 
-/// The configuration steps of one drive, in order.
+/// The configuration steps of one drive, in order: entries of the
+/// dictionary ([`od`]).
 const STEPS: [Step; 9] = [
-    Step::Read(object::VENDOR_ID),
-    Step::Read(object::PRODUCT_CODE),
-    Step::Read(object::SERIAL),
-    Step::Read(object::FORCE_SCALE),
-    Step::Read(object::POSITION_SCALE),
-    Step::WriteHeartbeat,
-    Step::WriteConsumer,
-    Step::WriteForceLimit,
-    Step::WriteCyclePeriod,
+    Step::Read(&od::VENDOR_ID),
+    Step::Read(&od::PRODUCT_CODE),
+    Step::Read(&od::SERIAL),
+    Step::Check(&od::FORCE_SCALE),
+    Step::Check(&od::POSITION_SCALE),
+    Step::Write(&od::HEARTBEAT_PERIOD),
+    Step::Write(&od::CONSUMER_HEARTBEAT),
+    Step::Write(&od::FORCE_LIMIT),
+    Step::Write(&od::CYCLE_PERIOD),
 ];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Step {
-    Read(ObjectAddress),
-    WriteHeartbeat,
-    WriteConsumer,
-    WriteForceLimit,
-    WriteCyclePeriod,
+    /// Read the entry and keep it (the identity).
+    Read(&'static OdEntry),
+    /// Read a `const` entry and require the dictionary's value (the PDO
+    /// scales: the drive's codec must be the master's).
+    Check(&'static OdEntry),
+    /// Write the configured value ([`Master::configured`]).
+    Write(&'static OdEntry),
 }
 
 /// Counters of the cyclic exchange.
@@ -589,29 +593,29 @@ impl Master {
     fn sdo_request(&self) -> Option<(NodeId, SdoRequest)> {
         let (d, s) = self.step;
         let node = *self.config.drives.get(d)?;
-        let req = match STEPS.get(s)? {
-            Step::Read(a) => SdoRequest::Upload(*a),
-            Step::WriteHeartbeat => SdoRequest::Download(
-                object::HEARTBEAT_PERIOD,
-                SdoData::u16(self.config.drive_heartbeat_ms),
-            ),
-            Step::WriteConsumer => SdoRequest::Download(
-                object::CONSUMER_HEARTBEAT,
-                SdoData::u32(
-                    ((self.config.node.get() as u32) << 16)
-                        | self.config.drive_master_timeout_ms as u32,
-                ),
-            ),
-            Step::WriteForceLimit => SdoRequest::Download(
-                object::FORCE_LIMIT,
-                SdoData::u16(self.config.force_limit_raw.min(pdo::FORCE_RAW_MAX as u16)),
-            ),
-            Step::WriteCyclePeriod => SdoRequest::Download(
-                object::CYCLE_PERIOD,
-                SdoData::u32(self.config.cycle_period_us),
-            ),
+        let req = match *STEPS.get(s)? {
+            Step::Read(e) | Step::Check(e) => SdoRequest::Upload(e.address()),
+            Step::Write(e) => {
+                // Within the entry's range: the drive would refuse more.
+                let v = e.saturate(self.configured(e)?);
+                SdoRequest::Download(e.address(), e.encode(v)?)
+            }
         };
         Some((node, req))
+    }
+
+    /// The value this master writes to an entry at bring-up.
+    fn configured(&self, e: &OdEntry) -> Option<i64> {
+        let c = &self.config;
+        Some(match e.address() {
+            object::HEARTBEAT_PERIOD => c.drive_heartbeat_ms.into(),
+            object::CONSUMER_HEARTBEAT => {
+                od::consumer_heartbeat(c.node, c.drive_master_timeout_ms).into()
+            }
+            object::FORCE_LIMIT => c.force_limit_raw.into(),
+            object::CYCLE_PERIOD => c.cycle_period_us.into(),
+            _ => return None,
+        })
     }
 
     /// Sends what is due: NMT commands, SDO requests, the master heartbeat;
@@ -811,21 +815,17 @@ impl Master {
                         value: v,
                     })
                 };
-                let bad = match address {
-                    a if a == object::VENDOR_ID => {
-                        id.vendor = v;
+                let bad = match STEPS.get(self.step.1) {
+                    Some(Step::Read(e)) => {
+                        match e.address() {
+                            object::VENDOR_ID => id.vendor = v,
+                            object::PRODUCT_CODE => id.product = v,
+                            object::SERIAL => id.serial = v,
+                            _ => {}
+                        }
                         None
                     }
-                    a if a == object::PRODUCT_CODE => {
-                        id.product = v;
-                        None
-                    }
-                    a if a == object::SERIAL => {
-                        id.serial = v;
-                        None
-                    }
-                    a if a == object::FORCE_SCALE => want((pdo::FORCE_FACTOR_N * 1000.0) as u32),
-                    a if a == object::POSITION_SCALE => want((pdo::POSITION_FACTOR_M * 1e9) as u32),
+                    Some(Step::Check(e)) => e.default_for(node).and_then(|w| want(w as u32)),
                     _ => None,
                 };
                 if let Some(f) = bad {
@@ -1069,5 +1069,43 @@ impl Master {
             return Err(EncodeError::FrameRejected);
         }
         Ok(self.encode_setpoints(forces)?.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every bring-up step names an entry of the dictionary that allows
+    /// what the step does, and every write the master makes with its
+    /// default configuration passes the dictionary's checks.
+    #[test]
+    fn the_steps_are_dictionary_entries_used_as_their_access_allows() {
+        let m = Master::new(MasterConfig::default());
+        for (s, step) in STEPS.iter().enumerate() {
+            match *step {
+                Step::Read(e) => assert!(e.access.readable() && e.access != od::Access::Const),
+                Step::Check(e) => assert_eq!(e.access, od::Access::Const, "{}", e.name),
+                Step::Write(e) => assert!(e.access.writable(), "{}", e.name),
+            }
+            let (Step::Read(e) | Step::Check(e) | Step::Write(e)) = *step;
+            assert_eq!(od::find(e.index, e.sub), Ok(e), "{}", e.name);
+            let master = Master {
+                step: (0, s),
+                ..m.clone()
+            };
+            let (_, req) = master.sdo_request().expect("a request");
+            match (req, step) {
+                (SdoRequest::Upload(a), Step::Read(e) | Step::Check(e)) => {
+                    assert_eq!(a, e.address())
+                }
+                (SdoRequest::Download(a, d), Step::Write(e)) => {
+                    assert_eq!(a, e.address());
+                    let v = e.decode_write(d.bytes()).expect("the drive accepts it");
+                    assert_eq!(Some(v), master.configured(e), "{}", e.name);
+                }
+                other => panic!("{other:?}"),
+            }
+        }
     }
 }

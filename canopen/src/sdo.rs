@@ -10,35 +10,35 @@
 use super::cob_id::{SDO_RX_BASE, SDO_TX_BASE};
 use super::{data_frame, exact_data, DecodeError, EncodeError, Incomplete, NodeId, Signal};
 
-/// The objects of the drives' dictionary that this layout uses.
+/// The addresses of the dictionary's entries ([`crate::od`], which they are
+/// derived from), usable as `match` patterns.
 pub mod object {
     use super::ObjectAddress;
-    /// `0x1000:00` device type (u32, read-only).
-    pub const DEVICE_TYPE: ObjectAddress = ObjectAddress::new(0x1000, 0);
-    /// `0x1001:00` error register (u8, read-only).
-    pub const ERROR_REGISTER: ObjectAddress = ObjectAddress::new(0x1001, 0);
-    /// `0x1016:01` consumer heartbeat time of the master (u32: node id in
-    /// bits 16..23, time in ms in bits 0..15).
-    pub const CONSUMER_HEARTBEAT: ObjectAddress = ObjectAddress::new(0x1016, 1);
-    /// `0x1017:00` producer heartbeat time, ms (u16).
-    pub const HEARTBEAT_PERIOD: ObjectAddress = ObjectAddress::new(0x1017, 0);
-    /// `0x1018:01` identity: vendor id (u32, read-only).
-    pub const VENDOR_ID: ObjectAddress = ObjectAddress::new(0x1018, 1);
-    /// `0x1018:02` identity: product code (u32, read-only).
-    pub const PRODUCT_CODE: ObjectAddress = ObjectAddress::new(0x1018, 2);
-    /// `0x1018:03` identity: revision (u32, read-only).
-    pub const REVISION: ObjectAddress = ObjectAddress::new(0x1018, 3);
-    /// `0x1018:04` identity: serial number (u32, read-only).
-    pub const SERIAL: ObjectAddress = ObjectAddress::new(0x1018, 4);
-    /// `0x1006:00` communication cycle period, µs (u32; 0: the drive does
-    /// not supervise the SYNC).
-    pub const CYCLE_PERIOD: ObjectAddress = ObjectAddress::new(0x1006, 0);
-    /// `0x2000:00` force limit, 0.1 N per bit (u16, 0..=20000).
-    pub const FORCE_LIMIT: ObjectAddress = ObjectAddress::new(0x2000, 0);
-    /// `0x2001:01` PDO force scale: mN per bit (u32, read-only, 100).
-    pub const FORCE_SCALE: ObjectAddress = ObjectAddress::new(0x2001, 1);
-    /// `0x2001:02` PDO position scale: nm per bit (u32, read-only, 1000).
-    pub const POSITION_SCALE: ObjectAddress = ObjectAddress::new(0x2001, 2);
+    use crate::od;
+    /// [`od::DEVICE_TYPE`], `0x1000:00`.
+    pub const DEVICE_TYPE: ObjectAddress = od::DEVICE_TYPE.address();
+    /// [`od::ERROR_REGISTER`], `0x1001:00`.
+    pub const ERROR_REGISTER: ObjectAddress = od::ERROR_REGISTER.address();
+    /// [`od::CYCLE_PERIOD`], `0x1006:00`.
+    pub const CYCLE_PERIOD: ObjectAddress = od::CYCLE_PERIOD.address();
+    /// [`od::CONSUMER_HEARTBEAT`], `0x1016:01`.
+    pub const CONSUMER_HEARTBEAT: ObjectAddress = od::CONSUMER_HEARTBEAT.address();
+    /// [`od::HEARTBEAT_PERIOD`], `0x1017:00`.
+    pub const HEARTBEAT_PERIOD: ObjectAddress = od::HEARTBEAT_PERIOD.address();
+    /// [`od::VENDOR_ID`], `0x1018:01`.
+    pub const VENDOR_ID: ObjectAddress = od::VENDOR_ID.address();
+    /// [`od::PRODUCT_CODE`], `0x1018:02`.
+    pub const PRODUCT_CODE: ObjectAddress = od::PRODUCT_CODE.address();
+    /// [`od::REVISION`], `0x1018:03`.
+    pub const REVISION: ObjectAddress = od::REVISION.address();
+    /// [`od::SERIAL`], `0x1018:04`.
+    pub const SERIAL: ObjectAddress = od::SERIAL.address();
+    /// [`od::FORCE_LIMIT`], `0x2000:00`.
+    pub const FORCE_LIMIT: ObjectAddress = od::FORCE_LIMIT.address();
+    /// [`od::FORCE_SCALE`], `0x2001:01`.
+    pub const FORCE_SCALE: ObjectAddress = od::FORCE_SCALE.address();
+    /// [`od::POSITION_SCALE`], `0x2001:02`.
+    pub const POSITION_SCALE: ObjectAddress = od::POSITION_SCALE.address();
 }
 
 /// SDO abort codes (CiA 301 table 22) used here.
@@ -59,6 +59,10 @@ pub mod abort {
     pub const NO_SUBINDEX: u32 = 0x0609_0011;
     /// Value range of parameter exceeded.
     pub const VALUE_RANGE: u32 = 0x0609_0030;
+    /// Value of parameter written too high.
+    pub const VALUE_TOO_HIGH: u32 = 0x0609_0031;
+    /// Value of parameter written too low.
+    pub const VALUE_TOO_LOW: u32 = 0x0609_0032;
     /// Data cannot be transferred because of the present device state.
     pub const DEVICE_STATE: u32 = 0x0800_0022;
 
@@ -73,6 +77,8 @@ pub mod abort {
             LENGTH_MISMATCH => "length does not match",
             NO_SUBINDEX => "sub-index does not exist",
             VALUE_RANGE => "value range exceeded",
+            VALUE_TOO_HIGH => "value too high",
+            VALUE_TOO_LOW => "value too low",
             DEVICE_STATE => "not allowed in the present device state",
             _ => "other abort code",
         }

@@ -1,0 +1,897 @@
+//! The object dictionary of a drive: one `const` table, [`OBJECTS`], that
+//! everything else reads.
+//!
+//! Every object the drives have is here, with its index, sub-indices, data
+//! type, access, default, allowed range, PDO-mappable flag, name and unit.
+//! The drive's SDO server ([`crate::drive::DriveNode`]) takes access, size
+//! and range checks from it and keeps only the mapping of an entry to its
+//! own state; the master's bring-up ([`crate::master`]) names its entries;
+//! the addresses of [`crate::sdo::object`] are derived from it; the DBC test
+//! and the table in `docs/can.md` are checked against it
+//! (`tests/tests/od_docs.rs`).
+//!
+//! The table has two levels, as CiA 306 (EDS) has: [`OdObject`]s sorted by
+//! index, each with its [`OdEntry`]s (sub-indices) sorted by sub-index. A
+//! simple variable ([`ObjectKind::Var`]) has the one sub-index 0; an array
+//! or a record has at sub-index 0 the `const` `u8` count of the sub-indices
+//! after it ([`count`]). A [`DataType::VisibleString`] entry, with an
+//! [`OdDefault::Str`] default, is part of the table's vocabulary for the
+//! segmented objects to come (none is in the table yet: the SDO server is
+//! expedited only).
+//!
+//! The defaults are the power-on values of a drive configured with
+//! [`crate::drive::DriveConfig::new`], which reads them from here, so they
+//! hold after an NMT reset node too (and, for the communication area
+//! `0x1000..=0x1FFF`, after a reset communication).
+//!
+//! Values travel as `i64` (every integer type of the table fits); the
+//! conversions to and from the SDO bytes ([`OdEntry::encode`],
+//! [`OdEntry::decode_write`]) are little-endian, two's complement for the
+//! signed types.
+//!
+//! No allocation, no floating point.
+
+use crate::cob_id::MASTER_NODE_ID;
+use crate::pdo;
+use crate::sdo::{abort, ObjectAddress, SdoData};
+use crate::NodeId;
+use core::fmt;
+
+/// The data type of an entry (CiA 301 §7.1.2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum DataType {
+    /// `INTEGER8`.
+    I8,
+    /// `INTEGER16`.
+    I16,
+    /// `INTEGER32`.
+    I32,
+    /// `UNSIGNED8`.
+    U8,
+    /// `UNSIGNED16`.
+    U16,
+    /// `UNSIGNED32`.
+    U32,
+    /// `VISIBLE_STRING`: ASCII, as many bytes as it has (segmented SDO).
+    VisibleString,
+}
+
+impl DataType {
+    /// The size in bytes of a value; `None` for a string (its length is
+    /// its value's).
+    pub const fn size(self) -> Option<usize> {
+        match self {
+            DataType::I8 | DataType::U8 => Some(1),
+            DataType::I16 | DataType::U16 => Some(2),
+            DataType::I32 | DataType::U32 => Some(4),
+            DataType::VisibleString => None,
+        }
+    }
+
+    /// The CiA 301 data type index (the `DataType=` of an EDS, CiA 306).
+    pub const fn code(self) -> u16 {
+        match self {
+            DataType::I8 => 0x0002,
+            DataType::I16 => 0x0003,
+            DataType::I32 => 0x0004,
+            DataType::U8 => 0x0005,
+            DataType::U16 => 0x0006,
+            DataType::U32 => 0x0007,
+            DataType::VisibleString => 0x0009,
+        }
+    }
+
+    /// `true` for the signed integer types.
+    pub const fn is_signed(self) -> bool {
+        matches!(self, DataType::I8 | DataType::I16 | DataType::I32)
+    }
+
+    /// The least and greatest value of an integer type; `None` for a string.
+    pub const fn bounds(self) -> Option<(i64, i64)> {
+        match self {
+            DataType::I8 => Some((i8::MIN as i64, i8::MAX as i64)),
+            DataType::I16 => Some((i16::MIN as i64, i16::MAX as i64)),
+            DataType::I32 => Some((i32::MIN as i64, i32::MAX as i64)),
+            DataType::U8 => Some((0, u8::MAX as i64)),
+            DataType::U16 => Some((0, u16::MAX as i64)),
+            DataType::U32 => Some((0, u32::MAX as i64)),
+            DataType::VisibleString => None,
+        }
+    }
+
+    /// The short name the docs use (`u8`, `i16`, ..., `string`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            DataType::I8 => "i8",
+            DataType::I16 => "i16",
+            DataType::I32 => "i32",
+            DataType::U8 => "u8",
+            DataType::U16 => "u16",
+            DataType::U32 => "u32",
+            DataType::VisibleString => "string",
+        }
+    }
+}
+
+/// Who may read and write an entry (CiA 301 §7.4.5; CiA 306 `AccessType`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Access {
+    /// Read-only: the device's state (it may change, an SDO cannot).
+    Ro,
+    /// Write-only.
+    Wo,
+    /// Read and write.
+    Rw,
+    /// Read-only and constant: the value is the table's default.
+    Const,
+}
+
+impl Access {
+    /// An SDO upload is allowed.
+    pub const fn readable(self) -> bool {
+        !matches!(self, Access::Wo)
+    }
+
+    /// An SDO download is allowed.
+    pub const fn writable(self) -> bool {
+        matches!(self, Access::Wo | Access::Rw)
+    }
+
+    /// The CiA 306 spelling (`ro`, `wo`, `rw`, `const`), which the docs use.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Access::Ro => "ro",
+            Access::Wo => "wo",
+            Access::Rw => "rw",
+            Access::Const => "const",
+        }
+    }
+}
+
+/// The default (power-on) value of an entry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum OdDefault {
+    /// An integer.
+    Value(i64),
+    /// The node id plus this (CiA 306 `$NODEID+n`).
+    NodeIdPlus(i64),
+    /// A string (for [`DataType::VisibleString`]).
+    Str(&'static str),
+}
+
+impl OdDefault {
+    /// The integer default of node `node`; `None` for a string.
+    pub const fn for_node(self, node: NodeId) -> Option<i64> {
+        match self {
+            OdDefault::Value(v) => Some(v),
+            OdDefault::NodeIdPlus(v) => Some(v + node.get() as i64),
+            OdDefault::Str(_) => None,
+        }
+    }
+}
+
+/// The allowed values of an integer entry, both ends included.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Range {
+    /// The least value.
+    pub min: i64,
+    /// The greatest value.
+    pub max: i64,
+}
+
+/// The physical meaning of an integer entry: one unit of the value is
+/// `num / den` of `unit`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Scale {
+    /// Numerator.
+    pub num: u32,
+    /// Denominator (not 0).
+    pub den: u32,
+    /// The unit symbol (`ms`, `N`, ...).
+    pub unit: &'static str,
+}
+
+impl Scale {
+    /// One unit of the value is one `unit`.
+    pub const fn unit(unit: &'static str) -> Self {
+        Scale {
+            num: 1,
+            den: 1,
+            unit,
+        }
+    }
+}
+
+/// One entry (index, sub-index) of the dictionary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct OdEntry {
+    /// The object's index.
+    pub index: u16,
+    /// The sub-index.
+    pub sub: u8,
+    /// The name (CiA 301's where the object is a CiA 301 one).
+    pub name: &'static str,
+    /// The data type.
+    pub data_type: DataType,
+    /// Read and write access.
+    pub access: Access,
+    /// The power-on value.
+    pub default: OdDefault,
+    /// The allowed values where they are fewer than the type's; `None`: any
+    /// value of the type.
+    pub range: Option<Range>,
+    /// The entry may be mapped into a PDO.
+    pub pdo_mappable: bool,
+    /// Unit and scale, where the value is a physical quantity.
+    pub scale: Option<Scale>,
+}
+
+/// The sub-index 0 of an array or record at `index`: the highest
+/// sub-index supported, `n` (a `const` `u8`).
+pub const fn count(index: u16, n: u8) -> OdEntry {
+    OdEntry {
+        index,
+        sub: 0,
+        name: "Highest sub-index supported",
+        data_type: DataType::U8,
+        access: Access::Const,
+        default: OdDefault::Value(n as i64),
+        range: None,
+        pdo_mappable: false,
+        scale: None,
+    }
+}
+
+impl OdEntry {
+    /// `index:sub`.
+    pub const fn address(&self) -> ObjectAddress {
+        ObjectAddress::new(self.index, self.sub)
+    }
+
+    /// The default of node `node` as an integer; `None` for a string.
+    pub const fn default_for(&self, node: NodeId) -> Option<i64> {
+        self.default.for_node(node)
+    }
+
+    /// The integer default, for `const` items (where a wrong table is a
+    /// compile error).
+    ///
+    /// # Panics
+    ///
+    /// When the default is not an [`OdDefault::Value`].
+    pub const fn const_default(&self) -> i64 {
+        match self.default {
+            OdDefault::Value(v) => v,
+            _ => panic!("the default is not a plain integer"),
+        }
+    }
+
+    /// The least and greatest value allowed: the range, or the type's
+    /// bounds; `None` for a string.
+    pub const fn limits(&self) -> Option<(i64, i64)> {
+        match (self.range, self.data_type.bounds()) {
+            (Some(r), Some(_)) => Some((r.min, r.max)),
+            (None, b) => b,
+            (Some(_), None) => None,
+        }
+    }
+
+    /// Whether an SDO upload may read the entry.
+    pub const fn check_read(&self) -> Result<(), OdError> {
+        if self.access.readable() {
+            Ok(())
+        } else {
+            Err(OdError::WriteOnly)
+        }
+    }
+
+    /// Whether `value` is allowed: [`OdError::ValueTooLow`] or
+    /// [`OdError::ValueTooHigh`] outside [`OdEntry::limits`].
+    pub const fn check_value(&self, value: i64) -> Result<(), OdError> {
+        match self.limits() {
+            Some((min, _)) if value < min => Err(OdError::ValueTooLow),
+            Some((_, max)) if value > max => Err(OdError::ValueTooHigh),
+            Some(_) => Ok(()),
+            None => Err(OdError::LengthMismatch),
+        }
+    }
+
+    /// The value an SDO download of `data` writes, checked in the order of
+    /// the drive's SDO server: access ([`OdError::ReadOnly`]), length
+    /// ([`OdError::LengthMismatch`]), range ([`OdEntry::check_value`]).
+    pub fn decode_write(&self, data: &[u8]) -> Result<i64, OdError> {
+        if !self.access.writable() {
+            return Err(OdError::ReadOnly);
+        }
+        let Some(size) = self.data_type.size() else {
+            return Err(OdError::LengthMismatch);
+        };
+        if data.len() != size {
+            return Err(OdError::LengthMismatch);
+        }
+        let mut b = [0u8; 4];
+        b[..size].copy_from_slice(data);
+        let raw = u32::from_le_bytes(b);
+        let value = if self.data_type.is_signed() {
+            // Sign-extend from the top bit of the value's size.
+            let shift = 32 - 8 * size as u32;
+            (((raw << shift) as i32) >> shift) as i64
+        } else {
+            raw as i64
+        };
+        self.check_value(value)?;
+        Ok(value)
+    }
+
+    /// The SDO data of `value` (the low bytes of its two's complement, as
+    /// many as the type has); `None` for a string (segmented, not
+    /// supported).
+    pub fn encode(&self, value: i64) -> Option<SdoData> {
+        let size = self.data_type.size()?;
+        SdoData::new(&(value as u32).to_le_bytes()[..size])
+    }
+
+    /// `value` brought within [`OdEntry::limits`] (unchanged for a string
+    /// entry, which has none).
+    pub const fn saturate(&self, value: i64) -> i64 {
+        match self.limits() {
+            Some((min, _)) if value < min => min,
+            Some((_, max)) if value > max => max,
+            _ => value,
+        }
+    }
+}
+
+/// What kind of object an index is (CiA 301 §7.4.3; CiA 306 `ObjectType`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ObjectKind {
+    /// A simple variable: sub-index 0 only.
+    Var,
+    /// Sub-indices 1.. of one type, sub-index 0 their count.
+    Array,
+    /// Sub-indices 1.. of any types, sub-index 0 their count.
+    Record,
+}
+
+impl ObjectKind {
+    /// The CiA 301 object code (`0x7` VAR, `0x8` ARRAY, `0x9` RECORD).
+    pub const fn code(self) -> u8 {
+        match self {
+            ObjectKind::Var => 0x7,
+            ObjectKind::Array => 0x8,
+            ObjectKind::Record => 0x9,
+        }
+    }
+}
+
+/// One object (index) of the dictionary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct OdObject {
+    /// The index.
+    pub index: u16,
+    /// The object's name (for a variable the same as its entry's).
+    pub name: &'static str,
+    /// Variable, array or record.
+    pub kind: ObjectKind,
+    /// The entries, sorted by sub-index.
+    pub subs: &'static [OdEntry],
+}
+
+impl OdObject {
+    /// A simple variable: the one entry `entry` (sub-index 0).
+    pub const fn var(entry: &'static OdEntry) -> Self {
+        OdObject {
+            index: entry.index,
+            name: entry.name,
+            kind: ObjectKind::Var,
+            subs: core::slice::from_ref(entry),
+        }
+    }
+
+    /// The entry at sub-index `sub`.
+    pub fn sub(&self, sub: u8) -> Result<&'static OdEntry, OdError> {
+        let subs: &'static [OdEntry] = self.subs;
+        subs.binary_search_by_key(&sub, |e| e.sub)
+            .map(|i| &subs[i])
+            .map_err(|_| OdError::NoSubIndex)
+    }
+}
+
+/// Why the dictionary refuses an access. [`OdError::abort_code`] is the SDO
+/// abort code the drive answers with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum OdError {
+    /// No object at this index.
+    NoObject,
+    /// The object has no such sub-index.
+    NoSubIndex,
+    /// A write to a `ro` or `const` entry.
+    ReadOnly,
+    /// A read of a `wo` entry.
+    WriteOnly,
+    /// The data's length is not the type's.
+    LengthMismatch,
+    /// A value above the entry's range.
+    ValueTooHigh,
+    /// A value below the entry's range.
+    ValueTooLow,
+    /// A value within the range that the entry still refuses (a field of a
+    /// packed value).
+    ValueRange,
+}
+
+impl OdError {
+    /// The SDO abort code the drives answer with (CiA 301 §7.2.4.3.17).
+    ///
+    /// A value out of range is the general "value range of parameter
+    /// exceeded" `0x06090030` whichever end it passed, as the drives have
+    /// always answered (docs/can.md); [`OdError::detailed_abort_code`] has
+    /// the specific codes.
+    pub const fn abort_code(self) -> u32 {
+        match self {
+            OdError::NoObject => abort::NO_OBJECT,
+            OdError::NoSubIndex => abort::NO_SUBINDEX,
+            OdError::ReadOnly => abort::READ_ONLY,
+            OdError::WriteOnly => abort::WRITE_ONLY,
+            OdError::LengthMismatch => abort::LENGTH_MISMATCH,
+            OdError::ValueTooHigh | OdError::ValueTooLow | OdError::ValueRange => {
+                abort::VALUE_RANGE
+            }
+        }
+    }
+
+    /// The most specific CiA 301 abort code: as [`OdError::abort_code`] but
+    /// "value too high" `0x06090031` and "value too low" `0x06090032`.
+    pub const fn detailed_abort_code(self) -> u32 {
+        match self {
+            OdError::ValueTooHigh => abort::VALUE_TOO_HIGH,
+            OdError::ValueTooLow => abort::VALUE_TOO_LOW,
+            e => e.abort_code(),
+        }
+    }
+}
+
+impl fmt::Display for OdError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(abort::describe(self.detailed_abort_code()))
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for OdError {}
+
+/// The object at `index`.
+pub fn object(index: u16) -> Result<&'static OdObject, OdError> {
+    OBJECTS
+        .binary_search_by_key(&index, |o| o.index)
+        .map(|i| &OBJECTS[i])
+        .map_err(|_| OdError::NoObject)
+}
+
+/// The entry at `index:sub`: [`OdError::NoObject`] when the index has no
+/// object, [`OdError::NoSubIndex`] when the object has no such sub-index.
+pub fn find(index: u16, sub: u8) -> Result<&'static OdEntry, OdError> {
+    object(index)?.sub(sub)
+}
+
+/// Every entry, by index and sub-index.
+pub fn entries() -> impl Iterator<Item = &'static OdEntry> {
+    OBJECTS.iter().flat_map(|o| o.subs.iter())
+}
+
+/// The value of the consumer heartbeat time entry ([`CONSUMER_HEARTBEAT`]):
+/// the node watched in bits 16..23, the time (ms) in bits 0..15.
+pub const fn consumer_heartbeat(node: NodeId, ms: u16) -> u32 {
+    ((node.get() as u32) << 16) | ms as u32
+}
+
+/// The node id byte and the time (ms) of a [`CONSUMER_HEARTBEAT`] value.
+pub const fn split_consumer_heartbeat(value: u32) -> (u8, u16) {
+    ((value >> 16) as u8, value as u16)
+}
+
+// ---------------------------------------------------------------------------
+// The entries. Communication area (CiA 301) first, then the manufacturer's.
+
+/// `0x1000:00` device type: profile 408 (fluid power), no additional
+/// information.
+pub const DEVICE_TYPE: OdEntry = OdEntry {
+    index: 0x1000,
+    sub: 0,
+    name: "Device type",
+    data_type: DataType::U32,
+    access: Access::Const,
+    default: OdDefault::Value(408),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x1001:00` error register (bits of [`crate::emcy::register`]).
+pub const ERROR_REGISTER: OdEntry = OdEntry {
+    index: 0x1001,
+    sub: 0,
+    name: "Error register",
+    data_type: DataType::U8,
+    access: Access::Ro,
+    default: OdDefault::Value(0),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x1006:00` communication cycle period (µs); 0: the drive does not
+/// supervise the SYNC.
+pub const CYCLE_PERIOD: OdEntry = OdEntry {
+    index: 0x1006,
+    sub: 0,
+    name: "Communication cycle period",
+    data_type: DataType::U32,
+    access: Access::Rw,
+    default: OdDefault::Value(0),
+    range: None,
+    pdo_mappable: false,
+    scale: Some(Scale::unit("µs")),
+};
+
+/// `0x1016:00` the number of consumer heartbeat times (1).
+pub const CONSUMER_COUNT: OdEntry = count(0x1016, 1);
+
+/// `0x1016:01` consumer heartbeat time of the master: node id in bits
+/// 16..23 (1..=127), time in ms in bits 0..15, bits 24..31 zero
+/// ([`consumer_heartbeat`]); default the master, node 127, with 150 ms.
+pub const CONSUMER_HEARTBEAT: OdEntry = OdEntry {
+    index: 0x1016,
+    sub: 1,
+    name: "Consumer heartbeat time",
+    data_type: DataType::U32,
+    access: Access::Rw,
+    default: OdDefault::Value(consumer_heartbeat(MASTER_NODE_ID, 150) as i64),
+    range: Some(Range {
+        min: 0x0001_0000,
+        max: 0x007F_FFFF,
+    }),
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x1017:00` producer heartbeat time (ms).
+pub const HEARTBEAT_PERIOD: OdEntry = OdEntry {
+    index: 0x1017,
+    sub: 0,
+    name: "Producer heartbeat time",
+    data_type: DataType::U16,
+    access: Access::Rw,
+    default: OdDefault::Value(100),
+    range: None,
+    pdo_mappable: false,
+    scale: Some(Scale::unit("ms")),
+};
+
+/// `0x1018:00` the number of identity entries (4).
+pub const IDENTITY_COUNT: OdEntry = count(0x1018, 4);
+
+/// `0x1018:01` vendor id (of the simulated drives: a private value, not a
+/// CiA assignment).
+pub const VENDOR_ID: OdEntry = OdEntry {
+    index: 0x1018,
+    sub: 1,
+    name: "Vendor-ID",
+    data_type: DataType::U32,
+    access: Access::Ro,
+    default: OdDefault::Value(0x0053_484C),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x1018:02` product code (of the simulated drives).
+pub const PRODUCT_CODE: OdEntry = OdEntry {
+    index: 0x1018,
+    sub: 2,
+    name: "Product code",
+    data_type: DataType::U32,
+    access: Access::Ro,
+    default: OdDefault::Value(0x0000_0408),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x1018:03` revision number (major in bits 16..31, minor in 0..15).
+pub const REVISION: OdEntry = OdEntry {
+    index: 0x1018,
+    sub: 3,
+    name: "Revision number",
+    data_type: DataType::U32,
+    access: Access::Ro,
+    default: OdDefault::Value(0x0001_0000),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x1018:04` serial number (of the simulated drives: 1000 + node id).
+pub const SERIAL: OdEntry = OdEntry {
+    index: 0x1018,
+    sub: 4,
+    name: "Serial number",
+    data_type: DataType::U32,
+    access: Access::Ro,
+    default: OdDefault::NodeIdPlus(1000),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x2000:00` force limit, 0.1 N per bit, at most the protocol's range
+/// ([`pdo::FORCE_RAW_MAX`]); default 1200 N.
+pub const FORCE_LIMIT: OdEntry = OdEntry {
+    index: 0x2000,
+    sub: 0,
+    name: "Force limit",
+    data_type: DataType::U16,
+    access: Access::Rw,
+    default: OdDefault::Value(12_000),
+    range: Some(Range {
+        min: 0,
+        max: pdo::FORCE_RAW_MAX as i64,
+    }),
+    pdo_mappable: false,
+    scale: Some(Scale {
+        num: 1,
+        den: 10,
+        unit: "N",
+    }),
+};
+
+/// `0x2001:00` the number of PDO scales (2).
+pub const SCALES_COUNT: OdEntry = count(0x2001, 2);
+
+/// `0x2001:01` PDO force scale: mN per bit of the force signals (100, i.e.
+/// [`pdo::FORCE_FACTOR_N`]).
+pub const FORCE_SCALE: OdEntry = OdEntry {
+    index: 0x2001,
+    sub: 1,
+    name: "Force scale",
+    data_type: DataType::U32,
+    access: Access::Const,
+    default: OdDefault::Value(100),
+    range: None,
+    pdo_mappable: false,
+    scale: Some(Scale::unit("mN")),
+};
+
+/// `0x2001:02` PDO position scale: nm per bit of the position signals
+/// (1000, i.e. [`pdo::POSITION_FACTOR_M`]).
+pub const POSITION_SCALE: OdEntry = OdEntry {
+    index: 0x2001,
+    sub: 2,
+    name: "Position scale",
+    data_type: DataType::U32,
+    access: Access::Const,
+    default: OdDefault::Value(1000),
+    range: None,
+    pdo_mappable: false,
+    scale: Some(Scale::unit("nm")),
+};
+
+// The scale objects state what the codec does.
+const _: () = assert!(FORCE_SCALE.const_default() == (pdo::FORCE_FACTOR_N * 1000.0) as i64);
+const _: () = assert!(POSITION_SCALE.const_default() == (pdo::POSITION_FACTOR_M * 1e9) as i64);
+
+/// The object dictionary of a drive, sorted by index.
+pub const OBJECTS: &[OdObject] = &[
+    OdObject::var(&DEVICE_TYPE),
+    OdObject::var(&ERROR_REGISTER),
+    OdObject::var(&CYCLE_PERIOD),
+    OdObject {
+        index: 0x1016,
+        name: "Consumer heartbeat time",
+        kind: ObjectKind::Array,
+        subs: &[CONSUMER_COUNT, CONSUMER_HEARTBEAT],
+    },
+    OdObject::var(&HEARTBEAT_PERIOD),
+    OdObject {
+        index: 0x1018,
+        name: "Identity object",
+        kind: ObjectKind::Record,
+        subs: &[IDENTITY_COUNT, VENDOR_ID, PRODUCT_CODE, REVISION, SERIAL],
+    },
+    OdObject::var(&FORCE_LIMIT),
+    OdObject {
+        index: 0x2001,
+        name: "PDO scales",
+        kind: ObjectKind::Record,
+        subs: &[SCALES_COUNT, FORCE_SCALE, POSITION_SCALE],
+    },
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn node(i: u8) -> NodeId {
+        NodeId::new(i).unwrap()
+    }
+
+    #[test]
+    fn objects_and_entries_are_sorted_unique_and_consistent() {
+        for w in OBJECTS.windows(2) {
+            assert!(w[0].index < w[1].index, "0x{:04X} order", w[1].index);
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for o in OBJECTS {
+            assert!(
+                !o.name.is_empty() && !o.subs.is_empty(),
+                "0x{:04X}",
+                o.index
+            );
+            for w in o.subs.windows(2) {
+                assert!(w[0].sub < w[1].sub, "0x{:04X} sub order", o.index);
+            }
+            for e in o.subs {
+                assert_eq!(e.index, o.index, "{}", e.name);
+                assert!(!e.name.is_empty());
+            }
+            match o.kind {
+                ObjectKind::Var => {
+                    assert_eq!(o.subs.len(), 1, "0x{:04X}", o.index);
+                    assert_eq!((o.subs[0].sub, o.subs[0].name), (0, o.name));
+                }
+                ObjectKind::Array | ObjectKind::Record => {
+                    let last = o.subs[o.subs.len() - 1].sub;
+                    assert_eq!(o.subs[0], count(o.index, last), "0x{:04X}:00", o.index);
+                    if o.kind == ObjectKind::Array {
+                        assert!(o.subs[1..]
+                            .iter()
+                            .all(|e| e.data_type == o.subs[1].data_type));
+                    }
+                }
+            }
+        }
+        for e in entries() {
+            assert!(seen.insert((e.index, e.sub)), "duplicate {:?}", e.address());
+            assert_eq!(find(e.index, e.sub), Ok(e));
+        }
+        assert_eq!(seen.len(), 15);
+    }
+
+    #[test]
+    fn defaults_and_ranges_fit_their_types() {
+        for e in entries() {
+            let (lo, hi) = e.data_type.bounds().expect("integer entries only, so far");
+            if let Some(r) = e.range {
+                assert!(lo <= r.min && r.min <= r.max && r.max <= hi, "{}", e.name);
+                assert!(
+                    r.min > lo || r.max < hi,
+                    "{}: the range is the type's",
+                    e.name
+                );
+            }
+            for n in [1, 4, 127] {
+                let d = e.default_for(node(n)).unwrap();
+                assert_eq!(e.check_value(d), Ok(()), "{} default {d}", e.name);
+            }
+            if e.access == Access::Const {
+                assert!(matches!(e.default, OdDefault::Value(_)), "{}", e.name);
+            }
+            if let Some(s) = e.scale {
+                assert!(s.num > 0 && s.den > 0 && !s.unit.is_empty(), "{}", e.name);
+            }
+            // Nothing is mappable yet: the PDOs have a fixed mapping.
+            assert!(!e.pdo_mappable, "{}", e.name);
+        }
+        assert_eq!(FORCE_LIMIT.limits(), Some((0, pdo::FORCE_RAW_MAX as i64)));
+        assert_eq!(
+            SERIAL.default_for(node(3)),
+            Some(1003),
+            "$NODEID+1000 of node 3"
+        );
+        assert_eq!(
+            split_consumer_heartbeat(CONSUMER_HEARTBEAT.const_default() as u32),
+            (MASTER_NODE_ID.get(), 150)
+        );
+    }
+
+    #[test]
+    fn lookups_give_the_cia301_abort_codes() {
+        assert_eq!(find(0x6000, 0), Err(OdError::NoObject));
+        assert_eq!(find(0x1018, 5), Err(OdError::NoSubIndex));
+        assert_eq!(find(0x1000, 1), Err(OdError::NoSubIndex));
+        assert_eq!(find(0x2000, 0), Ok(&FORCE_LIMIT));
+        assert_eq!(object(0x1018).map(|o| o.kind), Ok(ObjectKind::Record));
+        let codes = [
+            (OdError::NoObject, 0x0602_0000, 0x0602_0000),
+            (OdError::NoSubIndex, 0x0609_0011, 0x0609_0011),
+            (OdError::ReadOnly, 0x0601_0002, 0x0601_0002),
+            (OdError::WriteOnly, 0x0601_0001, 0x0601_0001),
+            (OdError::LengthMismatch, 0x0607_0010, 0x0607_0010),
+            (OdError::ValueTooHigh, 0x0609_0030, 0x0609_0031),
+            (OdError::ValueTooLow, 0x0609_0030, 0x0609_0032),
+            (OdError::ValueRange, 0x0609_0030, 0x0609_0030),
+        ];
+        for (e, wire, detailed) in codes {
+            assert_eq!((e.abort_code(), e.detailed_abort_code()), (wire, detailed));
+            assert_ne!(std::format!("{e}"), "other abort code", "{e:?}");
+        }
+    }
+
+    #[test]
+    fn writes_are_checked_for_access_length_sign_and_range() {
+        assert_eq!(
+            VENDOR_ID.decode_write(&[1, 0, 0, 0]),
+            Err(OdError::ReadOnly)
+        );
+        assert_eq!(FORCE_SCALE.decode_write(&[1]), Err(OdError::ReadOnly));
+        assert_eq!(FORCE_LIMIT.decode_write(&[1]), Err(OdError::LengthMismatch));
+        assert_eq!(
+            FORCE_LIMIT.decode_write(&[1, 0, 0, 0]),
+            Err(OdError::LengthMismatch)
+        );
+        assert_eq!(
+            FORCE_LIMIT.decode_write(&20_000u16.to_le_bytes()),
+            Ok(20_000)
+        );
+        assert_eq!(
+            FORCE_LIMIT.decode_write(&20_001u16.to_le_bytes()),
+            Err(OdError::ValueTooHigh)
+        );
+        assert_eq!(
+            CONSUMER_HEARTBEAT.decode_write(&0x0000_FFFFu32.to_le_bytes()),
+            Err(OdError::ValueTooLow)
+        );
+        assert_eq!(
+            CONSUMER_HEARTBEAT.decode_write(&0x0080_0000u32.to_le_bytes()),
+            Err(OdError::ValueTooHigh)
+        );
+        assert_eq!(
+            CYCLE_PERIOD.decode_write(&u32::MAX.to_le_bytes()),
+            Ok(u32::MAX as i64)
+        );
+        // A signed entry (none in the table yet): sign extension and range.
+        let signed = OdEntry {
+            data_type: DataType::I16,
+            range: Some(Range { min: -300, max: 5 }),
+            ..FORCE_LIMIT
+        };
+        assert_eq!(signed.decode_write(&(-300i16).to_le_bytes()), Ok(-300));
+        assert_eq!(
+            signed.decode_write(&(-301i16).to_le_bytes()),
+            Err(OdError::ValueTooLow)
+        );
+        assert_eq!(
+            signed.decode_write(&6i16.to_le_bytes()),
+            Err(OdError::ValueTooHigh)
+        );
+        assert_eq!(signed.encode(-2).unwrap().bytes(), &[0xFE, 0xFF]);
+        assert_eq!(signed.saturate(-1000), -300);
+        let byte = OdEntry {
+            data_type: DataType::I8,
+            range: None,
+            ..signed
+        };
+        assert_eq!(byte.decode_write(&[0x80]), Ok(-128));
+        assert_eq!(FORCE_LIMIT.saturate(30_000), 20_000);
+        assert_eq!(CYCLE_PERIOD.encode(7).unwrap().bytes(), &[7, 0, 0, 0]);
+        assert_eq!(ERROR_REGISTER.encode(0x81).unwrap().bytes(), &[0x81]);
+        assert_eq!(DEVICE_TYPE.check_read(), Ok(()));
+        let wo = OdEntry {
+            access: Access::Wo,
+            ..FORCE_LIMIT
+        };
+        assert_eq!(wo.check_read(), Err(OdError::WriteOnly));
+        assert_eq!(wo.decode_write(&[1, 0]), Ok(1));
+        // A string entry: no expedited value.
+        let s = OdEntry {
+            data_type: DataType::VisibleString,
+            default: OdDefault::Str("shoulder drive"),
+            range: None,
+            scale: None,
+            ..FORCE_LIMIT
+        };
+        assert_eq!(s.default_for(node(1)), None);
+        assert_eq!(s.encode(0), None);
+        assert_eq!(s.decode_write(b"ab"), Err(OdError::LengthMismatch));
+    }
+}
