@@ -31,6 +31,9 @@
 //! RPDO1 to it and takes the force at index `n - 1`. The master's own
 //! heartbeat is `0x700 + 0x7F` by default ([`MASTER_NODE_ID`]).
 //!
+//! The drives' object dictionary (what the SDO requests read and write) is
+//! one table, [`od::OBJECTS`].
+//!
 //! Scales (factor, offset 0 everywhere; see [`pdo`]): force 0.1 N per bit as
 //! `i16` (range ±[`pdo::FORCE_RANGE_N`]), position 1 µm per bit as a 20-bit
 //! unsigned integer (0 to 1.048575 m).
