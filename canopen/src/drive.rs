@@ -24,7 +24,7 @@
 //! heartbeat sends EMCY `0x8130` and puts the drive into Pre-operational
 //! (the CiA 301 default of object `0x1029`).
 
-use super::cob_id::{CobId, MASTER_NODE_ID};
+use super::cob_id::CobId;
 use super::emcy::{code, register, Emcy};
 use super::heartbeat::{Heartbeat, HeartbeatConsumer, HeartbeatProducer, Liveness};
 use super::nmt::{Nmt, NmtCommand, NmtState};
@@ -68,6 +68,10 @@ const REVISION: u32 = od::REVISION.const_default() as u32;
 const HEARTBEAT_MS: u16 = od::HEARTBEAT_PERIOD.const_default() as u16;
 const CONSUMER: (u8, u16) =
     od::split_consumer_heartbeat(od::CONSUMER_HEARTBEAT.const_default() as u32);
+const MASTER: NodeId = match NodeId::new(CONSUMER.0) {
+    Some(n) => n,
+    None => panic!("0x1016:01 watches no node"),
+};
 const FORCE_LIMIT_RAW: u16 = od::FORCE_LIMIT.const_default() as u16;
 
 /// Configuration of one drive (its power-on values).
@@ -107,7 +111,7 @@ impl DriveConfig {
                 serial: od::SERIAL.default_for(node).unwrap_or(0) as u32,
             },
             heartbeat_ms: HEARTBEAT_MS,
-            master: NodeId::new(CONSUMER.0).unwrap_or(MASTER_NODE_ID),
+            master: MASTER,
             master_timeout_ms: CONSUMER.1,
             force_limit_raw: FORCE_LIMIT_RAW,
             setpoint_timeout_syncs: 3,
@@ -550,8 +554,12 @@ impl DriveNode {
             Access::Const => e.default_for(self.config.node),
             _ => self.value(e),
         };
-        // A string (segmented, not supported) has no expedited value.
-        v.and_then(|v| e.encode(v)).ok_or(OdError::LengthMismatch)
+        // None: an entry this drive keeps nowhere (the tests make sure
+        // there is none).
+        let v = v.ok_or(OdError::NoObject)?;
+        // A string (segmented transfer, not implemented) has no expedited
+        // value.
+        e.encode(v).ok_or(OdError::LengthMismatch)
     }
 
     /// The present value of a (not `const`) entry.
