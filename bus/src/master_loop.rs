@@ -1,6 +1,6 @@
 //! The controller node on a CAN bus, in real time (or in lockstep,
 //! simulated time, on a lockstep clock: [`run_loop_with_clock`],
-//! [`shoulder_sim::lockstep`]): the core's
+//! `shoulder_sim::lockstep`): the core's
 //! [`Master`] (bring-up, SYNC, setpoints, shutdown) around a
 //! [`CycleController`] (FK + control law), over any [`Transport`].
 //!

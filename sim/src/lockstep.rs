@@ -24,7 +24,7 @@
 //! Any other [`Transport`] wrapper (the fault injector) may sit between the
 //! master and the [`LockstepBus`], or between the drives and their
 //! endpoint, as long as it reads time from the same clock
-//! ([`crate::can::fault_inject::FaultyTransport::with_clock`]).
+//! ([`crate::fault_inject::FaultyTransport::with_clock`]).
 
 use crate::drives::{DriveBank, Legs, SimConfig, SimReport};
 use crate::error::{Result, SimError};

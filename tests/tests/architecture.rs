@@ -167,7 +167,7 @@ fn references(module: &[String], is_dir_module: bool, text: &str) -> Vec<Vec<Str
                 let mut full = base.clone();
                 full.extend(path);
                 out.push(full);
-                rest = &after[..];
+                rest = after;
             }
         }
     }
