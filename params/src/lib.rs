@@ -8,6 +8,8 @@
 //! takes its default. Unknown keys are an error (a typo must not silently
 //! fall back to a default). Sections are added by the modules that own them.
 
+#![deny(missing_docs)]
+
 pub mod error;
 pub mod files;
 

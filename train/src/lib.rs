@@ -18,6 +18,7 @@
 
 // `!(x > y)` is deliberate: it is true for NaN, which is the point.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
+#![deny(missing_docs)]
 
 pub mod anfis_train;
 pub mod data;
