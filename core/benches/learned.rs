@@ -4,7 +4,7 @@
 //! `cargo bench -p shoulder-core --bench learned`
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use shoulder_core::learned::trajectory::{sample, SAMPLE_POINTS};
+use shoulder_core::trajectory::samples::{fk_eval_sample, FK_EVAL_POINTS};
 use shoulder_core::{kinematics, Geometry, LegLengths};
 
 #[rustfmt::skip]
@@ -22,8 +22,8 @@ mod rbf150;
 
 fn inputs() -> Vec<LegLengths<f32>> {
     let g = Geometry::<f32>::default();
-    (0..SAMPLE_POINTS)
-        .map(|k| kinematics::inverse_kinematics(&g, &sample::<f32>(k).1))
+    (0..FK_EVAL_POINTS)
+        .map(|k| kinematics::inverse_kinematics(&g, &fk_eval_sample::<f32>(k).1))
         .collect()
 }
 

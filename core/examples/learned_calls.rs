@@ -7,7 +7,7 @@
 //! ```
 //! Instructions per call = (total for N calls - total for 0 calls) / N.
 
-use shoulder_core::learned::trajectory::{sample, SAMPLE_POINTS};
+use shoulder_core::trajectory::samples::{fk_eval_sample, FK_EVAL_POINTS};
 use shoulder_core::{kinematics, Geometry, LegLengths};
 
 #[rustfmt::skip]
@@ -28,8 +28,8 @@ fn main() {
     let which = args.get(1).map(String::as_str).unwrap_or("mlp2");
     let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(100_000);
     let g = Geometry::<f32>::default();
-    let ls: Vec<LegLengths<f32>> = (0..SAMPLE_POINTS)
-        .map(|k| kinematics::inverse_kinematics(&g, &sample::<f32>(k).1))
+    let ls: Vec<LegLengths<f32>> = (0..FK_EVAL_POINTS)
+        .map(|k| kinematics::inverse_kinematics(&g, &fk_eval_sample::<f32>(k).1))
         .collect();
     let mut acc = 0.0f32;
     for i in 0..n {

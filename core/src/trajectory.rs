@@ -15,10 +15,10 @@
 //! anywhere (checked on a grid of at least 1 kHz and 200 samples per
 //! segment), before anything moves.
 //!
-//! [`sample`] is the closed-loop simulation's sample trajectory (in the
-//! spirit of seed 000 Fig. 5). The learned-FK harness has its own
-//! point-to-point sample, `learned::trajectory` (both were written in
-//! parallel; unifying them is an open item).
+//! The project's reference motions (the closed loop's and the learned-FK
+//! evaluation's) are in [`samples`].
+
+pub mod samples;
 
 use crate::geometry::Geometry;
 use crate::real::Real;
@@ -277,30 +277,6 @@ impl<T: Real> Trajectory<T> {
     }
 }
 
-/// Via points of the sample trajectory: starts and ends at rest at home,
-/// 8 s, every angle swinging between about -0.4 and +0.4 rad (76 % of the
-/// +-pi/6 workspace), the three angles out of phase so that the motion
-/// couples all axes. Peak rates about 0.5 rad/s, peak accelerations about
-/// 1.3 rad/s^2.
-pub const SAMPLE_VIA_POINTS: [(f64, [f64; 3]); 5] = [
-    (0.0, [0.0, 0.0, 0.0]),
-    (2.0, [0.35, -0.25, 0.20]),
-    (4.0, [-0.20, 0.30, 0.40]),
-    (6.0, [-0.40, -0.30, -0.25]),
-    (8.0, [0.0, 0.0, 0.0]),
-];
-
-/// The sample trajectory ([`SAMPLE_VIA_POINTS`]) for `geometry`.
-///
-/// Fails only when the geometry's workspace is smaller than +-0.4 rad.
-pub fn sample<T: Real>(geometry: &Geometry<T>) -> Result<Trajectory<T>, TrajectoryError> {
-    let mut pts = [ViaPoint::new(T::zero(), T::zero(), T::zero(), T::zero()); 5];
-    for (dst, (t, th)) in pts.iter_mut().zip(SAMPLE_VIA_POINTS.iter()) {
-        *dst = ViaPoint::new(T::c(*t), T::c(th[0]), T::c(th[1]), T::c(th[2]));
-    }
-    Trajectory::new(&pts, geometry)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -321,6 +297,5 @@ mod tests {
             Trajectory::new(&[p(0.0, 0.0), p(1.0, 0.6)], &g).unwrap_err(),
             TrajectoryError::LeavesWorkspace { axis: 0, .. }
         ));
-        assert!(sample::<f64>(&g).is_ok());
     }
 }

@@ -15,8 +15,8 @@
 #![allow(clippy::needless_range_loop)] // index loops mirror the formula
 
 use shoulder_core::learned::rbf::Rbf;
-use shoulder_core::learned::trajectory::{sample, SAMPLE_POINTS};
 use shoulder_core::learned::Network;
+use shoulder_core::trajectory::samples::{fk_eval_sample, FK_EVAL_POINTS};
 use shoulder_core::{kinematics, Geometry};
 
 #[rustfmt::skip]
@@ -136,9 +136,9 @@ fn inputs<const C: usize>(
     model: &shoulder_core::learned::LearnedFk<f32, Rbf<f32, 4, C, 3>>,
 ) -> (Vec<[f32; 4]>, Vec<[f32; 4]>) {
     let g = Geometry::<f32>::default();
-    let traj = (0..SAMPLE_POINTS)
+    let traj = (0..FK_EVAL_POINTS)
         .map(|k| {
-            let l = kinematics::inverse_kinematics(&g, &sample::<f32>(k).1);
+            let l = kinematics::inverse_kinematics(&g, &fk_eval_sample::<f32>(k).1);
             model.input.normalize(&l.0)
         })
         .collect();

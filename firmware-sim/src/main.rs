@@ -169,7 +169,7 @@ fn common(params: &Params, args: &CommonArgs) -> Result<Common, SimError> {
     let geometry = Geometry::<f64>::new(&params.geometry.to_core())
         .map_err(|e| SimError::Config(e.to_string()))?;
     let traj = if args.trajectory == "sample" {
-        trajectory::sample(&geometry)
+        trajectory::samples::tracking(&geometry)
             .map_err(|e| SimError::Config(format!("sample trajectory: {e}")))?
     } else {
         let text = std::fs::read_to_string(&args.trajectory)
@@ -305,7 +305,7 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
         // The in-process shoulder starts where `host sim` does.
         let geometry = Geometry::<f64>::new(&params.geometry.to_core())
             .map_err(|e| SimError::Config(e.to_string()))?;
-        let home = trajectory::sample(&geometry)
+        let home = trajectory::samples::tracking(&geometry)
             .map_err(|e| SimError::Config(format!("sample trajectory: {e}")))?
             .sample(0.0)
             .theta;

@@ -52,7 +52,7 @@ fn both(
     step: Option<f64>,
 ) -> (Vec<Sample>, Vec<Sample>, can_node::BusRun, [f64; 3]) {
     let geometry = Geometry::<f64>::new(&params.geometry.to_core()).unwrap();
-    let traj = trajectory::sample(&geometry).unwrap();
+    let traj = trajectory::samples::tracking(&geometry).unwrap();
     let mut direct = Vec::new();
     firmware_sim::run_quantised(&setup(params, false), &traj, step, &mut |s| direct.push(*s))
         .unwrap();

@@ -300,6 +300,6 @@ impl ShoulderModel {
 
     /// The sample trajectory.
     pub fn sample_trajectory(&self) -> Result<Trajectory<f64>> {
-        shoulder_core::trajectory::sample(&self.geometry).map_err(SimError::Trajectory)
+        shoulder_core::trajectory::samples::tracking(&self.geometry).map_err(SimError::Trajectory)
     }
 }

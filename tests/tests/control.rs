@@ -148,7 +148,7 @@ fn preload_and_limits() {
 #[test]
 fn trajectory_derivatives_are_consistent() {
     let g = Geometry::default();
-    let traj = trajectory::sample(&g).unwrap();
+    let traj = trajectory::samples::tracking(&g).unwrap();
     let h = 1e-5;
     let mut t = 0.0;
     while t <= traj.end_time() + 0.2 {
@@ -162,7 +162,7 @@ fn trajectory_derivatives_are_consistent() {
         t += 0.0137;
     }
     // Passes through its via points, at rest at both ends.
-    for (time, th) in trajectory::SAMPLE_VIA_POINTS {
+    for (time, th) in trajectory::samples::TRACKING_VIA_POINTS {
         let d = traj.sample(time);
         assert!((d.theta - Vector3::from(th)).amax() < 1e-12);
     }
@@ -284,7 +284,7 @@ fn golden_setup(law: ControlLaw, model_error: f64) -> Setup {
 #[test]
 fn golden_closed_loop_run() {
     let g = Geometry::default();
-    let traj = trajectory::sample(&g).unwrap();
+    let traj = trajectory::samples::tracking(&g).unwrap();
     let ct = firmware_sim::run(
         &golden_setup(ControlLaw::ComputedTorque, 0.0),
         &traj,

@@ -7,7 +7,7 @@
 //! Every malformed line is an error naming the file and line number.
 
 use crate::error::{Result, TrainError};
-use shoulder_core::learned::trajectory::{sample, SAMPLE_POINTS};
+use shoulder_core::trajectory::samples::{fk_eval_sample, FK_EVAL_POINTS};
 
 /// One sample of a trajectory.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -18,11 +18,12 @@ pub struct TrajectoryPoint {
     pub theta: [f64; 3],
 }
 
-/// The core's sample trajectory (`shoulder_core::learned::trajectory`).
+/// The built-in trajectory: the core's FK-evaluation motion
+/// (`shoulder_core::trajectory::samples::fk_eval_sample`), 200 samples.
 pub fn builtin() -> Vec<TrajectoryPoint> {
-    (0..SAMPLE_POINTS)
+    (0..FK_EVAL_POINTS)
         .map(|k| {
-            let (t, p) = sample::<f64>(k);
+            let (t, p) = fk_eval_sample::<f64>(k);
             TrajectoryPoint {
                 t,
                 theta: p.to_array(),

@@ -23,8 +23,8 @@
 //! vectorisable polynomial with relative error <= 1e-6 (tested on every
 //! `f32` of its range). No approximation library is involved.
 //!
-//! [`trajectory`] defines the smooth sample trajectory the evaluation harness
-//! (and anyone else who needs a reference motion) uses.
+//! The evaluation harness's reference motion is
+//! [`crate::trajectory::samples::fk_eval_state`].
 //!
 //! ```
 //! use shoulder_core::learned::{mlp::{Activation, Dense, Mlp1}, normalize::Scaling,
@@ -62,7 +62,6 @@ pub mod pnn;
 pub mod rbf;
 #[rustfmt::skip]
 mod tables;
-pub mod trajectory;
 
 use crate::kinematics::{LegLengths, Pose};
 use crate::real::Real;

@@ -19,8 +19,8 @@ use rand_distr::{Distribution, Normal};
 use serde_json::json;
 use shoulder_core::fk::{self, FkOptions};
 use shoulder_core::learned::fixed::{self, FixedLearnedFk, FixedNetwork};
-use shoulder_core::learned::trajectory::{sample, SAMPLE_POINTS};
 use shoulder_core::learned::{fixed_anfis, LearnedFk, Network as CoreNetwork};
+use shoulder_core::trajectory::samples::{fk_eval_sample, FK_EVAL_POINTS};
 use shoulder_core::{kinematics, Geometry, LegLengths, Pose};
 use shoulder_params::Params;
 use shoulder_train::model::{Model, Network};
@@ -319,9 +319,9 @@ fn engines(dir: &Path, params: &Params, only: Option<&str>) -> Result<Vec<Engine
 
 /// The sample trajectory: true angles and exact lengths (f64).
 fn trajectory(g: &Geometry<f64>) -> Vec<([f64; 3], [f64; 4])> {
-    (0..SAMPLE_POINTS)
+    (0..FK_EVAL_POINTS)
         .map(|k| {
-            let p = sample::<f64>(k).1;
+            let p = fk_eval_sample::<f64>(k).1;
             (p.to_array(), kinematics::inverse_kinematics(g, &p).0)
         })
         .collect()
@@ -475,7 +475,7 @@ pub fn run(args: &TableArgs, params: &Params, json: bool) -> Result<String> {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "FK engines on the sample trajectory ({SAMPLE_POINTS} points); errors in rad over the three angles; \
+        "FK engines on the sample trajectory ({FK_EVAL_POINTS} points); errors in rad over the three angles; \
          noise: {} passes, seed {}\n",
         args.noise_reps, args.seed
     );

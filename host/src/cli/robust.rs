@@ -145,7 +145,7 @@ pub fn run(
     // Desired-motion bounds: the sample trajectory's unless given.
     let (mut vd, mut ad) = (0.0f64, 0.0f64);
     if args.vel_max.is_none() || args.acc_max.is_none() {
-        let traj = trajectory::sample(&g).map_err(HostError::Trajectory)?;
+        let traj = trajectory::samples::tracking(&g).map_err(HostError::Trajectory)?;
         let mut t = 0.0;
         while t <= traj.end_time() {
             let s = traj.sample(t);
