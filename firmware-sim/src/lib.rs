@@ -36,7 +36,10 @@ pub enum SimError {
     /// A parameter is wrong (already formatted with its section).
     #[error("{0}")]
     Config(String),
-    /// A trajectory file is wrong.
+    /// A trajectory file cannot be read or does not parse.
+    #[error(transparent)]
+    TrajectoryCsv(#[from] shoulder_params::trajectory_csv::TrajectoryFileError),
+    /// A trajectory file's motion is rejected (line 0: the whole file).
     #[error("{path}:{line}: {message}")]
     TrajectoryFile {
         /// The file.
@@ -591,53 +594,49 @@ pub(crate) fn thread_cpu_time() -> Option<f64> {
     Some((utime + stime) / 100.0)
 }
 
-/// Parses a trajectory CSV: one via point per line, `t,theta_x,theta_y,
-/// theta_z` (s, rad); an optional header line (starting with a letter),
-/// blank lines and `#` comments are skipped. The trajectory through the
-/// points is checked against the workspace.
+/// Parses a trajectory CSV ([`shoulder_params::trajectory_csv`], the
+/// format every tool reads: header, times never decreasing, angles within
+/// pi) whose samples are the via points; the trajectory through them is
+/// checked against the workspace. `origin` names the text in errors.
 pub fn parse_trajectory_csv(
     text: &str,
-    path: &str,
+    origin: &str,
     geometry: &Geometry<f64>,
 ) -> Result<Trajectory<f64>, SimError> {
-    let err = |line: usize, message: String| SimError::TrajectoryFile {
-        path: path.to_string(),
-        line,
+    let points = shoulder_params::trajectory_csv::parse(text, origin)
+        .map_err(shoulder_params::trajectory_csv::TrajectoryFileError::from)?;
+    through(&points, origin, geometry)
+}
+
+/// Reads ([`shoulder_params::trajectory_csv::load`]) and parses a trajectory
+/// CSV file as [`parse_trajectory_csv`] does.
+pub fn load_trajectory_csv(
+    path: &std::path::Path,
+    geometry: &Geometry<f64>,
+) -> Result<Trajectory<f64>, SimError> {
+    let points = shoulder_params::trajectory_csv::load(path)?;
+    through(&points, &path.display().to_string(), geometry)
+}
+
+/// The via-point trajectory through the samples of a file.
+fn through(
+    points: &[shoulder_params::trajectory_csv::TrajectoryPoint],
+    origin: &str,
+    geometry: &Geometry<f64>,
+) -> Result<Trajectory<f64>, SimError> {
+    let err = |message: String| SimError::TrajectoryFile {
+        path: origin.to_string(),
+        line: 0,
         message,
     };
-    let mut points = Vec::new();
-    for (i, raw) in text.lines().enumerate() {
-        let line = raw.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        if points.is_empty() && line.starts_with(|c: char| c.is_ascii_alphabetic()) {
-            continue;
-        }
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        if fields.len() != 4 {
-            return Err(err(
-                i + 1,
-                format!(
-                    "expected 4 fields t,theta_x,theta_y,theta_z, got {}",
-                    fields.len()
-                ),
-            ));
-        }
-        let mut v = [0.0; 4];
-        for (slot, f) in v.iter_mut().zip(&fields) {
-            *slot = f
-                .parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite())
-                .ok_or_else(|| err(i + 1, format!("`{f}` is not a finite number")))?;
-        }
-        if points.len() == MAX_VIA_POINTS {
-            return Err(err(i + 1, format!("more than {MAX_VIA_POINTS} via points")));
-        }
-        points.push(ViaPoint::new(v[0], v[1], v[2], v[3]));
+    if points.len() > MAX_VIA_POINTS {
+        return Err(err(format!("more than {MAX_VIA_POINTS} via points")));
     }
-    Trajectory::new(&points, geometry).map_err(|e| err(0, e.to_string()))
+    let via: Vec<ViaPoint<f64>> = points
+        .iter()
+        .map(|p| ViaPoint::new(p.t, p.theta[0], p.theta[1], p.theta[2]))
+        .collect();
+    Trajectory::new(&via, geometry).map_err(|e| err(e.to_string()))
 }
 
 /// Writes the time series as CSV (one row per control cycle).

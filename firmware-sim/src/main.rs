@@ -172,9 +172,7 @@ fn common(params: &Params, args: &CommonArgs) -> Result<Common, SimError> {
         trajectory::samples::tracking(&geometry)
             .map_err(|e| SimError::Config(format!("sample trajectory: {e}")))?
     } else {
-        let text = std::fs::read_to_string(&args.trajectory)
-            .map_err(|e| io_err(Path::new(&args.trajectory), e))?;
-        firmware_sim::parse_trajectory_csv(&text, &args.trajectory, &geometry)?
+        firmware_sim::load_trajectory_csv(Path::new(&args.trajectory), &geometry)?
     };
     let mut controller = params.controller_params::<f64>();
     if let Some(rate) = args.rate {

@@ -78,13 +78,26 @@ fn bad_input_is_one_line() {
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.to_str().unwrap();
     let bad = dir.join("bad.csv");
-    std::fs::write(&bad, "0,0,0,0\n1,0.1,abc,0\n").unwrap();
+    std::fs::write(&bad, "t,theta_x,theta_y,theta_z\n0,0,0,0\n1,0.1,abc,0\n").unwrap();
     clean_error(
         &sim(&["run", "--trajectory", bad.to_str().unwrap(), "--out", out]),
-        ":2:",
+        ":3:",
+    );
+    // The header is required (the project's one trajectory CSV format).
+    let headless = dir.join("headless.csv");
+    std::fs::write(&headless, "0,0,0,0\n1,0.1,0,0\n").unwrap();
+    clean_error(
+        &sim(&[
+            "run",
+            "--trajectory",
+            headless.to_str().unwrap(),
+            "--out",
+            out,
+        ]),
+        ":1: expected the header",
     );
     let outside = dir.join("outside.csv");
-    std::fs::write(&outside, "0,0,0,0\n1,0.9,0,0\n").unwrap();
+    std::fs::write(&outside, "t,theta_x,theta_y,theta_z\n0,0,0,0\n1,0.9,0,0\n").unwrap();
     clean_error(
         &sim(&[
             "run",

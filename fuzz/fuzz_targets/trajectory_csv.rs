@@ -1,15 +1,16 @@
-//! The trajectory CSV loader on arbitrary text: what loads is finite,
-//! in time order, within +-pi and not empty; errors name the file and line.
+//! The trajectory CSV parser (the one of `host fk eval` and `firmware-sim`)
+//! on arbitrary text: what loads is finite, in time order, within +-pi and
+//! not empty; errors name the file and line.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use shoulder_train::trajectory::parse_csv;
+use shoulder_params::trajectory_csv::parse;
 
 fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
-    match parse_csv(text, "fuzz.csv") {
+    match parse(text, "fuzz.csv") {
         Ok(points) => {
             assert!(!points.is_empty());
             for w in points.windows(2) {

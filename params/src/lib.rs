@@ -1,8 +1,9 @@
 //! # shoulder-params
 //!
 //! The parameter file (TOML): every parameter of the machine in one place,
-//! turned into the core's parameter structs; and [`files`], the guarded
-//! reading of every file the tools take from outside.
+//! turned into the core's parameter structs; [`files`], the guarded
+//! reading of every file the tools take from outside; and
+//! [`trajectory_csv`], the one parser of trajectory CSV files.
 //!
 //! `host params` prints the defaults; any section or key may be left out and
 //! takes its default. Unknown keys are an error (a typo must not silently
@@ -12,6 +13,7 @@
 
 pub mod error;
 pub mod files;
+pub mod trajectory_csv;
 
 pub use error::{FileError, ParamsError};
 

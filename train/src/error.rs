@@ -1,5 +1,6 @@
 //! The training side's error type.
 
+use shoulder_params::trajectory_csv::TrajectoryFileError;
 use shoulder_params::{FileError, ParamsError};
 use std::path::PathBuf;
 
@@ -49,16 +50,9 @@ pub enum TrainError {
     /// A model that cannot be encoded.
     #[error("cannot encode model: {0}")]
     Encode(String),
-    /// A trajectory CSV line that is not valid.
-    #[error("{origin}:{line}: {message}")]
-    TrajectoryCsv {
-        /// The file.
-        origin: String,
-        /// 1-based line.
-        line: usize,
-        /// What is wrong, control characters escaped.
-        message: String,
-    },
+    /// A trajectory file that cannot be read or does not parse.
+    #[error(transparent)]
+    Trajectory(#[from] TrajectoryFileError),
     /// Training could not produce a model from this data.
     #[error("{0}")]
     Training(String),
