@@ -30,6 +30,37 @@ use crate::real::Real;
 use crate::trajectory::DesiredState;
 use nalgebra::{Matrix3, Vector3};
 
+/// The spellings of a choice (control law, FK engine), all from its `ALL`
+/// and its name table `names()`, `[name, .., help]`: `as_str`, `help`,
+/// `from_name` and `Display` (the name).
+macro_rules! choice_names {
+    ($t:ty) => {
+        impl $t {
+            /// Short name (command lines, file names, reports).
+            pub const fn as_str(self) -> &'static str {
+                self.names()[0]
+            }
+
+            /// One line of help (command lines).
+            pub const fn help(self) -> &'static str {
+                let n = self.names();
+                n[n.len() - 1]
+            }
+
+            /// The value whose `as_str` is `name`.
+            pub fn from_name(name: &str) -> Option<Self> {
+                Self::ALL.into_iter().find(|v| v.as_str() == name)
+            }
+        }
+
+        impl core::fmt::Display for $t {
+            fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+    };
+}
+
 /// The control law.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ControlLaw {
@@ -41,14 +72,29 @@ pub enum ControlLaw {
 }
 
 impl ControlLaw {
-    /// Short name: `ct` or `pd`.
-    pub fn as_str(self) -> &'static str {
+    /// Every law, in the order the command lines list them.
+    pub const ALL: [ControlLaw; 2] = [ControlLaw::ComputedTorque, ControlLaw::Pd];
+
+    /// The name table: short name (command lines, file names, reports),
+    /// title (plots), one line of help (command lines).
+    const fn names(self) -> [&'static str; 3] {
         match self {
-            ControlLaw::ComputedTorque => "ct",
-            ControlLaw::Pd => "pd",
+            ControlLaw::ComputedTorque => [
+                "ct",
+                "computed torque",
+                "Computed torque with the nominal model (seed 001 eq. (18))",
+            ],
+            ControlLaw::Pd => ["pd", "PD", "PD with the same gains"],
         }
     }
+
+    /// Title for a person: `computed torque` or `PD`.
+    pub const fn title(self) -> &'static str {
+        self.names()[1]
+    }
 }
+
+choice_names!(ControlLaw);
 
 /// Which forward kinematics runs in the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -61,14 +107,24 @@ pub enum FkMethod {
 }
 
 impl FkMethod {
-    /// Short name: `closed-form` or `least-squares`.
-    pub fn as_str(self) -> &'static str {
+    /// Every FK engine, in the order the command lines list them.
+    pub const ALL: [FkMethod; 2] = [FkMethod::ClosedForm, FkMethod::LeastSquares];
+
+    /// The name table: short name (command lines, reports), one line of
+    /// help (command lines).
+    const fn names(self) -> [&'static str; 2] {
         match self {
-            FkMethod::ClosedForm => "closed-form",
-            FkMethod::LeastSquares => "least-squares",
+            FkMethod::ClosedForm => ["closed-form", "The exact closed form"],
+            FkMethod::LeastSquares => [
+                "least-squares",
+                "Damped Gauss-Newton on all four legs, seeded by the closed form \
+                 (in the loop: by the previous estimate)",
+            ],
         }
     }
 }
+
+choice_names!(FkMethod);
 
 /// Controller settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -392,5 +448,26 @@ impl<T: Real> Controller<T> {
             tau: Vector3::zeros(),
             status,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_name_parses_back_and_names_are_distinct() {
+        for l in ControlLaw::ALL {
+            assert_eq!(ControlLaw::from_name(l.as_str()), Some(l));
+            assert_eq!(std::format!("{l}"), l.as_str());
+        }
+        for m in FkMethod::ALL {
+            assert_eq!(FkMethod::from_name(m.as_str()), Some(m));
+            assert_eq!(std::format!("{m}"), m.as_str());
+        }
+        assert_ne!(ControlLaw::ALL[0].as_str(), ControlLaw::ALL[1].as_str());
+        assert_ne!(FkMethod::ALL[0].as_str(), FkMethod::ALL[1].as_str());
+        assert_eq!(ControlLaw::from_name("both"), None);
+        assert_eq!(FkMethod::from_name(""), None);
     }
 }

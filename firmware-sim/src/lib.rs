@@ -20,7 +20,7 @@ pub mod can_node;
 pub mod plots;
 
 use serde::Serialize;
-use shoulder_core::control::{ControlLaw, ControllerParams, FkMethod};
+use shoulder_core::control::ControllerParams;
 use shoulder_core::distribution::{self, DistributionOptions};
 use shoulder_core::dynamics::{Dynamics, DynamicsParams, JointState};
 use shoulder_core::fk::FkOptions;
@@ -674,22 +674,4 @@ pub fn write_csv(path: &std::path::Path, samples: &[Sample]) -> Result<(), SimEr
         path: path.display().to_string(),
         source,
     })
-}
-
-/// The computed-torque / PD choice as the command line spells it.
-pub fn law_from_str(s: &str) -> Option<ControlLaw> {
-    match s {
-        "ct" => Some(ControlLaw::ComputedTorque),
-        "pd" => Some(ControlLaw::Pd),
-        _ => None,
-    }
-}
-
-/// The FK engine as the command line spells it.
-pub fn fk_from_str(s: &str) -> Option<FkMethod> {
-    match s {
-        "closed-form" => Some(FkMethod::ClosedForm),
-        "least-squares" => Some(FkMethod::LeastSquares),
-        _ => None,
-    }
 }

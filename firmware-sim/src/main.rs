@@ -1,6 +1,7 @@
 //! `firmware-sim run`: the closed-loop simulation; `firmware-sim can`: the
 //! same controller as the controller node on a CAN bus. See the library docs.
 
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use clap::{Parser, Subcommand, ValueEnum};
 use firmware_sim::{can_node, Precision, Sample, Setup, SimError, Summary};
 use shoulder_bus::master_loop::LoopConfig;
@@ -35,20 +36,50 @@ enum Command {
     Can(CanArgs),
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum LawArg {
-    /// Computed torque (seed 001 eq. (18)).
-    Ct,
-    /// PD with the same gains.
-    Pd,
-    /// Both, one after the other, plotted side by side.
+/// `run --controller`: one law of the core's table, or both of them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Laws {
+    One(ControlLaw),
     Both,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum FkArg {
-    ClosedForm,
-    LeastSquares,
+/// The extra choice of `run --controller`.
+const BOTH: &str = "both";
+
+impl std::fmt::Display for Laws {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Laws::One(l) => l.fmt(f),
+            Laws::Both => f.write_str(BOTH),
+        }
+    }
+}
+
+impl Laws {
+    fn list(self) -> Vec<ControlLaw> {
+        match self {
+            Laws::One(l) => vec![l],
+            Laws::Both => ControlLaw::ALL.to_vec(),
+        }
+    }
+}
+
+/// The names and help of [`ControlLaw::ALL`] (the core's table), and
+/// `both` when `with_both`.
+fn laws_parser(with_both: bool) -> impl TypedValueParser<Value = Laws> {
+    let both = PossibleValue::new(BOTH).help("Both, one after the other, plotted side by side");
+    let names = ControlLaw::ALL
+        .map(|l| PossibleValue::new(l.as_str()).help(l.help()))
+        .into_iter()
+        .chain(with_both.then_some(both));
+    PossibleValuesParser::new(names)
+        .map(|s| ControlLaw::from_name(&s).map_or(Laws::Both, Laws::One))
+}
+
+/// The names and help of [`FkMethod::ALL`] (the core's table).
+fn fk_parser() -> impl TypedValueParser<Value = FkMethod> {
+    let names = FkMethod::ALL.map(|m| PossibleValue::new(m.as_str()).help(m.help()));
+    PossibleValuesParser::new(names).map(|s| FkMethod::from_name(&s).unwrap_or_default())
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -60,21 +91,13 @@ enum PrecisionArg {
 #[derive(Debug, clap::Args)]
 struct RunArgs {
     /// Control law.
-    #[arg(long, value_enum, default_value_t = LawArg::Ct)]
-    controller: LawArg,
+    #[arg(long, value_parser = laws_parser(true), default_value_t = Laws::One(ControlLaw::ComputedTorque))]
+    controller: Laws,
     /// Pace by the wall clock and measure jitter and deadline misses.
     #[arg(long)]
     realtime: bool,
     #[command(flatten)]
     common: CommonArgs,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum BusLawArg {
-    /// Computed torque (seed 001 eq. (18)).
-    Ct,
-    /// PD with the same gains.
-    Pd,
 }
 
 #[derive(Debug, clap::Args)]
@@ -85,8 +108,8 @@ struct CanArgs {
     #[arg(long, default_value = "virtual")]
     iface: String,
     /// Control law.
-    #[arg(long, value_enum, default_value_t = BusLawArg::Ct)]
-    controller: BusLawArg,
+    #[arg(long, value_parser = laws_parser(false), default_value_t = Laws::One(ControlLaw::ComputedTorque))]
+    controller: Laws,
     /// Lockstep: the controller node and the simulated shoulder in
     /// simulated time on one thread (deterministic, as fast as the machine
     /// allows); `--iface virtual` only.
@@ -100,8 +123,8 @@ struct CanArgs {
 #[derive(Debug, clap::Args)]
 struct CommonArgs {
     /// FK engine in the loop.
-    #[arg(long, value_enum, default_value_t = FkArg::ClosedForm)]
-    fk: FkArg,
+    #[arg(long, value_parser = fk_parser(), default_value_t = FkMethod::ClosedForm)]
+    fk: FkMethod,
     /// `sample` (the project's sample trajectory) or a CSV file of via
     /// points `t,theta_x,theta_y,theta_z`.
     #[arg(long, default_value = "sample")]
@@ -181,10 +204,7 @@ fn common(params: &Params, args: &CommonArgs) -> Result<Common, SimError> {
         }
         controller.period = 1.0 / rate;
     }
-    controller.fk = match args.fk {
-        FkArg::ClosedForm => FkMethod::ClosedForm,
-        FkArg::LeastSquares => FkMethod::LeastSquares,
-    };
+    controller.fk = args.fk;
     let model_error = args.uncertainty.unwrap_or(params.control.model_error);
     if !(model_error.is_finite() && model_error > -1.0 && model_error < 10.0) {
         return Err(SimError::Config("--uncertainty must be in (-1, 10)".into()));
@@ -218,11 +238,7 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
         model_error,
         duration,
     } = common(params, &args.common)?;
-    let laws: Vec<ControlLaw> = match args.controller {
-        LawArg::Ct => vec![ControlLaw::ComputedTorque],
-        LawArg::Pd => vec![ControlLaw::Pd],
-        LawArg::Both => vec![ControlLaw::ComputedTorque, ControlLaw::Pd],
-    };
+    let laws = args.controller.list();
     let args_out = &args.common.out;
     let mut runs: Vec<(Summary, Vec<Sample>)> = Vec::new();
     for law in laws {
@@ -251,11 +267,9 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
         let titled: Vec<(String, &[Sample])> = runs
             .iter()
             .map(|(s, x)| {
-                let name = if s.controller == "ct" {
-                    "computed torque"
-                } else {
-                    "PD"
-                };
+                let name = ControlLaw::from_name(s.controller)
+                    .unwrap_or_default()
+                    .title();
                 (
                     format!("{name} ({:+.0} % model)", s.model_error * 100.0),
                     x.as_slice(),
@@ -281,10 +295,8 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
         shoulder_sim::lockstep::check_lockstep(&args.iface, 1.0)?;
     }
     let c = common(params, &args.common)?;
-    let law = match args.controller {
-        BusLawArg::Ct => ControlLaw::ComputedTorque,
-        BusLawArg::Pd => ControlLaw::Pd,
-    };
+    // `laws_parser(false)`: one law.
+    let law = args.controller.list()[0];
     let setup = Setup {
         geometry: params.geometry.to_core(),
         dynamics: params.dynamics.to_core(),
@@ -394,15 +406,7 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
         + "\n";
     std::fs::write(&json, text).map_err(|e| io_err(&json, e))?;
     if !args.common.no_plots {
-        let title = format!(
-            "{} over CAN ({}), FK estimate",
-            if law == ControlLaw::Pd {
-                "PD"
-            } else {
-                "computed torque"
-            },
-            args.iface
-        );
+        let title = format!("{} over CAN ({}), FK estimate", law.title(), args.iface);
         firmware_sim::plots::write(out, "closed_loop_can", &[(title, run.samples.as_slice())])?;
     }
     println!("wrote {}", out.display());

@@ -1,9 +1,9 @@
 //! Argument parsing shared by the command groups: number lists and the
-//! names of the control law and the FK engine (one spelling for every
-//! command; they map onto the core's enums).
+//! control law and FK engine choices (spelled, parsed and explained by the
+//! core's name tables, [`ControlLaw::ALL`] and [`FkMethod::ALL`]).
 
 use crate::error::{HostError, Result};
-use clap::ValueEnum;
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use shoulder_core::control::{ControlLaw, FkMethod};
 
 /// Parses `N` comma-separated finite numbers.
@@ -52,39 +52,15 @@ pub fn parse_floats(arg: &'static str, text: &str) -> Result<Vec<f64>> {
         .collect()
 }
 
-/// Control law.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum LawArg {
-    /// Computed torque (docs/control.md).
-    Ct,
-    /// PD with the same gains.
-    Pd,
+/// `--law`: the names and help of [`ControlLaw::ALL`] (the core's table).
+pub fn law_parser() -> impl TypedValueParser<Value = ControlLaw> {
+    let names = ControlLaw::ALL.map(|l| PossibleValue::new(l.as_str()).help(l.help()));
+    PossibleValuesParser::new(names).map(|s| ControlLaw::from_name(&s).unwrap_or_default())
 }
 
-impl From<LawArg> for ControlLaw {
-    fn from(l: LawArg) -> Self {
-        match l {
-            LawArg::Ct => ControlLaw::ComputedTorque,
-            LawArg::Pd => ControlLaw::Pd,
-        }
-    }
-}
-
-/// Forward-kinematics solver.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum FkArg {
-    /// The exact closed form.
-    ClosedForm,
-    /// Damped Gauss-Newton on all four legs, seeded by the closed form (in
-    /// the loop: by the previous estimate).
-    LeastSquares,
-}
-
-impl From<FkArg> for FkMethod {
-    fn from(f: FkArg) -> Self {
-        match f {
-            FkArg::ClosedForm => FkMethod::ClosedForm,
-            FkArg::LeastSquares => FkMethod::LeastSquares,
-        }
-    }
+/// `--fk`, `--method`: the names and help of [`FkMethod::ALL`] (the core's
+/// table).
+pub fn fk_parser() -> impl TypedValueParser<Value = FkMethod> {
+    let names = FkMethod::ALL.map(|m| PossibleValue::new(m.as_str()).help(m.help()));
+    PossibleValuesParser::new(names).map(|s| FkMethod::from_name(&s).unwrap_or_default())
 }

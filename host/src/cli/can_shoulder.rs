@@ -36,7 +36,7 @@
 //! "decode_errors", "hold_steps", "theta_rad", "lengths_m", "time_scale"}`; the "waiting
 //! for the master" notice then goes to stderr).
 
-use super::args::{FkArg, LawArg};
+use super::args::{fk_parser, law_parser};
 use super::write_out;
 use crate::error::{HostError, Result};
 use clap::Args;
@@ -84,11 +84,11 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 1000.0)]
     pub rate: f64,
     /// Control law.
-    #[arg(long, value_enum, default_value_t = LawArg::Ct)]
-    pub law: LawArg,
+    #[arg(long, value_parser = law_parser(), default_value_t = ControlLaw::ComputedTorque)]
+    pub law: ControlLaw,
     /// FK engine.
-    #[arg(long, value_enum, default_value_t = FkArg::ClosedForm)]
-    pub fk: FkArg,
+    #[arg(long, value_parser = fk_parser(), default_value_t = FkMethod::ClosedForm)]
+    pub fk: FkMethod,
     /// Hold the trajectory's end this long before stopping (s).
     #[arg(long, default_value_t = 0.5)]
     pub settle: f64,
@@ -287,9 +287,7 @@ pub fn run(
         shoulder_sim::lockstep::check_lockstep(iface, time_scale)?;
     }
     let model = model(params)?;
-    let law = ControlLaw::from(args.law);
-    let fk = FkMethod::from(args.fk);
-    let controller = model.controller(law, fk, args.rate)?;
+    let controller = model.controller(args.law, args.fk, args.rate)?;
     let trajectory = model.sample_trajectory()?;
     if !(1..=1000).contains(&args.repeat) {
         return Err(HostError::arg("--repeat", "must be 1..=1000"));
@@ -391,7 +389,7 @@ fn summary(
     let rms = t.rms_error(r.cycles);
     if json {
         let v = json!({
-            "rate_hz": args.rate, "law": ControlLaw::from(args.law).as_str(), "fk": FkMethod::from(args.fk).as_str(), "bring_up_s": r.bring_up_s,
+            "rate_hz": args.rate, "law": args.law.as_str(), "fk": args.fk.as_str(), "bring_up_s": r.bring_up_s,
             "cycles": r.cycles, "missed_cycles": r.missed_cycles, "late_feedback": r.late_feedback,
             "late_syncs": r.late_syncs, "malformed": r.malformed,
             "latency_us": {"p50": p50, "p99": p99, "max": max},
@@ -413,8 +411,8 @@ fn summary(
         r.bring_up_s,
         r.cycles,
         args.rate,
-        ControlLaw::from(args.law).as_str(),
-        FkMethod::from(args.fk).as_str(),
+        args.law.as_str(),
+        args.fk.as_str(),
         r.missed_cycles,
         r.late_feedback,
         r.late_syncs,

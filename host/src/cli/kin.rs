@@ -13,11 +13,12 @@
 //! * `jacobian`: `{"theta": [..3], "j": [[..3] x4], "j_theta": [[..3] x4],
 //!   "condition": c, "condition_theta": c}` (rows are legs 1..4).
 
-use super::args::{parse_list, FkArg};
+use super::args::{fk_parser, parse_list};
 use super::write_out;
 use crate::error::Result;
 use clap::Subcommand;
 use serde_json::json;
+use shoulder_core::control::FkMethod;
 use shoulder_core::{fk, kinematics, LegLengths, Pose};
 use shoulder_params::Params;
 use shoulder_train::eval::load_for;
@@ -42,8 +43,8 @@ pub enum KinCommand {
         #[arg(long, value_name = "L1,L2,L3,L4", allow_hyphen_values = true)]
         lengths: String,
         /// Solver.
-        #[arg(long, value_enum, default_value_t = FkArg::ClosedForm)]
-        method: FkArg,
+        #[arg(long, value_parser = fk_parser(), default_value_t = FkMethod::ClosedForm)]
+        method: FkMethod,
         /// Use a trained model file (`host fk train`) as the FK engine
         /// instead of `--method`.
         #[arg(long, value_name = "FILE")]
@@ -113,13 +114,13 @@ pub fn run(
             let l = LegLengths(parse_list::<4>("--lengths", lengths)?);
             let opts = params.fk_options::<f64>();
             let sol = match method {
-                FkArg::ClosedForm => fk::closed_form(&g, &l, &opts),
-                FkArg::LeastSquares => fk::least_squares(&g, &l, None, &opts),
+                FkMethod::ClosedForm => fk::closed_form(&g, &l, &opts),
+                FkMethod::LeastSquares => fk::least_squares(&g, &l, None, &opts),
             };
             if json {
                 json!({
                     "lengths": l.0,
-                    "method": shoulder_core::control::FkMethod::from(*method).as_str(),
+                    "method": method.as_str(),
                     "theta": sol.pose.to_array(),
                     "residuals": sol.residuals,
                     "rms_residual": sol.rms_residual(),
@@ -132,11 +133,7 @@ pub fn run(
             } else {
                 let p = sol.pose;
                 let mut s = String::new();
-                let _ = writeln!(
-                    s,
-                    "method    {}",
-                    shoulder_core::control::FkMethod::from(*method).as_str()
-                );
+                let _ = writeln!(s, "method    {}", method.as_str());
                 let _ = writeln!(
                     s,
                     "theta     {:.9} {:.9} {:.9} rad ({:.5} {:.5} {:.5} deg)",
