@@ -361,15 +361,6 @@ fn fault_text(f: &MasterFault) -> String {
     }
 }
 
-fn bus_state(c: BusCondition) -> Option<BusState> {
-    match c {
-        BusCondition::Warning => Some(BusState::Warning),
-        BusCondition::Passive => Some(BusState::Passive),
-        BusCondition::BusOff => Some(BusState::BusOff),
-        _ => None,
-    }
-}
-
 struct Io<'a> {
     bus: &'a mut dyn Transport,
     master: Master,
@@ -424,7 +415,7 @@ impl Io<'_> {
             }
             Some(Received::Error(_, c)) => {
                 self.report.bus_errors.push(c);
-                if let Some(state) = bus_state(c) {
+                if let BusCondition::State(state) = c {
                     let now = self.now_us();
                     self.master.on_bus_state(state, now);
                 }

@@ -3,6 +3,7 @@
 //! and an in-process virtual bus ([`crate::virtual_bus::VirtualBus`]) with the
 //! same behaviour.
 
+use shoulder_canopen::master::BusState;
 use shoulder_canopen::CanFrame;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -18,15 +19,16 @@ pub struct TimedFrame {
     pub frame: CanFrame,
 }
 
-/// A bus condition the controller reports with an error frame.
+/// A bus condition the controller reports with an error frame. The error
+/// states the master acts on (warning, error passive, bus-off) are the
+/// protocol's [`BusState`], carried as they are: no second list to map.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BusCondition {
-    /// Error counters reached the warning level (96).
-    Warning,
-    /// Error passive (counter >= 128).
-    Passive,
-    /// Bus-off: the controller no longer takes part in bus traffic.
-    BusOff,
+    /// The controller's error state: [`BusState::Warning`] (counters at the
+    /// warning level, 96), [`BusState::Passive`] (error passive, counter
+    /// >= 128) or [`BusState::BusOff`] (the controller no longer takes part
+    /// in bus traffic).
+    State(BusState),
     /// The controller was restarted after bus-off.
     Restarted,
     /// Back to error active.
@@ -35,12 +37,24 @@ pub enum BusCondition {
     Other(u32),
 }
 
+// The error states by their own names, usable as values and in patterns
+// (`BusCondition::BusOff`), as the transports spell them.
+#[allow(non_upper_case_globals)]
+impl BusCondition {
+    /// [`BusCondition::State`] of [`BusState::Warning`].
+    pub const Warning: BusCondition = BusCondition::State(BusState::Warning);
+    /// [`BusCondition::State`] of [`BusState::Passive`].
+    pub const Passive: BusCondition = BusCondition::State(BusState::Passive);
+    /// [`BusCondition::State`] of [`BusState::BusOff`].
+    pub const BusOff: BusCondition = BusCondition::State(BusState::BusOff);
+}
+
 impl std::fmt::Display for BusCondition {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            BusCondition::Warning => f.write_str("error warning"),
-            BusCondition::Passive => f.write_str("error passive"),
-            BusCondition::BusOff => f.write_str("bus-off"),
+            BusCondition::State(BusState::Warning) => f.write_str("error warning"),
+            BusCondition::State(BusState::Passive) => f.write_str("error passive"),
+            BusCondition::State(BusState::BusOff) => f.write_str("bus-off"),
             BusCondition::Restarted => f.write_str("controller restarted"),
             BusCondition::Active => f.write_str("error active"),
             BusCondition::Other(bits) => write!(f, "bus error (class 0x{bits:08X})"),
