@@ -1030,7 +1030,7 @@ mod tests {
         // random states beyond the workspace (angles up to 1.2 rad, so the
         // sin/cos fallback path is covered too), with and without legs.
         let g = Geometry::<f64>::default();
-        let mut next = crate::learned::test_uniform(5);
+        let mut next = crate::noise::lcg_uniform(5);
         for p in [
             DynamicsParams::default(),
             DynamicsParams::default().platform_only(),

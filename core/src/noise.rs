@@ -3,6 +3,9 @@
 //!
 //! Not cryptographic; chosen because it is tiny, fast on a 32-bit MCU and
 //! gives the same stream on every platform for a given seed.
+//!
+//! [`lcg_uniform`] is the reproducible uniform stream of the unit tests of
+//! every crate (inputs spread over a range, not noise).
 
 /// xoshiro128++ generator (Blackman and Vigna).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -65,6 +68,21 @@ impl NoiseRng {
         let (s, c) = libm::sincos(2.0 * core::f64::consts::PI * u2);
         self.spare = Some((r * s).to_bits());
         r * c
+    }
+}
+
+/// Reproducible uniform numbers in [-1, 1): a 64-bit LCG (Knuth's MMIX
+/// constants), the top 53 bits scaled. The same stream for a given seed on
+/// every platform; the unit tests of the core and of the trainers draw
+/// their inputs from it (their figures depend on the stream: do not change
+/// it).
+pub fn lcg_uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed;
+    move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
     }
 }
 

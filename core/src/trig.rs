@@ -68,7 +68,7 @@ mod tests {
 
     #[test]
     fn kernels_equal_libm_bit_for_bit_on_their_range() {
-        let mut next = crate::learned::test_uniform(11);
+        let mut next = crate::noise::lcg_uniform(11);
         let mut xs: std::vec::Vec<f64> = (0..200_000).map(|_| next() * KERNEL_LIMIT).collect();
         xs.extend([
             0.0,

@@ -16,6 +16,7 @@
 
 use shoulder_core::learned::rbf::Rbf;
 use shoulder_core::learned::Network;
+use shoulder_core::noise::lcg_uniform;
 use shoulder_core::trajectory::samples::{fk_eval_sample, FK_EVAL_POINTS};
 use shoulder_core::{kinematics, Geometry};
 
@@ -143,13 +144,8 @@ fn inputs<const C: usize>(
         })
         .collect();
     // Uniform over the box the inference clamps into, [-1.05, 1.05]^4.
-    let mut s = 0x1234_5678_9abc_def0u64;
-    let mut uni = move || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) as f32 * 1.05
-    };
+    let mut next = lcg_uniform(0x1234_5678_9abc_def0);
+    let mut uni = move || next() as f32 * 1.05;
     let random = (0..5000).map(|_| [uni(), uni(), uni(), uni()]).collect();
     (traj, random)
 }
@@ -180,13 +176,8 @@ fn odd_unit_counts_use_the_tail_path_and_agree() {
         linear: [[0.1, -0.2, 0.05, 0.3], [0.0; 4], [-0.4, 0.0, 0.2, 0.1]],
         bias: [0.01, -0.02, 0.03],
     };
-    let mut s = 7u64;
-    let mut uni = move || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) as f32
-    };
+    let mut next = lcg_uniform(7);
+    let mut uni = move || next() as f32;
     for j in 0..C {
         for i in 0..4 {
             net.centres[i][j] = uni();

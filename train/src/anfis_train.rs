@@ -324,7 +324,7 @@ mod tests {
     /// of the training SSE (consequents held fixed).
     #[test]
     fn premise_gradient_matches_finite_differences() {
-        let mut next = crate::test_uniform(99);
+        let mut next = shoulder_core::noise::lcg_uniform(99);
         let mut p = Problem {
             x: Vec::new(),
             y: Vec::new(),
@@ -374,7 +374,7 @@ mod tests {
     /// network learns a smooth map of 4 inputs well.
     #[test]
     fn hybrid_learning_reduces_the_error() {
-        let mut next = crate::test_uniform(7);
+        let mut next = shoulder_core::noise::lcg_uniform(7);
         let mut make = |n: usize| {
             let mut p = Problem {
                 x: Vec::new(),

@@ -51,16 +51,3 @@ pub struct Progress {
     /// Validation mean squared error in rad^2 (NaN when there is none).
     pub val_mse: f64,
 }
-
-/// Reproducible uniform numbers in [-1, 1) for the unit tests: a 64-bit
-/// LCG (Knuth's MMIX constants), the top 53 bits scaled.
-#[cfg(test)]
-pub(crate) fn test_uniform(seed: u64) -> impl FnMut() -> f64 {
-    let mut s = seed;
-    move || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-    }
-}

@@ -523,7 +523,7 @@ mod tests {
     /// (so pruning and re-indexing lost nothing).
     #[test]
     fn learns_a_composed_polynomial_and_prunes_consistently() {
-        let mut next = crate::test_uniform(12345);
+        let mut next = shoulder_core::noise::lcg_uniform(12345);
         let target = |x: &[f64; 4]| {
             let u = 0.3 * x[0] + 0.2 * x[1] * x[1];
             let v = 0.5 * x[2] - 0.1 * x[3];
@@ -567,7 +567,7 @@ mod tests {
     /// in one layer (the target couples three inputs).
     #[test]
     fn tricubic_fits_a_cubic_of_three_inputs_with_and_without_screening() {
-        let mut next = crate::test_uniform(777);
+        let mut next = shoulder_core::noise::lcg_uniform(777);
         let target = |x: &[f64; 4]| {
             let (a, b, c) = (x[0], x[1], x[3]);
             0.1 + 0.3 * a - 0.2 * b * c + 0.25 * a * b * c - 0.15 * c * c * c + 0.1 * a * a * b

@@ -387,7 +387,7 @@ mod tests {
     ) -> crate::learned::LearnedFk<f64, crate::learned::mlp::Mlp2<f64, 4, 12, 15, 3>> {
         use crate::learned::mlp::{Dense, Mlp2};
         use crate::learned::normalize::Scaling;
-        let mut next = crate::learned::test_uniform(seed);
+        let mut next = crate::noise::lcg_uniform(seed);
         fn dense<const IN: usize, const OUT: usize>(
             next: &mut impl FnMut() -> f64,
             scale: f64,

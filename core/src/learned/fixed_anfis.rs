@@ -344,7 +344,7 @@ mod tests {
     }
 
     fn random_anfis(seed: u64) -> LearnedFk<f64, AnfisFk<f64>> {
-        let mut next = crate::learned::test_uniform(seed);
+        let mut next = crate::noise::lcg_uniform(seed);
         let mut nets = [Anfis::<f64, 4, 3, 81> {
             mfs: [[BellMf {
                 a: 0.5,

@@ -230,7 +230,7 @@ mod tests {
     /// const-generic `FixedMlp2` (independent code): bit-identical outputs.
     #[test]
     fn runtime_shaped_matches_const_generic_bit_for_bit() {
-        let mut r = crate::learned::test_uniform(3);
+        let mut r = crate::noise::lcg_uniform(3);
         let w: Vec<Vec<Vec<f64>>> = [(7, 4), (5, 7), (3, 5)]
             .iter()
             .map(|&(o, i)| {

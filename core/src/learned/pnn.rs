@@ -426,7 +426,7 @@ mod tests {
             .sum();
         assert!((raw - want).abs() < 1e-12, "{raw} vs {want}");
         assert!((got - want.clamp(-NODE_LIMIT, NODE_LIMIT)).abs() < 1e-12);
-        let mut next = super::super::test_uniform(7);
+        let mut next = crate::noise::lcg_uniform(7);
         let mut m = nalgebra::SMatrix::<f64, 20, 20>::zeros();
         for r in 0..20 {
             let row = PdKind::Tricubic.monomials_of([next(), next(), next()]);
@@ -448,7 +448,7 @@ mod tests {
     /// the same terms), at random inputs and coefficients.
     #[test]
     fn evaluate_matches_the_monomials_for_every_kind() {
-        let mut next = super::super::test_uniform(11);
+        let mut next = crate::noise::lcg_uniform(11);
         let kinds = [
             PdKind::Bilinear,
             PdKind::Biquadratic,
