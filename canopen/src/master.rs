@@ -115,6 +115,15 @@ pub struct MasterConfig {
     pub saturation_cycles: u16,
 }
 
+impl MasterConfig {
+    /// The force limit in N: [`MasterConfig::force_limit_raw`] within the
+    /// range of object `0x2000` ([`od::FORCE_LIMIT`]), at the PDO's force
+    /// scale ([`pdo::FORCE_FACTOR_N`]).
+    pub fn force_limit<T: Real>(&self) -> T {
+        pdo::force_from_raw(od::FORCE_LIMIT.saturate(self.force_limit_raw.into()) as i16)
+    }
+}
+
 impl Default for MasterConfig {
     fn default() -> Self {
         let n = |i| NodeId::new(i).unwrap_or(MASTER_NODE_ID);
@@ -530,7 +539,7 @@ impl Master {
 
     /// The force limit in N.
     pub fn force_limit<T: Real>(&self) -> T {
-        pdo::force_from_raw(self.config.force_limit_raw.min(pdo::FORCE_RAW_MAX as u16) as i16)
+        self.config.force_limit()
     }
 
     fn index_of(&self, node: NodeId) -> Option<usize> {

@@ -425,7 +425,7 @@ fn sustained_saturation_faults_and_nothing_beyond_the_limit_is_sent() {
     let (fault, at) = rig.run_to_fault(100, [0.0, -1e9, 0.0, 0.0]).unwrap();
     assert!(matches!(fault, MasterFault::Saturation { .. }));
     assert_eq!(at - injected + 1, cfg.saturation_cycles as u64);
-    let limit = cfg.force_limit_raw as f64 * 0.1;
+    let limit = cfg.force_limit::<f64>();
     for f in &rig.sent_setpoints {
         let sp = RawSetpoints::decode(f).unwrap();
         assert!(sp.newtons::<f64>().iter().all(|x| x.abs() <= limit));

@@ -19,6 +19,7 @@ use crate::drives::Legs;
 use embedded_can::Frame;
 use shoulder_bus::clock::SimClock;
 use shoulder_bus::{BusCondition, BusError, Filter, Received, TimedFrame, Transport};
+use shoulder_canopen::cob_id::{self, CobId};
 use shoulder_canopen::CanFrame;
 use shoulder_core::noise::NoiseRng;
 use std::collections::VecDeque;
@@ -44,11 +45,11 @@ impl Match {
         match *self {
             Match::Any => true,
             Match::Id(i) => id == i,
-            Match::Node(n) => {
-                id & 0x7F == n as u32
-                    && matches!(id & 0x780, 0x080 | 0x180 | 0x580 | 0x700)
-                    && id != 0x080
-            }
+            Match::Node(n) => matches!(
+                shoulder_canopen::standard_id(f).and_then(CobId::classify),
+                Ok(CobId::Emcy(x) | CobId::Feedback(x) | CobId::SdoResponse(x) | CobId::Heartbeat(x))
+                    if x.get() == n
+            ),
         }
     }
 }
@@ -202,7 +203,7 @@ fn dir_index(d: Direction) -> usize {
 }
 
 fn is_sync(f: &CanFrame) -> bool {
-    f.raw_id() == 0x080 && f.dlc() <= 1
+    f.raw_id() == u32::from(cob_id::SYNC) && f.dlc() <= 1
 }
 
 impl<T: Transport> FaultyTransport<T> {

@@ -16,6 +16,7 @@ use shoulder_bus::master_loop::{
 };
 use shoulder_bus::virtual_bus::VirtualBus;
 use shoulder_bus::{Received, TimedFrame, Transport};
+use shoulder_canopen::cob_id;
 use shoulder_canopen::emcy::code;
 use shoulder_canopen::message::Message;
 use shoulder_canopen::supervision::ControlFault;
@@ -126,7 +127,7 @@ pub fn run_one(
     config: &LoopConfig,
 ) -> Result<Outcome> {
     let model = ShoulderModel::from_params(params)?;
-    let limit = config.master.force_limit_raw.min(20_000) as f64 * 0.1;
+    let limit = config.master.force_limit::<f64>();
     let at = args.inject_at;
     let mut o = Outcome {
         name: s.name,
@@ -291,7 +292,7 @@ pub fn run_one(
                     }
                 }
             }
-            Err(_) if f.frame.raw_id() == 0x200 => o.nan_sent += 1,
+            Err(_) if f.frame.raw_id() == u32::from(cob_id::RPDO_SETPOINTS) => o.nan_sent += 1,
             Ok(Message::Emcy(e)) if e.code == code::HEARTBEAT => {
                 if let Some(h) = self_held.get_mut(e.node.get() as usize - 1) {
                     *h = true;

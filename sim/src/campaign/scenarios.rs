@@ -3,8 +3,11 @@
 
 use super::{Bound, ControlInjection, Expect, Scenario, Side};
 use crate::fault_inject::{Corruption, Direction, FaultAction, FaultSpec, Match, SensorFault};
-use shoulder_canopen::emcy::code;
+use shoulder_canopen::cob_id::{CobId, NodeId, MASTER_NODE_ID};
+use shoulder_canopen::emcy::{code, register, Emcy};
+use shoulder_canopen::heartbeat::Heartbeat;
 use shoulder_canopen::master::MasterConfig;
+use shoulder_canopen::nmt::NmtState;
 use shoulder_canopen::supervision::ErrorBudget;
 use shoulder_canopen::CanFrame;
 use std::time::Duration;
@@ -14,9 +17,34 @@ fn frame(id: u16, d: &[u8]) -> CanFrame {
     CanFrame::standard(id, d).unwrap_or_else(|| unreachable!("valid frame"))
 }
 
-fn emcy(node: u8, c: u16) -> CanFrame {
-    let b = c.to_le_bytes();
-    frame(0x080 + node as u16, &[b[0], b[1], 0x01, 0, 0, 0, 0, 0])
+/// Node `n` (a drive's, 1..=4, or the master's).
+fn node(n: u8) -> NodeId {
+    NodeId::new(n).unwrap_or_else(|| unreachable!("valid node id"))
+}
+
+/// The identifier `id` as a fault's frame filter.
+fn id(id: CobId) -> Match {
+    Match::Id(id.raw().into())
+}
+
+/// An EMCY of drive `n` with error code `c` (generic error register bit).
+fn emcy(n: u8, c: u16) -> CanFrame {
+    let e = Emcy {
+        node: node(n),
+        code: c,
+        register: register::GENERIC,
+        detail: [0; 5],
+    };
+    e.encode().unwrap_or_else(|_| unreachable!("valid frame"))
+}
+
+/// An Operational heartbeat of drive `n`.
+fn heartbeat(n: u8) -> CanFrame {
+    let h = Heartbeat {
+        node: node(n),
+        state: NmtState::Operational,
+    };
+    h.encode().unwrap_or_else(|_| unreachable!("valid frame"))
 }
 
 /// Every scenario, with bounds derived from `m` (the master's
@@ -39,7 +67,7 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
     // Every other cycle missed: (limit + 1) / (weight / 2 - 1) cycles.
     let half = (m.missed_limit as f64 + 1.0) / (m.missed_weight as f64 * 0.5 - 1.0).max(1e-9);
     let missed = Bound::Cycles(half.ceil() as u64 + 2);
-    let fb = |n: u16| Match::Id(0x180 + n as u32);
+    let fb = |n: u8| id(CobId::Feedback(node(n)));
     vec![
         Scenario::new("baseline", "no fault", Expect::Completes),
         Scenario::new(
@@ -159,7 +187,7 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
             Tx,
             at,
             FaultAction::Inject {
-                frame: frame(0x702, &[0x05]),
+                frame: heartbeat(2),
                 per_cycle: 40,
             },
         ),
@@ -209,7 +237,7 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
             Tx,
             at,
             FaultAction::Drop {
-                frames: Match::Id(0x77F),
+                frames: id(CobId::Heartbeat(MASTER_NODE_ID)),
                 every: 1,
             },
         ),
@@ -226,7 +254,7 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
             Tx,
             at,
             FaultAction::Drop {
-                frames: Match::Id(0x703),
+                frames: id(CobId::Heartbeat(node(3))),
                 every: 1,
             },
         ),
@@ -339,7 +367,7 @@ fn finish(mut s: Scenario, at: u64) -> Scenario {
                     end: None,
                     // Replaced by the period-dependent delay in `run_one`.
                     action: FaultAction::Delay {
-                        frames: Match::Id(0x184),
+                        frames: id(CobId::Feedback(node(4))),
                         by: Duration::ZERO,
                     },
                 },
