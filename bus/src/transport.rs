@@ -25,9 +25,9 @@ pub struct TimedFrame {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BusCondition {
     /// The controller's error state: [`BusState::Warning`] (counters at the
-    /// warning level, 96), [`BusState::Passive`] (error passive, counter
-    /// >= 128) or [`BusState::BusOff`] (the controller no longer takes part
-    /// in bus traffic).
+    /// warning level, 96), [`BusState::Passive`] (error passive, a counter
+    /// at 128 or more) or [`BusState::BusOff`] (the controller no longer
+    /// takes part in bus traffic).
     State(BusState),
     /// The controller was restarted after bus-off.
     Restarted,
