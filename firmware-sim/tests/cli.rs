@@ -77,37 +77,29 @@ fn bad_input_is_one_line() {
     let dir = std::env::temp_dir().join(format!("fsim-bad-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.to_str().unwrap();
-    let bad = dir.join("bad.csv");
-    std::fs::write(&bad, "t,theta_x,theta_y,theta_z\n0,0,0,0\n1,0.1,abc,0\n").unwrap();
-    clean_error(
-        &sim(&["run", "--trajectory", bad.to_str().unwrap(), "--out", out]),
-        ":3:",
-    );
-    // The header is required (the project's one trajectory CSV format).
-    let headless = dir.join("headless.csv");
-    std::fs::write(&headless, "0,0,0,0\n1,0.1,0,0\n").unwrap();
-    clean_error(
-        &sim(&[
-            "run",
-            "--trajectory",
-            headless.to_str().unwrap(),
-            "--out",
-            out,
-        ]),
-        ":1: expected the header",
-    );
-    let outside = dir.join("outside.csv");
-    std::fs::write(&outside, "t,theta_x,theta_y,theta_z\n0,0,0,0\n1,0.9,0,0\n").unwrap();
-    clean_error(
-        &sim(&[
-            "run",
-            "--trajectory",
-            outside.to_str().unwrap(),
-            "--out",
-            out,
-        ]),
-        "workspace",
-    );
+    for (file, text, needle) in [
+        (
+            "bad.csv",
+            "t,theta_x,theta_y,theta_z\n0,0,0,0\n1,0.1,abc,0\n",
+            ":3:",
+        ),
+        // The header is required (the project's one trajectory CSV format).
+        (
+            "headless.csv",
+            "0,0,0,0\n1,0.1,0,0\n",
+            ":1: expected the header",
+        ),
+        (
+            "outside.csv",
+            "t,theta_x,theta_y,theta_z\n0,0,0,0\n1,0.9,0,0\n",
+            "workspace",
+        ),
+    ] {
+        let path = dir.join(file);
+        std::fs::write(&path, text).unwrap();
+        let traj = path.to_str().unwrap();
+        clean_error(&sim(&["run", "--trajectory", traj, "--out", out]), needle);
+    }
     clean_error(
         &sim(&["run", "--trajectory", "/nonexistent.csv", "--out", out]),
         "nonexistent",
