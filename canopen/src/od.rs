@@ -6,7 +6,7 @@
 //! The drive's SDO server ([`crate::drive::DriveNode`]) takes access, size
 //! and range checks from it and keeps only the mapping of an entry to its
 //! own state; the master's bring-up ([`crate::master`]) names its entries;
-//! the addresses of [`crate::sdo::object`] are derived from it; the DBC test
+//! the addresses of [`object`] are derived from it; the DBC test
 //! and the table in `docs/can.md` are checked against it
 //! (`tests/tests/od_docs.rs`).
 //!
@@ -706,6 +706,37 @@ pub const OBJECTS: &[OdObject] = &[
         subs: &[SCALES_COUNT, FORCE_SCALE, POSITION_SCALE],
     },
 ];
+
+/// The addresses of the dictionary's entries, derived from them, usable as
+/// `match` patterns.
+pub mod object {
+    use crate::od;
+    use crate::sdo::ObjectAddress;
+    /// [`od::DEVICE_TYPE`], `0x1000:00`.
+    pub const DEVICE_TYPE: ObjectAddress = od::DEVICE_TYPE.address();
+    /// [`od::ERROR_REGISTER`], `0x1001:00`.
+    pub const ERROR_REGISTER: ObjectAddress = od::ERROR_REGISTER.address();
+    /// [`od::CYCLE_PERIOD`], `0x1006:00`.
+    pub const CYCLE_PERIOD: ObjectAddress = od::CYCLE_PERIOD.address();
+    /// [`od::CONSUMER_HEARTBEAT`], `0x1016:01`.
+    pub const CONSUMER_HEARTBEAT: ObjectAddress = od::CONSUMER_HEARTBEAT.address();
+    /// [`od::HEARTBEAT_PERIOD`], `0x1017:00`.
+    pub const HEARTBEAT_PERIOD: ObjectAddress = od::HEARTBEAT_PERIOD.address();
+    /// [`od::VENDOR_ID`], `0x1018:01`.
+    pub const VENDOR_ID: ObjectAddress = od::VENDOR_ID.address();
+    /// [`od::PRODUCT_CODE`], `0x1018:02`.
+    pub const PRODUCT_CODE: ObjectAddress = od::PRODUCT_CODE.address();
+    /// [`od::REVISION`], `0x1018:03`.
+    pub const REVISION: ObjectAddress = od::REVISION.address();
+    /// [`od::SERIAL`], `0x1018:04`.
+    pub const SERIAL: ObjectAddress = od::SERIAL.address();
+    /// [`od::FORCE_LIMIT`], `0x2000:00`.
+    pub const FORCE_LIMIT: ObjectAddress = od::FORCE_LIMIT.address();
+    /// [`od::FORCE_SCALE`], `0x2001:01`.
+    pub const FORCE_SCALE: ObjectAddress = od::FORCE_SCALE.address();
+    /// [`od::POSITION_SCALE`], `0x2001:02`.
+    pub const POSITION_SCALE: ObjectAddress = od::POSITION_SCALE.address();
+}
 
 #[cfg(test)]
 mod tests {

@@ -10,37 +10,6 @@
 use super::cob_id::{SDO_RX_BASE, SDO_TX_BASE};
 use super::{data_frame, exact_data, DecodeError, EncodeError, Incomplete, NodeId, Signal};
 
-/// The addresses of the dictionary's entries ([`crate::od`], which they are
-/// derived from), usable as `match` patterns.
-pub mod object {
-    use super::ObjectAddress;
-    use crate::od;
-    /// [`od::DEVICE_TYPE`], `0x1000:00`.
-    pub const DEVICE_TYPE: ObjectAddress = od::DEVICE_TYPE.address();
-    /// [`od::ERROR_REGISTER`], `0x1001:00`.
-    pub const ERROR_REGISTER: ObjectAddress = od::ERROR_REGISTER.address();
-    /// [`od::CYCLE_PERIOD`], `0x1006:00`.
-    pub const CYCLE_PERIOD: ObjectAddress = od::CYCLE_PERIOD.address();
-    /// [`od::CONSUMER_HEARTBEAT`], `0x1016:01`.
-    pub const CONSUMER_HEARTBEAT: ObjectAddress = od::CONSUMER_HEARTBEAT.address();
-    /// [`od::HEARTBEAT_PERIOD`], `0x1017:00`.
-    pub const HEARTBEAT_PERIOD: ObjectAddress = od::HEARTBEAT_PERIOD.address();
-    /// [`od::VENDOR_ID`], `0x1018:01`.
-    pub const VENDOR_ID: ObjectAddress = od::VENDOR_ID.address();
-    /// [`od::PRODUCT_CODE`], `0x1018:02`.
-    pub const PRODUCT_CODE: ObjectAddress = od::PRODUCT_CODE.address();
-    /// [`od::REVISION`], `0x1018:03`.
-    pub const REVISION: ObjectAddress = od::REVISION.address();
-    /// [`od::SERIAL`], `0x1018:04`.
-    pub const SERIAL: ObjectAddress = od::SERIAL.address();
-    /// [`od::FORCE_LIMIT`], `0x2000:00`.
-    pub const FORCE_LIMIT: ObjectAddress = od::FORCE_LIMIT.address();
-    /// [`od::FORCE_SCALE`], `0x2001:01`.
-    pub const FORCE_SCALE: ObjectAddress = od::FORCE_SCALE.address();
-    /// [`od::POSITION_SCALE`], `0x2001:02`.
-    pub const POSITION_SCALE: ObjectAddress = od::POSITION_SCALE.address();
-}
-
 /// SDO abort codes (CiA 301 table 22) used here.
 pub mod abort {
     /// SDO protocol timed out.
@@ -289,6 +258,7 @@ impl SdoResponse {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::od::object;
     use crate::CanFrame;
     use embedded_can::Frame;
 

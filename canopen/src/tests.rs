@@ -4,8 +4,9 @@ use super::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample, DriveState
 use super::master::{Master, MasterConfig, MasterFault, Phase};
 use super::message::Message;
 use super::nmt::NmtState;
+use super::od::object;
 use super::pdo::status;
-use super::sdo::{abort, object, SdoData, SdoRequest, SdoResponse};
+use super::sdo::{abort, SdoData, SdoRequest, SdoResponse};
 use super::{CanFrame, NodeId};
 use std::vec::Vec;
 
