@@ -31,21 +31,18 @@ pub struct SocketCanBus {
 /// How long `send` retries a full TX queue before it reports the error.
 const WRITE_TIMEOUT: Duration = Duration::from_millis(100);
 
-/// `errno` of "address family not supported".
-const EAFNOSUPPORT: i32 = 97;
-/// `errno` of "no buffer space available" (TX queue full).
-const ENOBUFS: i32 = 105;
-/// `errno` of "network is down" (interface down or bus-off).
-const ENETDOWN: i32 = 100;
-
+/// Why opening `iface` failed, in words: `EAFNOSUPPORT` ("address family
+/// not supported") or `ENODEV` ("no such device") on a kernel without
+/// `/proc/net/can` means no SocketCAN at all; `ENODEV` otherwise a missing
+/// interface.
 fn open_error(iface: &str, e: &std::io::Error) -> BusError {
     let no_can = !std::path::Path::new("/proc/net/can").exists();
     let reason = match e.raw_os_error() {
-        Some(EAFNOSUPPORT) | Some(19) if no_can => "this kernel has no SocketCAN (AF_CAN not supported); load the \
+        Some(libc::EAFNOSUPPORT | libc::ENODEV) if no_can => "this kernel has no SocketCAN (AF_CAN not supported); load the \
                               can, can_raw and vcan modules, or run inside the project's VM \
                               (docs/can.md), or use --iface virtual"
             .to_string(),
-        Some(19) => format!("no such interface ({e}); create it with `ip link add dev {iface} type vcan && ip link set up {iface}`"),
+        Some(libc::ENODEV) => format!("no such interface ({e}); create it with `ip link add dev {iface} type vcan && ip link set up {iface}`"),
         _ => e.to_string(),
     };
     BusError::Open {
@@ -144,18 +141,20 @@ impl Transport for SocketCanBus {
             )));
         };
         // A full TX queue answers ENOBUFS (or EAGAIN: the socket is
-        // non-blocking) at once: retry for up to WRITE_TIMEOUT.
+        // non-blocking) at once: retry for up to WRITE_TIMEOUT. ENETDOWN
+        // ("network is down"): the interface is down or bus-off.
         let start = Instant::now();
         loop {
             match self.socket.write_frame(&f) {
                 Ok(()) => return Ok(()),
                 Err(e)
-                    if (e.raw_os_error() == Some(ENOBUFS) || e.kind() == ErrorKind::WouldBlock)
+                    if (e.raw_os_error() == Some(libc::ENOBUFS)
+                        || e.kind() == ErrorKind::WouldBlock)
                         && start.elapsed() < WRITE_TIMEOUT =>
                 {
                     std::thread::sleep(Duration::from_micros(100));
                 }
-                Err(e) if e.raw_os_error() == Some(ENETDOWN) => {
+                Err(e) if e.raw_os_error() == Some(libc::ENETDOWN) => {
                     return Err(BusError::BusOff {
                         iface: self.iface.clone(),
                     })
