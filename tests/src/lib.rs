@@ -19,8 +19,8 @@ pub fn rng(seed: u64) -> ChaCha8Rng {
 pub fn random_pose(rng: &mut impl Rng, g: &Geometry<f64>, fraction: f64) -> Pose<f64> {
     let lim = g.workspace_limit() * fraction;
     Pose::new(
-        rng.gen_range(-lim..=lim),
-        rng.gen_range(-lim..=lim),
-        rng.gen_range(-lim..=lim),
+        rng.random_range(-lim..=lim),
+        rng.random_range(-lim..=lim),
+        rng.random_range(-lim..=lim),
     )
 }

@@ -18,9 +18,9 @@ use shoulder_tests::{random_pose, rng};
 
 fn random_tau(r: &mut impl Rng, scale: f64) -> Vector3<f64> {
     Vector3::new(
-        r.gen_range(-scale..scale),
-        r.gen_range(-scale..scale),
-        r.gen_range(-scale..scale),
+        r.random_range(-scale..scale),
+        r.random_range(-scale..scale),
+        r.random_range(-scale..scale),
     )
 }
 

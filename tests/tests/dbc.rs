@@ -224,7 +224,7 @@ fn random_values_round_trip_codec_to_dbc_and_back() {
         let sp_msg = message(dbc, cob_id::RPDO_SETPOINTS);
         for _ in 0..2000 {
             // Setpoints: codec encodes, the DBC decodes.
-            let forces: [f64; 4] = std::array::from_fn(|_| r.gen_range(-1300.0..1300.0));
+            let forces: [f64; 4] = std::array::from_fn(|_| r.random_range(-1300.0..1300.0));
             let (sp, _) = RawSetpoints::saturating(&forces, 1200.0).unwrap();
             let f: CanFrame = sp.encode().unwrap();
             for (i, force) in forces.iter().enumerate() {
@@ -242,12 +242,12 @@ fn random_values_round_trip_codec_to_dbc_and_back() {
             assert_eq!(RawSetpoints::decode(&g).unwrap(), sp);
 
             // Feedback of a random drive.
-            let i: u8 = r.gen_range(1..=4);
+            let i: u8 = r.random_range(1..=4);
             let m = message(dbc, CobId::Feedback(node(i)).raw());
-            let counter: u8 = r.gen_range(0..=240);
-            let pos: f64 = r.gen_range(0.0..1.0);
-            let force: f64 = r.gen_range(-1999.0..1999.0);
-            let status: u8 = r.gen_range(0..16);
+            let counter: u8 = r.random_range(0..=240);
+            let pos: f64 = r.random_range(0.0..1.0);
+            let force: f64 = r.random_range(-1999.0..1999.0);
+            let status: u8 = r.random_range(0..16);
             let fb = Feedback::saturating(node(i), counter, pos, force, status).unwrap();
             let f: CanFrame = fb.encode().unwrap();
             let d = f.data();
@@ -335,12 +335,12 @@ fn service_frames_decode_the_same_both_ways() {
         }
         // EMCY and SDO with random content.
         for _ in 0..500 {
-            let i: u8 = r.gen_range(1..=4);
+            let i: u8 = r.random_range(1..=4);
             let e = Emcy {
                 node: node(i),
-                code: r.gen(),
-                register: r.gen(),
-                detail: r.gen(),
+                code: r.random(),
+                register: r.random(),
+                detail: r.random(),
             };
             let f: CanFrame = e.encode().unwrap();
             let m = message(dbc, CobId::Emcy(node(i)).raw());
@@ -357,8 +357,8 @@ fn service_frames_decode_the_same_both_ways() {
             b[..5].copy_from_slice(&e.detail);
             assert_eq!(detail, u64::from_le_bytes(b));
 
-            let a = ObjectAddress::new(r.gen(), r.gen());
-            let v: u32 = r.gen();
+            let a = ObjectAddress::new(r.random(), r.random());
+            let v: u32 = r.random();
             let req = SdoRequest::Download(a, SdoData::u32(v));
             let f: CanFrame = req.encode(node(i)).unwrap();
             let m = message(dbc, CobId::SdoRequest(node(i)).raw());

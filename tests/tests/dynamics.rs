@@ -21,9 +21,9 @@ fn random_state(r: &mut impl Rng, g: &Geometry<f64>) -> JointState<f64> {
     JointState {
         theta: pose.to_vector(),
         theta_dot: Vector3::new(
-            r.gen_range(-2.0..2.0),
-            r.gen_range(-2.0..2.0),
-            r.gen_range(-2.0..2.0),
+            r.random_range(-2.0..2.0),
+            r.random_range(-2.0..2.0),
+            r.random_range(-2.0..2.0),
         ),
     }
 }
@@ -126,9 +126,9 @@ fn inverse_dynamics_satisfies_lagrange_equations_by_finite_differences() {
     for _ in 0..100 {
         let s = random_state(&mut r, &g);
         let acc = Vector3::new(
-            r.gen_range(-5.0..5.0),
-            r.gen_range(-5.0..5.0),
-            r.gen_range(-5.0..5.0),
+            r.random_range(-5.0..5.0),
+            r.random_range(-5.0..5.0),
+            r.random_range(-5.0..5.0),
         );
         let t = |th: Vector3<f64>, om: Vector3<f64>| {
             d.kinetic_energy(&JointState {

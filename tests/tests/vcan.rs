@@ -56,17 +56,17 @@ fn random_frames(seed: u64, n: usize, max_std: u32) -> Vec<LogFrame> {
     let mut r = rng(seed);
     (0..n)
         .map(|_| {
-            let extended = r.gen_bool(0.3);
+            let extended = r.random_bool(0.3);
             let id = if extended {
-                r.gen_range(0..=0x1FFF_FFFF)
+                r.random_range(0..=0x1FFF_FFFF)
             } else {
-                r.gen_range(0..max_std)
+                r.random_range(0..max_std)
             };
-            if r.gen_bool(0.1) {
-                LogFrame::remote(id, extended, r.gen_range(0..=8)).unwrap()
+            if r.random_bool(0.1) {
+                LogFrame::remote(id, extended, r.random_range(0..=8)).unwrap()
             } else {
-                let len = r.gen_range(0..=8);
-                let data: Vec<u8> = (0..len).map(|_| r.gen()).collect();
+                let len = r.random_range(0..=8);
+                let data: Vec<u8> = (0..len).map(|_| r.random()).collect();
                 LogFrame::data(id, extended, &data).unwrap()
             }
         })

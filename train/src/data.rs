@@ -92,9 +92,9 @@ pub fn generate(g: &Geometry<f64>, cfg: &DataConfig) -> Result<Dataset> {
     let mut all = Vec::with_capacity(cfg.samples);
     for _ in 0..cfg.samples {
         let theta = [
-            rng.gen_range(-lim..=lim),
-            rng.gen_range(-lim..=lim),
-            rng.gen_range(-lim..=lim),
+            rng.random_range(-lim..=lim),
+            rng.random_range(-lim..=lim),
+            rng.random_range(-lim..=lim),
         ];
         let mut lengths =
             kinematics::inverse_kinematics(g, &Pose::new(theta[0], theta[1], theta[2])).0;

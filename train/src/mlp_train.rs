@@ -271,13 +271,13 @@ fn init_weights(shape: &Shape, seed: u64) -> Vec<f64> {
             (6.0 / (n_in + n_out) as f64).sqrt()
         };
         for v in &mut w[base..base + n_out * n_in] {
-            *v = rng.gen_range(-scale..scale);
+            *v = rng.random_range(-scale..scale);
         }
         for v in &mut w[base + n_out * n_in..base + n_out * (n_in + 1)] {
             *v = if l + 1 == shape.layers() {
                 0.0
             } else {
-                rng.gen_range(-scale..scale)
+                rng.random_range(-scale..scale)
             };
         }
     }
@@ -471,7 +471,7 @@ mod tests {
                 y: vec![],
             };
             for _ in 0..n {
-                let x: [f64; 4] = [0; 4].map(|_| rng.gen_range(-1.0..1.0));
+                let x: [f64; 4] = [0; 4].map(|_| rng.random_range(-1.0..1.0));
                 p.y.push([
                     x[0].sin() * x[1].cos(),
                     x[2] * x[3],

@@ -297,7 +297,7 @@ mod tests {
                 y: vec![],
             };
             for _ in 0..n {
-                let x: [f64; 4] = [0; 4].map(|_| rng.gen_range(-1.0..1.0));
+                let x: [f64; 4] = [0; 4].map(|_| rng.random_range(-1.0..1.0));
                 p.y.push([x[0] + 0.3 * x[1] * x[1], (x[2] - x[3]).sin(), x[0] * x[3]]);
                 p.x.push(x);
             }
