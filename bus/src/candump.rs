@@ -114,7 +114,7 @@ pub fn parse_frame(text: &str) -> Result<CanFrame, FrameSyntaxError> {
             .ok_or_else(|| FrameSyntaxError::BadRemote(data.to_string()));
     }
     let digits: String = data.chars().filter(|&c| c != '.').collect();
-    if digits.len() % 2 != 0 {
+    if !digits.len().is_multiple_of(2) {
         return Err(FrameSyntaxError::BadData(data.to_string()));
     }
     let bytes: Option<Vec<u8>> = (0..digits.len() / 2)

@@ -300,7 +300,7 @@ impl<T: Transport> FaultyTransport<T> {
                 match &action {
                     FaultAction::Drop { frames, every } if frames.matches(&f) => {
                         self.counts[i] += 1;
-                        if self.counts[i] % (*every).max(1) as u64 == 0 {
+                        if self.counts[i].is_multiple_of((*every).max(1) as u64) {
                             self.stats.dropped += 1;
                         } else {
                             next.push((delay, f));

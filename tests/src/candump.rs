@@ -110,7 +110,7 @@ impl LogFrame {
             });
         }
         let hex: String = payload.chars().filter(|&c| c != '.').collect();
-        if hex.len() % 2 != 0 || !hex.chars().all(|c| c.is_ascii_hexdigit()) {
+        if !hex.len().is_multiple_of(2) || !hex.chars().all(|c| c.is_ascii_hexdigit()) {
             return Err(ParseError::new(text, "data is not whole hex bytes"));
         }
         if hex.len() > 16 {

@@ -250,7 +250,7 @@ pub fn train_one(
             val_mse,
             step,
         });
-        if best.as_ref().map_or(true, |b| val_mse < b.0) && val_mse.is_finite() {
+        if best.as_ref().is_none_or(|b| val_mse < b.0) && val_mse.is_finite() {
             best = Some((val_mse, net, epoch));
         }
         errors.push(train_mse);

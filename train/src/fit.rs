@@ -187,7 +187,7 @@ pub fn fit(
                 model.network = net.clone();
                 let v = ErrorStats::of_model(&model, pairs(&data.val)).all.mse;
                 log::info!("rbf spread {spread}: validation mse {v:.3e}");
-                if best.as_ref().map_or(true, |b| v < b.0) {
+                if best.as_ref().is_none_or(|b| v < b.0) {
                     best = Some((v, net, spread));
                 }
             }

@@ -78,7 +78,7 @@ pub fn run(params: &Params, args: &CampaignArgs, json: bool, out: &mut dyn Write
     let all = scenarios(&config.master, max_fk, args.inject_at);
     let chosen: Vec<&Scenario> = all
         .iter()
-        .filter(|s| args.only.as_deref().map_or(true, |o| s.name.contains(o)))
+        .filter(|s| args.only.as_deref().is_none_or(|o| s.name.contains(o)))
         .collect();
     if chosen.is_empty() {
         return Err(HostError::arg("--only", "matches no scenario (see --list)"));

@@ -179,7 +179,7 @@ pub fn dump(bus: &mut dyn Transport, args: &DumpArgs, out: &mut dyn Write) -> Re
     let iface = bus.name().to_string();
     let start = Instant::now();
     let mut n = 0u64;
-    while args.count.map_or(true, |c| n < c) && !limit.is_some_and(|l| start.elapsed() >= l) {
+    while args.count.is_none_or(|c| n < c) && limit.is_none_or(|l| start.elapsed() < l) {
         match bus.recv(Duration::from_millis(50))? {
             Some(Received::Frame(f)) => {
                 n += 1;

@@ -147,7 +147,7 @@ impl CoreNetwork<f32, 4, 3> for DynNet {
 fn engines(dir: &Path, params: &Params, only: Option<&str>) -> Result<Vec<Engine>> {
     let g32 = params.geometry::<f32>()?;
     let opts = FkOptions::<f32>::default();
-    let want = |id: &str| only.map_or(true, |o| o == id);
+    let want = |id: &str| only.is_none_or(|o| o == id);
     let mut v: Vec<Engine> = Vec::new();
     if want("closed_form") {
         let g = g32;
