@@ -15,7 +15,7 @@
 
 use crate::{BusCondition, BusError, Filter, Received, TimedFrame, Transport};
 use shoulder_canopen::CanFrame;
-use socketcan::errors::ControllerProblem;
+use socketcan::errors::ControllerProblems;
 use socketcan::{CanError, CanFilter, CanSocket, Socket, SocketOptions};
 use std::io::ErrorKind;
 use std::os::fd::AsRawFd;
@@ -62,7 +62,7 @@ impl SocketCanBus {
         };
         socket.set_error_filter_accept_all().map_err(io)?;
         // `read_frame_with_timestamp` needs the kernel's SCM_TIMESTAMPNS
-        // (socketcan 3.6 reads it with recvmsg; without the option every
+        // (socketcan reads it with recvmsg, since 3.6; without the option every
         // receive fails with "no SO_TIMESTAMPNS control message received").
         // Found by the VM test of sim + run; verified in the VM with
         // `host monitor` decoding frames sent by cansend.
@@ -109,21 +109,29 @@ impl SocketCanBus {
 }
 
 /// The condition an error frame reports.
-fn condition(err: CanError, bits: u32) -> BusCondition {
-    match err {
-        CanError::BusOff => BusCondition::BusOff,
-        CanError::Restarted => BusCondition::Restarted,
-        CanError::ControllerProblem(p) => {
-            match p {
-                ControllerProblem::ReceiveErrorPassive
-                | ControllerProblem::TransmitErrorPassive => BusCondition::Passive,
-                ControllerProblem::ReceiveErrorWarning
-                | ControllerProblem::TransmitErrorWarning => BusCondition::Warning,
-                ControllerProblem::Active => BusCondition::Active,
-                _ => BusCondition::Other(bits),
-            }
-        }
-        _ => BusCondition::Other(bits),
+///
+/// One error frame can report several conditions at once (socketcan 4
+/// decodes every class bit of the frame into its own
+/// [`ErrorCause`](socketcan::errors::ErrorCause)): the
+/// most consequential one is reported, in the order bus-off, restarted,
+/// error passive, error warning, back to error active; anything else is
+/// [`BusCondition::Other`] with the frame's error class bits.
+fn condition(err: &CanError, bits: u32) -> BusCondition {
+    if err.is_bus_off() {
+        return BusCondition::BusOff;
+    }
+    if err.is_restarted() {
+        return BusCondition::Restarted;
+    }
+    let problems = err.controller().unwrap_or(ControllerProblems::empty());
+    if problems.intersects(ControllerProblems::RX_PASSIVE | ControllerProblems::TX_PASSIVE) {
+        BusCondition::Passive
+    } else if problems.intersects(ControllerProblems::RX_WARNING | ControllerProblems::TX_WARNING) {
+        BusCondition::Warning
+    } else if problems.contains(ControllerProblems::ACTIVE) {
+        BusCondition::Active
+    } else {
+        BusCondition::Other(bits)
     }
 }
 
@@ -184,7 +192,7 @@ impl Transport for SocketCanBus {
         Ok(Some(match frame {
             socketcan::CanFrame::Error(ef) => {
                 let bits = ef.error_bits();
-                let c = condition(ef.into_error(), bits);
+                let c = condition(&ef.into_error(), bits);
                 match c {
                     BusCondition::BusOff => self.bus_off = true,
                     BusCondition::Restarted | BusCondition::Active => self.bus_off = false,
@@ -224,6 +232,65 @@ impl Transport for SocketCanBus {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use socketcan::CanErrorFrame;
+
+    /// The condition of an error frame with class bits `class` and data
+    /// `data`, decoded as `recv` decodes it.
+    fn decode(class: u32, data: &[u8]) -> BusCondition {
+        let ef = CanErrorFrame::new_error(class, data).unwrap();
+        let bits = ef.error_bits();
+        condition(&ef.into_error(), bits)
+    }
+
+    #[test]
+    fn error_frames_map_to_the_bus_condition() {
+        let crtl = |b: libc::c_int| [0, b as u8];
+        assert_eq!(decode(libc::CAN_ERR_BUSOFF, &[]), BusCondition::BusOff);
+        assert_eq!(
+            decode(libc::CAN_ERR_RESTARTED, &[]),
+            BusCondition::Restarted
+        );
+        for (b, want) in [
+            (libc::CAN_ERR_CRTL_RX_PASSIVE, BusCondition::Passive),
+            (libc::CAN_ERR_CRTL_TX_PASSIVE, BusCondition::Passive),
+            (libc::CAN_ERR_CRTL_RX_WARNING, BusCondition::Warning),
+            (libc::CAN_ERR_CRTL_TX_WARNING, BusCondition::Warning),
+            (libc::CAN_ERR_CRTL_ACTIVE, BusCondition::Active),
+            (
+                libc::CAN_ERR_CRTL_RX_OVERFLOW,
+                BusCondition::Other(libc::CAN_ERR_CRTL),
+            ),
+        ] {
+            assert_eq!(
+                decode(libc::CAN_ERR_CRTL, &crtl(b)),
+                want,
+                "data[1] {b:#04x}"
+            );
+        }
+        // A symmetric transition: the kernel ORs the RX and TX states.
+        let both = libc::CAN_ERR_CRTL_RX_WARNING | libc::CAN_ERR_CRTL_TX_WARNING;
+        assert_eq!(
+            decode(libc::CAN_ERR_CRTL, &crtl(both)),
+            BusCondition::Warning
+        );
+        // Several classes in one frame (state change with error counters,
+        // bus-off with counters): the most consequential condition.
+        let cnt = [0, libc::CAN_ERR_CRTL_TX_PASSIVE as u8, 0, 0, 0, 0, 130, 0];
+        assert_eq!(
+            decode(libc::CAN_ERR_CRTL | libc::CAN_ERR_CNT, &cnt),
+            BusCondition::Passive
+        );
+        let off = [0, 0, 0, 0, 0, 0, 255, 0];
+        assert_eq!(
+            decode(libc::CAN_ERR_BUSOFF | libc::CAN_ERR_CNT, &off),
+            BusCondition::BusOff
+        );
+        // Anything else keeps its class bits.
+        assert_eq!(
+            decode(libc::CAN_ERR_ACK, &[]),
+            BusCondition::Other(libc::CAN_ERR_ACK)
+        );
+    }
 
     /// On a kernel without AF_CAN (this machine, CI) opening fails with a
     /// message that says so; with CAN (the VM) a missing interface is named.
