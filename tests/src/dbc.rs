@@ -5,7 +5,7 @@
 //! DBC test (`tests/dbc.rs`) checks it against the codec; the vcan test
 //! decodes candump's log with it.
 
-use can_dbc::{ByteOrder, Dbc, Message, MessageId, Signal, ValueType};
+use can_dbc::{ByteOrder, Dbc, Message, MessageId, NumericValue, Signal, ValueType};
 
 /// The project's DBC file, parsed.
 pub fn load() -> Dbc {
@@ -16,14 +16,41 @@ pub fn load() -> Dbc {
 
 /// The message of the DBC with standard identifier `id`.
 pub fn message(dbc: &Dbc, id: u16) -> Option<&Message> {
-    dbc.messages()
+    dbc.messages
         .iter()
-        .find(|m| *m.id() == MessageId::Standard(id))
+        .find(|m| m.id == MessageId::Standard(id))
+}
+
+/// A number of the DBC as written (can-dbc keeps integer and float literals
+/// apart), as a float.
+pub fn number(v: NumericValue) -> f64 {
+    match v {
+        NumericValue::Uint(u) => u as f64,
+        NumericValue::Int(i) => i as f64,
+        NumericValue::Double(d) => d,
+    }
+}
+
+/// The physical `[min|max]` range of a signal as floats.
+pub trait SignalRange {
+    /// The lower end, `min`.
+    fn min_value(&self) -> f64;
+    /// The upper end, `max`.
+    fn max_value(&self) -> f64;
+}
+
+impl SignalRange for Signal {
+    fn min_value(&self) -> f64 {
+        number(self.min)
+    }
+    fn max_value(&self) -> f64 {
+        number(self.max)
+    }
 }
 
 /// The raw value of a DBC signal in `data` (little-endian bit numbering).
 pub fn unpack_raw(s: &Signal, data: &[u8]) -> i64 {
-    assert_eq!(*s.byte_order(), ByteOrder::LittleEndian, "{}", s.name());
+    assert_eq!(s.byte_order, ByteOrder::LittleEndian, "{}", s.name);
     let mut buf = [0u8; 8];
     buf[..data.len()].copy_from_slice(data);
     let word = u64::from_le_bytes(buf);
@@ -33,7 +60,7 @@ pub fn unpack_raw(s: &Signal, data: &[u8]) -> i64 {
         (1u64 << s.size) - 1
     };
     let v = (word >> s.start_bit) & mask;
-    match s.value_type() {
+    match s.value_type {
         ValueType::Unsigned => v as i64,
         ValueType::Signed => {
             let sign = 1u64 << (s.size - 1);
@@ -74,32 +101,29 @@ pub fn decode(dbc: &Dbc, id: u32, extended: bool, data: &[u8]) -> Result<Decoded
         return Err(format!("0x{id:X}: not a standard identifier"));
     }
     let m = message(dbc, id as u16).ok_or_else(|| format!("0x{id:03X}: not in the DBC"))?;
-    if data.len() as u64 != *m.size() {
+    if data.len() as u64 != m.size {
         return Err(format!(
             "{} (0x{id:03X}): {} bytes, the DBC says {}",
-            m.name(),
+            m.name,
             data.len(),
-            m.size()
+            m.size
         ));
     }
-    let mut signals = Vec::with_capacity(m.signals().len());
-    for s in m.signals() {
+    let mut signals = Vec::with_capacity(m.signals.len());
+    for s in &m.signals {
         let v = unpack(s, data);
         // Ranges in the DBC are physical and written with a few decimals.
         let tol = s.factor.abs() * 1e-6;
-        if v < s.min - tol || v > s.max + tol {
+        if v < s.min_value() - tol || v > s.max_value() + tol {
             return Err(format!(
                 "{}.{} = {v} outside [{}, {}]",
-                m.name(),
-                s.name(),
-                s.min,
-                s.max
+                m.name, s.name, s.min, s.max
             ));
         }
-        signals.push((s.name().to_string(), v));
+        signals.push((s.name.clone(), v));
     }
     Ok(Decoded {
-        name: m.name().to_string(),
+        name: m.name.clone(),
         signals,
     })
 }

@@ -17,7 +17,7 @@ use shoulder_canopen::pdo::{self, Feedback, RawSetpoints};
 use shoulder_canopen::sdo::{ObjectAddress, SdoData, SdoRequest, SdoResponse};
 use shoulder_canopen::sync::Sync;
 use shoulder_canopen::{CanFrame, DecodeError, Malformed, Message, NodeId, MASTER_NODE_ID};
-use shoulder_tests::dbc::{unpack, unpack_raw};
+use shoulder_tests::dbc::{unpack, unpack_raw, SignalRange};
 use shoulder_tests::rng;
 
 fn dbc_text() -> String {
@@ -36,9 +36,9 @@ fn node(i: u8) -> NodeId {
 }
 
 fn message(dbc: &Dbc, id: u16) -> &DbcMessage {
-    dbc.messages()
+    dbc.messages
         .iter()
-        .find(|m| *m.id() == MessageId::Standard(id))
+        .find(|m| m.id == MessageId::Standard(id))
         .unwrap_or_else(|| panic!("DBC has no message 0x{id:03X}"))
 }
 
@@ -47,22 +47,22 @@ fn pack(m: &DbcMessage, values: &[(&str, f64)]) -> Vec<u8> {
     let mut word = 0u64;
     for (name, v) in values {
         let s = m
-            .signals()
+            .signals
             .iter()
-            .find(|s| s.name() == name)
+            .find(|s| s.name == *name)
             .unwrap_or_else(|| panic!("no signal {name}"));
         let raw = ((v - s.offset) / s.factor).round() as i64;
         let mask = (1u64 << s.size) - 1;
         word |= ((raw as u64) & mask) << s.start_bit;
     }
-    word.to_le_bytes()[..*m.size() as usize].to_vec()
+    word.to_le_bytes()[..m.size as usize].to_vec()
 }
 
 fn signal<'a>(m: &'a DbcMessage, name: &str) -> &'a can_dbc::Signal {
-    m.signals()
+    m.signals
         .iter()
-        .find(|s| s.name() == name)
-        .unwrap_or_else(|| panic!("{} has no signal {name}", m.name()))
+        .find(|s| s.name == name)
+        .unwrap_or_else(|| panic!("{} has no signal {name}", m.name))
 }
 
 /// Every identifier the codec knows for nodes 1..=4 and the master.
@@ -89,17 +89,17 @@ fn codec_ids() -> Vec<u16> {
 fn the_dbc_has_exactly_the_codecs_frames_with_its_lengths() {
     with_dbc(|dbc| {
         let mut ids: Vec<u16> = dbc
-            .messages()
+            .messages
             .iter()
-            .map(|m| match m.id() {
-                MessageId::Standard(id) => *id,
+            .map(|m| match m.id {
+                MessageId::Standard(id) => id,
                 MessageId::Extended(_) => panic!("extended id in the DBC"),
             })
             .collect();
         ids.sort();
         assert_eq!(ids, codec_ids());
-        for m in dbc.messages() {
-            let MessageId::Standard(id) = *m.id() else {
+        for m in &dbc.messages {
+            let MessageId::Standard(id) = m.id else {
                 unreachable!()
             };
             let len = match CobId::classify(id).unwrap() {
@@ -110,17 +110,17 @@ fn the_dbc_has_exactly_the_codecs_frames_with_its_lengths() {
                 CobId::Emcy(_) | CobId::SdoRequest(_) | CobId::SdoResponse(_) => 8,
                 CobId::Heartbeat(_) => 1,
             };
-            assert_eq!(*m.size(), len as u64, "{}", m.name());
+            assert_eq!(m.size, len as u64, "{}", m.name);
             // Signals lie inside the frame and do not overlap.
             let mut used = 0u64;
-            for s in m.signals() {
-                assert!(s.start_bit + s.size <= 8 * len as u64, "{}", s.name());
+            for s in &m.signals {
+                assert!(s.start_bit + s.size <= 8 * len as u64, "{}", s.name);
                 let bits = if s.size == 64 {
                     u64::MAX
                 } else {
                     ((1u64 << s.size) - 1) << s.start_bit
                 };
-                assert_eq!(used & bits, 0, "{} overlaps", s.name());
+                assert_eq!(used & bits, 0, "{} overlaps", s.name);
                 used |= bits;
             }
         }
@@ -134,29 +134,38 @@ fn scales_and_ranges_match_the_codec_constants() {
         for i in 1..=4 {
             let s = signal(sp, &format!("Force{i}"));
             assert_eq!((s.start_bit, s.size), (16 * (i - 1), 16));
-            assert_eq!(*s.value_type(), ValueType::Signed);
+            assert_eq!(s.value_type, ValueType::Signed);
             assert_eq!((s.factor, s.offset), (pdo::FORCE_FACTOR_N, 0.0));
-            assert_eq!((s.min, s.max), (-pdo::FORCE_RANGE_N, pdo::FORCE_RANGE_N));
-            assert_eq!(s.unit(), "N");
+            assert_eq!(
+                (s.min_value(), s.max_value()),
+                (-pdo::FORCE_RANGE_N, pdo::FORCE_RANGE_N)
+            );
+            assert_eq!(s.unit, "N");
         }
         for i in 1..=4u8 {
             let m = message(dbc, CobId::Feedback(node(i)).raw());
             let p = signal(m, &format!("Position{i}"));
             assert_eq!(
-                (p.factor, p.offset, p.min),
+                (p.factor, p.offset, p.min_value()),
                 (pdo::POSITION_FACTOR_M, 0.0, 0.0)
             );
-            assert!((p.max - pdo::POSITION_RAW_MAX as f64 * pdo::POSITION_FACTOR_M).abs() < 1e-12);
+            assert!(
+                (p.max_value() - pdo::POSITION_RAW_MAX as f64 * pdo::POSITION_FACTOR_M).abs()
+                    < 1e-12
+            );
             assert_eq!(p.size, 20);
-            assert_eq!(p.unit(), "m");
+            assert_eq!(p.unit, "m");
             let f = signal(m, &format!("LoadForce{i}"));
             assert_eq!((f.factor, f.offset), (pdo::FORCE_FACTOR_N, 0.0));
-            assert_eq!((f.min, f.max), (-pdo::FORCE_RANGE_N, pdo::FORCE_RANGE_N));
+            assert_eq!(
+                (f.min_value(), f.max_value()),
+                (-pdo::FORCE_RANGE_N, pdo::FORCE_RANGE_N)
+            );
             let c = signal(m, &format!("Counter{i}"));
-            assert_eq!((c.min, c.max), (0.0, 240.0));
+            assert_eq!((c.min_value(), c.max_value()), (0.0, 240.0));
         }
         let sync = signal(message(dbc, cob_id::SYNC), "SYNC_Counter");
-        assert_eq!((sync.min, sync.max), (1.0, 240.0));
+        assert_eq!((sync.min_value(), sync.max_value()), (1.0, 240.0));
     });
 }
 
@@ -178,20 +187,20 @@ fn the_codec_rejects_exactly_the_values_outside_the_dbc_ranges() {
             let s = signal(m, name);
             // Fill the other signals with valid values.
             let base: Vec<(&str, f64)> = m
-                .signals()
+                .signals
                 .iter()
-                .filter(|o| o.name() != name)
-                .map(|o| (o.name().as_str(), o.min.max(0.0).min(o.max)))
+                .filter(|o| o.name != name)
+                .map(|o| (o.name.as_str(), o.min_value().max(0.0).min(o.max_value())))
                 .collect();
-            let raw_min = ((s.min - s.offset) / s.factor).round() as i64;
-            let raw_max = ((s.max - s.offset) / s.factor).round() as i64;
+            let raw_min = ((s.min_value() - s.offset) / s.factor).round() as i64;
+            let raw_max = ((s.max_value() - s.offset) / s.factor).round() as i64;
             for (raw, ok) in [
                 (raw_min, true),
                 (raw_max, true),
                 (raw_min - 1, false),
                 (raw_max + 1, false),
             ] {
-                let (lo, hi) = match s.value_type() {
+                let (lo, hi) = match s.value_type {
                     ValueType::Signed => (-(1i64 << (s.size - 1)), (1i64 << (s.size - 1)) - 1),
                     ValueType::Unsigned => (0, (1i64 << s.size) - 1),
                 };

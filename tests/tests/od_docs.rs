@@ -13,6 +13,7 @@
 use can_dbc::{Dbc, MultiplexIndicator, Signal, ValueType};
 use shoulder_canopen::cob_id::CobId;
 use shoulder_canopen::od::{self, OdDefault, OdEntry, OdError, Range, Scale};
+use shoulder_tests::dbc::SignalRange;
 use std::collections::HashMap;
 
 const DOCS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/can.md");
@@ -292,20 +293,24 @@ fn the_pdo_signals_have_the_scale_objects_factors_and_the_force_limits_range() {
     assert!(close(factor(&od::FORCE_LIMIT.scale), force));
     let (_, limit_max) = od::FORCE_LIMIT.limits().unwrap();
     let mut checked = 0;
-    for m in dbc.messages() {
-        for s in m.signals() {
-            let name = s.name().trim_end_matches(|c: char| c.is_ascii_digit());
+    for m in &dbc.messages {
+        for s in &m.signals {
+            let name = s.name.trim_end_matches(|c: char| c.is_ascii_digit());
             let (f, unit) = match name {
                 "Force" | "LoadForce" => {
-                    assert!(close(s.max, limit_max as f64 * force), "{}", s.name());
-                    assert!(close(s.min, -(limit_max as f64) * force), "{}", s.name());
+                    assert!(close(s.max_value(), limit_max as f64 * force), "{}", s.name);
+                    assert!(
+                        close(s.min_value(), -(limit_max as f64) * force),
+                        "{}",
+                        s.name
+                    );
                     (force, "N")
                 }
                 "Position" => (position, "m"),
                 _ => continue,
             };
-            assert!(close(s.factor, f), "{}: {} vs {f}", s.name(), s.factor);
-            assert_eq!((s.offset, s.unit().as_str()), (0.0, unit), "{}", s.name());
+            assert!(close(s.factor, f), "{}: {} vs {f}", s.name, s.factor);
+            assert_eq!((s.offset, s.unit.as_str()), (0.0, unit), "{}", s.name);
             checked += 1;
         }
     }
@@ -318,8 +323,8 @@ fn the_pdo_signals_have_the_scale_objects_factors_and_the_force_limits_range() {
 fn check_sdo_multiplexing(dbc: &Dbc) -> Result<usize, Vec<String>> {
     let mut errors = Vec::new();
     let mut checked = 0;
-    for m in dbc.messages() {
-        let can_dbc::MessageId::Standard(id) = *m.id() else {
+    for m in &dbc.messages {
+        let can_dbc::MessageId::Standard(id) = m.id else {
             continue;
         };
         let request = match CobId::classify(id) {
@@ -328,16 +333,16 @@ fn check_sdo_multiplexing(dbc: &Dbc) -> Result<usize, Vec<String>> {
             _ => continue,
         };
         let mux: Vec<&Signal> = m
-            .signals()
+            .signals
             .iter()
-            .filter(|s| *s.multiplexer_indicator() == MultiplexIndicator::Multiplexor)
+            .filter(|s| s.multiplexer_indicator == MultiplexIndicator::Multiplexor)
             .collect();
-        for s in m.signals() {
-            let MultiplexIndicator::MultiplexedSignal(v) = *s.multiplexer_indicator() else {
+        for s in &m.signals {
+            let MultiplexIndicator::MultiplexedSignal(v) = s.multiplexer_indicator else {
                 continue;
             };
             checked += 1;
-            let mut err = |what: String| errors.push(format!("{}.{}: {what}", m.name(), s.name()));
+            let mut err = |what: String| errors.push(format!("{}.{}: {what}", m.name, s.name));
             match mux.as_slice() {
                 [x] if (x.start_bit, x.size) == (8, 24) => {}
                 _ => err("the multiplexor is not bits 8..31 (index, sub-index)".into()),
@@ -369,25 +374,25 @@ fn check_sdo_multiplexing(dbc: &Dbc) -> Result<usize, Vec<String>> {
                     s.start_bit, s.size, e.name
                 ));
             }
-            let signed = *s.value_type() == ValueType::Signed;
+            let signed = s.value_type == ValueType::Signed;
             if signed != e.data_type.is_signed() {
                 err(format!("signedness, {} is {}", e.name, e.data_type.name()));
             }
             let unit = e.scale.map_or("", |u| u.unit);
-            if !close(s.factor, factor(&e.scale)) || s.offset != 0.0 || s.unit() != unit {
+            if !close(s.factor, factor(&e.scale)) || s.offset != 0.0 || s.unit != unit {
                 err(format!(
                     "factor {} {}, {} has {unit:?}",
-                    s.factor,
-                    s.unit(),
-                    e.name
+                    s.factor, s.unit, e.name
                 ));
             }
             if let Some((min, max)) = e.limits() {
                 let f = factor(&e.scale);
-                if !close(s.min, min as f64 * f) || !close(s.max, max as f64 * f) {
+                if !close(s.min_value(), min as f64 * f) || !close(s.max_value(), max as f64 * f) {
                     err(format!(
                         "range [{}|{}], {} has {min}..{max}",
-                        s.min, s.max, e.name
+                        s.min_value(),
+                        s.max_value(),
+                        e.name
                     ));
                 }
             }
