@@ -1,7 +1,7 @@
 //! One control cycle (FK + model + control law + force distribution) and
 //! one plant step. `cargo bench -p shoulder-core --bench control`.
 
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector3;
 use shoulder_core::control::{ControlLaw, Controller, ControllerParams, FkMethod};
 use shoulder_core::dynamics::{Dynamics, DynamicsParams, JointState};
@@ -9,6 +9,7 @@ use shoulder_core::kinematics;
 use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams};
 use shoulder_core::trajectory::DesiredState;
 use shoulder_core::{Geometry, LegLengths, Pose, Real};
+use std::hint::black_box;
 
 /// Two nearby poses the controller alternates between, so its state (rate
 /// estimate) stays realistic.

@@ -1,9 +1,10 @@
 //! Criterion benchmarks of the kinematics: IK, Jacobian, closed-form and
 //! least-squares FK, in f32 and f64. `cargo bench -p shoulder-core`.
 
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, Criterion};
 use shoulder_core::fk::{self, FkOptions};
 use shoulder_core::{kinematics, Geometry, LegLengths, Pose, Real};
+use std::hint::black_box;
 
 fn poses<T: Real>() -> Vec<Pose<T>> {
     // A fixed spread of poses over the workspace (no RNG dependency).

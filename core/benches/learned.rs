@@ -3,9 +3,10 @@
 //!
 //! `cargo bench -p shoulder-core --bench learned`
 
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, Criterion};
 use shoulder_core::trajectory::samples::{fk_eval_sample, FK_EVAL_POINTS};
 use shoulder_core::{kinematics, Geometry, LegLengths};
+use std::hint::black_box;
 
 #[rustfmt::skip]
 #[path = "models/mlp2_12_15.rs"]
