@@ -121,6 +121,39 @@ pub enum BusError {
     Simulation(String),
 }
 
+/// The `embedded-can` view of a transport error, for code written against
+/// the `embedded_can` traits.
+///
+/// `embedded_can::ErrorKind` (0.4) names only what a controller reports about
+/// one frame (overrun, bit, stuff, CRC, form, acknowledge) and has no bus-off
+/// or I/O kind, so:
+/// - [`BusError::Io`] with `ENOBUFS` or `EAGAIN` (the TX queue stayed full
+///   for the whole write timeout) is [`Overrun`](embedded_can::ErrorKind::Overrun),
+///   as `socketcan` reports a controller's TX or RX buffer overflow;
+/// - [`BusError::BusOff`] is [`Other`](embedded_can::ErrorKind::Other): bus-off
+///   is the controller's reaction to its error counter passing 255, not an
+///   error of its own, and the error frames that led there (reported as
+///   [`BusCondition`]s) carry the cause (`socketcan` maps its own bus-off
+///   cause to `Other` too);
+/// - everything else is `Other`.
+impl embedded_can::Error for BusError {
+    fn kind(&self) -> embedded_can::ErrorKind {
+        match self {
+            BusError::Io { source, .. }
+                if source.raw_os_error() == Some(libc::ENOBUFS)
+                    || source.kind() == std::io::ErrorKind::WouldBlock =>
+            {
+                embedded_can::ErrorKind::Overrun
+            }
+            BusError::Io { .. }
+            | BusError::BusOff { .. }
+            | BusError::Open { .. }
+            | BusError::Closed
+            | BusError::Simulation(_) => embedded_can::ErrorKind::Other,
+        }
+    }
+}
+
 /// A CAN interface: send, receive with a timeout, filter.
 ///
 /// Frames sent by one endpoint are received by every other endpoint of the
@@ -159,4 +192,45 @@ pub fn open(iface: &str) -> Result<Box<dyn Transport>, BusError> {
         });
     }
     Ok(Box::new(crate::socketcan_bus::SocketCanBus::open(iface)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use embedded_can::{Error as _, ErrorKind};
+
+    #[test]
+    fn bus_errors_have_an_embedded_can_kind() {
+        let io = |source| BusError::Io {
+            iface: "can0".into(),
+            source,
+        };
+        let os = std::io::Error::from_raw_os_error;
+        // TX queue full for the whole write timeout: a buffer overrun.
+        assert_eq!(io(os(libc::ENOBUFS)).kind(), ErrorKind::Overrun);
+        assert_eq!(io(os(libc::EAGAIN)).kind(), ErrorKind::Overrun);
+        assert_eq!(
+            io(std::io::ErrorKind::WouldBlock.into()).kind(),
+            ErrorKind::Overrun
+        );
+        // Any other I/O error, bus-off and the rest: no more specific kind.
+        assert_eq!(io(os(libc::EIO)).kind(), ErrorKind::Other);
+        assert_eq!(io(os(libc::ENETDOWN)).kind(), ErrorKind::Other);
+        let bus_off = BusError::BusOff {
+            iface: "can0".into(),
+        };
+        assert_eq!(bus_off.kind(), ErrorKind::Other);
+        let open = BusError::Open {
+            iface: "can0".into(),
+            reason: "no".into(),
+        };
+        assert_eq!(open.kind(), ErrorKind::Other);
+        assert_eq!(BusError::Closed.kind(), ErrorKind::Other);
+        assert_eq!(BusError::Simulation("x".into()).kind(), ErrorKind::Other);
+        // Usable where an `embedded_can::Error` is expected.
+        fn kind_of(e: &impl embedded_can::Error) -> ErrorKind {
+            e.kind()
+        }
+        assert_eq!(kind_of(&BusError::Closed), ErrorKind::Other);
+    }
 }
