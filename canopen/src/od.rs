@@ -6,7 +6,7 @@
 //! The drive's SDO server ([`crate::drive::DriveNode`]) takes access, size
 //! and range checks from it and keeps only the mapping of an entry to its
 //! own state; the master's bring-up ([`crate::master`]) names its entries;
-//! the addresses of [`object`] are derived from it; the DBC test
+//! the addresses of [`object`](mod@object) are derived from it; the DBC test
 //! and the table in `docs/can.md` are checked against it
 //! (`tests/tests/od_docs.rs`).
 //!
