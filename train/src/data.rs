@@ -92,9 +92,9 @@ pub fn generate(g: &Geometry<f64>, cfg: &DataConfig) -> Result<Dataset> {
     let mut all = Vec::with_capacity(cfg.samples);
     for _ in 0..cfg.samples {
         let theta = [
-            rng.random_range(-lim..=lim),
-            rng.random_range(-lim..=lim),
-            rng.random_range(-lim..=lim),
+            uniform_closed(&mut rng, -lim, lim),
+            uniform_closed(&mut rng, -lim, lim),
+            uniform_closed(&mut rng, -lim, lim),
         ];
         let mut lengths =
             kinematics::inverse_kinematics(g, &Pose::new(theta[0], theta[1], theta[2])).0;
@@ -114,9 +114,57 @@ pub fn generate(g: &Geometry<f64>, cfg: &DataConfig) -> Result<Dataset> {
     })
 }
 
+/// A uniform draw from `[low, high]` (`low < high`), defined here from the
+/// generator's raw 64-bit output so that a data set depends only on its seed
+/// and the ChaCha8 stream, not on how a `rand` release maps bits to floats
+/// (rand 0.9 changed its closed-range formula by one ulp; this is the
+/// formula of rand 0.8, which the published tables were made with): the top
+/// 52 bits give `u` in `[0, 1 - 2^-52]`, scaled by the largest `s` with
+/// `low + s (1 - 2^-52) <= high`.
+pub fn uniform_closed(rng: &mut impl rand::RngCore, low: f64, high: f64) -> f64 {
+    let max_u = 1.0 - f64::EPSILON;
+    let mut scale = (high - low) / max_u;
+    while scale * max_u + low > high {
+        scale = f64::from_bits(scale.to_bits() - 1);
+    }
+    let one_to_two = f64::from_bits((rng.next_u64() >> 12) | 0x3FF0_0000_0000_0000);
+    (one_to_two - 1.0) * scale + low
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn uniform_closed_is_uniform_and_inside_the_range() {
+        // Independent truth: the moments of U(a, b) and its bounds; the raw
+        // words are mapped by hand (the top 52 bits as a fraction).
+        let (a, b) = (-0.5235987755982988, 0.5235987755982988);
+        let mut rng = ChaCha8Rng::seed_from_u64(42);
+        let mut raw = ChaCha8Rng::seed_from_u64(42);
+        let n = 200_000;
+        let (mut sum, mut sq) = (0.0, 0.0);
+        for _ in 0..n {
+            let x = uniform_closed(&mut rng, a, b);
+            let u = (rand::RngCore::next_u64(&mut raw) >> 12) as f64 / (1u64 << 52) as f64;
+            assert!((x - (a + u * (b - a))).abs() < 1e-15, "{x} vs {u}");
+            assert!((a..=b).contains(&x));
+            sum += x;
+            sq += x * x;
+        }
+        let mean = sum / n as f64;
+        let var = sq / n as f64 - mean * mean;
+        // Standard error of the mean: sqrt(var / n) = 6.8e-4.
+        assert!(mean.abs() < 4.0 * 6.8e-4, "mean {mean}");
+        assert!(
+            (var - (b - a) * (b - a) / 12.0).abs() < 2e-3,
+            "variance {var}"
+        );
+        // Both ends are reachable: the largest word maps to `b` exactly.
+        let top = f64::from_bits(u64::MAX >> 12 | 0x3FF0_0000_0000_0000) - 1.0;
+        let s = (b - a) / (1.0 - f64::EPSILON);
+        assert!(top * s + a <= b && top * s + a > b - 1e-15);
+    }
 
     #[test]
     fn seeded_split_and_ik_consistent() {
