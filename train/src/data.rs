@@ -2,7 +2,7 @@
 //! inverse kinematics to leg lengths (seed 000 §IV.A), seeded and split.
 
 use crate::error::{Result, TrainError};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use shoulder_core::{kinematics, Geometry, Pose};
