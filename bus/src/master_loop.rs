@@ -31,7 +31,49 @@ use shoulder_canopen::supervision::{ControlFault, SafeAction, SafeStop};
 use shoulder_canopen::CanFrame;
 use shoulder_canopen::EncodeError;
 use shoulder_core::fk::FkStatus;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
+
+/// An operator's request to stop the run, set from outside the loop (a
+/// signal handler of the application, another thread) and read by the loop
+/// at every wait. The library installs no signal handler: an application's
+/// handler calls [`StopRequest::request`], which is one atomic add
+/// (lock-free, async-signal-safe).
+///
+/// The first request is the orderly stop: the setpoints are ramped to hold
+/// ([`SafeStop`], the fault reaction's path), then NMT stop, then the loop
+/// waits for the drives' Stopped heartbeats. A second request stops at
+/// once: NMT stop goes out now (skipping what is left of the ramp), and the
+/// loop no longer waits for the confirmation.
+#[derive(Debug, Default)]
+pub struct StopRequest(AtomicU32);
+
+impl StopRequest {
+    /// No request yet (`const`: a `static` for a signal handler).
+    pub const fn new() -> Self {
+        StopRequest(AtomicU32::new(0))
+    }
+    /// One more request (async-signal-safe).
+    pub fn request(&self) {
+        self.0.fetch_add(1, Ordering::SeqCst);
+    }
+    /// Requests so far.
+    pub fn count(&self) -> u32 {
+        self.0.load(Ordering::SeqCst)
+    }
+    /// At least one request: stop in order.
+    pub fn requested(&self) -> bool {
+        self.count() >= 1
+    }
+    /// Two or more: stop at once.
+    pub fn immediate(&self) -> bool {
+        self.count() >= 2
+    }
+}
+
+/// A request that never comes ([`run_loop`], [`run_loop_with_clock`]).
+static NEVER: StopRequest = StopRequest::new();
 
 /// Result with [`LoopError`].
 pub type Result<T> = std::result::Result<T, LoopError>;
@@ -95,6 +137,12 @@ pub enum ControlError {
         fk: FkStatus,
         /// Whether the FK fell back to the previous estimate.
         fallback: bool,
+    },
+    /// The controller (or the loop around it) panicked; the loop caught it.
+    #[error("the controller panicked at t = {t:.3} s")]
+    Panicked {
+        /// Time of the cycle, s.
+        t: f64,
     },
 }
 
@@ -244,6 +292,24 @@ pub struct LoopReport {
     pub malformed: u64,
     /// Cycles whose SYNC went out more than half a period late.
     pub late_syncs: u64,
+    /// Cycle slots skipped after a stall: when the loop woke up a whole
+    /// period or more after a slot's due time, it sent no SYNC for the
+    /// slots that had passed (they are not replayed back to back) and went
+    /// on with the latest one. Counted in [`LoopReport::cycles`]' place:
+    /// `cycles + skipped_cycles` is the number of slots of the run.
+    pub skipped_cycles: u64,
+    /// Stalls after which slots were skipped.
+    pub stalls: u64,
+    /// The run was ended by a [`StopRequest`] (the operator), not by its
+    /// end or a fault.
+    pub stopped_by_operator: bool,
+    /// A second request came: NMT stop went out at once.
+    pub stopped_immediately: bool,
+    /// The cycle (SYNCs sent so far) at which the operator stop began;
+    /// 0 when it came during bring-up.
+    pub operator_stop_cycle: Option<u64>,
+    /// Setpoint frames of the operator stop's ramp that were sent.
+    pub operator_ramp_frames: u32,
     /// SYNC-sent to setpoint-sent times (µs, wall time), one per completed cycle.
     pub latency_us: Vec<u32>,
     /// How late each SYNC went out after its due time (µs, wall time), one per cycle.
@@ -368,9 +434,40 @@ struct Io<'a> {
     report: LoopReport,
     last_sent: Option<[f64; 4]>,
     control_error: Option<ControlError>,
+    stop: &'a StopRequest,
+    /// The master's heartbeat period (s, 0: none).
+    heartbeat_s: f64,
 }
 
 impl Io<'_> {
+    /// One receive, for at most until `due` (s): `Ok(false)` once `due`
+    /// has passed. When the master's heartbeat falls due more than a tenth
+    /// of its period before `due` (a cycle longer than the heartbeat
+    /// period), it wakes up for it and sends it, so that the heartbeat
+    /// keeps its own period whatever the control rate; otherwise the
+    /// heartbeat goes out with the poll at the start of the cycle, as
+    /// before.
+    fn wait_toward(&mut self, due: f64) -> Result<bool> {
+        let Some(left) = self.clock.until(due) else {
+            return Ok(false);
+        };
+        let mut wait = left;
+        if let Some(hb) = self.master.next_heartbeat_us() {
+            let hb_s = hb as f64 * 1e-6;
+            if self.heartbeat_s > 0.0 && hb_s < due - self.heartbeat_s / 10.0 {
+                match self.clock.until(hb_s) {
+                    Some(l) => wait = wait.min(l),
+                    None => {
+                        self.poll()?;
+                        wait = wait.min(Duration::from_micros(1));
+                    }
+                }
+            }
+        }
+        self.pump(wait)?;
+        Ok(true)
+    }
+
     /// Records a setpoint sent (clamped as the encoder clamps it).
     fn note_sent(&mut self, sp: &[f64; 4]) {
         let lim = self.master.force_limit::<f64>();
@@ -451,6 +548,23 @@ pub fn run_loop_with_clock(
     config: &LoopConfig,
     clock: SimClock,
 ) -> Result<LoopReport> {
+    run_loop_stoppable(bus, controller, config, clock, &NEVER)
+}
+
+/// [`run_loop_with_clock`] that also ends on the operator's `stop`
+/// ([`StopRequest`]): during bring-up with NMT stop at once; during the
+/// cycles through the safe stop (ramp to hold, NMT stop, the drives'
+/// Stopped heartbeats awaited); a second request sends NMT stop at once.
+/// The report then has [`LoopReport::stopped_by_operator`]. A panic of the
+/// controller (or of the cyclic part of the loop) is caught and answered
+/// as a control fault, with the same safe stop.
+pub fn run_loop_stoppable(
+    bus: &mut dyn Transport,
+    controller: &mut dyn CycleController,
+    config: &LoopConfig,
+    clock: SimClock,
+    stop: &StopRequest,
+) -> Result<LoopReport> {
     if !(config.rate_hz.is_finite() && config.rate_hz > 0.0 && config.rate_hz <= 2000.0) {
         return Err(LoopError::config(
             "--rate",
@@ -478,12 +592,19 @@ pub fn run_loop_with_clock(
         report: LoopReport::default(),
         last_sent: None,
         control_error: None,
+        stop,
+        heartbeat_s: f64::from(config.master.heartbeat_ms) * 1e-3,
     };
     // Bring-up.
     let now = io.now_us();
     io.master.begin(now);
     let deadline = io.clock.now_s() + config.bring_up_timeout;
+    let mut operator_in_bring_up = false;
     loop {
+        if io.stop.requested() {
+            operator_in_bring_up = true;
+            break;
+        }
         io.poll()?;
         if let Phase::Fault(f) = io.master.phase() {
             return Err(LoopError::BringUp(f));
@@ -499,12 +620,38 @@ pub fn run_loop_with_clock(
         while io.pump(Duration::from_micros(500))? {}
     }
     io.report.bring_up_s = io.clock.now_s();
-    log::info!("bring-up done in {:.3} s", io.report.bring_up_s);
-
-    let result = cycles(&mut io, controller, config);
+    let result = if operator_in_bring_up {
+        log::warn!("operator stop during bring-up: NMT stop");
+        io.report.stopped_by_operator = true;
+        io.report.operator_stop_cycle = Some(0);
+        Ok(CyclesEnd::Done)
+    } else {
+        log::info!("bring-up done in {:.3} s", io.report.bring_up_s);
+        match catch_unwind(AssertUnwindSafe(|| cycles(&mut io, controller, config))) {
+            Ok(r) => r,
+            Err(_) => {
+                // A panic outside the controller's update (which is caught
+                // there): answer it as a control fault.
+                let t = io.clock.now_s();
+                io.control_error = Some(ControlError::Panicked { t });
+                let now = io.now_us();
+                io.master.report_fault(ControlFault::Other, now);
+                let cycle = io.master.stats().syncs;
+                Ok(CyclesEnd::Fault {
+                    next_slot: t,
+                    cycle,
+                })
+            }
+        }
+    };
     let mut slot_next = match &result {
         Ok(CyclesEnd::Done) => None,
         Ok(CyclesEnd::Fault { next_slot, cycle }) => Some((*next_slot, *cycle)),
+        Ok(CyclesEnd::Operator { next_slot, cycle }) => {
+            io.report.stopped_by_operator = true;
+            io.report.operator_stop_cycle = Some(*cycle);
+            Some((*next_slot, *cycle))
+        }
         Err(_) => None,
     };
     if slot_next.is_none() && io.master.fault().is_some() {
@@ -524,6 +671,12 @@ pub fn run_loop_with_clock(
     let stop_deadline = io.clock.now_s() + 2.0;
     let wait = Duration::from_micros(500);
     while !matches!(io.master.phase(), Phase::Stopped) && io.clock.now_s() < stop_deadline {
+        if io.stop.immediate() && !matches!(io.master.phase(), Phase::Operational) {
+            // A second request: NMT stop has gone out; do not wait for
+            // the confirmation.
+            io.report.stopped_immediately = true;
+            break;
+        }
         // Sending may fail (bus-off): keep listening until the deadline.
         let _ = io.poll();
         match io.pump(wait) {
@@ -542,6 +695,17 @@ pub fn run_loop_with_clock(
         Ok(CyclesEnd::Fault { .. }) => {
             io.report.stopped_early = io.report.fault.as_ref().map(|f| f.text.clone())
         }
+        Ok(CyclesEnd::Operator { .. }) => {
+            io.report.stopped_early = Some(if io.report.stopped_immediately {
+                "stopped by the operator (second request: NMT stop at once)".into()
+            } else {
+                "stopped by the operator (safe stop: ramp to hold, NMT stop)".into()
+            })
+        }
+        Ok(CyclesEnd::Done) if io.report.stopped_by_operator => {
+            io.report.stopped_early =
+                Some("stopped by the operator during bring-up (NMT stop)".into())
+        }
         Ok(CyclesEnd::Done) => {}
     }
     Ok(io.report)
@@ -554,10 +718,17 @@ enum CyclesEnd {
     /// The master is in [`Phase::Fault`]; it is now cycle `cycle`, the next
     /// cycle slot starts at `next_slot` (s, simulated).
     Fault { next_slot: f64, cycle: u64 },
+    /// The operator asked to stop ([`StopRequest`]); as for a fault.
+    Operator { next_slot: f64, cycle: u64 },
 }
 
-/// The safe stop after a fault: ramp, then NMT stop, one action per cycle
-/// slot, the first one at once. Returns whether NMT stop was issued.
+/// The safe stop after a fault or on the operator's request: ramp, then
+/// NMT stop, one action per cycle slot, the first one at once. Each later
+/// action waits for its slot, and at least one period after the previous
+/// action: after a stall (slots in the past) the ramp still takes its full
+/// duration instead of collapsing into one step. A second operator request
+/// skips the rest of the ramp (NMT stop at once). Returns whether NMT stop
+/// was issued.
 fn safe_stop(
     io: &mut Io<'_>,
     controller: &dyn CycleController,
@@ -565,9 +736,11 @@ fn safe_stop(
     mut next: f64,
     mut cycle: u64,
 ) -> bool {
-    let Some(fault) = io.master.fault() else {
+    let fault = io.master.fault();
+    let operator = fault.is_none() && io.stop.requested();
+    if fault.is_none() && !operator {
         return false;
-    };
+    }
     let detected = io.master.fault_cycle().unwrap_or(io.master.stats().syncs);
     let period = 1.0 / config.rate_hz;
     let hold = controller.hold_forces();
@@ -575,7 +748,7 @@ fn safe_stop(
     let from = last.or(hold).unwrap_or([0.0; 4]);
     let to = hold.or(last).unwrap_or([0.0; 4]);
     let mut stop = SafeStop::new(from, to);
-    let mut record = FaultRecord {
+    let mut record = fault.map(|fault| FaultRecord {
         kind: fault.kind(),
         text: match (&fault, &io.control_error) {
             (MasterFault::Control(_), Some(e)) => format!("{}: {e}", fault_text(&fault)),
@@ -585,14 +758,19 @@ fn safe_stop(
         safe_state_cycle: None,
         ramp_frames: 0,
         reaction: String::new(),
-    };
+    });
+    let mut ramp_frames = 0u32;
+    let mut safe_cycle = None;
     let mut send_failed = false;
     let mut first = true;
+    let mut last_action = io.clock.now_s();
     loop {
         if !first {
-            while let Some(left) = io.clock.until(next) {
-                if io.pump(left).is_err() {
-                    break;
+            let due = next.max(last_action + period);
+            while !(io.stop.immediate() && operator) {
+                match io.wait_toward(due) {
+                    Ok(true) => {}
+                    Ok(false) | Err(_) => break,
                 }
             }
             next += period;
@@ -600,11 +778,18 @@ fn safe_stop(
         }
         first = false;
         let _ = io.poll();
-        match stop.next_action() {
+        last_action = io.clock.now_s();
+        let action = if operator && io.stop.immediate() {
+            io.report.stopped_immediately = true;
+            SafeAction::Stop
+        } else {
+            stop.next_action()
+        };
+        match action {
             SafeAction::Setpoints(f) => match io.master.safe_setpoints::<CanFrame, f64>(&f) {
                 Ok(frame) => {
                     if io.send(&frame).is_ok() {
-                        record.ramp_frames += 1;
+                        ramp_frames += 1;
                         io.note_sent(&f);
                     } else {
                         send_failed = true;
@@ -617,13 +802,13 @@ fn safe_stop(
                 io.master.shutdown(now);
                 // The NMT stop goes out with this poll.
                 send_failed |= io.poll().is_err();
-                record.safe_state_cycle = Some(cycle);
+                safe_cycle = Some(cycle);
                 break;
             }
             SafeAction::Done => break,
         }
     }
-    record.reaction = if send_failed {
+    let reaction = if send_failed {
         "safe stop attempted, frames could not be sent (the drives hold when the master \
          heartbeat stops)"
             .into()
@@ -635,18 +820,29 @@ fn safe_stop(
             } else {
                 "last setpoints"
             },
-            record.ramp_frames
+            ramp_frames
         )
     };
     if send_failed {
-        record.safe_state_cycle = None;
+        safe_cycle = None;
     }
-    log::warn!(
-        "fault at cycle {detected}: {}; {}",
-        record.text,
-        record.reaction
-    );
-    io.report.fault = Some(record);
+    match record.as_mut() {
+        Some(record) => {
+            record.ramp_frames = ramp_frames;
+            record.safe_state_cycle = safe_cycle;
+            record.reaction = reaction;
+            log::warn!(
+                "fault at cycle {detected}: {}; {}",
+                record.text,
+                record.reaction
+            );
+        }
+        None => {
+            io.report.operator_ramp_frames = ramp_frames;
+            log::warn!("operator stop at cycle {cycle}: {reaction}");
+        }
+    }
+    io.report.fault = record;
     true
 }
 
@@ -670,20 +866,51 @@ fn cycles(
     // in real time; in lockstep they are simulated time, 0 but for waits).
     let scale = io.clock.scale();
     let us = |sim_s: f64| (sim_s.max(0.0) / scale * 1e6).min(u32::MAX as f64) as u32;
-    for k in 0..n {
+    let operator_end = |k: u64, next_slot: f64| CyclesEnd::Operator {
+        next_slot,
+        cycle: k,
+    };
+    let mut last_sync: Option<f64> = None;
+    let mut k = 0u64;
+    while k < n {
+        if io.stop.requested() {
+            return Ok(operator_end(k, start + period * k as f64));
+        }
+        // After a stall (the loop wakes up a whole period or more after
+        // the slot's due time) the slots that passed are skipped, not
+        // replayed back to back: the loop goes on with the latest one.
+        let behind = io.clock.now_s() - (start + period * k as f64);
+        if behind >= period {
+            let skip = (behind / period).floor() as u64;
+            let skip = skip.min(n - k);
+            io.report.skipped_cycles += skip;
+            io.report.stalls += 1;
+            for _ in 0..skip {
+                controller.missed_cycle();
+            }
+            k += skip;
+            if k >= n {
+                break;
+            }
+        }
         let due = start + period * k as f64;
+        // Never two SYNCs less than half a period apart (a SYNC sent late
+        // is followed by the next one half a period later at the earliest).
+        let due_sync = last_sync.map_or(due, |t| due.max(t + period / 2.0));
         // Wait for the cycle, receiving meanwhile. No busy wait: the SYNC
         // jitters by the timer slack (tens of µs), and the drives sample at
         // the SYNC they receive, so the controller sees the true time. A
         // fault found meanwhile is reacted to at once.
-        while let Some(left) = io.clock.until(due) {
-            io.pump(left)?;
+        while io.wait_toward(due_sync)? {
             if io.master.fault().is_some() {
                 // Still in cycle k (slot k - 1).
                 return Ok(CyclesEnd::Fault {
                     next_slot: due,
                     cycle: k,
                 });
+            }
+            if io.stop.requested() {
+                return Ok(operator_end(k, due));
             }
         }
         io.poll()?;
@@ -701,17 +928,20 @@ fn cycles(
             return Err(LoopError::LeftOperational);
         };
         let t_sync = io.clock.now_s();
+        last_sync = Some(t_sync);
+        k += 1;
         io.send(&sync)?;
         io.report.sync_late_us.push(us(t_sync - due));
         io.report.cycles += 1;
+        // From here on the slot is k - 1.
+        let k = k - 1;
         while !io.master.cycle_complete() {
-            let Some(left) = io.clock.until(t_sync + deadline) else {
-                break;
-            };
             if io.master.fault().is_some() {
                 break;
             }
-            io.pump(left)?;
+            if !io.wait_toward(t_sync + deadline)? {
+                break;
+            }
         }
         if io.master.fault().is_some() {
             return Ok(fault_end(k));
@@ -733,7 +963,9 @@ fn cycles(
         // Never before the start (a lockstep clock lands on the due time to
         // the ns, which may round a few 1e-18 s below it).
         let t = (t_sync - start).max(0.0);
-        let sp = match controller.update(t, &lengths, &forces) {
+        let update = catch_unwind(AssertUnwindSafe(|| controller.update(t, &lengths, &forces)));
+        let update = update.unwrap_or(Err(ControlError::Panicked { t }));
+        let sp = match update {
             Ok(sp) => sp,
             Err(e) => {
                 log::warn!("controller: {e}");

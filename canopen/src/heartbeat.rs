@@ -62,6 +62,11 @@ impl HeartbeatProducer {
         self.next_us = now_us + self.period_us;
     }
 
+    /// When the next heartbeat is due (µs), `None` if disabled.
+    pub fn next_due_us(&self) -> Option<u64> {
+        (self.period_us != 0).then_some(self.next_us)
+    }
+
     /// `true` (once per period) when a heartbeat is due at `now_us`.
     pub fn due(&mut self, now_us: u64) -> bool {
         if self.period_us == 0 || now_us < self.next_us {

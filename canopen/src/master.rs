@@ -532,6 +532,18 @@ impl Master {
         self.stats
     }
 
+    /// When the master's next heartbeat is due (µs, the clock of
+    /// [`Master::poll`]); `None` before [`Master::begin`] or with the
+    /// heartbeat disabled. A loop whose cycle is longer than the heartbeat
+    /// period polls at this time too, so that the heartbeat keeps its own
+    /// period.
+    pub fn next_heartbeat_us(&self) -> Option<u64> {
+        if self.phase == Phase::Idle {
+            return None;
+        }
+        self.producer.next_due_us()
+    }
+
     /// `true` when the drives did not all report Stopped after
     /// [`Master::shutdown`].
     pub fn stop_timed_out(&self) -> bool {

@@ -52,6 +52,7 @@ pub mod noise;
 pub mod plant;
 pub mod real;
 pub mod robust;
+pub mod sampling;
 pub mod trajectory;
 mod trig;
 

@@ -22,7 +22,7 @@ pub enum HostError {
         /// What is wrong.
         message: String,
     },
-    /// An input file that cannot be used.
+    /// An input or output file that cannot be used.
     #[error(transparent)]
     File(#[from] shoulder_params::FileError),
     /// The parameter file.
@@ -68,6 +68,15 @@ pub enum HostError {
     /// A worker thread of the command panicked.
     #[error("{0} thread panicked")]
     ThreadPanicked(&'static str),
+    /// The operator stopped the command by a signal; every output was
+    /// written. Exit code 128 + the signal ([`HostError::exit_code`]).
+    #[error("stopped by the operator ({}): {detail}", crate::signals::name(*signal))]
+    Interrupted {
+        /// The signal.
+        signal: i32,
+        /// What was done.
+        detail: String,
+    },
     /// A check the command makes failed (e.g. campaign scenarios failed, a
     /// decoded log does not check out); the message says which.
     #[error("{0}")]
@@ -75,6 +84,16 @@ pub enum HostError {
 }
 
 impl HostError {
+    /// The process exit code for this error: 128 + the signal for an
+    /// operator stop (130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP),
+    /// 1 for everything else (clap's own usage errors exit with 2).
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            HostError::Interrupted { signal, .. } => (128 + signal).clamp(1, 255) as u8,
+            _ => 1,
+        }
+    }
+
     /// Shorthand for [`HostError::Argument`].
     pub fn arg(arg: &'static str, message: impl Into<String>) -> Self {
         HostError::Argument {

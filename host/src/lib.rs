@@ -12,5 +12,6 @@
 
 pub mod cli;
 pub mod error;
+pub mod signals;
 
 pub use error::HostError;

@@ -14,6 +14,15 @@ pub enum FileError {
         /// The OS error.
         source: std::io::Error,
     },
+    /// An output path that cannot be written (checked before the command
+    /// does its work).
+    #[error("{path}: cannot write the output: {message}")]
+    Output {
+        /// The output file.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
     /// The file is larger than any valid file of its kind.
     #[error("{path}: too large for a {what} (more than {limit} bytes)")]
     TooLarge {

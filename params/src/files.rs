@@ -6,7 +6,8 @@
 
 use crate::error::FileError;
 use std::io::Read;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Largest parameter file (1 MiB; the defaults are under 2 KiB).
 pub const PARAMS_MAX_BYTES: u64 = 1 << 20;
@@ -75,9 +76,198 @@ pub fn read_text(path: &Path, what: &str, limit: u64) -> Result<String, FileErro
     utf8(bytes, &path.display().to_string(), what)
 }
 
+/// The directory an output file goes into (`.` for a bare file name).
+fn parent_dir(path: &Path) -> &Path {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    }
+}
+
+/// The temporary name [`write_atomic`] and [`OutputFile`] write to before
+/// the rename: in the same directory (so the rename is atomic), hidden,
+/// unique per process and call.
+fn temp_path(path: &Path) -> PathBuf {
+    static N: AtomicU64 = AtomicU64::new(0);
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    parent_dir(path).join(format!(
+        ".{name}.{}.{}.tmp",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ))
+}
+
+/// Checks, before a command does its work, that `path` can be written: its
+/// directory exists and is writable (a temporary file is created there and
+/// removed), and `path` is not a directory. Nothing at `path` is touched.
+pub fn check_output(path: &Path) -> Result<(), FileError> {
+    let err = |message: String| FileError::Output {
+        path: path.to_path_buf(),
+        message,
+    };
+    if path.as_os_str().is_empty() {
+        return Err(err("empty path".into()));
+    }
+    if path.is_dir() {
+        return Err(err("is a directory".into()));
+    }
+    let dir = parent_dir(path);
+    if !dir.is_dir() {
+        return Err(err(format!("directory {} does not exist", dir.display())));
+    }
+    let probe = temp_path(path);
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+    {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => Err(err(format!(
+            "directory {} is not writable ({e})",
+            dir.display()
+        ))),
+    }
+}
+
+/// [`check_output`] for every path of a command (`None`s skipped); also
+/// refuses two outputs on the same path.
+pub fn check_outputs<'a>(
+    paths: impl IntoIterator<Item = Option<&'a Path>>,
+) -> Result<(), FileError> {
+    let mut seen: Vec<&Path> = Vec::new();
+    for p in paths.into_iter().flatten() {
+        check_output(p)?;
+        if seen.contains(&p) {
+            return Err(FileError::Output {
+                path: p.to_path_buf(),
+                message: "given for two outputs".into(),
+            });
+        }
+        seen.push(p);
+    }
+    Ok(())
+}
+
+/// An output file written under a temporary name in the same directory and
+/// renamed to its path by [`OutputFile::commit`]: until then (a refused or
+/// interrupted command, an error half-way) an existing file at the path is
+/// untouched, and no half-written file appears there. Dropped without
+/// commit, the temporary file is removed.
+#[derive(Debug)]
+pub struct OutputFile {
+    path: PathBuf,
+    tmp: PathBuf,
+    file: Option<std::io::BufWriter<std::fs::File>>,
+}
+
+impl OutputFile {
+    /// Creates the temporary file for `path`.
+    pub fn create(path: &Path) -> Result<Self, FileError> {
+        let tmp = temp_path(path);
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)
+            .map_err(|source| FileError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        Ok(OutputFile {
+            path: path.to_path_buf(),
+            tmp,
+            file: Some(std::io::BufWriter::new(file)),
+        })
+    }
+
+    /// The final path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Flushes, syncs and renames the temporary file to the path.
+    pub fn commit(mut self) -> Result<(), FileError> {
+        let io = |source| FileError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        if let Some(w) = self.file.take() {
+            let f = w.into_inner().map_err(|e| io(e.into_error()))?;
+            f.sync_all().map_err(io)?;
+        }
+        std::fs::rename(&self.tmp, &self.path).map_err(io)
+    }
+}
+
+impl std::io::Write for OutputFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        match self.file.as_mut() {
+            Some(f) => f.write(buf),
+            None => Err(std::io::ErrorKind::BrokenPipe.into()),
+        }
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        match self.file.as_mut() {
+            Some(f) => f.flush(),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for OutputFile {
+    fn drop(&mut self) {
+        if self.file.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename
+/// ([`OutputFile`]): an existing file is replaced whole or not at all.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
+    use std::io::Write;
+    let mut f = OutputFile::create(path)?;
+    f.write_all(bytes).map_err(|source| FileError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    f.commit()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn outputs_are_checked_and_replaced_whole() {
+        let dir = std::env::temp_dir().join(format!("files-out-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("a.csv");
+        std::fs::write(&p, "old").unwrap();
+        check_output(&p).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "old");
+        let missing = dir.join("nope").join("a.csv");
+        let e = check_output(&missing).unwrap_err().to_string();
+        assert!(e.contains("does not exist"), "{e}");
+        assert!(check_output(&dir).is_err());
+        assert!(check_outputs([Some(p.as_path()), Some(p.as_path())]).is_err());
+        {
+            use std::io::Write;
+            let mut f = OutputFile::create(&p).unwrap();
+            f.write_all(b"half").unwrap();
+            // Dropped without commit: the old file stays, no temp file left.
+        }
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "old");
+        write_atomic(&p, b"new").unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "new");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn utf8_errors_name_line_and_offset() {

@@ -273,6 +273,34 @@ pub struct Params {
 }
 
 impl Params {
+    /// The lowest control rate (Hz) at which the sampled control loop is
+    /// stable with this file's gains (`[control] kp`, `kv`,
+    /// `velocity_filter`) and drive lag (`[plant] force_lag`), one period
+    /// of delay (docs/control.md, "Sampling-rate bound";
+    /// [`shoulder_core::sampling`]). `None` if the gains give no bound.
+    pub fn min_control_rate(&self) -> Option<f64> {
+        shoulder_core::sampling::min_stable_rate(
+            &self.control.kp,
+            &self.control.kv,
+            self.control.velocity_filter,
+            self.plant.force_lag,
+        )
+    }
+
+    /// Checks a control rate (Hz, the `--rate` of a command) against
+    /// [`Params::min_control_rate`]: `Err` with a one-line message naming
+    /// the bound for a rate below it.
+    pub fn check_control_rate(&self, rate_hz: f64) -> std::result::Result<(), String> {
+        match self.min_control_rate() {
+            Some(min) if !(rate_hz >= min) => Err(format!(
+                "{rate_hz} Hz is below {min:.1} Hz, the lowest rate at which the control loop is \
+                 stable with the parameter file's gains (kp, kv, velocity_filter, force_lag; \
+                 docs/control.md)"
+            )),
+            _ => Ok(()),
+        }
+    }
+
     /// Reads and validates a parameter file.
     pub fn load(path: &Path) -> Result<Self> {
         let text = crate::files::read_text(path, "parameter file", crate::files::PARAMS_MAX_BYTES)?;

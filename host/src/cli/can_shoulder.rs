@@ -39,13 +39,16 @@
 use super::args::{fk_parser, law_parser};
 use super::write_out;
 use crate::error::{HostError, Result};
+use crate::signals;
 use clap::Args;
 use serde_json::json;
 use shoulder_bus::candump::format_line;
-use shoulder_bus::master_loop::{run_loop, run_loop_with_clock, LoopConfig, LoopReport};
+use shoulder_bus::clock::SimClock;
+use shoulder_bus::master_loop::{run_loop_stoppable, LoopConfig, LoopReport};
 use shoulder_bus::virtual_bus::VirtualBus;
 use shoulder_bus::{Received, Transport, VIRTUAL};
 use shoulder_core::control::{ControlLaw, FkMethod};
+use shoulder_params::files::{check_outputs, write_atomic, OutputFile};
 use shoulder_params::Params;
 use shoulder_sim::model::{ShoulderModel, Tracking};
 use shoulder_sim::virtual_sim::{run_shoulder, sim_config, VirtualSim};
@@ -177,11 +180,8 @@ pub fn sim(
     }
     shoulder_bus::clock::configure(args.rt_priority)
         .map_err(|e| HostError::arg("--rt-priority", e.to_string()))?;
-    let stop = AtomicBool::new(false);
-    stop_on_signals();
-    let (r, legs) = run_shoulder(bus.as_mut(), &model, &config, &|| {
-        stop.load(Ordering::Relaxed) || INTERRUPTED.load(Ordering::Relaxed)
-    })?;
+    signals::install();
+    let (r, legs) = run_shoulder(bus.as_mut(), &model, &config, &|| signals::STOP.requested())?;
     let th = legs.theta();
     if json {
         let v = json!({
@@ -216,40 +216,17 @@ pub fn sim(
     )
 }
 
-/// Set by SIGINT / SIGTERM: `sim` then stops and prints its report.
-static INTERRUPTED: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_: libc::c_int) {
-    INTERRUPTED.store(true, Ordering::Relaxed);
-}
-
-/// Ctrl-C (or SIGTERM) ends `sim` with its report; a second one kills it
-/// (`SA_RESETHAND`).
-fn stop_on_signals() {
-    for sig in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: a zeroed sigaction is valid; the handler only stores to
-        // an atomic, which is async-signal-safe.
-        unsafe {
-            let mut sa: libc::sigaction = std::mem::zeroed();
-            sa.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-            sa.sa_flags = libc::SA_RESETHAND;
-            libc::sigemptyset(&mut sa.sa_mask);
-            libc::sigaction(sig, &sa, std::ptr::null_mut());
-        }
-    }
-}
-
 fn recorder(
     mut ep: Box<dyn Transport>,
     path: PathBuf,
     stop: Arc<AtomicBool>,
-) -> std::thread::JoinHandle<Result<u64>> {
+) -> std::thread::JoinHandle<Result<(u64, OutputFile)>> {
     std::thread::spawn(move || {
         let io = |source| HostError::Io {
             path: path.clone(),
             source,
         };
-        let mut w = std::io::BufWriter::new(std::fs::File::create(&path).map_err(io)?);
+        let mut w = OutputFile::create(&path)?;
         let iface = ep.name().to_string();
         let mut n = 0u64;
         loop {
@@ -264,7 +241,7 @@ fn recorder(
             }
         }
         w.flush().map_err(io)?;
-        Ok(n)
+        Ok((n, w))
     })
 }
 
@@ -279,6 +256,9 @@ pub fn run(
     if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 2000.0) {
         return Err(HostError::arg("--rate", "must be a number in (0, 2000] Hz"));
     }
+    params
+        .check_control_rate(args.rate)
+        .map_err(|m| HostError::arg("--rate", m))?;
     if !(args.settle.is_finite() && (0.0..=60.0).contains(&args.settle)) {
         return Err(HostError::arg("--settle", "must be 0..=60 s"));
     }
@@ -298,6 +278,12 @@ pub fn run(
         time_scale,
         ..LoopConfig::at_rate(args.rate).with_force_limit(model.plant.force_limit)
     };
+    // Every output path is checked before the bus is touched.
+    check_outputs([args.csv.as_deref(), args.capture.as_deref()])?;
+    // The operator stop: SIGINT, SIGTERM, SIGHUP end the run through the
+    // safe stop, with every output written.
+    signals::install();
+    let stop = &signals::STOP;
 
     shoulder_bus::clock::configure(args.rt_priority)
         .map_err(|e| HostError::arg("--rt-priority", e.to_string()))?;
@@ -310,7 +296,7 @@ pub fn run(
             .map(|p| recorder(Box::new(bus.endpoint()), p, stop_rec.clone()));
         let mut lb = shoulder_sim::lockstep::shoulder(&bus, params)?;
         let clock = lb.clock();
-        let report = run_loop_with_clock(&mut lb, &mut tracking, &config, clock);
+        let report = run_loop_stoppable(&mut lb, &mut tracking, &config, clock, stop);
         (report, None, rec)
     } else if iface == VIRTUAL {
         let bus = VirtualBus::new();
@@ -320,7 +306,9 @@ pub fn run(
             .map(|p| recorder(Box::new(bus.endpoint()), p, stop_rec.clone()));
         let sim = VirtualSim::start_scaled(&bus, params, args.rt_priority, time_scale)?;
         let mut ep = bus.endpoint();
-        let report = run_loop(&mut ep, &mut tracking, &config);
+        let report = SimClock::start(time_scale)
+            .map_err(|e| shoulder_bus::master_loop::LoopError::config("--time-scale", e))
+            .and_then(|c| run_loop_stoppable(&mut ep, &mut tracking, &config, c, stop));
         (report, Some(sim), rec)
     } else {
         let mut bus = shoulder_bus::open(iface)?;
@@ -332,7 +320,10 @@ pub fn run(
             )),
             None => None,
         };
-        (run_loop(bus.as_mut(), &mut tracking, &config), None, rec)
+        let report = SimClock::start(time_scale)
+            .map_err(|e| shoulder_bus::master_loop::LoopError::config("--time-scale", e))
+            .and_then(|c| run_loop_stoppable(bus.as_mut(), &mut tracking, &config, c, stop));
+        (report, None, rec)
     };
     let sim_result = sim_thread.map(VirtualSim::stop);
     // Let the recorder see the last frames.
@@ -343,7 +334,16 @@ pub fn run(
         Some(Err(_)) => return Err(HostError::ThreadPanicked("capture")),
         None => None,
     };
+    // A run that did not get through bring-up leaves an existing capture
+    // file as it was (the temporary file is dropped).
     let report = report?;
+    let captured = match captured {
+        Some((n, file)) => {
+            file.commit()?;
+            Some(n)
+        }
+        None => None,
+    };
     if let Some(r) = sim_result {
         r?;
     }
@@ -351,6 +351,21 @@ pub fn run(
         write_csv(path, &tracking)?;
     }
     summary(args, &report, &tracking, captured, json, out)?;
+    if report.stopped_by_operator {
+        let signal = signals::received().unwrap_or(libc::SIGINT);
+        return Err(HostError::Interrupted {
+            signal,
+            detail: format!(
+                "{}; {}",
+                report.stopped_early.as_deref().unwrap_or("stopped"),
+                if report.stop_timed_out {
+                    "the stop was NOT confirmed by every drive"
+                } else {
+                    "all drives stopped (holding)"
+                }
+            ),
+        });
+    }
     // The summary (and CSV) are written either way; a run that ended in a
     // safe stop on a fault is a failure for the shell (exit code 1).
     match &report.stopped_early {
@@ -369,10 +384,7 @@ fn write_csv(path: &PathBuf, t: &Tracking) -> Result<()> {
             d[0], d[1], d[2], e[0], e[1], e[2], f[0], f[1], f[2], f[3]
         );
     }
-    std::fs::write(path, s).map_err(|source| HostError::Io {
-        path: path.clone(),
-        source,
-    })
+    Ok(write_atomic(path, s.as_bytes())?)
 }
 
 fn summary(
@@ -399,6 +411,10 @@ fn summary(
             "bus_errors": r.bus_errors.iter().map(|c| c.to_string()).collect::<Vec<_>>(),
             "captured_frames": captured, "rt_priority": args.rt_priority,
             "time_scale": args.time_scale, "lockstep": args.lockstep,
+            "skipped_cycles": r.skipped_cycles, "stalls": r.stalls,
+            "stopped_by_operator": r.stopped_by_operator,
+            "stopped_immediately": r.stopped_immediately,
+            "signal": signals::received().filter(|_| r.stopped_by_operator).map(signals::name),
         });
         return write_out(out, &(v.to_string() + "\n"));
     }
@@ -426,6 +442,12 @@ fn summary(
         r.max_force,
         r.saturated
     );
+    if r.skipped_cycles > 0 {
+        s += &format!(
+            "skipped {} cycle slots after {} stalls\n",
+            r.skipped_cycles, r.stalls
+        );
+    }
     match &r.stopped_early {
         Some(why) => s += &format!("stopped early: {why}\n"),
         None => s += "completed\n",
