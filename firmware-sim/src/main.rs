@@ -202,6 +202,9 @@ fn common(params: &Params, args: &CommonArgs) -> Result<Common, SimError> {
         if !(rate.is_finite() && rate > 0.0 && rate <= 100_000.0) {
             return Err(SimError::Config("--rate must be in (0, 100000] Hz".into()));
         }
+        params
+            .check_control_rate(rate)
+            .map_err(|m| SimError::Config(format!("--rate: {m}")))?;
         controller.period = 1.0 / rate;
     }
     controller.fk = args.fk;

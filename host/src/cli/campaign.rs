@@ -67,7 +67,10 @@ pub fn run(params: &Params, args: &CampaignArgs, json: bool, out: &mut dyn Write
         return Err(HostError::arg("--duration", "must be 0.1..=60 s"));
     }
     let total = (args.duration * args.rate) as u64;
-    if args.inject_at < 10 || args.inject_at + 10 > total {
+    params
+        .check_control_rate(args.rate)
+        .map_err(|m| HostError::arg("--rate", m))?;
+    if args.inject_at < 10 || args.inject_at.saturating_add(10) > total {
         return Err(HostError::arg(
             "--inject-at",
             "must leave 10 cycles before and after it within --duration",

@@ -219,8 +219,11 @@ pub fn replay(bus: &mut dyn Transport, args: &ReplayArgs, out: &mut dyn Write) -
 /// Checks the `replay` arguments and reads the whole log: done before any
 /// interface is opened, so that a bad log sends nothing.
 pub fn load_replay(args: &ReplayArgs) -> Result<Vec<shoulder_bus::candump::LogEntry>> {
-    if !(args.speed.is_finite() && args.speed >= 0.0) {
-        return Err(HostError::arg("--speed", "must be a non-negative number"));
+    if !(args.speed == 0.0 || (1e-3..=1e6).contains(&args.speed)) {
+        return Err(HostError::arg(
+            "--speed",
+            "must be 0 (as fast as possible) or a number in [0.001, 1e6]",
+        ));
     }
     Ok(shoulder_bus::candump::read_log(&args.file)?)
 }
