@@ -126,12 +126,14 @@ fn bring_up_track_and_stop_over_the_virtual_bus() {
     let sim = sim.join().unwrap();
     assert_eq!(report.stopped_early, None);
     assert!(!report.stop_timed_out);
-    assert_eq!(report.cycles, 1000);
+    // A stall of the loaded machine skips slots (issue 14) instead of
+    // replaying them: every one of the 1000 slots is a SYNC or a skip.
+    assert_eq!(report.cycles + report.skipped_cycles, 1000);
     // Real time in a debug build on a shared 2-core machine misses cycles
     // (the release figures are in docs/can.md); the protocol must not lose
     // or garble frames.
     assert!(
-        report.missed_cycles <= 150,
+        report.missed_cycles + report.skipped_cycles <= 150,
         "missed {}",
         report.missed_cycles
     );
@@ -157,7 +159,7 @@ fn bring_up_track_and_stop_over_the_virtual_bus() {
     }
     assert_eq!(stats.malformed, 0);
     assert_eq!(stats.sync_gaps, 0);
-    assert_eq!(stats.syncs, 1000);
+    assert_eq!(stats.syncs, report.cycles);
     assert!(stats.stale_feedback <= report.missed_cycles * 4);
 }
 
