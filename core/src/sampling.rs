@@ -105,11 +105,13 @@ impl SampledLoop {
     /// 1 MHz or still stable at 0.01 Hz (no edge found).
     pub fn min_stable_rate(&self) -> Option<f64> {
         let ok = |x: f64| x.is_finite() && x >= 0.0;
-        if !(ok(self.kp) && ok(self.kv) && self.kp > 0.0)
-            || !ok(self.velocity_filter)
-            || !ok(self.drive_lag)
-            || self.delay > 1
-        {
+        let valid = ok(self.kp)
+            && ok(self.kv)
+            && self.kp > 0.0
+            && ok(self.velocity_filter)
+            && ok(self.drive_lag)
+            && self.delay <= 1;
+        if !valid {
             return None;
         }
         let mut lo = 1e-6;

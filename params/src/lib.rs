@@ -10,6 +10,8 @@
 //! fall back to a default). Sections are added by the modules that own them.
 
 #![deny(missing_docs)]
+// `!(x > y)` is deliberate: it is true for NaN, which is the point.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod error;
 pub mod files;

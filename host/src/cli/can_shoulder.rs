@@ -376,7 +376,7 @@ pub fn run(
     }
 }
 
-fn write_csv(path: &PathBuf, t: &Tracking) -> Result<()> {
+fn write_csv(path: &std::path::Path, t: &Tracking) -> Result<()> {
     let mut s = String::from("t,tx_d,ty_d,tz_d,tx,ty,tz,f1,f2,f3,f4\n");
     for (time, d, e, f) in &t.log {
         s += &format!(
