@@ -52,6 +52,9 @@ pub enum SimError {
     /// The parameter file.
     #[error(transparent)]
     Params(#[from] shoulder_params::ParamsError),
+    /// An input or output file.
+    #[error(transparent)]
+    File(#[from] shoulder_params::FileError),
     /// The simulated shoulder on the bus.
     #[error(transparent)]
     Shoulder(#[from] shoulder_sim::SimError),
@@ -670,8 +673,5 @@ pub fn write_csv(path: &std::path::Path, samples: &[Sample]) -> Result<(), SimEr
             x.compute_us, x.saturated as u8, x.fk_fallback as u8
         );
     }
-    std::fs::write(path, s).map_err(|source| SimError::Io {
-        path: path.display().to_string(),
-        source,
-    })
+    Ok(shoulder_params::files::write_atomic(path, s.as_bytes())?)
 }

@@ -263,7 +263,7 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
         firmware_sim::write_csv(&csv, &samples)?;
         let json = args_out.join(format!("summary_{name}.json"));
         let text = serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n";
-        std::fs::write(&json, text).map_err(|e| io_err(&json, e))?;
+        shoulder_params::files::write_atomic(&json, text.as_bytes())?;
         runs.push((summary, samples));
     }
     if !args.common.no_plots {
@@ -407,7 +407,7 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
     let text = serde_json::to_string_pretty(&serde_json::json!({"summary": s, "bus": bus}))
         .unwrap_or_default()
         + "\n";
-    std::fs::write(&json, text).map_err(|e| io_err(&json, e))?;
+    shoulder_params::files::write_atomic(&json, text.as_bytes())?;
     if !args.common.no_plots {
         let title = format!("{} over CAN ({}), FK estimate", law.title(), args.iface);
         firmware_sim::plots::write(out, "closed_loop_can", &[(title, run.samples.as_slice())])?;

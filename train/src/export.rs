@@ -73,8 +73,50 @@ pub fn rust_source_of_file(
     scalar: Scalar,
 ) -> crate::error::Result<String> {
     let model = super::file::from_bytes(bytes, file_name)?;
+    if scalar == Scalar::F32 {
+        if let Some((path, v)) = beyond_f32(&model) {
+            return Err(crate::TrainError::InvalidModel(format!(
+                "{file_name}: {path} = {v:e} does not fit f32 (largest {:e}); export with \
+                 --scalar f64",
+                f32::MAX
+            )));
+        }
+    }
     let origin = format!("`{file_name}` (crc32 {:08x})", super::file::crc32(bytes));
     Ok(rust_source(&model, scalar, &origin))
+}
+
+/// The first number of the model (as its file spells the path, e.g.
+/// `network.Mlp.layers[0].weights[3][1]`) that rounds to an infinite `f32`.
+pub fn beyond_f32(model: &Model) -> Option<(String, f64)> {
+    fn walk(v: &serde_json::Value, path: &mut String) -> Option<(String, f64)> {
+        match v {
+            serde_json::Value::Number(n) => {
+                let x = n.as_f64()?;
+                (x.is_finite() && !(x as f32).is_finite()).then(|| (path.clone(), x))
+            }
+            serde_json::Value::Array(a) => a.iter().enumerate().find_map(|(i, e)| {
+                let len = path.len();
+                path.push_str(&format!("[{i}]"));
+                let r = walk(e, path);
+                path.truncate(len);
+                r
+            }),
+            serde_json::Value::Object(o) => o.iter().find_map(|(k, e)| {
+                let len = path.len();
+                if !path.is_empty() {
+                    path.push('.');
+                }
+                path.push_str(k);
+                let r = walk(e, path);
+                path.truncate(len);
+                r
+            }),
+            _ => None,
+        }
+    }
+    let v = serde_json::to_value(model).ok()?;
+    walk(&v, &mut String::new())
 }
 
 /// The Rust source of `model`; `origin` (e.g. the model file name and its
@@ -266,4 +308,68 @@ fn transpose(m: &[Vec<f64>]) -> Vec<Vec<f64>> {
     (0..width)
         .map(|i| m.iter().map(|r| r[i]).collect())
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ActivationKind;
+
+    fn tiny(weight: f64) -> Model {
+        let zero = |r: usize, c: usize| vec![vec![0.0; c]; r];
+        let mut first = zero(2, 4);
+        first[1][3] = weight;
+        Model {
+            input: ScalingData {
+                center: vec![0.0; 4],
+                half_range: vec![1.0; 4],
+            },
+            output: ScalingData {
+                center: vec![0.0; 3],
+                half_range: vec![1.0; 3],
+            },
+            domain_margin: 0.0,
+            output_limit: 1.0,
+            network: Network::Mlp {
+                activation: ActivationKind::Tanh,
+                layers: vec![
+                    LayerData {
+                        weights: first,
+                        bias: vec![0.0; 2],
+                    },
+                    LayerData {
+                        weights: zero(3, 2),
+                        bias: vec![0.0; 3],
+                    },
+                ],
+            },
+            geometry: Default::default(),
+            training: Default::default(),
+        }
+    }
+
+    /// A literal that is not a number (`inf`, `NaN`) anywhere in the source.
+    fn non_number(src: &str) -> bool {
+        src.split(|c: char| !c.is_alphanumeric())
+            .any(|t| t == "inf" || t == "NaN")
+    }
+
+    #[test]
+    fn a_weight_beyond_f32_is_refused_and_named() {
+        // 3.5e38 > f32::MAX = 3.4028235e38: it would be written as `inf`.
+        let bytes = crate::file::to_bytes(&tiny(3.5e38)).expect("a valid f64 model");
+        let e = rust_source_of_file(&bytes, "big.fkm", Scalar::F32)
+            .expect_err("refused")
+            .to_string();
+        assert!(e.contains("weights[1][3]"), "{e}");
+        assert!(e.contains("3.5e38"), "{e}");
+        // f64 holds it; f32 holds the largest f32 itself.
+        let src = rust_source_of_file(&bytes, "big.fkm", Scalar::F64).expect("fits f64");
+        assert!(!non_number(&src));
+        let ok = crate::file::to_bytes(&tiny(f32::MAX as f64)).expect("valid");
+        let src = rust_source_of_file(&ok, "max.fkm", Scalar::F32).expect("fits f32");
+        assert!(!non_number(&src) && src.contains("3.4028235e38"), "{src}");
+        // The check sees what the old exporter wrote for the big weight.
+        assert!(non_number(&rust_source(&tiny(3.5e38), Scalar::F32, "x")));
+    }
 }

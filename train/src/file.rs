@@ -116,10 +116,7 @@ pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<Model> {
 /// Writes a model file.
 pub fn save(model: &Model, path: &Path) -> Result<()> {
     let bytes = to_bytes(model)?;
-    std::fs::write(path, bytes).map_err(|source| TrainError::Write {
-        path: path.to_path_buf(),
-        source,
-    })
+    Ok(shoulder_params::files::write_atomic(path, &bytes)?)
 }
 
 /// Reads a model file.

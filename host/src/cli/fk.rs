@@ -666,10 +666,7 @@ pub fn run(
                 .unwrap_or_default();
             let m = file::from_bytes(&bytes, &model.display().to_string())?;
             let src = export::rust_source_of_file(&bytes, &name, (*scalar).into())?;
-            std::fs::write(rust, src).map_err(|source| HostError::Io {
-                path: rust.clone(),
-                source,
-            })?;
+            shoulder_params::files::write_atomic(rust, src.as_bytes())?;
             if json {
                 json!({"model": m.describe(), "rust": rust.display().to_string()}).to_string()
                     + "\n"
