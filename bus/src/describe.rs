@@ -57,6 +57,7 @@ pub fn describe(frame: &CanFrame) -> String {
                     Some(t) => format!("NMT {c} node {}", t.get()),
                 }
             }
+            Message::Sync(s) if !s.has_counter() => "SYNC (no counter)".to_string(),
             Message::Sync(s) => format!("SYNC counter {}", s.counter),
             Message::Emcy(e) => emcy_text(&e),
             Message::Feedback(f) => format!(
@@ -92,6 +93,23 @@ pub fn describe(frame: &CanFrame) -> String {
                     a.index,
                     a.sub
                 ),
+                SdoRequest::DownloadInit(a, size) => format!(
+                    "SDO node {} segmented write 0x{:04X}:{:02X}{}",
+                    n.get(),
+                    a.index,
+                    a.sub,
+                    size.map_or(String::new(), |s| format!(" ({s} bytes)"))
+                ),
+                SdoRequest::DownloadSegment { toggle, last, data } => format!(
+                    "SDO node {} write segment t={} {} bytes{}",
+                    n.get(),
+                    toggle as u8,
+                    data.len(),
+                    if last { " (last)" } else { "" }
+                ),
+                SdoRequest::UploadSegment { toggle } => {
+                    format!("SDO node {} read segment t={}", n.get(), toggle as u8)
+                }
             },
             Message::SdoResponse(n, r) => match r {
                 SdoResponse::Upload(a, d) => format!(
@@ -115,6 +133,23 @@ pub fn describe(frame: &CanFrame) -> String {
                     a.sub,
                     abort::describe(c)
                 ),
+                SdoResponse::UploadInit(a, size) => format!(
+                    "SDO node {} 0x{:04X}:{:02X} segmented{}",
+                    n.get(),
+                    a.index,
+                    a.sub,
+                    size.map_or(String::new(), |s| format!(" ({s} bytes)"))
+                ),
+                SdoResponse::UploadSegment { toggle, last, data } => format!(
+                    "SDO node {} segment t={} {} bytes{}",
+                    n.get(),
+                    toggle as u8,
+                    data.len(),
+                    if last { " (last)" } else { "" }
+                ),
+                SdoResponse::DownloadSegment { toggle } => {
+                    format!("SDO node {} segment t={} written", n.get(), toggle as u8)
+                }
             },
             Message::Heartbeat(h) => format!("heartbeat node {} {}", h.node.get(), h.state.name()),
         },
@@ -143,9 +178,11 @@ mod tests {
             describe(&f("123#00")),
             "123#00  malformed: unknown identifier 0x123"
         );
+        // CiA 301's default SYNC has no data; only 2..8 bytes are wrong.
+        assert_eq!(describe(&f("080#")), "SYNC (no counter)");
         assert_eq!(
-            describe(&f("080#")),
-            "080#  malformed: frame 0x080 has 0 bytes, expected 1"
+            describe(&f("080#0102")),
+            "080#0102  malformed: frame 0x080 has 2 bytes, expected 1"
         );
     }
 }

@@ -57,7 +57,9 @@ impl TrafficStats {
                 match m {
                     Message::Sync(s) => {
                         self.syncs += 1;
-                        if let Some(prev) = self.last_sync {
+                        // A SYNC without counter (CiA 301's default form)
+                        // has no sequence to check.
+                        if let (Some(prev), true) = (self.last_sync, s.has_counter()) {
                             if self.counter.successor(prev) != s.counter {
                                 self.sync_gaps += 1;
                             }

@@ -21,23 +21,40 @@
 //! SYNC came for [`DriveNode::sync_timeout_us`], so a master that falls
 //! silent (bus-off, crash) does not leave the last force applied until the
 //! heartbeat consumer notices (150 ms). A lost master
-//! heartbeat sends EMCY `0x8130` and puts the drive into Pre-operational
-//! (the CiA 301 default of object `0x1029`).
+//! heartbeat sends EMCY `0x8130` and reacts as object `0x1029:01` says
+//! (default 0, CiA 301's: Pre-operational if Operational; 1 no change,
+//! 2 Stopped); so does a bus-off recovery ([`DriveNode::on_bus_off_recovered`],
+//! EMCY `0x8140`).
+//!
+//! SYNC: on the COB-ID of `0x1005` (default `0x080`), without data (the
+//! CiA 301 default) or with the 1-byte counter, whatever `0x1019` says; the
+//! feedback echoes the counter, 0 for a SYNC without counter.
+//!
+//! EMCY: every error EMCY (not the error reset `0x0000`) is recorded in the
+//! error history `0x1003` (8 entries, newest first). In Stopped no EMCY is
+//! sent (CiA 301 allows only NMT and heartbeat there): the error is still
+//! recorded in `0x1001` and `0x1003`, its EMCY is dropped, not sent later.
+//!
+//! SDO: [`crate::sdo_server::SdoServer`] over the dictionary ([`od`]):
+//! expedited (with and without size) and segmented transfers; none in
+//! Stopped (a transfer in progress is dropped on entering Stopped and on a
+//! reset).
 
 use super::cob_id::CobId;
 use super::emcy::{code, register, Emcy};
 use super::heartbeat::{Heartbeat, HeartbeatConsumer, HeartbeatProducer, Liveness};
 use super::nmt::{Nmt, NmtCommand, NmtState};
 use super::od::object;
-use super::od::{self, Access, OdEntry, OdError};
+use super::od::{self, Access, DataType, OdDefault, OdEntry, OdError, ERROR_HISTORY_LEN};
 use super::pdo::{self, status, Feedback, RawSetpoints};
-use super::sdo::{abort, ObjectAddress, SdoData, SdoRequest, SdoResponse};
+use super::sdo::{abort, ObjectAddress, SdoRequest};
+use super::sdo_server::{ObjectStore, SdoServer};
 use super::sync::Sync;
 use super::{standard_id, DecodeError, NodeId};
 use shoulder_core::Real;
 
-/// Frames a call hands back to send (at most four).
-pub type Outbox<F> = heapless::Vec<F, 4>;
+/// Frames a call hands back to send (at most eight).
+pub type Outbox<F> = heapless::Vec<F, 8>;
 
 /// The identity object `0x1018`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -74,6 +91,9 @@ const MASTER: NodeId = match NodeId::new(CONSUMER.0) {
     None => panic!("0x1016:01 watches no node"),
 };
 const FORCE_LIMIT_RAW: u16 = od::FORCE_LIMIT.const_default() as u16;
+const SYNC_COB_ID: u16 = od::SYNC_COB_ID.const_default() as u16;
+const SYNC_OVERFLOW: u8 = od::SYNC_OVERFLOW.const_default() as u8;
+const COMMUNICATION_ERROR: u8 = od::COMMUNICATION_ERROR.const_default() as u8;
 
 /// Configuration of one drive (its power-on values).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -206,6 +226,12 @@ pub struct DriveNode {
     cycle_period_us: u32,
     last_sync_us: Option<u64>,
     sync_losses: u32,
+    sdo: SdoServer<{ od::MAX_STRING_LEN }>,
+    history: [u32; ERROR_HISTORY_LEN],
+    history_len: u8,
+    sync_cob_id: u16,
+    sync_overflow: u8,
+    communication_error: u8,
 }
 
 fn push<F>(out: &mut Outbox<F>, frame: Option<F>) {
@@ -234,7 +260,23 @@ impl DriveNode {
             cycle_period_us: 0,
             last_sync_us: None,
             sync_losses: 0,
+            sdo: SdoServer::default(),
+            history: [0; ERROR_HISTORY_LEN],
+            history_len: 0,
+            sync_cob_id: SYNC_COB_ID,
+            sync_overflow: SYNC_OVERFLOW,
+            communication_error: COMMUNICATION_ERROR,
         }
+    }
+
+    /// The error history (`0x1003:01..`), newest first.
+    pub fn error_history(&self) -> &[u32] {
+        &self.history[..self.history_len as usize]
+    }
+
+    /// The reaction to a communication error (`0x1029:01`).
+    pub fn communication_error_behaviour(&self) -> u8 {
+        self.communication_error
     }
 
     /// How long without a SYNC drops the setpoint (µs): the SYNCs of the
@@ -321,7 +363,17 @@ impl DriveNode {
         .ok()
     }
 
-    fn emcy<F: embedded_can::Frame>(&self, code: u16) -> Option<F> {
+    /// The EMCY frame of `code` (none in Stopped); an error (not the
+    /// reset) goes into the error history first, in Stopped too.
+    fn emcy<F: embedded_can::Frame>(&mut self, code: u16) -> Option<F> {
+        if code != code::NO_ERROR {
+            self.history.copy_within(0..ERROR_HISTORY_LEN - 1, 1);
+            self.history[0] = u32::from(code) | (u32::from(self.error_register) << 16);
+            self.history_len = (self.history_len + 1).min(ERROR_HISTORY_LEN as u8);
+        }
+        if self.state == DriveState::Stopped {
+            return None;
+        }
         Emcy {
             node: self.config.node,
             code,
@@ -336,6 +388,9 @@ impl DriveNode {
         if state != DriveState::Operational {
             self.setpoint_raw = None;
             self.limited = false;
+        }
+        if state == DriveState::Stopped {
+            self.sdo.reset();
         }
         self.syncs_without_setpoint = 0;
         self.state = state;
@@ -352,11 +407,12 @@ impl DriveNode {
         }
         if self.consumer.check(now_us) {
             self.error_register |= register::GENERIC | register::COMMUNICATION;
-            push(&mut out, self.emcy(code::HEARTBEAT));
-            if self.state == DriveState::Operational {
-                self.enter(DriveState::PreOperational);
-                push(&mut out, self.heartbeat());
-            }
+            let f = self.emcy(code::HEARTBEAT);
+            push(&mut out, f);
+            self.communication_error_reaction(&mut out);
+        }
+        if let Some(resp) = self.sdo.poll(now_us) {
+            push(&mut out, resp.encode(self.config.node).ok());
         }
         if let (Some(timeout), Some(last), Some(_)) =
             (self.sync_timeout_us(), self.last_sync_us, self.setpoint_raw)
@@ -369,11 +425,42 @@ impl DriveNode {
         }
         if let Some((c, reg)) = self.emcy_pending.take() {
             self.error_register |= reg;
-            push(&mut out, self.emcy(c));
+            let f = self.emcy(c);
+            push(&mut out, f);
         }
         if self.producer.due(now_us) {
             push(&mut out, self.heartbeat());
         }
+        out
+    }
+
+    /// The state change `0x1029:01` asks for on a communication error.
+    fn communication_error_reaction<F: embedded_can::Frame>(&mut self, out: &mut Outbox<F>) {
+        let target = match (self.communication_error, self.state) {
+            (_, DriveState::Initialising) => None,
+            (0, DriveState::Operational) => Some(DriveState::PreOperational),
+            (2, s) if s != DriveState::Stopped => Some(DriveState::Stopped),
+            _ => None,
+        };
+        if let Some(s) = target {
+            self.enter(s);
+            push(out, self.heartbeat());
+        }
+    }
+
+    /// The CAN controller recovered from bus-off (the application tells):
+    /// error register generic and communication bits, EMCY `0x8140` (not in
+    /// Stopped), and the reaction of `0x1029:01`. The bits stay until a
+    /// reset.
+    pub fn on_bus_off_recovered<F: embedded_can::Frame>(&mut self, _now_us: u64) -> Outbox<F> {
+        let mut out = Outbox::new();
+        if self.state == DriveState::Initialising {
+            return out;
+        }
+        self.error_register |= register::GENERIC | register::COMMUNICATION;
+        let f = self.emcy(code::BUS_OFF_RECOVERED);
+        push(&mut out, f);
+        self.communication_error_reaction(&mut out);
         out
     }
 
@@ -392,6 +479,14 @@ impl DriveNode {
         let Ok(id) = standard_id(frame) else {
             return r;
         };
+        if id == self.sync_cob_id {
+            if self.state == DriveState::Operational {
+                let result = Sync::decode(frame)
+                    .map(|s| self.on_sync(s.counter, now_us, sample, &mut r.frames));
+                r.error = result.err();
+            }
+            return r;
+        }
         let Ok(cob) = CobId::classify(id) else {
             return r;
         };
@@ -400,9 +495,6 @@ impl DriveNode {
             CobId::Nmt => Nmt::decode(frame).map(|nmt| self.on_nmt(nmt, now_us, &mut r.frames)),
             CobId::Heartbeat(n) if n == self.config.master => Heartbeat::decode(n, frame)
                 .map(|hb| self.on_master_heartbeat(&hb, now_us, &mut r.frames)),
-            CobId::Sync if self.state == DriveState::Operational => {
-                Sync::decode(frame).map(|s| self.on_sync(s.counter, now_us, sample, &mut r.frames))
-            }
             CobId::Setpoints if self.state == DriveState::Operational => {
                 match RawSetpoints::decode(frame) {
                     Ok(sp) => {
@@ -418,28 +510,17 @@ impl DriveNode {
                 }
             }
             CobId::SdoRequest(n) if n == me && self.state != DriveState::Stopped => {
-                match SdoRequest::decode(frame) {
-                    Ok(req) => {
-                        if let Some(resp) = self.on_sdo(req, now_us) {
-                            push(&mut r.frames, resp.encode(me).ok());
-                        }
-                        Ok(())
-                    }
-                    Err(e) => {
-                        // Tell the client at once instead of letting it time out.
-                        let d = frame.data();
-                        let addr = if d.len() >= 4 {
-                            ObjectAddress::new(u16::from_le_bytes([d[1], d[2]]), d[3])
-                        } else {
-                            ObjectAddress::new(0, 0)
-                        };
-                        push(
-                            &mut r.frames,
-                            SdoResponse::Abort(addr, abort::BAD_COMMAND).encode(me).ok(),
-                        );
-                        Err(e)
-                    }
+                let mut server = core::mem::take(&mut self.sdo);
+                let (resp, result) = match SdoRequest::decode(frame) {
+                    Ok(req) => (server.on_request(req, self, now_us), Ok(())),
+                    // Tell the client at once instead of letting it time out.
+                    Err(e) => (Some(server.on_malformed(frame.data())), Err(e)),
+                };
+                self.sdo = server;
+                if let Some(resp) = resp {
+                    push(&mut r.frames, resp.encode(me).ok());
                 }
+                result
             }
             _ => Ok(()),
         };
@@ -471,6 +552,12 @@ impl DriveNode {
                 // The communication area (0x1000-0x1FFF) to power-on values.
                 self.cycle_period_us = 0;
                 self.last_sync_us = None;
+                self.sdo.reset();
+                self.history_len = 0;
+                self.history = [0; ERROR_HISTORY_LEN];
+                self.sync_cob_id = SYNC_COB_ID;
+                self.sync_overflow = SYNC_OVERFLOW;
+                self.communication_error = COMMUNICATION_ERROR;
                 self.state = DriveState::Initialising;
                 // Boot-up at once, then Pre-operational.
                 out.extend(self.poll::<F>(now_us));
@@ -496,7 +583,8 @@ impl DriveNode {
             if self.error_register == register::GENERIC {
                 self.error_register = 0;
             }
-            push(out, self.emcy(code::NO_ERROR));
+            let f = self.emcy(code::NO_ERROR);
+            push(out, f);
         }
     }
 
@@ -528,7 +616,8 @@ impl DriveNode {
                 // A sensor reads NaN: report a hardware fault, send nothing
                 // that could be mistaken for a measurement.
                 self.error_register |= register::GENERIC;
-                push(out, self.emcy(code::HARDWARE));
+                let f = self.emcy(code::HARDWARE);
+                push(out, f);
             }
         }
     }
@@ -546,28 +635,20 @@ impl DriveNode {
         self.syncs_without_setpoint = 0;
     }
 
-    /// An SDO upload: the table ([`od`]) decides existence, access and size,
-    /// [`DriveNode::value`] gives the value.
-    fn read(&self, a: ObjectAddress) -> Result<SdoData, OdError> {
-        let e = od::find(a.index, a.sub)?;
-        e.check_read()?;
-        let v = match e.access {
-            Access::Const => e.default_for(self.config.node),
-            _ => self.value(e),
-        };
-        // None: an entry this drive keeps nowhere (the tests make sure
-        // there is none).
-        let v = v.ok_or(OdError::NoObject)?;
-        // A string (segmented transfer, not implemented) has no expedited
-        // value.
-        e.encode(v).ok_or(OdError::LengthMismatch)
-    }
-
-    /// The present value of a (not `const`) entry.
+    /// The present value of a (not `const`) integer entry.
     fn value(&self, e: &OdEntry) -> Option<i64> {
         let id = &self.config.identity;
+        if e.index == 0x1003 && e.sub >= 1 {
+            return Some(
+                self.history
+                    .get(e.sub as usize - 1)
+                    .map_or(0, |&v| v.into()),
+            );
+        }
         Some(match e.address() {
             object::ERROR_REGISTER => self.error_register.into(),
+            object::ERROR_COUNT => self.history_len.into(),
+            object::SYNC_COB_ID => self.sync_cob_id.into(),
             object::CYCLE_PERIOD => self.cycle_period_us.into(),
             object::CONSUMER_HEARTBEAT => {
                 od::consumer_heartbeat(self.consumer.node, self.consumer_timeout_ms).into()
@@ -577,46 +658,101 @@ impl DriveNode {
             object::PRODUCT_CODE => id.product.into(),
             object::REVISION => id.revision.into(),
             object::SERIAL => id.serial.into(),
+            object::SYNC_OVERFLOW => self.sync_overflow.into(),
+            object::COMMUNICATION_ERROR => self.communication_error.into(),
             object::FORCE_LIMIT => self.force_limit_raw.into(),
             _ => return None,
         })
     }
 
-    /// An SDO download: the table checks existence, access, length and
-    /// range; the match stores the value.
-    fn write(&mut self, a: ObjectAddress, d: SdoData, now_us: u64) -> Result<(), OdError> {
-        let e = od::find(a.index, a.sub)?;
-        let v = e.decode_write(d.bytes())?;
+    /// Stores a written value the table has checked (access, length,
+    /// range); the checks the table cannot make are here.
+    fn store(&mut self, e: &OdEntry, v: i64, now_us: u64) -> Result<(), u32> {
         match e.address() {
+            // The range is 0..0: the history is cleared.
+            object::ERROR_COUNT => {
+                self.history_len = 0;
+                self.history = [0; ERROR_HISTORY_LEN];
+            }
+            object::SYNC_COB_ID => self.sync_cob_id = v as u16,
             object::CYCLE_PERIOD => self.cycle_period_us = v as u32,
             object::HEARTBEAT_PERIOD => self.producer.set_period(v as u16, now_us),
             object::CONSUMER_HEARTBEAT => {
                 let (node, ms) = od::split_consumer_heartbeat(v as u32);
                 // The table's range leaves node ids 1..=127 only.
-                let node = NodeId::new(node).ok_or(OdError::ValueRange)?;
+                let node = NodeId::new(node).ok_or(OdError::ValueRange.abort_code())?;
                 self.consumer_timeout_ms = ms;
                 self.consumer = HeartbeatConsumer::new(node, ms);
             }
+            object::SYNC_OVERFLOW => {
+                if v == 1 {
+                    return Err(OdError::ValueRange.abort_code());
+                }
+                if self.cycle_period_us != 0 {
+                    // CiA 301: only while the cycle period is 0.
+                    return Err(abort::DEVICE_STATE);
+                }
+                self.sync_overflow = v as u8;
+            }
+            object::COMMUNICATION_ERROR => self.communication_error = v as u8,
             object::FORCE_LIMIT => self.force_limit_raw = v as u16,
             // A writable entry this drive keeps nowhere (the tests make sure
             // there is none).
-            _ => return Err(OdError::ReadOnly),
+            _ => return Err(abort::READ_ONLY),
         }
         Ok(())
     }
+}
 
-    fn on_sdo(&mut self, req: SdoRequest, now_us: u64) -> Option<SdoResponse> {
-        Some(match req {
-            SdoRequest::Upload(a) => match self.read(a) {
-                Ok(d) => SdoResponse::Upload(a, d),
-                Err(e) => SdoResponse::Abort(a, e.abort_code()),
-            },
-            SdoRequest::Download(a, d) => match self.write(a, d, now_us) {
-                Ok(()) => SdoResponse::Download(a),
-                Err(e) => SdoResponse::Abort(a, e.abort_code()),
-            },
-            // Nothing is in progress between two expedited frames.
-            SdoRequest::Abort(..) => return None,
-        })
+/// The drive's SDO server reads and writes the table ([`od`]): existence,
+/// access, size and range come from it, the values from the drive.
+impl ObjectStore for DriveNode {
+    fn read(&self, a: ObjectAddress, buf: &mut [u8]) -> Result<usize, u32> {
+        let e = od::find(a.index, a.sub).map_err(OdError::abort_code)?;
+        e.check_read().map_err(OdError::abort_code)?;
+        if let (DataType::VisibleString, OdDefault::Str(t)) = (e.data_type, e.default) {
+            let dst = buf.get_mut(..t.len()).ok_or(abort::GENERAL)?;
+            dst.copy_from_slice(t.as_bytes());
+            return Ok(t.len());
+        }
+        let v = match e.access {
+            Access::Const => e.default_for(self.config.node),
+            _ => self.value(e),
+        };
+        // None: an entry this drive keeps nowhere (the tests make sure
+        // there is none).
+        let v = v.ok_or(abort::NO_OBJECT)?;
+        let d = e.encode(v).ok_or(abort::GENERAL)?;
+        let dst = buf.get_mut(..d.len()).ok_or(abort::GENERAL)?;
+        dst.copy_from_slice(d.bytes());
+        Ok(d.len())
+    }
+
+    fn check_write(&self, a: ObjectAddress, size: Option<u32>) -> Result<(), u32> {
+        let e = od::find(a.index, a.sub).map_err(OdError::abort_code)?;
+        if !e.access.writable() {
+            return Err(abort::READ_ONLY);
+        }
+        match (size, e.data_type.size()) {
+            (Some(s), Some(n)) if s as usize != n => Err(abort::LENGTH_MISMATCH),
+            _ => Ok(()),
+        }
+    }
+
+    fn write(
+        &mut self,
+        a: ObjectAddress,
+        data: &[u8],
+        sized: bool,
+        now_us: u64,
+    ) -> Result<(), u32> {
+        let e = od::find(a.index, a.sub).map_err(OdError::abort_code)?;
+        // Without size indication the type says how many bytes count.
+        let data = match (sized, e.data_type.size()) {
+            (false, Some(n)) if n <= data.len() => &data[..n],
+            _ => data,
+        };
+        let v = e.decode_write(data).map_err(OdError::abort_code)?;
+        self.store(e, v, now_us)
     }
 }

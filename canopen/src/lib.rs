@@ -18,12 +18,12 @@
 //! | frame | COB-ID | bytes | from | content |
 //! |---|---|---|---|---|
 //! | NMT | `0x000` | 2 | master | command, node id (0 = all) |
-//! | SYNC | `0x080` | 1 | master | counter 1..=240 |
+//! | SYNC | `0x080` | 1 (0) | master | counter 1..=240 (none: the CiA 301 default form, also accepted) |
 //! | EMCY | `0x080 + n` | 8 | drive n | error code, error register, 5 bytes detail |
 //! | TPDO1 feedback | `0x180 + n` | 6 | drive n | counter echo, position, status, force |
 //! | RPDO setpoints | `0x200` | 8 | master | four forces, one per drive |
-//! | SDO response | `0x580 + n` | 8 | drive n | expedited SDO |
-//! | SDO request | `0x600 + n` | 8 | master | expedited SDO |
+//! | SDO response | `0x580 + n` | 8 | drive n | expedited or segmented SDO |
+//! | SDO request | `0x600 + n` | 8 | master, tool | expedited or segmented SDO |
 //! | heartbeat | `0x700 + n` | 1 | drive n, master | NMT state |
 //!
 //! The setpoint RPDO is one broadcast frame on COB-ID `0x200` (the RPDO1
@@ -42,7 +42,9 @@
 //!
 //! Decoding keeps two kinds apart ([`DecodeError`]): a frame that is part of
 //! a message the codec does not have whole ([`DecodeError::Incomplete`]: a
-//! remote frame without data, the first frame of a segmented SDO transfer)
+//! remote frame without data; the frames of a segmented SDO transfer decode
+//! one by one, [`sdo`], and are assembled by [`sdo_server`] and
+//! [`sdo_client`])
 //! and a frame that is wrong ([`DecodeError::Malformed`]: wrong length,
 //! unknown identifier, reserved command, value out of its signal's range).
 //! Encoding never produces a NaN or an out-of-range value: it either
@@ -69,6 +71,8 @@ pub mod nmt;
 pub mod od;
 pub mod pdo;
 pub mod sdo;
+pub mod sdo_client;
+pub mod sdo_server;
 pub mod supervision;
 pub mod sync;
 
@@ -126,9 +130,6 @@ impl fmt::Display for Signal {
 pub enum Incomplete {
     /// A remote (RTR) frame: it asks for data and carries none.
     RemoteFrame,
-    /// The initiate frame of a segmented SDO transfer, whose data follows in
-    /// frames this codec (expedited only) does not assemble.
-    SegmentedSdo,
 }
 
 /// Why a frame is wrong.
@@ -194,9 +195,6 @@ impl fmt::Display for DecodeError {
         match self {
             DecodeError::Incomplete(Incomplete::RemoteFrame) => {
                 f.write_str("incomplete: remote frame carries no data")
-            }
-            DecodeError::Incomplete(Incomplete::SegmentedSdo) => {
-                f.write_str("incomplete: segmented SDO transfer (only expedited is supported)")
             }
             DecodeError::Malformed(Malformed::ExtendedId) => {
                 f.write_str("malformed: extended identifier")

@@ -668,11 +668,7 @@ impl Master {
                 }
                 Some(t) if now_us.saturating_sub(t) > self.config.sdo_timeout_ms as u64 * 1000 => {
                     if let Some((node, req)) = self.sdo_request() {
-                        let address = match req {
-                            SdoRequest::Upload(a)
-                            | SdoRequest::Download(a, _)
-                            | SdoRequest::Abort(a, _) => a,
-                        };
+                        let address = req.address().unwrap_or(ObjectAddress::new(0, 0));
                         self.set_phase(
                             Phase::Fault(MasterFault::SdoTimeout { node, address }),
                             now_us,
@@ -800,9 +796,7 @@ impl Master {
         let Some((node, req)) = self.sdo_request() else {
             return MasterEvent::None;
         };
-        let expected = match req {
-            SdoRequest::Upload(a) | SdoRequest::Download(a, _) | SdoRequest::Abort(a, _) => a,
-        };
+        let expected = req.address();
         if resp.address() != expected {
             return MasterEvent::None;
         }
@@ -843,6 +837,11 @@ impl Master {
                 }
             }
             SdoResponse::Download(_) => {}
+            // Bring-up reads and writes expedited values only: a segmented
+            // answer is no answer (the SDO timeout follows).
+            SdoResponse::UploadInit(..)
+            | SdoResponse::UploadSegment { .. }
+            | SdoResponse::DownloadSegment { .. } => return MasterEvent::None,
         }
         self.sdo_sent_us = None;
         let (d, s) = self.step;

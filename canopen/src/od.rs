@@ -520,6 +520,60 @@ pub const ERROR_REGISTER: OdEntry = OdEntry {
     scale: None,
 };
 
+/// `0x1003:00` pre-defined error field: the number of errors recorded
+/// (0..=[`ERROR_HISTORY_LEN`]); writing 0 clears the history, any other
+/// value is refused (`0x06090030`, the range 0..0). CiA 301 has this
+/// sub-index 0 writable, unlike the count of other arrays.
+pub const ERROR_COUNT: OdEntry = OdEntry {
+    index: 0x1003,
+    sub: 0,
+    name: "Number of errors",
+    data_type: DataType::U8,
+    access: Access::Rw,
+    default: OdDefault::Value(0),
+    range: Some(Range { min: 0, max: 0 }),
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// How many errors `0x1003` keeps (sub-indices 1..=8, newest first).
+pub const ERROR_HISTORY_LEN: usize = 8;
+
+/// `0x1003:01..08` standard error field `sub`: the EMCY error code in bits
+/// 0..15, the error register at the time in bits 16..23 (manufacturer
+/// information), 0 where no error is recorded.
+pub const fn error_field(sub: u8) -> OdEntry {
+    OdEntry {
+        index: 0x1003,
+        sub,
+        name: "Standard error field",
+        data_type: DataType::U32,
+        access: Access::Ro,
+        default: OdDefault::Value(0),
+        range: None,
+        pdo_mappable: false,
+        scale: None,
+    }
+}
+
+/// `0x1005:00` COB-ID SYNC: the identifier the drive takes as SYNC, bits
+/// 0..10 (the drives consume the SYNC and never produce it, so bit 30
+/// `gen` and bit 29 (29-bit id) are refused: range `0x001..0x7FF`).
+pub const SYNC_COB_ID: OdEntry = OdEntry {
+    index: 0x1005,
+    sub: 0,
+    name: "COB-ID SYNC",
+    data_type: DataType::U32,
+    access: Access::Rw,
+    default: OdDefault::Value(crate::cob_id::SYNC as i64),
+    range: Some(Range {
+        min: 0x001,
+        max: 0x7FF,
+    }),
+    pdo_mappable: false,
+    scale: None,
+};
+
 /// `0x1006:00` communication cycle period (µs); 0: the drive does not
 /// supervise the SYNC.
 pub const CYCLE_PERIOD: OdEntry = OdEntry {
@@ -533,6 +587,42 @@ pub const CYCLE_PERIOD: OdEntry = OdEntry {
     pdo_mappable: false,
     scale: Some(Scale::unit("µs")),
 };
+
+/// `0x1008:00` manufacturer device name.
+pub const DEVICE_NAME: OdEntry = string(
+    0x1008,
+    "Manufacturer device name",
+    "Hydraulic Shoulder drive",
+);
+
+/// `0x1009:00` manufacturer hardware version (of the simulated drives).
+pub const HARDWARE_VERSION: OdEntry =
+    string(0x1009, "Manufacturer hardware version", "simulated 1.0");
+
+/// `0x100A:00` manufacturer software version: this crate's.
+pub const SOFTWARE_VERSION: OdEntry = string(
+    0x100A,
+    "Manufacturer software version",
+    concat!("shoulder-canopen ", env!("CARGO_PKG_VERSION")),
+);
+
+/// A `const` string variable (segmented upload).
+const fn string(index: u16, name: &'static str, text: &'static str) -> OdEntry {
+    OdEntry {
+        index,
+        sub: 0,
+        name,
+        data_type: DataType::VisibleString,
+        access: Access::Const,
+        default: OdDefault::Str(text),
+        range: None,
+        pdo_mappable: false,
+        scale: None,
+    }
+}
+
+/// The longest string of the dictionary (bytes): the drive's SDO buffer.
+pub const MAX_STRING_LEN: usize = 32;
 
 /// `0x1016:00` the number of consumer heartbeat times (1).
 pub const CONSUMER_COUNT: OdEntry = count(0x1016, 1);
@@ -624,6 +714,44 @@ pub const SERIAL: OdEntry = OdEntry {
     scale: None,
 };
 
+/// `0x1019:00` synchronous counter overflow value: 0, the SYNC without
+/// counter (the CiA 301 default), or 2..=240, the counter's overflow
+/// (1 is refused, `0x06090030`; so is any write while `0x1006` is not 0,
+/// `0x08000022`, as CiA 301 says). The drives accept either form of SYNC
+/// whatever this says (docs/can.md).
+pub const SYNC_OVERFLOW: OdEntry = OdEntry {
+    index: 0x1019,
+    sub: 0,
+    name: "Synchronous counter overflow value",
+    data_type: DataType::U8,
+    access: Access::Rw,
+    default: OdDefault::Value(0),
+    range: Some(Range {
+        min: 0,
+        max: crate::sync::MAX_OVERFLOW as i64,
+    }),
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x1029:00` the number of error classes (1).
+pub const ERROR_BEHAVIOUR_COUNT: OdEntry = count(0x1029, 1);
+
+/// `0x1029:01` error behaviour on a communication error (master heartbeat
+/// lost, bus-off recovery): 0 Pre-operational if Operational (the CiA 301
+/// default), 1 no state change, 2 Stopped.
+pub const COMMUNICATION_ERROR: OdEntry = OdEntry {
+    index: 0x1029,
+    sub: 1,
+    name: "Communication error",
+    data_type: DataType::U8,
+    access: Access::Rw,
+    default: OdDefault::Value(0),
+    range: Some(Range { min: 0, max: 2 }),
+    pdo_mappable: false,
+    scale: None,
+};
+
 /// `0x2000:00` force limit, 0.1 N per bit, at most the protocol's range
 /// ([`pdo::FORCE_RAW_MAX`]); default 1200 N.
 pub const FORCE_LIMIT: OdEntry = OdEntry {
@@ -676,6 +804,21 @@ pub const POSITION_SCALE: OdEntry = OdEntry {
     scale: Some(Scale::unit("nm")),
 };
 
+// Every string fits the drive's SDO buffer.
+const _: () = {
+    let mut i = 0;
+    while i < OBJECTS.len() {
+        let mut j = 0;
+        while j < OBJECTS[i].subs.len() {
+            if let OdDefault::Str(t) = OBJECTS[i].subs[j].default {
+                assert!(t.len() <= MAX_STRING_LEN);
+            }
+            j += 1;
+        }
+        i += 1;
+    }
+};
+
 // The scale objects state what the codec does.
 const _: () = assert!(FORCE_SCALE.const_default() == (pdo::FORCE_FACTOR_N * 1000.0) as i64);
 const _: () = assert!(POSITION_SCALE.const_default() == (pdo::POSITION_FACTOR_M * 1e9) as i64);
@@ -684,7 +827,27 @@ const _: () = assert!(POSITION_SCALE.const_default() == (pdo::POSITION_FACTOR_M 
 pub const OBJECTS: &[OdObject] = &[
     OdObject::var(&DEVICE_TYPE),
     OdObject::var(&ERROR_REGISTER),
+    OdObject {
+        index: 0x1003,
+        name: "Pre-defined error field",
+        kind: ObjectKind::Array,
+        subs: &[
+            ERROR_COUNT,
+            error_field(1),
+            error_field(2),
+            error_field(3),
+            error_field(4),
+            error_field(5),
+            error_field(6),
+            error_field(7),
+            error_field(8),
+        ],
+    },
+    OdObject::var(&SYNC_COB_ID),
     OdObject::var(&CYCLE_PERIOD),
+    OdObject::var(&DEVICE_NAME),
+    OdObject::var(&HARDWARE_VERSION),
+    OdObject::var(&SOFTWARE_VERSION),
     OdObject {
         index: 0x1016,
         name: "Consumer heartbeat time",
@@ -697,6 +860,13 @@ pub const OBJECTS: &[OdObject] = &[
         name: "Identity object",
         kind: ObjectKind::Record,
         subs: &[IDENTITY_COUNT, VENDOR_ID, PRODUCT_CODE, REVISION, SERIAL],
+    },
+    OdObject::var(&SYNC_OVERFLOW),
+    OdObject {
+        index: 0x1029,
+        name: "Error behaviour",
+        kind: ObjectKind::Array,
+        subs: &[ERROR_BEHAVIOUR_COUNT, COMMUNICATION_ERROR],
     },
     OdObject::var(&FORCE_LIMIT),
     OdObject {
@@ -716,6 +886,20 @@ pub mod object {
     pub const DEVICE_TYPE: ObjectAddress = od::DEVICE_TYPE.address();
     /// [`od::ERROR_REGISTER`], `0x1001:00`.
     pub const ERROR_REGISTER: ObjectAddress = od::ERROR_REGISTER.address();
+    /// [`od::ERROR_COUNT`], `0x1003:00`.
+    pub const ERROR_COUNT: ObjectAddress = od::ERROR_COUNT.address();
+    /// [`od::SYNC_COB_ID`], `0x1005:00`.
+    pub const SYNC_COB_ID: ObjectAddress = od::SYNC_COB_ID.address();
+    /// [`od::DEVICE_NAME`], `0x1008:00`.
+    pub const DEVICE_NAME: ObjectAddress = od::DEVICE_NAME.address();
+    /// [`od::HARDWARE_VERSION`], `0x1009:00`.
+    pub const HARDWARE_VERSION: ObjectAddress = od::HARDWARE_VERSION.address();
+    /// [`od::SOFTWARE_VERSION`], `0x100A:00`.
+    pub const SOFTWARE_VERSION: ObjectAddress = od::SOFTWARE_VERSION.address();
+    /// [`od::SYNC_OVERFLOW`], `0x1019:00`.
+    pub const SYNC_OVERFLOW: ObjectAddress = od::SYNC_OVERFLOW.address();
+    /// [`od::COMMUNICATION_ERROR`], `0x1029:01`.
+    pub const COMMUNICATION_ERROR: ObjectAddress = od::COMMUNICATION_ERROR.address();
     /// [`od::CYCLE_PERIOD`], `0x1006:00`.
     pub const CYCLE_PERIOD: ObjectAddress = od::CYCLE_PERIOD.address();
     /// [`od::CONSUMER_HEARTBEAT`], `0x1016:01`.
@@ -770,6 +954,11 @@ mod tests {
                     assert_eq!(o.subs.len(), 1, "0x{:04X}", o.index);
                     assert_eq!((o.subs[0].sub, o.subs[0].name), (0, o.name));
                 }
+                // CiA 301 has 0x1003:00 the writable number of errors.
+                ObjectKind::Array if o.index == 0x1003 => {
+                    assert_eq!(o.subs[0], ERROR_COUNT);
+                    assert_eq!(o.subs.len(), ERROR_HISTORY_LEN + 1);
+                }
                 ObjectKind::Array | ObjectKind::Record => {
                     let last = o.subs[o.subs.len() - 1].sub;
                     assert_eq!(o.subs[0], count(o.index, last), "0x{:04X}:00", o.index);
@@ -785,13 +974,18 @@ mod tests {
             assert!(seen.insert((e.index, e.sub)), "duplicate {:?}", e.address());
             assert_eq!(find(e.index, e.sub), Ok(e));
         }
-        assert_eq!(seen.len(), 15);
+        assert_eq!(seen.len(), 31);
     }
 
     #[test]
     fn defaults_and_ranges_fit_their_types() {
         for e in entries() {
-            let (lo, hi) = e.data_type.bounds().expect("integer entries only, so far");
+            let Some((lo, hi)) = e.data_type.bounds() else {
+                // A string: const, with a string default that fits.
+                assert_eq!(e.access, Access::Const, "{}", e.name);
+                assert!(matches!(e.default, OdDefault::Str(t) if t.len() <= MAX_STRING_LEN));
+                continue;
+            };
             if let Some(r) = e.range {
                 assert!(lo <= r.min && r.min <= r.max && r.max <= hi, "{}", e.name);
                 assert!(

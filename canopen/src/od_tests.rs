@@ -3,8 +3,9 @@
 
 use super::drive::{DriveConfig, DriveNode, DriveSample};
 use super::nmt::{Nmt, NmtCommand};
-use super::od::{self, OdEntry, OdError};
+use super::od::{self, OdDefault, OdEntry, OdError};
 use super::sdo::{abort, ObjectAddress, SdoData, SdoRequest, SdoResponse};
+use super::sdo_client::{Outcome, SdoClient, SdoError};
 use super::{CanFrame, NodeId};
 use std::vec::Vec;
 
@@ -41,8 +42,31 @@ fn nmt(d: &mut DriveNode, command: NmtCommand) {
     let _ = d.on_frame(&f, 0, &SAMPLE);
 }
 
+/// The bytes of `a` read with the SDO client (expedited or segmented).
+pub(crate) fn upload(d: &mut DriveNode, a: ObjectAddress) -> Result<Vec<u8>, SdoError> {
+    let mut c = SdoClient::<512>::new(d.node(), 100_000);
+    let mut f: CanFrame = c.upload(a, 0).unwrap();
+    for _ in 0..1000 {
+        let r = d.on_frame(&f, 0, &SAMPLE);
+        assert_eq!(r.frames.len(), 1, "one answer");
+        let step = c.on_frame(&r.frames[0], 0);
+        match (step.done, step.frame) {
+            (Some(Ok(Outcome::Uploaded(n))), None) => return Ok(c.data()[..n].to_vec()),
+            (Some(Err(e)), _) => return Err(e),
+            (None, Some(next)) => f = next,
+            other => panic!("{other:?}"),
+        }
+    }
+    panic!("no end")
+}
+
 /// The value of `e` read over SDO, checked for the entry's size.
 fn read(d: &mut DriveNode, e: &OdEntry) -> i64 {
+    if let OdDefault::Str(t) = e.default {
+        // A string: compared here, read as 0.
+        assert_eq!(upload(d, e.address()).unwrap(), t.as_bytes(), "{}", e.name);
+        return 0;
+    }
     let a = e.address();
     match sdo(d, SdoRequest::Upload(a)) {
         SdoResponse::Upload(b, v) if b == a => {
@@ -65,7 +89,7 @@ fn write(d: &mut DriveNode, e: &OdEntry, v: i64) -> SdoResponse {
 }
 
 fn default(e: &OdEntry, node: NodeId) -> i64 {
-    e.default_for(node).unwrap()
+    e.default_for(node).unwrap_or(0)
 }
 
 /// An allowed value other than the default.
@@ -78,8 +102,12 @@ fn other_value(e: &OdEntry, node: NodeId) -> i64 {
     }
 }
 
+/// The writable entries, the cycle period last (`0x1019` may be written
+/// only while it is 0, CiA 301).
 fn writable() -> impl Iterator<Item = &'static OdEntry> {
-    od::entries().filter(|e| e.access.writable())
+    let mut v: Vec<_> = od::entries().filter(|e| e.access.writable()).collect();
+    v.sort_by_key(|e| e.address() == od::object::CYCLE_PERIOD);
+    v.into_iter()
 }
 
 #[test]
@@ -133,7 +161,16 @@ fn writes_follow_the_tables_access_length_and_range() {
     let mut refused_ranges = 0;
     for e in od::entries() {
         let a = e.address();
-        let size = e.data_type.size().unwrap();
+        let Some(size) = e.data_type.size() else {
+            // A string is const: every write refused, segmented or not.
+            for req in [
+                SdoRequest::Download(a, SdoData::u8(0)),
+                SdoRequest::DownloadInit(a, Some(3)),
+            ] {
+                assert_eq!(sdo(&mut d, req), SdoResponse::Abort(a, abort::READ_ONLY));
+            }
+            continue;
+        };
         let before = read(&mut d, e);
         // Writing the present value: allowed exactly when writable.
         let want = if e.access.writable() {
@@ -201,8 +238,9 @@ fn writes_follow_the_tables_access_length_and_range() {
         // The table's default is what a fresh drive has.
         assert_eq!(before, default(e, node), "{}", e.name);
     }
-    // 0x1016:01 below and above, 0x2000 above.
-    assert_eq!(refused_ranges, 3);
+    // 0x1003:00 above, 0x1005 below and above, 0x1016:01 below and above,
+    // 0x1019 above, 0x1029:01 above, 0x2000 above.
+    assert_eq!(refused_ranges, 8);
 }
 
 #[test]
