@@ -354,3 +354,38 @@ fn pdos_are_ignored_outside_operational_and_malformed_setpoints_flagged() {
     let _ = d.on_frame(&stop2, 0, &Bus::sample(0));
     assert_eq!(d.state(), DriveState::Operational);
 }
+
+/// A SYNC without counter (CiA 301's default form, from a tool on the bus)
+/// is answered by every drive with counter echo 0; the master, whose own
+/// SYNCs carry a counter 1..=240, counts each such answer as out of order
+/// and keeps the feedback of its own SYNC.
+#[test]
+fn a_sync_without_counter_is_answered_with_echo_0_which_the_master_refuses() {
+    let mut bus = Bus::new();
+    bus.bring_up();
+    bus.cycle([0.0; 4]);
+    let sync: CanFrame = bus.master.sync(bus.now).unwrap();
+    assert_eq!(
+        embedded_can::Frame::data(&sync).len(),
+        1,
+        "the master sends the counter form"
+    );
+    bus.deliver(std::vec![(None, sync)]);
+    let c = bus.master.current_counter().unwrap();
+    let before = bus.master.stats().out_of_order;
+    let log = bus.log.len();
+    let empty = CanFrame::standard(0x080, &[]).unwrap();
+    bus.deliver(std::vec![(None, empty)]);
+    let echoes: Vec<u8> = bus.log[log..]
+        .iter()
+        .filter_map(|f| match Message::decode(f) {
+            Ok(Message::Feedback(fb)) => Some(fb.counter),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(echoes, [0, 0, 0, 0]);
+    assert_eq!(bus.master.stats().out_of_order, before + 4);
+    for fb in bus.master.feedback() {
+        assert_eq!(fb.unwrap().counter, c);
+    }
+}

@@ -21,7 +21,7 @@ use shoulder_canopen::heartbeat::{Heartbeat, HeartbeatConsumer, Liveness};
 use shoulder_canopen::master::{Master, MasterConfig, Phase};
 use shoulder_canopen::nmt::{Nmt, NmtCommand, NmtState};
 use shoulder_canopen::pdo::{Feedback, RawSetpoints, FORCE_RAW_MAX, POSITION_RAW_MAX};
-use shoulder_canopen::sdo::{ObjectAddress, SdoData, SdoRequest, SdoResponse};
+use shoulder_canopen::sdo::{ObjectAddress, SdoData, SdoRequest, SdoResponse, SdoSegment};
 use shoulder_canopen::sync::Sync;
 use shoulder_canopen::{CanFrame, Message, NodeId};
 use std::collections::VecDeque;
@@ -32,6 +32,10 @@ fn node_id() -> impl Strategy<Value = NodeId> {
 
 fn address() -> impl Strategy<Value = ObjectAddress> {
     (any::<u16>(), any::<u8>()).prop_map(|(i, s)| ObjectAddress::new(i, s))
+}
+
+fn segment() -> impl Strategy<Value = SdoSegment> {
+    proptest::collection::vec(any::<u8>(), 0..=7).prop_map(|b| SdoSegment::new(&b).unwrap())
 }
 
 fn sdo_data() -> impl Strategy<Value = SdoData> {
@@ -63,7 +67,7 @@ fn message() -> impl Strategy<Value = Message> {
     prop_oneof![
         (nmt_command(), proptest::option::of(node_id()))
             .prop_map(|(command, target)| Message::Nmt(Nmt { command, target })),
-        (1u8..=240).prop_map(|counter| Message::Sync(Sync { counter })),
+        (0u8..=240).prop_map(|counter| Message::Sync(Sync { counter })),
         (node_id(), any::<u16>(), any::<u8>(), any::<[u8; 5]>()).prop_map(
             |(node, code, register, detail)| Message::Emcy(Emcy {
                 node,
@@ -100,6 +104,24 @@ fn message() -> impl Strategy<Value = Message> {
         (node_id(), address()).prop_map(|(n, a)| Message::SdoResponse(n, SdoResponse::Download(a))),
         (node_id(), address(), any::<u32>())
             .prop_map(|(n, a, c)| Message::SdoResponse(n, SdoResponse::Abort(a, c))),
+        (node_id(), address(), proptest::option::of(any::<u32>()))
+            .prop_map(|(n, a, s)| Message::SdoRequest(n, SdoRequest::DownloadInit(a, s))),
+        (node_id(), address(), proptest::option::of(any::<u32>()))
+            .prop_map(|(n, a, s)| Message::SdoResponse(n, SdoResponse::UploadInit(a, s))),
+        (node_id(), any::<bool>(), any::<bool>(), segment()).prop_map(|(n, toggle, last, data)| {
+            Message::SdoRequest(n, SdoRequest::DownloadSegment { toggle, last, data })
+        }),
+        (node_id(), any::<bool>(), any::<bool>(), segment()).prop_map(|(n, toggle, last, data)| {
+            Message::SdoResponse(n, SdoResponse::UploadSegment { toggle, last, data })
+        }),
+        (node_id(), any::<bool>())
+            .prop_map(|(n, toggle)| Message::SdoRequest(n, SdoRequest::UploadSegment { toggle })),
+        (node_id(), any::<bool>()).prop_map(|(n, toggle)| {
+            Message::SdoResponse(n, SdoResponse::DownloadSegment { toggle })
+        }),
+        (node_id(), address(), any::<[u8; 4]>()).prop_map(|(n, a, b)| {
+            Message::SdoRequest(n, SdoRequest::Download(a, SdoData::without_size(b)))
+        }),
         (node_id(), nmt_state())
             .prop_map(|(node, state)| Message::Heartbeat(Heartbeat { node, state })),
     ]
