@@ -36,8 +36,14 @@ proptest! {
         if let Ok(m) = Message::decode(&f) {
             match m {
                 // SDO decoding drops bytes that carry nothing (unused data
-                // bytes of an upload request or a short download).
-                Message::SdoRequest(..) | Message::SdoResponse(..) => {}
+                // bytes of an upload request, a short download or segment,
+                // the bits CiA 301 marks unused): the message, re-encoded,
+                // decodes to itself.
+                Message::SdoRequest(..) | Message::SdoResponse(..) => {
+                    let g: CanFrame = m.encode().unwrap();
+                    prop_assert_eq!(g.raw_id(), f.raw_id());
+                    prop_assert_eq!(Message::decode(&g), Ok(m));
+                }
                 _ => {
                     let g: CanFrame = m.encode().unwrap();
                     prop_assert_eq!(g, f);
