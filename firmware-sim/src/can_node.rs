@@ -15,7 +15,7 @@ use crate::{build_controller, desired_t, Precision, Sample, Setup, SimError, Sum
 use crate::{thread_cpu_time, TimingStats};
 use shoulder_bus::clock::SimClock;
 use shoulder_bus::master_loop::{
-    run_loop_with_clock, ControlError, CycleController, LoopConfig, LoopReport,
+    run_loop_stoppable, ControlError, CycleController, LoopConfig, LoopReport,
 };
 use shoulder_bus::Transport;
 use shoulder_core::trajectory::Trajectory;
@@ -148,7 +148,9 @@ fn run_in<T: Real>(
     };
     let cpu0 = thread_cpu_time();
     let wall0 = Instant::now();
-    let report = run_loop_with_clock(bus, &mut ctl, &config, clock)?;
+    // SIGINT / SIGTERM / SIGHUP (installed by the binary) stop the run
+    // safely: ramp to hold, NMT stop, outputs written.
+    let report = run_loop_stoppable(bus, &mut ctl, &config, clock, &shoulder_bus::signals::STOP)?;
     let wall = wall0.elapsed().as_secs_f64();
     let cpu = match (cpu0, thread_cpu_time()) {
         (Some(a), Some(b)) if b > a => Some(b - a),

@@ -152,6 +152,16 @@ struct CommonArgs {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(&cli) {
+        // An operator stop (SIGINT, SIGTERM, SIGHUP) ends `can` safely, with
+        // its outputs, and exits 128 + the signal as a shell expects.
+        Ok(()) if shoulder_bus::signals::STOP.requested() => {
+            let sig = shoulder_bus::signals::received().unwrap_or(libc::SIGINT);
+            eprintln!(
+                "stopped by the operator ({})",
+                shoulder_bus::signals::name(sig)
+            );
+            ExitCode::from((128 + sig).clamp(0, 255) as u8)
+        }
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");
@@ -297,6 +307,7 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
     if args.lockstep {
         shoulder_sim::lockstep::check_lockstep(&args.iface, 1.0)?;
     }
+    shoulder_bus::signals::install();
     let c = common(params, &args.common)?;
     // `laws_parser(false)`: one law.
     let law = args.controller.list()[0];
@@ -401,6 +412,7 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
         "latency_us": {"p50": r.latency_quantile(0.5), "p99": r.latency_quantile(0.99),
                        "max": r.latency_quantile(1.0)},
         "stopped_early": r.stopped_early, "stop_confirmed": !r.stop_timed_out,
+        "stopped_by_operator": r.stopped_by_operator,
         "plant_final_theta_rad": plant.as_ref().map(|(_, th)| [th[0], th[1], th[2]]),
     });
     let json = out.join(format!("summary_can_{name}.json"));
@@ -413,6 +425,10 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
         firmware_sim::plots::write(out, "closed_loop_can", &[(title, run.samples.as_slice())])?;
     }
     println!("wrote {}", out.display());
+    if r.stopped_by_operator {
+        // The safe stop and the outputs are done; main reports the signal.
+        return Ok(());
+    }
     if r.stopped_early.is_some() || r.stop_timed_out {
         return Err(SimError::Config(
             "the run on the bus did not complete cleanly (see above)".into(),

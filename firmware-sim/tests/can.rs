@@ -238,3 +238,54 @@ fn the_can_command_writes_summary_csv_and_plots_and_rejects_bad_input() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn sigint_stops_the_can_run_safely_and_keeps_its_outputs() {
+    // Real time on the in-process bus, 30 s asked; SIGINT after 1.5 s. The
+    // run must end by the safe stop (not a kill): exit 130, the summary
+    // written and saying so, the drives' stop confirmed, the time series
+    // complete rows up to the stop.
+    let dir = std::env::temp_dir().join(format!("fsim-sigint-{}", std::process::id()));
+    let out = dir.join("out");
+    let child = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
+        .args([
+            "can",
+            "--iface",
+            "virtual",
+            "--rate",
+            "500",
+            "--duration",
+            "30",
+        ])
+        .args(["--no-plots", "--out", out.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("stopped by the operator (SIGINT)"), "{err}");
+    let summary = std::fs::read_to_string(out.join("summary_can_ct.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&summary).unwrap();
+    assert_eq!(v["bus"]["stopped_by_operator"], true, "{summary}");
+    assert_eq!(v["bus"]["stop_confirmed"], true, "{summary}");
+    let cycles = v["bus"]["cycles"].as_u64().unwrap();
+    assert!(
+        (100..15_000).contains(&cycles),
+        "{cycles} cycles before the stop"
+    );
+    let csv = std::fs::read_to_string(out.join("timeseries_can_ct.csv")).unwrap();
+    let mut rows = csv.lines();
+    let width = rows.next().unwrap().split(',').count();
+    let mut n = 0;
+    for r in rows {
+        assert_eq!(r.split(',').count(), width, "a cut row: {r}");
+        n += 1;
+    }
+    assert!(n > 100, "{n} rows");
+    let _ = std::fs::remove_dir_all(&dir);
+}

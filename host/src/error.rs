@@ -70,7 +70,7 @@ pub enum HostError {
     ThreadPanicked(&'static str),
     /// The operator stopped the command by a signal; every output was
     /// written. Exit code 128 + the signal ([`HostError::exit_code`]).
-    #[error("stopped by the operator ({}): {detail}", crate::signals::name(*signal))]
+    #[error("stopped by the operator ({}): {detail}", shoulder_bus::signals::name(*signal))]
     Interrupted {
         /// The signal.
         signal: i32,

@@ -12,6 +12,5 @@
 
 pub mod cli;
 pub mod error;
-pub mod signals;
 
 pub use error::HostError;

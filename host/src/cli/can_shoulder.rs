@@ -39,12 +39,12 @@
 use super::args::{fk_parser, law_parser};
 use super::write_out;
 use crate::error::{HostError, Result};
-use crate::signals;
 use clap::Args;
 use serde_json::json;
 use shoulder_bus::candump::format_line;
 use shoulder_bus::clock::SimClock;
 use shoulder_bus::master_loop::{run_loop_stoppable, LoopConfig, LoopReport};
+use shoulder_bus::signals;
 use shoulder_bus::virtual_bus::VirtualBus;
 use shoulder_bus::{Received, Transport, VIRTUAL};
 use shoulder_core::control::{ControlLaw, FkMethod};

@@ -1,5 +1,6 @@
-//! The operator stop of the commands that drive the machine (`run`) or
-//! simulate it (`sim`): SIGINT (Ctrl-C), SIGTERM and SIGHUP become a
+//! The operator stop of the commands that drive the machine (`host run`,
+//! `firmware-sim can`) or simulate it (`host sim`), for applications to
+//! install (a library never installs it by itself): SIGINT (Ctrl-C), SIGTERM and SIGHUP become a
 //! [`StopRequest`] for the loop. The handler is async-signal-safe: it only
 //! stores the signal number and adds one to the request (lock-free
 //! atomics). The first signal asks for the orderly stop (the safe stop:
@@ -10,7 +11,7 @@
 //! Exit codes after an operator stop: 128 + the signal, as a shell reports
 //! a process killed by it: 130 (SIGINT), 143 (SIGTERM), 129 (SIGHUP).
 
-use shoulder_bus::master_loop::StopRequest;
+use crate::master_loop::StopRequest;
 use std::sync::atomic::{AtomicI32, Ordering};
 
 /// The request the signal handler sets.
