@@ -181,3 +181,33 @@ fn invalid_lengths_report_status_not_failure() {
     let v = json(&["kin", "fk", "--lengths", "0.28,0.28,0.30,0.28", "--json"]);
     assert_eq!(v["status"], "inconsistent");
 }
+
+#[test]
+fn outputs_that_cannot_be_written_are_refused_before_the_work() {
+    // A training run of 200,000 samples and 1,000 epochs would take minutes:
+    // the missing directory must be found first.
+    let out = host(&[
+        "fk",
+        "train",
+        "--model",
+        "mlp",
+        "--hidden",
+        "20",
+        "--samples",
+        "200000",
+        "--epochs",
+        "1000",
+        "--out",
+        "/nonexistent-dir/m.fkm",
+    ]);
+    assert_clean_error(&out, "does not exist");
+    let out = host(&[
+        "fk",
+        "export",
+        "--model",
+        "/nonexistent-model.fkm",
+        "--rust",
+        "/nonexistent-dir/m.rs",
+    ]);
+    assert_clean_error(&out, "/nonexistent-dir");
+}

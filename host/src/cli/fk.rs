@@ -565,6 +565,8 @@ pub fn run(
 ) -> Result<()> {
     let text = match cmd {
         FkCommand::Train { spec, out: path } => {
+            // A path that cannot be written is refused before the training.
+            shoulder_params::files::check_output(path)?;
             let learner = spec.learner()?;
             let data = spec.data_config()?;
             let mut rep = Reporter::new("train", spec.model == ModelKind::Mlp);
@@ -656,6 +658,7 @@ pub fn run(
             rust,
             scalar,
         } => {
+            shoulder_params::files::check_output(rust)?;
             let bytes = std::fs::read(model).map_err(|source| HostError::Io {
                 path: model.clone(),
                 source,
