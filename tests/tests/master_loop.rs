@@ -212,7 +212,9 @@ fn a_second_run_brings_the_same_stopped_drives_up_again() {
         let report = run_loop(&mut master, &mut ctl, &cfg).unwrap();
         assert_eq!(report.stopped_early, None);
         assert!(!report.stop_timed_out);
-        assert_eq!(report.cycles, 100);
+        // A stall on a loaded machine skips cycles (counted) instead of
+        // replaying them: together they are the run's 0.2 s at 500 Hz.
+        assert_eq!(report.cycles + report.skipped_cycles, 100);
     }
     stop.store(true, Ordering::Relaxed);
     sim.join().unwrap();
