@@ -31,6 +31,7 @@ use shoulder_canopen::supervision::{ControlFault, SafeAction, SafeStop};
 use shoulder_canopen::CanFrame;
 use shoulder_canopen::EncodeError;
 use shoulder_core::fk::FkStatus;
+use shoulder_core::supervision::{MotionFault, MotionLimit};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
@@ -137,6 +138,15 @@ pub enum ControlError {
         fk: FkStatus,
         /// Whether the FK fell back to the previous estimate.
         fallback: bool,
+    },
+    /// The motion supervision tripped (docs/reliability.md, "Motion
+    /// supervision").
+    #[error("motion supervision tripped at t = {t:.3} s")]
+    Motion {
+        /// Time of the cycle, s.
+        t: f64,
+        /// What tripped.
+        fault: MotionFault,
     },
     /// The controller (or the loop around it) panicked; the loop caught it.
     #[error("the controller panicked at t = {t:.3} s")]
@@ -422,8 +432,51 @@ fn fault_text(f: &MasterFault) -> String {
             ControlFault::SensorJump { leg } => {
                 format!("leg {} length jumped faster than a leg can move", leg + 1)
             }
+            ControlFault::Motion(m) => motion_text(m),
             ControlFault::Other => "controller fault".into(),
         },
+    }
+}
+
+/// A motion supervision fault in words: which limit, where, value and limit.
+pub fn motion_text(m: &MotionFault) -> String {
+    let what = match m.limit_kind {
+        MotionLimit::NonFinite => "non-finite input",
+        MotionLimit::DesiredRate => "desired motion faster than the rate limit",
+        MotionLimit::DesiredAcceleration => "desired acceleration beyond the limit",
+        MotionLimit::Stroke => "leg outside its stroke",
+        MotionLimit::LegRate => "leg too fast",
+        MotionLimit::Workspace => "pose beyond the workspace trip",
+        MotionLimit::AngularRate => "angle rate too high",
+        MotionLimit::TrackingError => "tracking error too large",
+        MotionLimit::Saturation => "force setpoint saturated too long",
+    };
+    let place = if m.limit_kind == MotionLimit::NonFinite {
+        match m.index {
+            0..=3 => format!("leg length {}", m.index + 1),
+            4..=6 => format!(
+                "desired theta_{}",
+                ["x", "y", "z"][usize::from(m.index - 4)]
+            ),
+            7..=10 => format!("setpoint {}", m.index - 6),
+            _ => "time step".into(),
+        }
+    } else if m.limit_kind.is_axis() {
+        format!(
+            "theta_{}",
+            ["x", "y", "z"].get(usize::from(m.index)).unwrap_or(&"?")
+        )
+    } else {
+        format!("leg {}", m.index + 1)
+    };
+    let unit = m.limit_kind.unit();
+    if m.limit_kind == MotionLimit::NonFinite {
+        format!("motion supervision: {what} ({place} = {})", m.value)
+    } else {
+        format!(
+            "motion supervision: {what} ({place}: {} {unit}, limit {} {unit})",
+            m.value, m.limit
+        )
     }
 }
 

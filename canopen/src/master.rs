@@ -295,6 +295,7 @@ impl MasterFault {
             MasterFault::Control(ControlFault::NonFinite) => "control-non-finite",
             MasterFault::Control(ControlFault::ForceSensor) => "force-sensor",
             MasterFault::Control(ControlFault::SensorJump { .. }) => "sensor-jump",
+            MasterFault::Control(ControlFault::Motion(m)) => m.limit_kind.name(),
             MasterFault::Control(ControlFault::Other) => "control",
         }
     }

@@ -21,6 +21,7 @@
 
 use crate::emcy::code;
 use shoulder_core::fk::FkStatus;
+use shoulder_core::supervision::MotionFault;
 use shoulder_core::Real;
 
 /// How the master treats an EMCY code.
@@ -127,6 +128,10 @@ pub enum ControlFault {
         /// Leg index 0..=3.
         leg: u8,
     },
+    /// The motion supervision tripped
+    /// ([`shoulder_core::supervision::MotionSupervisor`]): which limit,
+    /// where, the value and the limit.
+    Motion(MotionFault),
     /// The controller reported a fault for another reason.
     Other,
 }
@@ -257,6 +262,16 @@ impl<T: Real> SafeStop<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_core_supervisors_reaction_is_this_safe_stop() {
+        // The motion supervisor derives its trip thresholds from this many
+        // cycles: detection, then the ramp to NMT stop.
+        assert_eq!(
+            shoulder_core::supervision::REACTION_CYCLES,
+            SAFE_STOP_CYCLES + 1
+        );
+    }
 
     #[test]
     fn emcy_classes() {

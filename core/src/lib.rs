@@ -53,6 +53,7 @@ pub mod plant;
 pub mod real;
 pub mod robust;
 pub mod sampling;
+pub mod supervision;
 pub mod trajectory;
 mod trig;
 

@@ -11,13 +11,17 @@
 //! angles (the [`Sample::actual`] of its samples is the estimate), as in
 //! `host run`.
 
-use crate::{build_controller, desired_t, Precision, Sample, Setup, SimError, Summary};
+use crate::{
+    build_controller, build_supervisor, desired_t, Precision, Sample, Setup, SimError, Summary,
+};
 use crate::{thread_cpu_time, TimingStats};
 use shoulder_bus::clock::SimClock;
 use shoulder_bus::master_loop::{
     run_loop_stoppable, ControlError, CycleController, LoopConfig, LoopReport,
 };
 use shoulder_bus::Transport;
+use shoulder_canopen::supervision::ControlFault;
+use shoulder_core::supervision::{MotionFault, MotionSupervisor};
 use shoulder_core::trajectory::Trajectory;
 use shoulder_core::{Controller, LegLengths, Real};
 use std::time::Instant;
@@ -32,6 +36,11 @@ pub struct BusController<T: Real> {
     pub samples: Vec<Sample>,
     /// Cycles in which the controller reported a fault.
     pub faults: u64,
+    supervisor: Option<MotionSupervisor<T>>,
+    fault: Option<MotionFault>,
+    period: f64,
+    last_t: Option<f64>,
+    missed: u32,
 }
 
 impl<T: Real> BusController<T> {
@@ -43,6 +52,11 @@ impl<T: Real> BusController<T> {
             duration: setup.duration,
             samples: Vec::with_capacity((setup.duration / setup.controller.period) as usize + 1),
             faults: 0,
+            supervisor: build_supervisor::<T>(setup)?,
+            fault: None,
+            period: setup.controller.period,
+            last_t: None,
+            missed: 0,
         })
     }
 }
@@ -73,6 +87,18 @@ impl<T: Real> CycleController for BusController<T> {
                 fallback: out.status.fk_fallback,
             });
         }
+        // The time between two samples is the time between their SYNCs,
+        // at least the periods elapsed.
+        let periods = self.period * f64::from(self.missed + 1);
+        let dt = self.last_t.map_or(periods, |l| (t - l).max(periods));
+        self.last_t = Some(t);
+        self.missed = 0;
+        if let Some(sup) = self.supervisor.as_mut() {
+            if let Err(fault) = sup.check(&l, T::c(dt), &d, &out.setpoints.0) {
+                self.fault = Some(fault);
+                return Err(ControlError::Motion { t, fault });
+            }
+        }
         let setpoints = out.setpoints.0.map(|x| x.to_f64());
         let estimate: [f64; 3] = out.estimate.theta.map(|x| x.to_f64()).into();
         self.samples.push(Sample {
@@ -88,6 +114,16 @@ impl<T: Real> CycleController for BusController<T> {
             fk_fallback: out.status.fk_fallback,
         });
         Ok(setpoints)
+    }
+
+    fn missed_cycle(&mut self) {
+        self.missed += 1;
+        self.controller.cycle_missed();
+    }
+
+    fn fault_kind(&self) -> ControlFault {
+        self.fault
+            .map_or(ControlFault::NonFinite, ControlFault::Motion)
     }
 }
 

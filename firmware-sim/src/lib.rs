@@ -26,6 +26,7 @@ use shoulder_core::dynamics::{Dynamics, DynamicsParams, JointState};
 use shoulder_core::fk::FkOptions;
 use shoulder_core::geometry::GeometryParams;
 use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams};
+use shoulder_core::supervision::{MotionFault, MotionSupervisor, SupervisionParams};
 use shoulder_core::trajectory::{DesiredState, Trajectory, ViaPoint, MAX_VIA_POINTS};
 use shoulder_core::{Controller, Geometry, Real};
 use std::time::{Duration, Instant};
@@ -103,6 +104,10 @@ pub struct Setup {
     pub realtime: bool,
     /// Simulated duration (s).
     pub duration: f64,
+    /// The motion limits checked every cycle (`[supervision]`); `None`:
+    /// unsupervised (the golden control figures). A violation ends the run
+    /// with the safe stop (ramp to the gravity hold, the drives' hold law).
+    pub supervision: Option<SupervisionParams<f64>>,
 }
 
 /// One control cycle, as logged.
@@ -216,6 +221,16 @@ pub struct Summary {
     pub faults: u64,
     /// The machine left the workspace.
     pub left_workspace: bool,
+    /// The motion supervision fault that stopped the run, in words.
+    pub motion_fault: Option<String>,
+    /// Its short name (`motion-workspace`, ...).
+    pub motion_fault_kind: Option<&'static str>,
+    /// The cycle of the motion fault (0 = the first cycle).
+    pub motion_fault_cycle: Option<u64>,
+    /// Largest true angle magnitude of the run, the stop included (rad).
+    pub max_angle_rad: f64,
+    /// True angles at the end of the run (rad).
+    pub final_theta_rad: [f64; 3],
     /// Compute time of the control cycle (FK + model + control +
     /// distribution).
     pub compute: TimingStats,
@@ -257,6 +272,11 @@ impl Summary {
             fk_fallbacks: acc.fallbacks,
             faults: 0,
             left_workspace: false,
+            motion_fault: None,
+            motion_fault_kind: None,
+            motion_fault_cycle: None,
+            max_angle_rad: 0.0,
+            final_theta_rad: [0.0; 3],
             compute: TimingStats::default(),
             jitter: TimingStats::default(),
             deadline_misses: 0,
@@ -309,6 +329,16 @@ impl Summary {
                 ""
             }
         );
+        if let (Some(f), Some(c)) = (&self.motion_fault, self.motion_fault_cycle) {
+            s += &format!(
+                "  STOPPED at cycle {c}: {f}; safe stop: ramp to gravity hold, drives hold; \
+                 largest true angle {:.4} rad, final {:.4} {:.4} {:.4} rad\n",
+                self.max_angle_rad,
+                self.final_theta_rad[0],
+                self.final_theta_rad[1],
+                self.final_theta_rad[2]
+            );
+        }
         s += &format!(
             "  {} cycles, {:.3} s simulated in {:.3} s wall ({:.0}x real time)",
             self.cycles, self.sim_time_s, self.wall_time_s, self.speed_factor
@@ -487,6 +517,11 @@ fn run_in<T: Real>(
     }
     let substeps = substeps as u32;
     let mut controller = build_controller::<T>(setup)?;
+    let mut supervisor = build_supervisor::<T>(setup)?;
+    let mut fault: Option<(u64, MotionFault)> = None;
+    let mut last_sent = [0.0f64; 4];
+    let mut max_angle = 0.0f64;
+    let mut last_estimate: Option<nalgebra::Vector3<f64>> = None;
     let start = trajectory.sample(trajectory.start_time());
     let mut plant = build_plant(setup, start.theta.into())?;
     let mut readings = plant.read_sensors();
@@ -519,11 +554,20 @@ fn run_in<T: Real>(
         let d_t = desired_t::<T>(&desired);
         let c0 = Instant::now();
         let out = controller.update(&lengths, &forces, &d_t);
+        let check = supervisor.as_mut().map_or(Ok(()), |s| {
+            s.check(&lengths, T::c(period), &d_t, &out.setpoints.0)
+        });
         let c_us = c0.elapsed().as_secs_f64() * 1e6;
         if setup.realtime && Instant::now() > deadline + period_d {
             misses += 1;
         }
         compute.push(c_us);
+        if let Err(f) = check {
+            // This cycle's setpoints are not applied: the safe stop starts
+            // from the last ones.
+            fault = Some((k, f));
+            break;
+        }
         let setpoints = ForceSetpoints(out.setpoints.0.map(|f| match setpoint_step {
             Some(q) => (f.to_f64() / q).round() * q,
             None => f.to_f64(),
@@ -544,14 +588,32 @@ fn run_in<T: Real>(
         };
         acc.add(&sample, &truth.forces);
         faults += out.status.fault as u64;
+        if !out.status.fault && !out.status.fk_fallback {
+            last_estimate = Some(nalgebra::Vector3::from(sample.estimate));
+        }
         record(&sample);
+        last_sent = setpoints.0;
         readings = plant.advance(&setpoints, substeps);
+        max_angle = truth_max(&plant, max_angle);
+    }
+    if let Some((k, _)) = fault {
+        let hold_theta = last_estimate.unwrap_or_else(|| plant.state().joint.theta);
+        let stop = SafeStopRun {
+            setup,
+            trajectory,
+            hold_theta,
+            last_sent,
+            first_cycle: k,
+            substeps,
+        };
+        stop.run(&mut plant, readings, &mut acc, &mut max_angle, record)?;
     }
     let wall = wall0.elapsed().as_secs_f64();
     let cpu = match (cpu0, thread_cpu_time()) {
         (Some(a), Some(b)) if b > a => Some(b - a),
         _ => None,
     };
+    let cycles = acc.n;
     let sim = cycles as f64 * period;
     Ok(Summary {
         controller: setup.controller.law.as_str(),
@@ -578,10 +640,177 @@ fn run_in<T: Real>(
         fk_fallbacks: acc.fallbacks,
         faults,
         left_workspace: plant.flags().left_workspace,
+        motion_fault: fault.map(|(_, f)| shoulder_bus::master_loop::motion_text(&f)),
+        motion_fault_kind: fault.map(|(_, f)| f.limit_kind.name()),
+        motion_fault_cycle: fault.map(|(k, _)| k),
+        max_angle_rad: max_angle,
+        final_theta_rad: plant.state().joint.theta.into(),
         compute: TimingStats::of(&mut compute),
         jitter: TimingStats::of(&mut jitter),
         deadline_misses: misses,
     })
+}
+
+fn truth_max(plant: &Plant<f64>, m: f64) -> f64 {
+    plant
+        .state()
+        .joint
+        .theta
+        .iter()
+        .fold(m, |m, x| m.max(x.abs()))
+}
+
+/// Builds the motion supervisor of a setup in scalar `T` (`None` when the
+/// setup is unsupervised).
+pub fn build_supervisor<T: Real>(setup: &Setup) -> Result<Option<MotionSupervisor<T>>, SimError> {
+    let Some(p) = &setup.supervision else {
+        return Ok(None);
+    };
+    let g = Geometry::<T>::new(&setup.geometry)
+        .map_err(|e| SimError::Config(format!("[geometry] {e}")))?;
+    let c = &setup.controller;
+    let fk = FkOptions {
+        max_residual: T::c(c.fk_options.max_residual),
+        max_condition: T::c(c.fk_options.max_condition),
+        max_iterations: c.fk_options.max_iterations,
+        step_tolerance: FkOptions::<T>::default().step_tolerance,
+        check_singularity: c.fk_options.check_singularity,
+    };
+    let params = SupervisionParams {
+        stop_margin: T::c(p.stop_margin),
+        max_angular_rate: T::c(p.max_angular_rate),
+        max_leg_rate: T::c(p.max_leg_rate),
+        max_tracking_error: T::c(p.max_tracking_error),
+        max_desired_acceleration: T::c(p.max_desired_acceleration),
+        stroke_min: T::c(p.stroke_min),
+        stroke_max: T::c(p.stroke_max),
+        saturation_cycles: p.saturation_cycles,
+        hold_time: T::c(p.hold_time),
+        angle_resolution: T::c(p.angle_resolution),
+        length_resolution: T::c(p.length_resolution),
+    };
+    MotionSupervisor::new(
+        g,
+        params,
+        fk,
+        T::c(c.period),
+        T::c(setup.plant.force_lag),
+        T::c(setup.plant.force_limit),
+    )
+    .map(Some)
+    .map_err(|e| SimError::Config(format!("[supervision] {e}")))
+}
+
+/// How long `firmware-sim run` simulates the holding drives after a motion
+/// fault's safe stop (s): long enough for the platform to come to rest.
+pub const HOLD_AFTER_STOP_S: f64 = 0.3;
+
+/// The safe stop of `firmware-sim run` after a motion fault, as the bus's
+/// safe stop does it (docs/reliability.md): in the cycle of the fault the
+/// setpoints go halfway from the last ones applied to the gravity hold at
+/// the last trusted estimate, the next cycle to that hold, then the drives
+/// hold (NMT stop): each closes the simulated drives' hold law
+/// ([`shoulder_sim::drives::HoldLaw`], around the gravity-hold force) on
+/// its leg at every plant step, for [`HOLD_AFTER_STOP_S`].
+struct SafeStopRun<'a> {
+    setup: &'a Setup,
+    trajectory: &'a Trajectory<f64>,
+    hold_theta: nalgebra::Vector3<f64>,
+    last_sent: [f64; 4],
+    first_cycle: u64,
+    substeps: u32,
+}
+
+impl SafeStopRun<'_> {
+    fn run(
+        &self,
+        plant: &mut Plant<f64>,
+        mut readings: shoulder_core::SensorReadings<f64>,
+        acc: &mut Accumulator,
+        max_angle: &mut f64,
+        record: &mut dyn FnMut(&Sample),
+    ) -> Result<(), SimError> {
+        let setup = self.setup;
+        let period = setup.controller.period;
+        let g = Geometry::<f64>::new(&setup.geometry)
+            .map_err(|e| SimError::Config(format!("[geometry] {e}")))?;
+        let nominal = Dynamics::new(g, &setup.dynamics.scaled(setup.model_error))
+            .map_err(|e| SimError::Config(format!("[dynamics] nominal model: {e}")))?;
+        let hold = shoulder_sim::model::gravity_hold(&nominal, &self.hold_theta);
+        let limit = setup.plant.force_limit;
+        let law = shoulder_sim::drives::HoldLaw::default();
+        let dt = setup.plant.dt;
+        let alpha = dt / (law.rate_filter + dt);
+        let hold_cycles = (HOLD_AFTER_STOP_S / period).ceil() as u64;
+        let mut l0: Option<[f64; 4]> = None;
+        let mut rates = [0.0; 4];
+        for c in 0..(2 + hold_cycles) {
+            let k = self.first_cycle + c;
+            let t = k as f64 * period;
+            let mut applied = [0.0; 4];
+            if c < 2 {
+                let a = (c + 1) as f64 / 2.0;
+                for i in 0..4 {
+                    applied[i] = (self.last_sent[i] + (hold[i] - self.last_sent[i]) * a)
+                        .clamp(-limit, limit);
+                }
+                let truth_before = *plant.state();
+                readings = plant.advance(&ForceSetpoints(applied), self.substeps);
+                self.note(t, &truth_before, &readings, applied, acc, record);
+            } else {
+                let truth_before = *plant.state();
+                for _ in 0..self.substeps {
+                    let l = readings.lengths.0;
+                    let start = *l0.get_or_insert(l);
+                    let g_true = shoulder_sim::model::gravity_hold(
+                        plant.dynamics(),
+                        &plant.state().joint.theta,
+                    );
+                    let prev = readings.lengths.0;
+                    for i in 0..4 {
+                        applied[i] = (g_true[i]
+                            - law.stiffness * (l[i] - start[i])
+                            - law.damping * rates[i])
+                            .clamp(-limit, limit);
+                    }
+                    readings = plant.advance(&ForceSetpoints(applied), 1);
+                    for i in 0..4 {
+                        let raw = (readings.lengths.0[i] - prev[i]) / dt;
+                        rates[i] += alpha * (raw - rates[i]);
+                    }
+                    *max_angle = truth_max(plant, *max_angle);
+                }
+                self.note(t, &truth_before, &readings, applied, acc, record);
+            }
+            *max_angle = truth_max(plant, *max_angle);
+        }
+        Ok(())
+    }
+
+    fn note(
+        &self,
+        t: f64,
+        truth: &shoulder_core::plant::PlantState<f64>,
+        readings: &shoulder_core::SensorReadings<f64>,
+        applied: [f64; 4],
+        acc: &mut Accumulator,
+        record: &mut dyn FnMut(&Sample),
+    ) {
+        let sample = Sample {
+            t,
+            desired: self.trajectory.sample(t).theta.into(),
+            actual: truth.joint.theta.into(),
+            estimate: self.hold_theta.into(),
+            lengths: readings.lengths.0,
+            setpoints: applied,
+            forces: readings.forces,
+            compute_us: 0.0,
+            saturated: false,
+            fk_fallback: false,
+        };
+        acc.add(&sample, &truth.forces);
+        record(&sample);
+    }
 }
 
 /// CPU time (user + system) of the calling thread (s), from

@@ -264,6 +264,7 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
             precision: precision(args.common.precision),
             realtime: args.realtime,
             duration,
+            supervision: Some(params.supervision.to_core()),
         };
         let mut samples = Vec::new();
         let summary = firmware_sim::run(&setup, &traj, &mut |s| samples.push(*s))?;
@@ -300,6 +301,16 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
         );
     }
     println!("wrote {}", args_out.display());
+    // A motion fault stopped a run: its outputs are written; the shell
+    // sees a failure naming the fault.
+    if let Some((s, _)) = runs.iter().find(|(s, _)| s.motion_fault.is_some()) {
+        return Err(SimError::Config(format!(
+            "the {} run was stopped at cycle {}: {}",
+            s.controller,
+            s.motion_fault_cycle.unwrap_or(0),
+            s.motion_fault.as_deref().unwrap_or("motion fault")
+        )));
+    }
     Ok(())
 }
 
@@ -323,6 +334,7 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
         precision: precision(args.common.precision),
         realtime: !args.lockstep,
         duration: c.duration,
+        supervision: Some(params.supervision.to_core()),
     };
     let config = LoopConfig::default().with_force_limit(setup.plant.force_limit);
     let (run, plant) = if args.iface == VIRTUAL {
@@ -430,9 +442,12 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
         return Ok(());
     }
     if r.stopped_early.is_some() || r.stop_timed_out {
-        return Err(SimError::Config(
-            "the run on the bus did not complete cleanly (see above)".into(),
-        ));
+        return Err(SimError::Config(format!(
+            "the run on the bus did not complete cleanly: {}",
+            r.stopped_early
+                .as_deref()
+                .unwrap_or("the stop was not confirmed by every drive")
+        )));
     }
     Ok(())
 }

@@ -31,6 +31,7 @@ fn setup(params: &Params, realtime: bool) -> Setup {
         precision: Precision::F32,
         realtime,
         duration: DURATION_S,
+        supervision: Some(params.supervision.to_core()),
     }
 }
 

@@ -29,6 +29,7 @@ use shoulder_core::dynamics::{Dynamics, DynamicsParams};
 use shoulder_core::fk::FkOptions;
 use shoulder_core::geometry::GeometryParams;
 use shoulder_core::plant::{PlantParams, SensorParams};
+use shoulder_core::supervision::{MotionSupervisor, SupervisionError, SupervisionParams};
 use shoulder_core::Geometry;
 use std::path::{Path, PathBuf};
 
@@ -256,6 +257,72 @@ impl Default for ControlSection {
     }
 }
 
+/// `[supervision]`: the motion limits (docs/reliability.md, "Motion
+/// supervision"; [`shoulder_core::supervision::SupervisionParams`] has the
+/// defaults and where they come from).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SupervisionSection {
+    /// How far beyond `[geometry] workspace_limit` the platform may be once
+    /// stopped after a trip (rad).
+    pub stop_margin: f64,
+    /// Largest angle rate (rad/s).
+    pub max_angular_rate: f64,
+    /// Largest leg speed (m/s).
+    pub max_leg_rate: f64,
+    /// Largest tracking error, measured against desired pose (rad).
+    pub max_tracking_error: f64,
+    /// Largest desired acceleration (rad/s^2).
+    pub max_desired_acceleration: f64,
+    /// The actuators' stroke `[shortest, longest]` leg length (m).
+    pub stroke: [f64; 2],
+    /// Consecutive cycles with a force setpoint at the limit tolerated.
+    pub saturation_cycles: u16,
+    /// Time the holding drives take to stop the platform (s).
+    pub hold_time: f64,
+    /// Noise allowance of an FK angle between two samples (rad).
+    pub angle_resolution: f64,
+    /// Noise allowance of a leg length between two samples (m).
+    pub length_resolution: f64,
+}
+
+impl Default for SupervisionSection {
+    fn default() -> Self {
+        let p = SupervisionParams::<f64>::default();
+        SupervisionSection {
+            stop_margin: p.stop_margin,
+            max_angular_rate: p.max_angular_rate,
+            max_leg_rate: p.max_leg_rate,
+            max_tracking_error: p.max_tracking_error,
+            max_desired_acceleration: p.max_desired_acceleration,
+            stroke: [p.stroke_min, p.stroke_max],
+            saturation_cycles: p.saturation_cycles,
+            hold_time: p.hold_time,
+            angle_resolution: p.angle_resolution,
+            length_resolution: p.length_resolution,
+        }
+    }
+}
+
+impl SupervisionSection {
+    /// The core's parameter struct in scalar `T`.
+    pub fn to_core<T: shoulder_core::Real>(&self) -> SupervisionParams<T> {
+        SupervisionParams {
+            stop_margin: T::c(self.stop_margin),
+            max_angular_rate: T::c(self.max_angular_rate),
+            max_leg_rate: T::c(self.max_leg_rate),
+            max_tracking_error: T::c(self.max_tracking_error),
+            max_desired_acceleration: T::c(self.max_desired_acceleration),
+            stroke_min: T::c(self.stroke[0]),
+            stroke_max: T::c(self.stroke[1]),
+            saturation_cycles: self.saturation_cycles,
+            hold_time: T::c(self.hold_time),
+            angle_resolution: T::c(self.angle_resolution),
+            length_resolution: T::c(self.length_resolution),
+        }
+    }
+}
+
 /// The whole parameter file.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -272,6 +339,8 @@ pub struct Params {
     pub sensors: SensorsSection,
     /// `[control]`
     pub control: ControlSection,
+    /// `[supervision]`
+    pub supervision: SupervisionSection,
 }
 
 impl Params {
@@ -373,7 +442,30 @@ impl Params {
             self.controller_params::<f64>(),
         )
         .map_err(|e| bad(format!("[control] {e}")))?;
+        self.motion_supervisor::<f64>(c.rate)
+            .map_err(|e| bad(format!("[supervision] {e}")))?;
         Ok(())
+    }
+
+    /// The motion supervisor of this machine at `rate_hz` (the geometry's
+    /// workspace, `[plant] force_lag` and `force_limit`, `[fk]`'s
+    /// consistency limits, `[supervision]`): `Err` names the first limit
+    /// that is wrong, or says why no trip can stop the platform in time at
+    /// this rate.
+    pub fn motion_supervisor<T: shoulder_core::Real>(
+        &self,
+        rate_hz: f64,
+    ) -> std::result::Result<MotionSupervisor<T>, SupervisionError> {
+        let g = Geometry::<T>::new(&self.geometry.to_core())
+            .map_err(|_| SupervisionError::BadGeometry)?;
+        MotionSupervisor::new(
+            g,
+            self.supervision.to_core(),
+            self.fk_options(),
+            T::c(1.0 / rate_hz),
+            T::c(self.plant.force_lag),
+            T::c(self.plant.force_limit),
+        )
     }
 
     /// The dynamic model of the machine.

@@ -41,6 +41,9 @@ pub enum SimError {
     /// The controller could not be built.
     #[error("[control] {0}")]
     Controller(ControllerError),
+    /// The motion limits are not usable at this rate.
+    #[error("[supervision] {0}")]
+    Supervision(shoulder_core::supervision::SupervisionError),
     /// The trajectory is impossible.
     #[error("trajectory: {0:?}")]
     Trajectory(TrajectoryError),

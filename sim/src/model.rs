@@ -9,6 +9,7 @@ use shoulder_bus::master_loop::{ControlError, CycleController};
 use shoulder_canopen::supervision::{ControlFault, LegRateCheck};
 use shoulder_core::control::{ControlLaw, Controller, ControllerParams, FkMethod};
 use shoulder_core::fk::FkStatus;
+use shoulder_core::supervision::MotionSupervisor;
 use shoulder_params::Params;
 
 use shoulder_core::distribution::min_two_norm;
@@ -115,6 +116,7 @@ pub struct Tracking {
     missed: u32,
     saturated: bool,
     last_t: Option<f64>,
+    supervisor: Option<MotionSupervisor<f64>>,
 }
 
 impl Tracking {
@@ -141,7 +143,16 @@ impl Tracking {
             missed: 0,
             saturated: false,
             last_t: None,
+            supervisor: None,
         }
+    }
+
+    /// Every cycle also checked by `supervisor` (from the measured lengths,
+    /// the desired pose and the computed setpoints): a violation stops the
+    /// run safely as a [`ControlFault::Motion`].
+    pub fn supervised(mut self, supervisor: MotionSupervisor<f64>) -> Self {
+        self.supervisor = Some(supervisor);
+        self
     }
 
     /// Runs the trajectory `n` times back to back (it must end where it
@@ -211,6 +222,12 @@ impl CycleController for Tracking {
                 fallback: out.status.fk_fallback,
             });
         }
+        if let Some(sup) = self.supervisor.as_mut() {
+            if let Err(fault) = sup.check(&LegLengths(*lengths), dt, &desired, &out.setpoints.0) {
+                self.last_fault = ControlFault::Motion(fault);
+                return Err(ControlError::Motion { t, fault });
+            }
+        }
         self.fk_fallbacks += out.status.fk_fallback as u64;
         self.saturated = out.status.saturated;
         if !out.status.fk_fallback && out.estimate.theta.iter().all(|x| x.is_finite()) {
@@ -261,6 +278,8 @@ pub struct ShoulderModel {
     /// Controller settings (`[control]`, `[fk]`); law, FK engine and period
     /// are set per run.
     pub control: ControllerParams<f64>,
+    /// The parameter file (for the motion supervisor at a run's rate).
+    params: Params,
 }
 
 impl ShoulderModel {
@@ -279,7 +298,15 @@ impl ShoulderModel {
             nominal,
             plant: params.plant_params(),
             control: params.controller_params(),
+            params: params.clone(),
         })
+    }
+
+    /// The motion supervisor (`[supervision]`) at `rate_hz`.
+    pub fn supervisor(&self, rate_hz: f64) -> Result<MotionSupervisor<f64>> {
+        self.params
+            .motion_supervisor(rate_hz)
+            .map_err(SimError::Supervision)
     }
 
     /// A controller at `rate_hz` with `law` and `fk`.

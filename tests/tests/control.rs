@@ -273,6 +273,8 @@ fn golden_setup(law: ControlLaw, model_error: f64) -> Setup {
         precision: Precision::F32,
         realtime: false,
         duration: 2.5,
+        // Supervised as the binaries run it: the golden run must not trip.
+        supervision: Some(Default::default()),
     }
 }
 

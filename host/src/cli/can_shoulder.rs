@@ -272,8 +272,10 @@ pub fn run(
     if !(1..=1000).contains(&args.repeat) {
         return Err(HostError::arg("--repeat", "must be 1..=1000"));
     }
-    let mut tracking =
-        Tracking::new(controller, trajectory, args.settle, args.csv.is_some()).repeat(args.repeat);
+    // Every cycle checked against the motion limits (`[supervision]`).
+    let mut tracking = Tracking::new(controller, trajectory, args.settle, args.csv.is_some())
+        .repeat(args.repeat)
+        .supervised(model.supervisor(args.rate)?);
     let config = LoopConfig {
         time_scale,
         ..LoopConfig::at_rate(args.rate).with_force_limit(model.plant.force_limit)

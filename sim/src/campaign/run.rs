@@ -180,7 +180,8 @@ pub fn run_one(
     let controller =
         model.controller(ControlLaw::ComputedTorque, FkMethod::ClosedForm, args.rate)?;
     let mut ctl = ScenarioController {
-        inner: Tracking::new(controller, trajectory, 0.0, false),
+        inner: Tracking::new(controller, trajectory, 0.0, false)
+            .supervised(model.supervisor(args.rate)?),
         duration: args.duration,
         inject: s.control,
         at,
