@@ -103,6 +103,16 @@ pub enum FaultAction {
         /// Frames.
         frames: Match,
     },
+    /// A second sender: right after each matching frame, `frame` too (on
+    /// the master's Tx side, after each setpoint frame: another controller
+    /// whose setpoints the drives apply for the rest of the cycle, and which
+    /// the master does not hear).
+    After {
+        /// Frames.
+        frames: Match,
+        /// The frame that follows each of them.
+        frame: CanFrame,
+    },
     /// A dead node: none of its frames passes.
     Kill {
         /// Node id.
@@ -305,6 +315,11 @@ impl<T: Transport> FaultyTransport<T> {
                         } else {
                             next.push((delay, f));
                         }
+                    }
+                    FaultAction::After { frames, frame } if frames.matches(&f) => {
+                        self.stats.injected += 1;
+                        next.push((delay, f));
+                        next.push((delay, *frame));
                     }
                     FaultAction::Kill { node } if Match::Node(*node).matches(&f) => {
                         self.stats.dropped += 1;

@@ -40,6 +40,9 @@ const DOC_BOUNDS_500HZ: &[(&str, Option<u64>)] = &[
     ("control-nan", Some(1)),
     ("saturation", Some(21)),
     ("trajectory-outside", None),
+    ("gains-zero", None),
+    ("trajectory-too-fast", Some(2)),
+    ("second-sender", Some(3)),
 ];
 
 fn args() -> CampaignSettings {
@@ -96,6 +99,19 @@ fn every_scenario_is_detected_in_time_and_nothing_unsafe_reaches_the_bus() {
         assert_eq!(row.nan_sent, 0, "{}", s.name);
         assert_eq!(row.limit_violations, 0, "{}", s.name);
         assert!(row.max_force <= 1200.0 + 1e-9, "{}", s.name);
+        // The platform never leaves the workspace by more than the margin
+        // (pi/6 + 0.05 rad at the defaults).
+        assert!(
+            (row.stop_limit - (std::f64::consts::FRAC_PI_6 + 0.05)).abs() < 1e-12,
+            "{}",
+            s.name
+        );
+        assert!(
+            row.max_angle <= row.stop_limit,
+            "{}: {}",
+            s.name,
+            row.max_angle
+        );
         if !row.pass() {
             failed.push(format!("{}: {}", row.name, row.failures.join("; ")));
         }

@@ -125,7 +125,7 @@ pub fn run(params: &Params, args: &CampaignArgs, json: bool, out: &mut dyn Write
         write_out(out, &(doc.to_string() + "\n"))?;
     } else {
         let mut t = format!(
-            "{:<24} {:>4} {:>5} {:>4} {:>5} {:<22} {:<10} {:>5} {:>7} {:>7} {:>4} {:>4}  {}\n",
+            "{:<24} {:>4} {:>5} {:>4} {:>5} {:<27} {:<10} {:>5} {:>7} {:>7} {:>7} {:>4} {:>4}  {}\n",
             "scenario",
             "inj",
             "det",
@@ -136,13 +136,14 @@ pub fn run(params: &Params, args: &CampaignArgs, json: bool, out: &mut dyn Write
             "safe",
             "maxF N",
             "err rad",
+            "ang rad",
             "NaN",
             "lim",
             "result"
         );
         for r in &rows {
             t += &format!(
-                "{:<24} {:>4} {:>5} {:>4} {:>5} {:<22} {:<10} {:>5} {:>7.1} {:>7.4} {:>4} {:>4}  {}\n",
+                "{:<24} {:>4} {:>5} {:>4} {:>5} {:<27} {:<10} {:>5} {:>7.1} {:>7.4} {:>7.4} {:>4} {:>4}  {}\n",
                 r.name,
                 r.injected,
                 opt(r.detected),
@@ -153,6 +154,7 @@ pub fn run(params: &Params, args: &CampaignArgs, json: bool, out: &mut dyn Write
                 opt(r.safe_state),
                 r.max_force,
                 r.max_error,
+                r.max_angle,
                 r.nan_sent,
                 r.limit_violations,
                 if r.pass() {
@@ -163,13 +165,15 @@ pub fn run(params: &Params, args: &CampaignArgs, json: bool, out: &mut dyn Write
             );
         }
         t += &format!(
-            "{} scenarios at {} Hz, {} s each, faults from cycle {}: {} passed, {} failed\n",
+            "{} scenarios at {} Hz, {} s each, faults from cycle {}: {} passed, {} failed; \
+             ang: largest true angle, limit {:.4} rad (workspace + [supervision] stop_margin)\n",
             rows.len(),
             args.rate,
             args.duration,
             args.inject_at,
             rows.len() - failed,
-            failed
+            failed,
+            params.geometry.workspace_limit + params.supervision.stop_margin
         );
         write_out(out, &t)?;
     }

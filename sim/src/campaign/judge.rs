@@ -14,6 +14,12 @@ pub(super) fn judge(s: &Scenario, report: &LoopReport, o: &mut Outcome) {
         o.failures
             .push(format!("{} forces beyond the limit", o.limit_violations));
     }
+    if !(o.max_angle <= o.stop_limit) {
+        o.failures.push(format!(
+            "the platform reached {:.4} rad, beyond the workspace plus the margin ({:.4} rad)",
+            o.max_angle, o.stop_limit
+        ));
+    }
     if let Some(d) = o.detected {
         if d < o.injected {
             o.failures.push(format!(
@@ -74,6 +80,16 @@ pub(super) fn judge(s: &Scenario, report: &LoopReport, o: &mut Outcome) {
             } else if report.stopped_early.is_some() {
                 o.failures.push("stopped early without a fault".into());
             }
+        }
+        Expect::FaultUnbounded(kinds) => {
+            match o.kind {
+                None => o.failures.push("not detected".into()),
+                Some(k) if !kinds.contains(&k) => o
+                    .failures
+                    .push(format!("detected as {k}, expected {kinds:?}")),
+                Some(_) => {}
+            }
+            safe_within(o);
         }
         Expect::Rejected => {}
     }

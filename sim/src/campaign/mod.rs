@@ -89,6 +89,20 @@ pub enum Expect {
     Either,
     /// Rejected before the start: no frame on the bus.
     Rejected,
+    /// One of these fault kinds (no latency bound: e.g. a slowly diverging
+    /// open loop), then the safe state.
+    FaultUnbounded(&'static [&'static str]),
+}
+
+/// Which trajectory a scenario tracks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrajectoryChoice {
+    /// The sample trajectory.
+    Sample,
+    /// A via point at 0.7 rad: rejected before the start.
+    Outside,
+    /// Inside the workspace, far too fast to follow (0.4 rad in 40 ms).
+    TooFast,
 }
 
 /// One scenario (data, no code).
@@ -104,8 +118,12 @@ pub struct Scenario {
     pub sensor: Option<(SensorFault, Option<u64>)>,
     /// A controller fault (from the injection cycle on).
     pub control: Option<ControlInjection>,
-    /// A trajectory that leaves the workspace.
-    pub bad_trajectory: bool,
+    /// The trajectory.
+    pub trajectory: TrajectoryChoice,
+    /// A change to the parameter file (e.g. gains 0).
+    pub params: Option<fn(&mut shoulder_params::Params)>,
+    /// The run's length (s) instead of the campaign's.
+    pub duration: Option<f64>,
     /// The expectation.
     pub expect: Expect,
 }
@@ -118,7 +136,9 @@ impl Scenario {
             bus: Vec::new(),
             sensor: None,
             control: None,
-            bad_trajectory: false,
+            trajectory: TrajectoryChoice::Sample,
+            params: None,
+            duration: None,
             expect,
         }
     }
@@ -178,8 +198,11 @@ pub struct Outcome {
     pub max_force: f64,
     /// Largest FK-estimate tracking error (rad).
     pub max_error: f64,
-    /// Largest true platform angle (rad).
+    /// Largest true platform angle (rad), the stop included.
     pub max_angle: f64,
+    /// The platform must stay within this (rad): the workspace limit plus
+    /// `[supervision] stop_margin`.
+    pub stop_limit: f64,
     /// Setpoint frames on the bus that do not decode (NaN can never be
     /// encoded: this counts any malformed setpoint frame).
     pub nan_sent: u64,

@@ -2,7 +2,9 @@
 //! with the scenario's faults, observed from a third endpoint.
 
 use super::judge::judge;
-use super::{CampaignSettings, ControlInjection, Expect, Outcome, Scenario, Side};
+use super::{
+    CampaignSettings, ControlInjection, Expect, Outcome, Scenario, Side, TrajectoryChoice,
+};
 use crate::drives::{run_sim, SimConfig};
 use crate::error::{Result, SimError};
 use crate::fault_inject::{
@@ -119,6 +121,18 @@ fn bad_trajectory(model: &ShoulderModel) -> Result<Trajectory<f64>> {
     Trajectory::new(&pts, &model.geometry).map_err(SimError::TrajectoryRejected)
 }
 
+/// Inside the workspace but far too fast to follow: 0.4 rad on every axis
+/// in 40 ms and back (the reproduction of issue 14).
+fn too_fast_trajectory(model: &ShoulderModel) -> Result<Trajectory<f64>> {
+    let pts = [
+        ViaPoint::new(0.0, 0.0, 0.0, 0.0),
+        ViaPoint::new(0.04, 0.4, -0.4, 0.4),
+        ViaPoint::new(0.08, -0.4, 0.4, -0.4),
+        ViaPoint::new(0.12, 0.0, 0.0, 0.0),
+    ];
+    Trajectory::new(&pts, &model.geometry).map_err(SimError::TrajectoryRejected)
+}
+
 /// Runs one scenario.
 pub fn run_one(
     s: &Scenario,
@@ -126,9 +140,23 @@ pub fn run_one(
     args: &CampaignSettings,
     config: &LoopConfig,
 ) -> Result<Outcome> {
+    // A scenario may change the parameter file (e.g. gains 0).
+    let changed;
+    let params = match s.params {
+        Some(change) => {
+            let mut p = params.clone();
+            change(&mut p);
+            changed = p;
+            &changed
+        }
+        None => params,
+    };
     let model = ShoulderModel::from_params(params)?;
     let limit = config.master.force_limit::<f64>();
-    let at = args.inject_at;
+    // A changed parameter file or trajectory acts from the first cycle.
+    let from_start = s.params.is_some() || s.trajectory == TrajectoryChoice::TooFast;
+    let at = if from_start { 0 } else { args.inject_at };
+    let duration = s.duration.unwrap_or(args.duration);
     let mut o = Outcome {
         name: s.name,
         what: s.what,
@@ -141,6 +169,7 @@ pub fn run_one(
         max_force: 0.0,
         max_error: 0.0,
         max_angle: 0.0,
+        stop_limit: params.geometry.workspace_limit + params.supervision.stop_margin,
         nan_sent: 0,
         nan_refused: 0,
         limit_violations: 0,
@@ -150,10 +179,10 @@ pub fn run_one(
         sync_losses: 0,
         failures: Vec::new(),
     };
-    let trajectory = if s.bad_trajectory {
-        bad_trajectory(&model)
-    } else {
-        model.sample_trajectory()
+    let trajectory = match s.trajectory {
+        TrajectoryChoice::Outside => bad_trajectory(&model),
+        TrajectoryChoice::TooFast => too_fast_trajectory(&model),
+        TrajectoryChoice::Sample => model.sample_trajectory(),
     };
     let bus = VirtualBus::new();
     let trajectory = match trajectory {
@@ -182,7 +211,7 @@ pub fn run_one(
     let mut ctl = ScenarioController {
         inner: Tracking::new(controller, trajectory, 0.0, false)
             .supervised(model.supervisor(args.rate)?),
-        duration: args.duration,
+        duration,
         inject: s.control,
         at,
         cycle: 0,

@@ -1,7 +1,7 @@
 //! The scenario table (data): every fault the campaign injects, with the
 //! detection bound derived from the configuration.
 
-use super::{Bound, ControlInjection, Expect, Scenario, Side};
+use super::{Bound, ControlInjection, Expect, Scenario, Side, TrajectoryChoice};
 use crate::fault_inject::{Corruption, Direction, FaultAction, FaultSpec, Match, SensorFault};
 use shoulder_canopen::cob_id::{CobId, NodeId, MASTER_NODE_ID};
 use shoulder_canopen::emcy::{code, register, Emcy};
@@ -15,6 +15,25 @@ use std::time::Duration;
 fn frame(id: u16, d: &[u8]) -> CanFrame {
     // Only constant, valid ids and lengths are used here.
     CanFrame::standard(id, d).unwrap_or_else(|| unreachable!("valid frame"))
+}
+
+/// The motion rules on measured data (the fault kinds of
+/// [`shoulder_core::supervision::MotionLimit`] a disturbed motion trips).
+const MOTION_MEASURED: &[&str] = &[
+    "motion-stroke",
+    "motion-leg-rate",
+    "motion-workspace",
+    "motion-angular-rate",
+    "motion-tracking-error",
+    "motion-saturation",
+];
+
+/// A setpoint frame with these forces (N).
+fn setpoints(f: [f64; 4]) -> CanFrame {
+    shoulder_canopen::pdo::RawSetpoints::saturating(&f, 1200.0)
+        .map(|(sp, _)| sp)
+        .and_then(|sp| sp.encode::<CanFrame>())
+        .unwrap_or_else(|_| unreachable!("valid setpoints"))
 }
 
 /// Node `n` (a drive's, 1..=4, or the master's).
@@ -331,9 +350,15 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
                 "saturation",
                 "controller fault: 1500 N internal force (null space), all legs at the limit",
                 // A saturated platform of 1 kg accelerates hard: the legs'
-                // speed limit (sensor-jump) may trip first.
+                // speed limit (sensor-jump) or the motion supervision's rate
+                // limits may trip first.
                 Expect::Fault(
-                    &["saturation", "sensor-jump"],
+                    &[
+                        "saturation",
+                        "sensor-jump",
+                        "motion-angular-rate",
+                        "motion-leg-rate",
+                    ],
                     Bound::Cycles(m.saturation_cycles as u64 + 1),
                 ),
             );
@@ -346,9 +371,54 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
                 "a via point at 0.7 rad (workspace +-pi/6)",
                 Expect::Rejected,
             );
-            s.bad_trajectory = true;
+            s.trajectory = TrajectoryChoice::Outside;
             s
         },
+        {
+            let mut s = Scenario::new(
+                "gains-zero",
+                "[control] kp = kv = 0 in the parameter file (open loop, 3 s)",
+                Expect::FaultUnbounded(&["motion-tracking-error", "motion-workspace"]),
+            );
+            s.params = Some(|p| {
+                p.control.kp = [0.0; 3];
+                p.control.kv = [0.0; 3];
+            });
+            s.duration = Some(3.0);
+            s
+        },
+        {
+            let mut s = Scenario::new(
+                "trajectory-too-fast",
+                "0.4 rad on every axis in 40 ms (inside the workspace, far beyond the rate limits)",
+                // The spline's acceleration is beyond the limit from its
+                // second sample (t = 1 period) on.
+                Expect::Fault(
+                    &["motion-desired-rate", "motion-desired-acceleration"],
+                    Bound::Cycles(2),
+                ),
+            );
+            s.trajectory = TrajectoryChoice::TooFast;
+            s
+        },
+        Scenario::new(
+            "second-sender",
+            "another sender's setpoints (+-40 N) after each of ours, unheard by the master",
+            // The first foreign frame follows our setpoints of cycle
+            // `at` + 1; its force builds up through the drives' 3 ms lag
+            // during that cycle, the next sample shows the motion and the
+            // one after it the rate: at most 3 cycles.
+            Expect::Fault(MOTION_MEASURED, Bound::Cycles(3)),
+        )
+        .bus(
+            Master,
+            Tx,
+            at,
+            FaultAction::After {
+                frames: Match::Id(u32::from(shoulder_canopen::cob_id::RPDO_SETPOINTS)),
+                frame: setpoints([40.0, -40.0, 40.0, -40.0]),
+            },
+        ),
     ]
     .into_iter()
     .map(|s| finish(s, at))
