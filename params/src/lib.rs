@@ -586,3 +586,53 @@ fn one_line(s: &str) -> String {
     let joined: Vec<&str> = s.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
     joined.join(" ")
 }
+
+#[cfg(test)]
+mod supervision_section_tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Params> {
+        Params::parse(text, Path::new("p.toml"))
+    }
+
+    #[test]
+    fn supervision_defaults_when_absent_and_values_when_given() {
+        let p = parse("[control]\nrate = 500.0\n").unwrap();
+        assert_eq!(p.supervision, SupervisionSection::default());
+        assert_eq!(p.supervision.stroke, [0.100, 0.450]);
+        let p = parse("[supervision]\nmax_angular_rate = 1.5\nstroke = [0.12, 0.43]\n").unwrap();
+        assert_eq!(p.supervision.max_angular_rate, 1.5);
+        assert_eq!(p.supervision.to_core::<f64>().stroke_max, 0.43);
+    }
+
+    #[test]
+    fn bad_supervision_values_are_refused_with_the_key_named() {
+        let e = parse("[supervision]\nmax_angular_rate = -1.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("[supervision] max_angular_rate must be a positive number"),
+            "{e}"
+        );
+        let e = parse("[supervision]\nstroke = [0.4, 0.2]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("[supervision] stroke_min must be below stroke_max"),
+            "{e}"
+        );
+        // 10 rad/s over the 59 ms reaction at 500 Hz is 0.59 rad: more than
+        // pi/6 + 0.05, no pose trip can stop the platform in time.
+        let e = parse("[control]\nrate = 500.0\n[supervision]\nmax_angular_rate = 10.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("[supervision] max_angular_rate x the reaction time"),
+            "{e}"
+        );
+        let e = parse("[supervision]\nmax_speed = 1.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("max_speed"), "{e}");
+    }
+}
