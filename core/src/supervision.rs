@@ -49,80 +49,13 @@ use crate::geometry::Geometry;
 use crate::kinematics::LegLengths;
 use crate::real::Real;
 use crate::trajectory::DesiredState;
+use nalgebra::Vector3;
 
 /// Control periods from the cycle whose sample shows a violation to the NMT
 /// stop: the detection cycle plus the two cycles of the safe stop's
 /// setpoint ramp (`shoulder_canopen::supervision::SAFE_STOP_CYCLES` + 1;
 /// a test there keeps the two equal).
 pub const REACTION_CYCLES: u8 = 3;
-
-/// Samples the rate rules look back over. A rate trips only when both the
-/// last step and the span back to the oldest of these samples (up to
-/// `RATE_WINDOW - 1` periods) exceed the limit: a reading that jumps once
-/// and catches up (a simulated plant that was descheduled, a late sample)
-/// is not a fast motion, a sustained one is, within the window.
-pub const RATE_WINDOW: usize = 8;
-
-/// `K` values and their time.
-type Stamped<T, const K: usize> = ([T; K], T);
-
-/// The last [`RATE_WINDOW`] samples of `K` values and their times.
-#[derive(Debug, Clone, Copy)]
-struct Ring<T: Real, const K: usize> {
-    values: [[T; K]; RATE_WINDOW],
-    times: [T; RATE_WINDOW],
-    len: usize,
-    head: usize,
-}
-
-impl<T: Real, const K: usize> Ring<T, K> {
-    fn new() -> Self {
-        Ring {
-            values: [[T::zero(); K]; RATE_WINDOW],
-            times: [T::zero(); RATE_WINDOW],
-            len: 0,
-            head: 0,
-        }
-    }
-
-    fn clear(&mut self) {
-        self.len = 0;
-    }
-
-    /// The newest and the oldest sample.
-    fn ends(&self) -> Option<(Stamped<T, K>, Stamped<T, K>)> {
-        if self.len == 0 {
-            return None;
-        }
-        let newest = (self.head + RATE_WINDOW - 1) % RATE_WINDOW;
-        let oldest = (self.head + RATE_WINDOW - self.len) % RATE_WINDOW;
-        Some((
-            (self.values[newest], self.times[newest]),
-            (self.values[oldest], self.times[oldest]),
-        ))
-    }
-
-    fn push(&mut self, v: [T; K], t: T) {
-        self.values[self.head] = v;
-        self.times[self.head] = t;
-        self.head = (self.head + 1) % RATE_WINDOW;
-        self.len = (self.len + 1).min(RATE_WINDOW);
-    }
-
-    /// The first value `i` whose change from the previous sample exceeds
-    /// `rate * step + noise` and whose change from the oldest sample
-    /// exceeds `rate * span + noise`; with the rate over the span.
-    fn too_fast(&self, v: &[T; K], now: T, step: T, rate: T, noise: T) -> Option<(usize, T)> {
-        let ((last, _), (old, t_old)) = self.ends()?;
-        let span = now - t_old;
-        (0..K).find_map(|i| {
-            let d_step = (v[i] - last[i]).abs();
-            let d_span = (v[i] - old[i]).abs();
-            let fast = !(d_step <= rate * step + noise) && !(d_span <= rate * span + noise);
-            fast.then(|| (i, (d_span - noise) / span))
-        })
-    }
-}
 
 /// Which limit a [`MotionFault`] names.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -464,9 +397,8 @@ pub struct MotionSupervisor<T: Real> {
     thresholds: Thresholds<T>,
     fk_options: FkOptions<T>,
     force_limit: T,
-    legs: Ring<T, 4>,
-    poses: Ring<T, 3>,
-    time: T,
+    last_lengths: Option<[T; 4]>,
+    last_pose: Option<Vector3<T>>,
     saturated: u16,
 }
 
@@ -492,9 +424,8 @@ impl<T: Real> MotionSupervisor<T> {
             thresholds,
             fk_options,
             force_limit,
-            legs: Ring::new(),
-            poses: Ring::new(),
-            time: T::zero(),
+            last_lengths: None,
+            last_pose: None,
             saturated: 0,
         })
     }
@@ -511,8 +442,8 @@ impl<T: Real> MotionSupervisor<T> {
 
     /// Forgets the previous sample and the saturation count.
     pub fn reset(&mut self) {
-        self.legs.clear();
-        self.poses.clear();
+        self.last_lengths = None;
+        self.last_pose = None;
         self.saturated = 0;
     }
 
@@ -529,8 +460,8 @@ impl<T: Real> MotionSupervisor<T> {
     ) -> Result<(), MotionFault> {
         let r = self.check_inner(lengths, dt, desired, setpoints);
         if r.is_err() {
-            self.legs.clear();
-            self.poses.clear();
+            self.last_lengths = None;
+            self.last_pose = None;
         }
         r
     }
@@ -598,21 +529,23 @@ impl<T: Real> MotionSupervisor<T> {
                 return Err(MotionFault::new(MotionLimit::Stroke, i, l, th.leg_trip_max));
             }
         }
-        // 3. Leg rates (the step and the window, see `RATE_WINDOW`).
-        self.time += dt;
-        let noise = p.length_resolution * T::c(2.0);
-        if let Some((i, rate)) =
-            self.legs
-                .too_fast(&lengths.0, self.time, dt, p.max_leg_rate, noise)
-        {
-            return Err(MotionFault::new(
-                MotionLimit::LegRate,
-                i,
-                rate,
-                p.max_leg_rate,
-            ));
+        // 3. Leg rates.
+        if let Some(prev) = self.last_lengths {
+            let allowed = p.max_leg_rate * dt + p.length_resolution * T::c(2.0);
+            for i in 0..4 {
+                let d = (lengths.0[i] - prev[i]).abs();
+                if !(d <= allowed) {
+                    let rate = (d - p.length_resolution * T::c(2.0)) / dt;
+                    return Err(MotionFault::new(
+                        MotionLimit::LegRate,
+                        i,
+                        rate,
+                        p.max_leg_rate,
+                    ));
+                }
+            }
         }
-        self.legs.push(lengths.0, self.time);
+        self.last_lengths = Some(lengths.0);
         // 4. The measured pose, when the lengths give one.
         let sol = fk::closed_form(&self.geometry, lengths, &self.fk_options);
         let measured =
@@ -630,21 +563,23 @@ impl<T: Real> MotionSupervisor<T> {
                     ));
                 }
             }
-            // 6. Angular rates (the step and the window).
-            let th3 = [theta[0], theta[1], theta[2]];
-            let noise = p.angle_resolution * T::c(2.0);
-            if let Some((i, rate)) =
-                self.poses
-                    .too_fast(&th3, self.time, dt, p.max_angular_rate, noise)
-            {
-                return Err(MotionFault::new(
-                    MotionLimit::AngularRate,
-                    i,
-                    rate,
-                    p.max_angular_rate,
-                ));
+            // 6. Angular rates.
+            if let Some(prev) = self.last_pose {
+                let allowed = p.max_angular_rate * dt + p.angle_resolution * T::c(2.0);
+                for i in 0..3 {
+                    let d = (theta[i] - prev[i]).abs();
+                    if !(d <= allowed) {
+                        let rate = (d - p.angle_resolution * T::c(2.0)) / dt;
+                        return Err(MotionFault::new(
+                            MotionLimit::AngularRate,
+                            i,
+                            rate,
+                            p.max_angular_rate,
+                        ));
+                    }
+                }
             }
-            self.poses.push(th3, self.time);
+            self.last_pose = Some(theta);
             // 7. Tracking error.
             for i in 0..3 {
                 let e = desired[i] - theta[i];
@@ -659,7 +594,7 @@ impl<T: Real> MotionSupervisor<T> {
             }
         } else {
             // No measured pose: the next rate check starts afresh.
-            self.poses.clear();
+            self.last_pose = None;
         }
         // 8. Saturation of the commanded forces.
         let at_limit = self.force_limit * T::c(1.0 - 1e-6);
@@ -685,7 +620,6 @@ impl<T: Real> MotionSupervisor<T> {
 mod tests {
     use super::*;
     use crate::geometry::GeometryParams;
-    use nalgebra::Vector3;
 
     const W: f64 = core::f64::consts::FRAC_PI_6;
 
@@ -883,51 +817,6 @@ mod tests {
             chk(&mut s, &lengths(p3), 2.0 * dt, &Vector3::from(p3), &HOLD),
             Ok(())
         );
-    }
-
-    #[test]
-    fn a_sample_that_catches_up_is_no_fast_motion_a_sustained_one_is() {
-        let dt = 1e-3;
-        // Moving at 0.5 rad/s about z; the readings freeze for 5 cycles
-        // (a descheduled simulated plant), then catch up in one step of
-        // 3 mrad (more than the 2.4 mrad one step allows): the span of the
-        // window shows 0.5 rad/s, no fault.
-        let mut s = supervisor(dt);
-        let mut th = 0.1;
-        for _ in 0..4 {
-            th += 0.5 * dt;
-            let p = [0.0, 0.0, th];
-            assert_eq!(
-                chk(&mut s, &lengths(p), dt, &Vector3::from(p), &HOLD),
-                Ok(())
-            );
-        }
-        let frozen = [0.0, 0.0, th];
-        for _ in 0..5 {
-            assert_eq!(
-                chk(&mut s, &lengths(frozen), dt, &Vector3::from(frozen), &HOLD),
-                Ok(())
-            );
-        }
-        th += 0.5 * 6.0 * dt;
-        let p = [0.0, 0.0, th];
-        assert_eq!(
-            chk(&mut s, &lengths(p), dt, &Vector3::from(p), &HOLD),
-            Ok(())
-        );
-        // 3 rad/s sustained trips within the window (8 samples).
-        let mut tripped = None;
-        for k in 0..RATE_WINDOW {
-            th += 3.0 * dt;
-            let p = [0.0, 0.0, th];
-            if let Err(f) = chk(&mut s, &lengths(p), dt, &Vector3::from(p), &HOLD) {
-                tripped = Some((k, f));
-                break;
-            }
-        }
-        let (k, f) = tripped.expect("3 rad/s must trip");
-        assert_eq!((f.limit_kind, f.index), (MotionLimit::AngularRate, 2));
-        assert!(k < RATE_WINDOW, "{k}");
     }
 
     #[test]
