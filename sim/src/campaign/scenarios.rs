@@ -406,9 +406,10 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
             "another sender's setpoints (+-40 N) after each of ours, unheard by the master",
             // The first foreign frame follows our setpoints of cycle
             // `at` + 1; its force builds up through the drives' 3 ms lag
-            // during that cycle, the next sample shows the motion and the
-            // one after it the rate: at most 3 cycles.
-            Expect::Fault(MOTION_MEASURED, Bound::Cycles(3)),
+            // (`[plant] force_lag`), the motion crosses the rate allowance
+            // about 4 ms after it, the next sample shows it: 4 ms + 1 cycle
+            // (3 cycles at 500 Hz, 5 at 1 kHz).
+            Expect::Fault(MOTION_MEASURED, Bound::Millis(4.0, 1)),
         )
         .bus(
             Master,
