@@ -377,6 +377,28 @@ fn fault_text(f: &MasterFault) -> String {
             address.index,
             address.sub
         ),
+        MasterFault::IdentityMismatch {
+            node,
+            address,
+            expected,
+            read,
+        } => format!(
+            "drive {}: identity 0x{:04X}:{:02X} is 0x{read:08X}, the bus configuration expects 0x{expected:08X}",
+            node.get(),
+            address.index,
+            address.sub
+        ),
+        MasterFault::BringUpEmcy { node, code } => format!(
+            "EMCY 0x{code:04X} ({}) from drive {} during bring-up",
+            shoulder_canopen::emcy::Emcy {
+                node: *node,
+                code: *code,
+                register: 0,
+                detail: [0; 5]
+            }
+            .describe(),
+            node.get()
+        ),
         MasterFault::StateTimeout { missing } => {
             format!("drives did not reach the state in time (mask 0b{missing:04b})")
         }
@@ -607,12 +629,17 @@ pub fn run_loop_stoppable(
         }
         io.poll()?;
         if let Phase::Fault(f) = io.master.phase() {
+            // The master queued NMT stop to every drive: send it.
+            io.poll()?;
             return Err(LoopError::BringUp(f));
         }
         if io.master.phase() == Phase::Operational {
             break;
         }
         if io.clock.now_s() > deadline {
+            let now = io.now_us();
+            io.master.shutdown(now);
+            io.poll()?;
             return Err(LoopError::BringUpTimeout);
         }
         // 500 µs of wall time (real time, as before the lockstep clock);

@@ -52,14 +52,14 @@
 //! for their Stopped heartbeats, [`Phase::Stopped`].
 
 use super::cob_id::{CobId, DRIVES, MASTER_NODE_ID};
-use super::drive::{Identity, Outbox};
+use super::drive::{Identity, Outbox, SIM_PRODUCT_CODE, SIM_VENDOR_ID};
 use super::emcy::Emcy;
 use super::heartbeat::{Heartbeat, HeartbeatConsumer, HeartbeatProducer};
 use super::nmt::{Nmt, NmtCommand, NmtState};
 use super::od::object;
 use super::od::{self, OdEntry};
 use super::pdo::{self, Feedback, RawSetpoints};
-use super::sdo::{ObjectAddress, SdoRequest, SdoResponse};
+use super::sdo::{ObjectAddress, SdoData, SdoRequest, SdoResponse};
 use super::sync::{Sync, SyncCounter};
 use super::{standard_id, DecodeError, EncodeError, NodeId};
 use crate::supervision::{classify_emcy, ControlFault, EmcyClass, ErrorBudget};
@@ -114,6 +114,108 @@ pub struct MasterConfig {
     /// This many consecutive cycles with a saturated setpoint are a
     /// [`MasterFault::Saturation`] (0: never).
     pub saturation_cycles: u16,
+    /// What each drive is and how it is brought up (index `i` is drive
+    /// `i`): the identity it must report, its profile, its init SDOs.
+    pub setup: [DriveSetup; DRIVES],
+    /// NMT commands addressed to each drive (`true`: one frame per drive,
+    /// nodes that are not ours left alone) or broadcast to node 0 (`false`,
+    /// the default: one frame, every node of the bus). The stop after a
+    /// failed bring-up is addressed either way.
+    pub nmt_addressed: bool,
+}
+
+/// What a drive is: which objects beyond CiA 301 the master may use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DriveProfile {
+    /// One of this project's drives: it has the manufacturer objects
+    /// `0x2000` (force limit, written at bring-up) and `0x2001` (PDO
+    /// scales, read and checked at bring-up).
+    Shoulder,
+    /// A CiA 301 drive without them: no `0x2000`/`0x2001` access; its PDO
+    /// layout and scales are taken on the configuration's word, and its
+    /// force limit is its own (the master still saturates its setpoints).
+    Generic,
+}
+
+/// One SDO download of a drive's bring-up (a bus file's `sdo` list): an
+/// expedited value of 1, 2 or 4 bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InitSdo {
+    /// The object.
+    pub address: ObjectAddress,
+    /// The value, little-endian, its length the object's type.
+    pub data: SdoData,
+}
+
+/// Most init SDOs per drive.
+pub const MAX_INIT_SDOS: usize = 8;
+
+/// A drive's init SDOs, in the order they are written: a fixed-size list
+/// (`Copy`, so that [`MasterConfig`] stays a plain value).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InitSdos {
+    items: [InitSdo; MAX_INIT_SDOS],
+    len: u8,
+}
+
+impl InitSdos {
+    /// None.
+    pub const EMPTY: InitSdos = InitSdos {
+        items: [InitSdo {
+            address: ObjectAddress::new(0, 0),
+            data: SdoData::u8(0),
+        }; MAX_INIT_SDOS],
+        len: 0,
+    };
+
+    /// Appends one; `Err` (the list unchanged) when it is full.
+    pub fn push(&mut self, sdo: InitSdo) -> Result<(), InitSdo> {
+        let Some(slot) = self.items.get_mut(self.len as usize) else {
+            return Err(sdo);
+        };
+        *slot = sdo;
+        self.len += 1;
+        Ok(())
+    }
+
+    /// The list.
+    pub fn as_slice(&self) -> &[InitSdo] {
+        &self.items[..self.len as usize]
+    }
+}
+
+impl Default for InitSdos {
+    fn default() -> Self {
+        InitSdos::EMPTY
+    }
+}
+
+/// How one drive is brought up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DriveSetup {
+    /// The identity (`0x1018`) it must report; a field of 0 is not
+    /// checked (the revision is only read when it is checked; vendor,
+    /// product and serial are always read, [`Master::identities`]).
+    pub identity: Identity,
+    /// Its profile.
+    pub profile: DriveProfile,
+    /// Written after the master's own configuration writes, in order.
+    pub init: InitSdos,
+}
+
+impl DriveSetup {
+    /// One of this project's drives: [`DriveProfile::Shoulder`], the
+    /// simulated drives' vendor id and product code checked, no init SDO.
+    pub const SHOULDER: DriveSetup = DriveSetup {
+        identity: Identity {
+            vendor: SIM_VENDOR_ID,
+            product: SIM_PRODUCT_CODE,
+            revision: 0,
+            serial: 0,
+        },
+        profile: DriveProfile::Shoulder,
+        init: InitSdos::EMPTY,
+    };
 }
 
 impl MasterConfig {
@@ -148,6 +250,8 @@ impl Default for MasterConfig {
             flood_frames: 16,
             flood_cycles: 2,
             saturation_cycles: 20,
+            setup: [DriveSetup::SHOULDER; DRIVES],
+            nmt_addressed: false,
         }
     }
 }
@@ -196,6 +300,26 @@ pub enum MasterFault {
         address: ObjectAddress,
         /// The value the drive reported.
         value: u32,
+    },
+    /// A drive reported another identity (`0x1018`) than the
+    /// configuration's ([`DriveSetup::identity`]).
+    IdentityMismatch {
+        /// The drive.
+        node: NodeId,
+        /// The identity entry.
+        address: ObjectAddress,
+        /// The configured value.
+        expected: u32,
+        /// The value read.
+        read: u32,
+    },
+    /// A drive sent an emergency (other than an error reset) during the
+    /// bring-up.
+    BringUpEmcy {
+        /// The drive.
+        node: NodeId,
+        /// The error code.
+        code: u16,
     },
     /// These drives did not reach the requested state in time.
     StateTimeout {
@@ -279,6 +403,8 @@ impl MasterFault {
             MasterFault::SdoAbort { .. } => "sdo-abort",
             MasterFault::SdoTimeout { .. } => "sdo-timeout",
             MasterFault::ScaleMismatch { .. } => "scale-mismatch",
+            MasterFault::IdentityMismatch { .. } => "identity-mismatch",
+            MasterFault::BringUpEmcy { .. } => "bring-up-emcy",
             MasterFault::StateTimeout { .. } => "state-timeout",
             MasterFault::HeartbeatLost { .. } => "heartbeat-lost",
             MasterFault::DriveLeftOperational { .. } => "drive-left-operational",
@@ -338,29 +464,57 @@ pub enum MasterEvent {
     Error(DecodeError),
 }
 
-/// The configuration steps of one drive, in order: entries of the
-/// dictionary ([`od`]).
-const STEPS: [Step; 9] = [
-    Step::Read(&od::VENDOR_ID),
-    Step::Read(&od::PRODUCT_CODE),
-    Step::Read(&od::SERIAL),
-    Step::Check(&od::FORCE_SCALE),
-    Step::Check(&od::POSITION_SCALE),
-    Step::Write(&od::HEARTBEAT_PERIOD),
-    Step::Write(&od::CONSUMER_HEARTBEAT),
-    Step::Write(&od::FORCE_LIMIT),
-    Step::Write(&od::CYCLE_PERIOD),
-];
+/// The configuration steps of drive `d`, in order: entries of the
+/// dictionary ([`od`]) and the drive's init SDOs. Identity reads first
+/// (vendor, product, revision only when it is checked, serial), then for
+/// a [`DriveProfile::Shoulder`] drive the PDO scales (`0x2001`); the
+/// heartbeat period, the master-heartbeat consumer time, the force limit
+/// (`0x2000`, shoulder only), the communication cycle period; the init
+/// SDOs.
+fn steps(setup: &DriveSetup) -> heapless::Vec<Step, MAX_STEPS> {
+    let shoulder = setup.profile == DriveProfile::Shoulder;
+    let mut v = heapless::Vec::new();
+    let mut add = |s: Step| {
+        // MAX_STEPS holds every step of the longest plan.
+        let _ = v.push(s);
+    };
+    add(Step::Read(&od::VENDOR_ID));
+    add(Step::Read(&od::PRODUCT_CODE));
+    if setup.identity.revision != 0 {
+        add(Step::Read(&od::REVISION));
+    }
+    add(Step::Read(&od::SERIAL));
+    if shoulder {
+        add(Step::Check(&od::FORCE_SCALE));
+        add(Step::Check(&od::POSITION_SCALE));
+    }
+    add(Step::Write(&od::HEARTBEAT_PERIOD));
+    add(Step::Write(&od::CONSUMER_HEARTBEAT));
+    if shoulder {
+        add(Step::Write(&od::FORCE_LIMIT));
+    }
+    add(Step::Write(&od::CYCLE_PERIOD));
+    for k in 0..setup.init.as_slice().len() {
+        add(Step::Init(k));
+    }
+    v
+}
+
+/// Most steps of one drive's plan ([`steps`]).
+const MAX_STEPS: usize = 10 + MAX_INIT_SDOS;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Step {
-    /// Read the entry and keep it (the identity).
+    /// Read the entry and keep it (the identity), checked against the
+    /// configured identity where that is not 0.
     Read(&'static OdEntry),
     /// Read a `const` entry and require the dictionary's value (the PDO
     /// scales: the drive's codec must be the master's).
     Check(&'static OdEntry),
     /// Write the configured value ([`Master::configured`]).
     Write(&'static OdEntry),
+    /// Write init SDO `k` of the drive's [`DriveSetup::init`].
+    Init(usize),
 }
 
 /// Counters of the cyclic exchange.
@@ -577,10 +731,7 @@ impl Master {
     /// Starts the bring-up (from any phase: a restart resets the drives).
     pub fn begin(&mut self, now_us: u64) {
         self.pending.clear();
-        let _ = self.pending.push(Nmt {
-            command: NmtCommand::ResetCommunication,
-            target: None,
-        });
+        self.nmt_all(NmtCommand::ResetCommunication);
         self.present = 0;
         self.step = (0, 0);
         self.sdo_sent_us = None;
@@ -603,24 +754,30 @@ impl Master {
 
     /// Stops the drives (NMT stop to all; they hold). Allowed in any phase.
     pub fn shutdown(&mut self, now_us: u64) {
-        let _ = self.pending.push(Nmt {
-            command: NmtCommand::Stop,
-            target: None,
-        });
+        self.nmt_all(NmtCommand::Stop);
         self.present = 0;
         self.current = None;
         self.set_phase(Phase::Stopping, now_us);
     }
 
-    fn sdo_request(&self) -> Option<(NodeId, SdoRequest)> {
+    fn current_step(&self) -> Option<Step> {
         let (d, s) = self.step;
+        steps(self.config.setup.get(d)?).get(s).copied()
+    }
+
+    fn sdo_request(&self) -> Option<(NodeId, SdoRequest)> {
+        let (d, _) = self.step;
         let node = *self.config.drives.get(d)?;
-        let req = match *STEPS.get(s)? {
+        let req = match self.current_step()? {
             Step::Read(e) | Step::Check(e) => SdoRequest::Upload(e.address()),
             Step::Write(e) => {
                 // Within the entry's range: the drive would refuse more.
                 let v = e.saturate(self.configured(e)?);
                 SdoRequest::Download(e.address(), e.encode(v)?)
+            }
+            Step::Init(k) => {
+                let sdo = self.config.setup.get(d)?.init.as_slice().get(k)?;
+                SdoRequest::Download(sdo.address, sdo.data)
             }
         };
         Some((node, req))
@@ -666,7 +823,7 @@ impl Master {
                 let fault = MasterFault::BootTimeout {
                     missing: ALL & !self.present,
                 };
-                self.set_phase(Phase::Fault(fault), now_us);
+                self.bring_up_fault(fault, now_us);
                 changed = Some(self.phase);
             }
             Phase::Configuring => match self.sdo_sent_us {
@@ -681,10 +838,7 @@ impl Master {
                 Some(t) if now_us.saturating_sub(t) > self.config.sdo_timeout_ms as u64 * 1000 => {
                     if let Some((node, req)) = self.sdo_request() {
                         let address = req.address().unwrap_or(ObjectAddress::new(0, 0));
-                        self.set_phase(
-                            Phase::Fault(MasterFault::SdoTimeout { node, address }),
-                            now_us,
-                        );
+                        self.bring_up_fault(MasterFault::SdoTimeout { node, address }, now_us);
                         changed = Some(self.phase);
                     }
                 }
@@ -693,7 +847,7 @@ impl Master {
             Phase::Starting | Phase::Stopping if elapsed > self.config.state_timeout_ms as u64 => {
                 let missing = ALL & !self.present;
                 if self.phase == Phase::Starting {
-                    self.set_phase(Phase::Fault(MasterFault::StateTimeout { missing }), now_us);
+                    self.bring_up_fault(MasterFault::StateTimeout { missing }, now_us);
                 } else {
                     self.stop_timed_out = true;
                     self.set_phase(Phase::Stopped, now_us);
@@ -819,33 +973,52 @@ impl Master {
                     address,
                     code,
                 };
-                return self.set_phase(Phase::Fault(f), now_us);
+                return self.bring_up_fault(f, now_us);
             }
             SdoResponse::Upload(address, data) => {
                 let v = data.as_u32();
+                let want = self.config.setup[i].identity;
+                let step = self.current_step();
                 let id = &mut self.identities[i];
-                let want = |w: u32| {
-                    (v != w).then_some(MasterFault::ScaleMismatch {
-                        node,
-                        address,
-                        value: v,
-                    })
-                };
-                let bad = match STEPS.get(self.step.1) {
+                let bad = match step {
                     Some(Step::Read(e)) => {
-                        match e.address() {
-                            object::VENDOR_ID => id.vendor = v,
-                            object::PRODUCT_CODE => id.product = v,
-                            object::SERIAL => id.serial = v,
-                            _ => {}
-                        }
-                        None
+                        let expected = match e.address() {
+                            object::VENDOR_ID => {
+                                id.vendor = v;
+                                want.vendor
+                            }
+                            object::PRODUCT_CODE => {
+                                id.product = v;
+                                want.product
+                            }
+                            object::REVISION => {
+                                id.revision = v;
+                                want.revision
+                            }
+                            object::SERIAL => {
+                                id.serial = v;
+                                want.serial
+                            }
+                            _ => 0,
+                        };
+                        (expected != 0 && v != expected).then_some(MasterFault::IdentityMismatch {
+                            node,
+                            address,
+                            expected,
+                            read: v,
+                        })
                     }
-                    Some(Step::Check(e)) => e.default_for(node).and_then(|w| want(w as u32)),
+                    Some(Step::Check(e)) => e.default_for(node).and_then(|w| {
+                        (v != w as u32).then_some(MasterFault::ScaleMismatch {
+                            node,
+                            address,
+                            value: v,
+                        })
+                    }),
                     _ => None,
                 };
                 if let Some(f) = bad {
-                    return self.set_phase(Phase::Fault(f), now_us);
+                    return self.bring_up_fault(f, now_us);
                 }
             }
             SdoResponse::Download(_) => {}
@@ -857,23 +1030,72 @@ impl Master {
         }
         self.sdo_sent_us = None;
         let (d, s) = self.step;
-        self.step = if s + 1 < STEPS.len() {
-            (d, s + 1)
-        } else {
-            (d + 1, 0)
-        };
+        let n = self.config.setup.get(d).map_or(0, |c| steps(c).len());
+        self.step = if s + 1 < n { (d, s + 1) } else { (d + 1, 0) };
         if self.step.0 >= DRIVES {
-            let _ = self.pending.push(Nmt {
-                command: NmtCommand::Start,
-                target: None,
-            });
+            self.nmt_all(NmtCommand::Start);
             self.present = 0;
             return self.set_phase(Phase::Starting, now_us);
         }
         MasterEvent::None
     }
 
+    /// Queues `command` for every drive: one broadcast frame, or one frame
+    /// per drive ([`MasterConfig::nmt_addressed`]).
+    fn nmt_all(&mut self, command: NmtCommand) {
+        if self.config.nmt_addressed {
+            self.nmt_each(command);
+        } else {
+            let _ = self.pending.push(Nmt {
+                command,
+                target: None,
+            });
+        }
+    }
+
+    /// Queues `command` addressed to each drive.
+    fn nmt_each(&mut self, command: NmtCommand) {
+        for n in self.config.drives {
+            // The outbox holds 8 frames: 4 of these fit beside anything
+            // else queued (at most one other NMT command).
+            let _ = self.pending.push(Nmt {
+                command,
+                target: Some(n),
+            });
+        }
+    }
+
+    /// A bring-up that fails: [`Phase::Fault`] and NMT stop addressed to
+    /// every drive (all of them were reset by [`Master::begin`]: each was
+    /// touched), sent with the next [`Master::poll`]. A drive that was
+    /// started or configured part-way stops and holds; the others ignore
+    /// it (CiA 301 NMT stop is allowed from every state).
+    fn bring_up_fault(&mut self, fault: MasterFault, now_us: u64) -> MasterEvent {
+        if matches!(self.phase, Phase::Fault(_)) {
+            return MasterEvent::None;
+        }
+        self.nmt_each(NmtCommand::Stop);
+        self.sdo_sent_us = None;
+        self.set_phase(Phase::Fault(fault), now_us)
+    }
+
+    /// `true` while bringing the drives up.
+    fn bringing_up(&self) -> bool {
+        matches!(
+            self.phase,
+            Phase::Booting | Phase::Configuring | Phase::Starting
+        )
+    }
+
     fn on_emcy(&mut self, e: Emcy, now_us: u64) -> MasterEvent {
+        if self.bringing_up() && classify_emcy(e.code) != EmcyClass::Reset {
+            let f = MasterFault::BringUpEmcy {
+                node: e.node,
+                code: e.code,
+            };
+            self.bring_up_fault(f, now_us);
+            return MasterEvent::Emcy(e);
+        }
         if self.phase == Phase::Operational {
             match classify_emcy(e.code) {
                 EmcyClass::Reset => {}
@@ -1103,13 +1325,18 @@ mod tests {
     #[test]
     fn the_steps_are_dictionary_entries_used_as_their_access_allows() {
         let m = Master::new(MasterConfig::default());
-        for (s, step) in STEPS.iter().enumerate() {
+        let plan = steps(&DriveSetup::SHOULDER);
+        assert_eq!(plan.len(), 9, "today's nine transfers per drive");
+        for (s, step) in plan.iter().enumerate() {
             match *step {
                 Step::Read(e) => assert!(e.access.readable() && e.access != od::Access::Const),
                 Step::Check(e) => assert_eq!(e.access, od::Access::Const, "{}", e.name),
                 Step::Write(e) => assert!(e.access.writable(), "{}", e.name),
+                Step::Init(_) => panic!("no init SDO by default"),
             }
-            let (Step::Read(e) | Step::Check(e) | Step::Write(e)) = *step;
+            let (Step::Read(e) | Step::Check(e) | Step::Write(e)) = *step else {
+                unreachable!()
+            };
             assert_eq!(od::find(e.index, e.sub), Ok(e), "{}", e.name);
             let master = Master {
                 step: (0, s),
@@ -1128,5 +1355,40 @@ mod tests {
                 other => panic!("{other:?}"),
             }
         }
+    }
+
+    /// A generic drive's plan touches no manufacturer object; a checked
+    /// revision is read; init SDOs come last, in order.
+    #[test]
+    fn generic_plan_has_no_manufacturer_objects_and_init_sdos_last() {
+        let mut setup = DriveSetup {
+            profile: DriveProfile::Generic,
+            ..DriveSetup::SHOULDER
+        };
+        setup.identity.revision = 0x0001_0000;
+        let a = InitSdo {
+            address: ObjectAddress::new(0x1029, 1),
+            data: SdoData::u8(1),
+        };
+        let b = InitSdo {
+            address: ObjectAddress::new(0x6043, 0),
+            data: SdoData::u16(2),
+        };
+        setup.init.push(a).expect("room");
+        setup.init.push(b).expect("room");
+        let plan = steps(&setup);
+        for step in &plan {
+            if let Step::Read(e) | Step::Check(e) | Step::Write(e) = step {
+                assert!(e.index < 0x2000, "{}", e.name);
+            }
+        }
+        assert!(plan.contains(&Step::Read(&od::REVISION)));
+        assert_eq!(&plan[plan.len() - 2..], &[Step::Init(0), Step::Init(1)]);
+        let mut full = InitSdos::EMPTY;
+        for _ in 0..MAX_INIT_SDOS {
+            full.push(a).expect("room");
+        }
+        assert_eq!(full.push(b), Err(b));
+        assert_eq!(full.as_slice().len(), MAX_INIT_SDOS);
     }
 }

@@ -389,3 +389,84 @@ fn a_sync_without_counter_is_answered_with_echo_0_which_the_master_refuses() {
         assert_eq!(fb.unwrap().counter, c);
     }
 }
+
+/// A bring-up that fails after three drives went Operational (the fourth
+/// cut off the bus once configured): state timeout, and every drive gets
+/// an addressed NMT stop, so none stays Operational (issue 14: "three
+/// drives stayed Operational").
+#[test]
+fn a_bring_up_failing_in_starting_stops_every_drive_it_started() {
+    let mut bus = Bus::new();
+    bus.step_us(0);
+    bus.master.begin(bus.now);
+    bus.run_until(1_000_000, |b| b.master.phase() == Phase::Starting);
+    assert_eq!(bus.master.phase(), Phase::Starting);
+    bus.cut.push(3);
+    bus.run_until(200_000, |b| {
+        (0..3).all(|i| b.drives[i].state() == DriveState::Operational)
+    });
+    assert!((0..3).all(|i| bus.drives[i].state() == DriveState::Operational));
+    bus.run_until(2_000_000, |b| matches!(b.master.phase(), Phase::Fault(_)));
+    assert_eq!(
+        bus.master.phase(),
+        Phase::Fault(MasterFault::StateTimeout { missing: 0b1000 })
+    );
+    bus.step_us(100);
+    for i in 0..3 {
+        assert_eq!(
+            bus.drives[i].state(),
+            DriveState::Stopped,
+            "drive {}",
+            i + 1
+        );
+    }
+    for node in 1..=4u8 {
+        let stop = bus.log.iter().any(|f| {
+            Message::decode(f).is_ok_and(|m| {
+                matches!(m, Message::Nmt(c)
+                if c.command == super::nmt::NmtCommand::Stop && c.target == Some(n(node)))
+            })
+        });
+        assert!(stop, "no NMT stop to node {node}");
+    }
+}
+
+/// An SDO abort during configuration (the first drive refuses its force
+/// limit): NMT stop to every drive, at once.
+#[test]
+fn an_sdo_abort_in_bring_up_stops_every_drive() {
+    let mut bus = Bus::with(MasterConfig {
+        // Beyond 0x2000's range the master saturates; a generic init SDO
+        // the drive does not have is refused instead.
+        setup: {
+            let mut s = [super::master::DriveSetup::SHOULDER; 4];
+            let _ = s[0].init.push(super::master::InitSdo {
+                address: super::sdo::ObjectAddress::new(0x6043, 0),
+                data: SdoData::u16(1),
+            });
+            s
+        },
+        ..MasterConfig::default()
+    });
+    bus.step_us(0);
+    bus.master.begin(bus.now);
+    bus.run_until(1_000_000, |b| matches!(b.master.phase(), Phase::Fault(_)));
+    assert!(
+        matches!(bus.master.phase(), Phase::Fault(MasterFault::SdoAbort { code, .. }) if code == abort::NO_OBJECT),
+        "{:?}",
+        bus.master.phase()
+    );
+    let before = bus.log.len();
+    bus.step_us(100);
+    let stops = bus.log[before..]
+        .iter()
+        .filter(|f| {
+            Message::decode(*f).is_ok_and(|m| {
+                matches!(m, Message::Nmt(c)
+            if c.command == super::nmt::NmtCommand::Stop && c.target.is_some())
+            })
+        })
+        .count();
+    assert_eq!(stops, 4);
+    assert!(bus.drives.iter().all(|d| d.state() == DriveState::Stopped));
+}

@@ -115,6 +115,11 @@ struct CanArgs {
     /// allows); `--iface virtual` only.
     #[arg(long)]
     lockstep: bool,
+    /// The bus configuration (TOML: drives, identities, profiles, init
+    /// SDOs, timeouts; docs/can.md of the workspace); default: the
+    /// built-in `can/bus.toml`.
+    #[arg(long, value_name = "FILE")]
+    bus: Option<PathBuf>,
     #[command(flatten)]
     common: CommonArgs,
 }
@@ -324,7 +329,10 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
         realtime: !args.lockstep,
         duration: c.duration,
     };
-    let config = LoopConfig::default().with_force_limit(setup.plant.force_limit);
+    let bus_file = shoulder_params::bus::BusConfig::load_or_default(args.bus.as_deref())?;
+    let mut config = LoopConfig::default().with_force_limit(setup.plant.force_limit);
+    bus_file.apply(&mut config.master);
+    let drives = shoulder_sim::virtual_sim::sim_drives(&bus_file);
     let (run, plant) = if args.iface == VIRTUAL {
         // The in-process shoulder starts where `host sim` does.
         let geometry = Geometry::<f64>::new(&params.geometry.to_core())
@@ -343,13 +351,13 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
         }
         let bus = VirtualBus::new();
         if args.lockstep {
-            let mut lb = shoulder_sim::lockstep::shoulder(&bus, params)?;
+            let mut lb = shoulder_sim::lockstep::shoulder_with(&bus, params, drives)?;
             let clock = lb.clock();
             let run = can_node::run_on_bus_with_clock(&setup, &c.traj, &mut lb, &config, clock)?;
             let (sim_report, legs) = lb.into_parts();
             (run, Some((sim_report, legs.theta())))
         } else {
-            let sim = VirtualSim::start(&bus, params, None)?;
+            let sim = VirtualSim::start_with(&bus, params, None, 1.0, drives)?;
             let mut ep = bus.endpoint();
             let run = can_node::run_on_bus(&setup, &c.traj, &mut ep, &config);
             let (sim_report, legs) = sim.stop()?;

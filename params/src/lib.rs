@@ -13,6 +13,7 @@
 // `!(x > y)` is deliberate: it is true for NaN, which is the point.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod bus;
 pub mod error;
 pub mod files;
 pub mod trajectory_csv;
@@ -490,7 +491,7 @@ fn check_leg_range(g: &Geometry<f64>) -> std::result::Result<(), String> {
 }
 
 /// The first line of a (possibly multi-line) message, trimmed.
-fn one_line(s: &str) -> String {
+pub(crate) fn one_line(s: &str) -> String {
     let joined: Vec<&str> = s.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
     joined.join(" ")
 }

@@ -10,7 +10,9 @@
 use crate::error::{Result, SimError};
 use shoulder_bus::clock::SimClock;
 use shoulder_bus::{Received, Transport};
-use shoulder_canopen::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample};
+use shoulder_canopen::cob_id::{CobId, DRIVES};
+use shoulder_canopen::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample, Identity};
+use shoulder_canopen::sdo::{abort, SdoRequest, SdoResponse};
 use shoulder_canopen::{CanFrame, NodeId};
 use std::time::{Duration, Instant};
 
@@ -105,6 +107,24 @@ pub struct SimConfig {
     pub hold: HoldLaw,
     /// Force limit of the plant's drives (N).
     pub force_limit: f64,
+    /// What kind of drive each one is (index `i`: node `i + 1`).
+    pub drives: [SimDrive; DRIVES],
+}
+
+/// What kind of drive a simulated drive is (the defaults: one of this
+/// project's drives as `od.rs` describes it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SimDrive {
+    /// A generic CiA 301 drive: it lacks the manufacturer objects
+    /// `0x2000`/`0x2001` (every SDO request to them is aborted with
+    /// `0x06020000`, object does not exist).
+    pub generic: bool,
+    /// Reports this identity (`0x1018`) instead of the simulated drives'
+    /// own; a field of 0 keeps the drive's own value.
+    pub identity: Option<Identity>,
+    /// Sends this EMCY code once right after its boot-up message (a drive
+    /// with an active error when it is brought up).
+    pub emcy_at_boot: Option<u16>,
 }
 
 impl Default for SimConfig {
@@ -119,6 +139,7 @@ impl Default for SimConfig {
             time_scale: 1.0,
             hold: HoldLaw::default(),
             force_limit: 1200.0,
+            drives: [SimDrive::default(); DRIVES],
         }
     }
 }
@@ -209,6 +230,56 @@ pub struct SimReport {
 struct Drive {
     node: DriveNode,
     hold_at: Option<(f64, f64)>,
+    kind: SimDrive,
+    id: NodeId,
+    /// The boot-up EMCY is still to be sent.
+    boot_emcy: bool,
+}
+
+impl Drive {
+    fn new(n: NodeId, kind: SimDrive) -> Self {
+        let mut config = DriveConfig::new(n);
+        if let Some(id) = kind.identity {
+            let pick = |own: u32, want: u32| if want != 0 { want } else { own };
+            let own = config.identity;
+            config.identity = Identity {
+                vendor: pick(own.vendor, id.vendor),
+                product: pick(own.product, id.product),
+                revision: pick(own.revision, id.revision),
+                serial: pick(own.serial, id.serial),
+            };
+        }
+        Drive {
+            node: DriveNode::new(config),
+            hold_at: None,
+            kind,
+            id: n,
+            boot_emcy: false,
+        }
+    }
+
+    /// A generic drive's answer to an SDO request for `0x2000`/`0x2001`
+    /// (the object does not exist); `None`: the drive handles the frame.
+    fn generic_abort(&self, frame: &CanFrame) -> Option<CanFrame> {
+        if !self.kind.generic {
+            return None;
+        }
+        let n = self.id;
+        let id = shoulder_canopen::standard_id(frame).ok()?;
+        if CobId::classify(id) != Ok(CobId::SdoRequest(n)) {
+            return None;
+        }
+        let a = match SdoRequest::decode(frame).ok()? {
+            SdoRequest::Upload(a) | SdoRequest::Download(a, _) | SdoRequest::DownloadInit(a, _) => {
+                a
+            }
+            _ => return None,
+        };
+        if !(0x2000..=0x2001).contains(&a.index) {
+            return None;
+        }
+        SdoResponse::Abort(a, abort::NO_OBJECT).encode(n).ok()
+    }
 }
 
 /// The sensors as the drives see them now, and the leg rates their hold
@@ -241,10 +312,8 @@ impl DriveBank {
         DriveBank {
             drives: (1..=4u8)
                 .filter_map(NodeId::new)
-                .map(|n| Drive {
-                    node: DriveNode::new(DriveConfig::new(n)),
-                    hold_at: None,
-                })
+                .zip(config.drives)
+                .map(|(n, kind)| Drive::new(n, kind))
                 .collect(),
             h,
             // Low-pass of the differentiated LVDT: alpha = h / (tau + h).
@@ -315,6 +384,11 @@ impl DriveBank {
                 position_m: self.s.lengths[i],
                 force_n: self.s.forces[i],
             };
+            if let Some(abort) = d.generic_abort(frame) {
+                bus.send(&abort)?;
+                report.frames_out += 1;
+                continue;
+            }
             let r = d.node.on_frame(frame, now_us, &sample);
             if r.error.is_some() {
                 report.decode_errors += 1;
@@ -335,9 +409,27 @@ impl DriveBank {
         report: &mut SimReport,
     ) -> Result<()> {
         for d in self.drives.iter_mut() {
+            let booting = d.node.state() == shoulder_canopen::drive::DriveState::Initialising;
             for f in d.node.poll::<CanFrame>(now_us) {
                 bus.send(&f)?;
                 report.frames_out += 1;
+            }
+            if booting && d.kind.emcy_at_boot.is_some() {
+                d.boot_emcy = true;
+            } else if d.boot_emcy {
+                d.boot_emcy = false;
+                if let Some(code) = d.kind.emcy_at_boot {
+                    let e = shoulder_canopen::emcy::Emcy {
+                        node: d.id,
+                        code,
+                        register: shoulder_canopen::emcy::register::GENERIC,
+                        detail: [0; 5],
+                    };
+                    if let Ok(f) = e.encode::<CanFrame>() {
+                        bus.send(&f)?;
+                        report.frames_out += 1;
+                    }
+                }
             }
         }
         Ok(())

@@ -233,8 +233,19 @@ pub fn shoulder(
     bus: &VirtualBus,
     params: &Params,
 ) -> Result<LockstepBus<VirtualEndpoint, PlantLegs>> {
+    shoulder_with(bus, params, [crate::drives::SimDrive::default(); 4])
+}
+
+/// [`shoulder`] with these kinds of drive
+/// ([`crate::virtual_sim::sim_drives`]).
+pub fn shoulder_with(
+    bus: &VirtualBus,
+    params: &Params,
+    drives: [crate::drives::SimDrive; 4],
+) -> Result<LockstepBus<VirtualEndpoint, PlantLegs>> {
     let model = ShoulderModel::from_params(params)?;
-    let config = crate::virtual_sim::sim_config(&model);
+    let mut config = crate::virtual_sim::sim_config(&model);
+    config.drives = drives;
     let start = model.sample_trajectory()?.sample(0.0).theta;
     let legs = PlantLegs::new(model.dynamics, model.plant, start)?;
     let drives = bus.endpoint();

@@ -2,7 +2,7 @@
 //! parameter file, on any [`Transport`] (`host sim` on SocketCAN) or in a
 //! thread of its own on the in-process bus ([`VirtualSim`]).
 
-use crate::drives::{run_sim, SimConfig, SimReport};
+use crate::drives::{run_sim, SimConfig, SimDrive, SimReport};
 use crate::error::{Result, SimError};
 use crate::model::{PlantLegs, ShoulderModel};
 use shoulder_bus::virtual_bus::VirtualBus;
@@ -10,6 +10,24 @@ use shoulder_bus::Transport;
 use shoulder_params::Params;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+
+/// The simulated drives a bus file describes: a `generic` drive lacks
+/// `0x2000`/`0x2001`, and each reports the identity the file expects
+/// (where a field is given), so that the file's machine runs in
+/// simulation.
+pub fn sim_drives(bus: &shoulder_params::bus::BusConfig) -> [SimDrive; 4] {
+    let mut out = [SimDrive::default(); 4];
+    for (o, d) in out.iter_mut().zip(&bus.drive) {
+        o.generic = d.profile == "generic";
+        o.identity = Some(shoulder_canopen::drive::Identity {
+            vendor: d.vendor_id,
+            product: d.product_code,
+            revision: d.revision,
+            serial: d.serial,
+        });
+    }
+    out
+}
 
 /// The simulation of `model`: the plant step is the model's integration
 /// step (`[plant] dt`), the force limit its drives'.
@@ -61,9 +79,28 @@ impl VirtualSim {
         rt_priority: Option<u8>,
         time_scale: f64,
     ) -> Result<VirtualSim> {
+        Self::start_with(
+            bus,
+            params,
+            rt_priority,
+            time_scale,
+            [SimDrive::default(); 4],
+        )
+    }
+
+    /// [`VirtualSim::start_scaled`] with these kinds of drive
+    /// ([`sim_drives`]).
+    pub fn start_with(
+        bus: &VirtualBus,
+        params: &Params,
+        rt_priority: Option<u8>,
+        time_scale: f64,
+        drives: [SimDrive; 4],
+    ) -> Result<VirtualSim> {
         let model = ShoulderModel::from_params(params)?;
         let mut config = sim_config(&model);
         config.time_scale = time_scale;
+        config.drives = drives;
         config.validate().map_err(SimError::Config)?;
         let stop = Arc::new(AtomicBool::new(false));
         let s = stop.clone();

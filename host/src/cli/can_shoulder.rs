@@ -48,10 +48,11 @@ use shoulder_bus::signals;
 use shoulder_bus::virtual_bus::VirtualBus;
 use shoulder_bus::{Received, Transport, VIRTUAL};
 use shoulder_core::control::{ControlLaw, FkMethod};
+use shoulder_params::bus::BusConfig;
 use shoulder_params::files::{check_outputs, write_atomic, OutputFile};
 use shoulder_params::Params;
 use shoulder_sim::model::{ShoulderModel, Tracking};
-use shoulder_sim::virtual_sim::{run_shoulder, sim_config, VirtualSim};
+use shoulder_sim::virtual_sim::{run_shoulder, sim_config, sim_drives, VirtualSim};
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -78,6 +79,10 @@ pub struct SimArgs {
     /// priority (1-99; root or CAP_SYS_NICE), ahead of normal threads.
     #[arg(long, value_name = "PRIO")]
     pub rt_priority: Option<u8>,
+    /// The bus configuration (TOML: drives, identities, profiles, init
+    /// SDOs, timeouts; docs/can.md); default: the built-in `can/bus.toml`.
+    #[arg(long, value_name = "FILE")]
+    pub bus: Option<PathBuf>,
 }
 
 /// `run` options.
@@ -119,6 +124,10 @@ pub struct RunArgs {
     /// `--iface virtual` only.
     #[arg(long)]
     pub lockstep: bool,
+    /// The bus configuration (TOML: drives, identities, profiles, init
+    /// SDOs, timeouts; docs/can.md); default: the built-in `can/bus.toml`.
+    #[arg(long, value_name = "FILE")]
+    pub bus: Option<PathBuf>,
 }
 
 fn model(params: &Params) -> Result<ShoulderModel> {
@@ -153,8 +162,10 @@ pub fn sim(
     }
     let time_scale = time_scale(args.time_scale)?;
     let model = model(params)?;
+    let bus_file = BusConfig::load_or_default(args.bus.as_deref())?;
     let mut config = sim_config(&model);
     config.time_scale = time_scale;
+    config.drives = sim_drives(&bus_file);
     if !(args.max_lag_ms.is_finite() && args.max_lag_ms > 0.0 && args.max_lag_ms <= 1000.0) {
         return Err(HostError::arg("--max-lag-ms", "must be in (0, 1000] ms"));
     }
@@ -274,10 +285,13 @@ pub fn run(
     }
     let mut tracking =
         Tracking::new(controller, trajectory, args.settle, args.csv.is_some()).repeat(args.repeat);
-    let config = LoopConfig {
+    let bus_file = BusConfig::load_or_default(args.bus.as_deref())?;
+    let mut config = LoopConfig {
         time_scale,
         ..LoopConfig::at_rate(args.rate).with_force_limit(model.plant.force_limit)
     };
+    bus_file.apply(&mut config.master);
+    let drives = sim_drives(&bus_file);
     // Every output path is checked before the bus is touched.
     check_outputs([args.csv.as_deref(), args.capture.as_deref()])?;
     // The operator stop: SIGINT, SIGTERM, SIGHUP end the run through the
@@ -294,7 +308,7 @@ pub fn run(
             .capture
             .clone()
             .map(|p| recorder(Box::new(bus.endpoint()), p, stop_rec.clone()));
-        let mut lb = shoulder_sim::lockstep::shoulder(&bus, params)?;
+        let mut lb = shoulder_sim::lockstep::shoulder_with(&bus, params, drives)?;
         let clock = lb.clock();
         let report = run_loop_stoppable(&mut lb, &mut tracking, &config, clock, stop);
         (report, None, rec)
@@ -304,7 +318,7 @@ pub fn run(
             .capture
             .clone()
             .map(|p| recorder(Box::new(bus.endpoint()), p, stop_rec.clone()));
-        let sim = VirtualSim::start_scaled(&bus, params, args.rt_priority, time_scale)?;
+        let sim = VirtualSim::start_with(&bus, params, args.rt_priority, time_scale, drives)?;
         let mut ep = bus.endpoint();
         let report = SimClock::start(time_scale)
             .map_err(|e| shoulder_bus::master_loop::LoopError::config("--time-scale", e))

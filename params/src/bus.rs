@@ -1,0 +1,394 @@
+//! The bus configuration file (TOML, `--bus FILE`; docs/can.md "Bus
+//! configuration"): per drive its node id, the identity it must report,
+//! its profile (this project's drive or a generic CiA 301 drive), its init
+//! SDOs; the master's timeouts and heartbeat periods, and the thresholds of
+//! the run-time checks. [`BusConfig::apply`] turns it into the core's
+//! [`MasterConfig`]. `can/bus.toml` is the default ([`DEFAULT_BUS_TOML`],
+//! built in: a test checks that it gives exactly [`MasterConfig::default`]).
+
+use crate::error::ParamsError;
+use serde::Deserialize;
+use shoulder_canopen::cob_id::DRIVES;
+use shoulder_canopen::drive::Identity;
+use shoulder_canopen::master::{
+    DriveProfile, DriveSetup, InitSdo, InitSdos, MasterConfig, MAX_INIT_SDOS,
+};
+use shoulder_canopen::sdo::{ObjectAddress, SdoData};
+use shoulder_canopen::NodeId;
+use std::path::Path;
+
+/// The default bus file, `can/bus.toml` (built in).
+pub const DEFAULT_BUS_TOML: &str = include_str!("../../can/bus.toml");
+
+/// Largest bus file read (bytes).
+pub const BUS_MAX_BYTES: u64 = 64 * 1024;
+
+/// A bus configuration file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusConfig {
+    /// The master.
+    pub master: MasterSection,
+    /// The drives, actuator 1 first: exactly four.
+    pub drive: Vec<DriveSection>,
+}
+
+/// `[master]`: the master's node id, NMT form, timeouts and periods.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MasterSection {
+    /// The master's node id (heartbeat `0x700 + node`).
+    pub node: u8,
+    /// `"broadcast"` (one NMT frame to node 0) or `"addressed"` (one per
+    /// drive; other nodes of the bus left alone).
+    pub nmt: String,
+    /// The master's heartbeat period (ms).
+    pub heartbeat_ms: u16,
+    /// Heartbeat period written to the drives (`0x1017`, ms).
+    pub drive_heartbeat_ms: u16,
+    /// Master-heartbeat consumer time written to the drives (`0x1016:01`, ms).
+    pub drive_master_timeout_ms: u16,
+    /// A drive whose heartbeat is missing this long is lost (ms).
+    pub drive_timeout_ms: u16,
+    /// Wait for the boot-up messages (ms).
+    pub boot_timeout_ms: u32,
+    /// Wait for one SDO answer (ms).
+    pub sdo_timeout_ms: u16,
+    /// Wait for the Operational / Stopped heartbeats (ms).
+    pub state_timeout_ms: u16,
+}
+
+/// `[[drive]]`: one drive.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveSection {
+    /// Its node id.
+    pub node: u8,
+    /// `"shoulder"` (has `0x2000`/`0x2001`) or `"generic"` (CiA 301 only).
+    pub profile: String,
+    /// Expected vendor id (`0x1018:01`); 0 or absent: not checked.
+    #[serde(default)]
+    pub vendor_id: u32,
+    /// Expected product code (`0x1018:02`); 0 or absent: not checked.
+    #[serde(default)]
+    pub product_code: u32,
+    /// Expected revision (`0x1018:03`); 0 or absent: not read.
+    #[serde(default)]
+    pub revision: u32,
+    /// Expected serial number (`0x1018:04`); 0 or absent: not checked.
+    #[serde(default)]
+    pub serial: u32,
+    /// Init SDOs, written in this order after the master's own writes.
+    #[serde(default)]
+    pub sdo: Vec<SdoEntry>,
+}
+
+/// One init SDO: `{ index = 0x1029, sub = 1, type = "u8", value = 1 }`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SdoEntry {
+    /// Object index.
+    pub index: u16,
+    /// Sub-index.
+    #[serde(default)]
+    pub sub: u8,
+    /// `u8`, `u16`, `u32`, `i8`, `i16`, `i32`.
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// The value (within the type's range).
+    pub value: i64,
+}
+
+impl SdoEntry {
+    /// The expedited SDO value; an error message when the type is unknown
+    /// or the value does not fit it.
+    pub fn data(&self) -> Result<SdoData, String> {
+        let v = self.value;
+        let fits = |lo: i64, hi: i64| {
+            if (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!(
+                    "value {v} does not fit type {} ({lo}..={hi})",
+                    self.kind
+                ))
+            }
+        };
+        Ok(match self.kind.as_str() {
+            "u8" => fits(0, 0xFF).map(|_| SdoData::u8(v as u8))?,
+            "u16" => fits(0, 0xFFFF).map(|_| SdoData::u16(v as u16))?,
+            "u32" => fits(0, 0xFFFF_FFFF).map(|_| SdoData::u32(v as u32))?,
+            "i8" => fits(-0x80, 0x7F).map(|_| SdoData::u8(v as i8 as u8))?,
+            "i16" => fits(-0x8000, 0x7FFF).map(|_| SdoData::u16(v as i16 as u16))?,
+            "i32" => fits(-0x8000_0000, 0x7FFF_FFFF).map(|_| SdoData::u32(v as i32 as u32))?,
+            other => {
+                return Err(format!(
+                    "unknown type {other:?} (u8, u16, u32, i8, i16, i32)"
+                ))
+            }
+        })
+    }
+}
+
+impl BusConfig {
+    /// Reads and checks a bus file.
+    pub fn load(path: &Path) -> Result<Self, ParamsError> {
+        let text = crate::files::read_text(path, "bus configuration", BUS_MAX_BYTES)?;
+        Self::parse(&text, path)
+    }
+
+    /// The file at `path`, or the built-in default.
+    pub fn load_or_default(path: Option<&Path>) -> Result<Self, ParamsError> {
+        match path {
+            Some(p) => Self::load(p),
+            None => Self::parse(DEFAULT_BUS_TOML, Path::new("<built-in can/bus.toml>")),
+        }
+    }
+
+    /// Parses and checks bus text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &Path) -> Result<Self, ParamsError> {
+        let c: BusConfig = toml::from_str(text).map_err(|e| ParamsError::Syntax {
+            path: origin.to_path_buf(),
+            message: crate::files::printable(&crate::one_line(&e.to_string())),
+        })?;
+        c.master_config(MasterConfig::default())
+            .map_err(|message| ParamsError::Value {
+                path: origin.to_path_buf(),
+                message,
+            })?;
+        Ok(c)
+    }
+
+    /// `base` with everything this file sets: node ids, NMT form,
+    /// timeouts, heartbeat periods, each drive's setup. An error message
+    /// names the key.
+    pub fn master_config(&self, base: MasterConfig) -> Result<MasterConfig, String> {
+        let m = &self.master;
+        let mut c = base;
+        c.node = NodeId::new(m.node)
+            .ok_or_else(|| format!("[master] node = {}: must be 1..=127", m.node))?;
+        c.nmt_addressed = match m.nmt.as_str() {
+            "broadcast" => false,
+            "addressed" => true,
+            other => {
+                return Err(format!(
+                    "[master] nmt = {other:?}: \"broadcast\" or \"addressed\""
+                ))
+            }
+        };
+        let positive = |name: &str, v: u32| {
+            if v == 0 {
+                Err(format!("[master] {name} = 0: must be at least 1 ms"))
+            } else {
+                Ok(())
+            }
+        };
+        positive("heartbeat_ms", m.heartbeat_ms.into())?;
+        positive("drive_heartbeat_ms", m.drive_heartbeat_ms.into())?;
+        positive("drive_master_timeout_ms", m.drive_master_timeout_ms.into())?;
+        positive("drive_timeout_ms", m.drive_timeout_ms.into())?;
+        positive("boot_timeout_ms", m.boot_timeout_ms)?;
+        positive("sdo_timeout_ms", m.sdo_timeout_ms.into())?;
+        positive("state_timeout_ms", m.state_timeout_ms.into())?;
+        // A consumer time at or below the producer period trips on the
+        // first late heartbeat (CiA 301 §7.2.8.3.2.1 leaves it to the
+        // integrator; the usual rule is about 1.5 periods).
+        if m.drive_master_timeout_ms <= m.heartbeat_ms {
+            return Err(format!(
+                "[master] drive_master_timeout_ms = {} must exceed heartbeat_ms = {}",
+                m.drive_master_timeout_ms, m.heartbeat_ms
+            ));
+        }
+        if m.drive_timeout_ms <= m.drive_heartbeat_ms {
+            return Err(format!(
+                "[master] drive_timeout_ms = {} must exceed drive_heartbeat_ms = {}",
+                m.drive_timeout_ms, m.drive_heartbeat_ms
+            ));
+        }
+        c.heartbeat_ms = m.heartbeat_ms;
+        c.drive_heartbeat_ms = m.drive_heartbeat_ms;
+        c.drive_master_timeout_ms = m.drive_master_timeout_ms;
+        c.drive_timeout_ms = m.drive_timeout_ms;
+        c.boot_timeout_ms = m.boot_timeout_ms;
+        c.sdo_timeout_ms = m.sdo_timeout_ms;
+        c.state_timeout_ms = m.state_timeout_ms;
+        if self.drive.len() != DRIVES {
+            return Err(format!(
+                "{} [[drive]] tables: the shoulder has exactly {DRIVES} drives",
+                self.drive.len()
+            ));
+        }
+        for (i, d) in self.drive.iter().enumerate() {
+            let at = format!("[[drive]] {} (node {})", i + 1, d.node);
+            // The broadcast setpoint RPDO carries drive n's force at index
+            // n - 1, and the drives take theirs by node id: actuator i must
+            // be node i (docs/can.md).
+            if d.node as usize != i + 1 {
+                return Err(format!(
+                    "{at}: actuator {} must be node {} (the setpoint RPDO 0x200 carries \
+                     each drive's force at its node id)",
+                    i + 1,
+                    i + 1
+                ));
+            }
+            let node = NodeId::new(d.node).ok_or_else(|| format!("{at}: node must be 1..=127"))?;
+            if node == c.node {
+                return Err(format!("{at}: the master's node id"));
+            }
+            c.drives[i] = node;
+            let profile = match d.profile.as_str() {
+                "shoulder" => DriveProfile::Shoulder,
+                "generic" => DriveProfile::Generic,
+                other => {
+                    return Err(format!(
+                        "{at}: profile = {other:?}: \"shoulder\" or \"generic\""
+                    ))
+                }
+            };
+            let mut init = InitSdos::EMPTY;
+            if d.sdo.len() > MAX_INIT_SDOS {
+                return Err(format!(
+                    "{at}: {} init SDOs, at most {MAX_INIT_SDOS}",
+                    d.sdo.len()
+                ));
+            }
+            for (k, e) in d.sdo.iter().enumerate() {
+                let data = e.data().map_err(|m| {
+                    format!("{at} sdo {} (0x{:04X}:{:02X}): {m}", k + 1, e.index, e.sub)
+                })?;
+                let sdo = InitSdo {
+                    address: ObjectAddress::new(e.index, e.sub),
+                    data,
+                };
+                init.push(sdo)
+                    .map_err(|_| format!("{at}: at most {MAX_INIT_SDOS} init SDOs"))?;
+            }
+            c.setup[i] = DriveSetup {
+                identity: Identity {
+                    vendor: d.vendor_id,
+                    product: d.product_code,
+                    revision: d.revision,
+                    serial: d.serial,
+                },
+                profile,
+                init,
+            };
+        }
+        Ok(c)
+    }
+
+    /// Sets everything of this file in `config` (a configuration the file
+    /// was checked against at parsing, so this cannot fail: on the
+    /// impossible error `config` is left unchanged).
+    pub fn apply(&self, config: &mut MasterConfig) {
+        if let Ok(c) = self.master_config(*config) {
+            *config = c;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(s: &str) -> Result<BusConfig, String> {
+        BusConfig::parse(s, Path::new("t.toml")).map_err(|e| e.to_string())
+    }
+
+    /// The checked-in default gives exactly the master's defaults: the
+    /// built-in configuration and `can/bus.toml` are one.
+    #[test]
+    fn default_file_is_the_default_master_config() {
+        let c = BusConfig::load_or_default(None).expect("default parses");
+        let m = c.master_config(MasterConfig::default()).expect("valid");
+        assert_eq!(m, MasterConfig::default());
+        let on_disk =
+            std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../can/bus.toml"))
+                .expect("can/bus.toml");
+        assert_eq!(on_disk, DEFAULT_BUS_TOML);
+    }
+
+    #[test]
+    fn sdo_values_encode_little_endian_within_their_type() {
+        let e = |kind: &str, value: i64| SdoEntry {
+            index: 0x2000,
+            sub: 0,
+            kind: kind.into(),
+            value,
+        };
+        assert_eq!(e("u16", 12000).data().unwrap().bytes(), &[0xE0, 0x2E]);
+        assert_eq!(e("i16", -2).data().unwrap().bytes(), &[0xFE, 0xFF]);
+        assert_eq!(
+            e("i32", -0x8000_0000).data().unwrap().bytes(),
+            &[0, 0, 0, 0x80]
+        );
+        assert_eq!(e("u32", 0xFFFF_FFFF).data().unwrap().as_u32(), 0xFFFF_FFFF);
+        assert!(e("u8", 256).data().is_err());
+        assert!(e("i8", -129).data().is_err());
+        assert!(e("u32", -1).data().is_err());
+        assert!(e("f32", 1).data().is_err());
+    }
+
+    #[test]
+    fn a_generic_drive_with_init_sdos_and_identity() {
+        let text = DEFAULT_BUS_TOML.replacen(
+            "profile = \"shoulder\"",
+            "profile = \"generic\"\nrevision = 0x00010000\nsdo = [ { index = 0x1029, sub = 1, type = \"u8\", value = 1 } ]",
+            1,
+        );
+        let m = parse(&text)
+            .unwrap()
+            .master_config(MasterConfig::default())
+            .unwrap();
+        assert_eq!(m.setup[0].profile, DriveProfile::Generic);
+        assert_eq!(m.setup[0].identity.revision, 0x0001_0000);
+        assert_eq!(m.setup[0].init.as_slice().len(), 1);
+        assert_eq!(
+            m.setup[0].init.as_slice()[0].address,
+            ObjectAddress::new(0x1029, 1)
+        );
+        assert_eq!(m.setup[1], MasterConfig::default().setup[1]);
+    }
+
+    #[test]
+    fn bad_files_name_the_key() {
+        let bad = [
+            ("node = 127", "node = 0", "[master] node"),
+            ("nmt = \"broadcast\"", "nmt = \"loud\"", "nmt"),
+            (
+                "sdo_timeout_ms = 100",
+                "sdo_timeout_ms = 0",
+                "sdo_timeout_ms",
+            ),
+            (
+                "drive_master_timeout_ms = 150",
+                "drive_master_timeout_ms = 50",
+                "drive_master_timeout_ms",
+            ),
+            ("profile = \"shoulder\"", "profile = \"other\"", "profile"),
+            ("node = 2", "node = 3", "actuator 2 must be node 2"),
+            (
+                "profile = \"shoulder\"",
+                "profile = \"shoulder\"\nsdo = [ { index = 0x2000, type = \"u8\", value = 300 } ]",
+                "does not fit",
+            ),
+            (
+                "profile = \"shoulder\"",
+                "profile = \"shoulder\"\ncolour = 1",
+                "unknown field",
+            ),
+        ];
+        for (from, to, want) in bad {
+            let text = DEFAULT_BUS_TOML.replacen(from, to, 1);
+            assert_ne!(text, DEFAULT_BUS_TOML, "{from}");
+            let e = parse(&text).expect_err(to);
+            assert!(e.contains(want), "{to}: {e}");
+        }
+        let three = DEFAULT_BUS_TOML
+            .rsplitn(2, "[[drive]]")
+            .nth(1)
+            .unwrap()
+            .to_string();
+        assert!(parse(&three).unwrap_err().contains("exactly 4"));
+    }
+}
