@@ -399,6 +399,15 @@ fn fault_text(f: &MasterFault) -> String {
             .describe(),
             node.get()
         ),
+        MasterFault::CobIdConflict { id } => format!(
+            "another node sent 0x{id:03X}, an identifier of this master (SYNC, setpoints, its heartbeat, NMT for its drives): a second master"
+        ),
+        MasterFault::ForeignSdoWrite { node, address } => format!(
+            "an SDO write to drive {} (0x{:04X}:{:02X}) that this master did not send",
+            node.get(),
+            address.index,
+            address.sub
+        ),
         MasterFault::StateTimeout { missing } => {
             format!("drives did not reach the state in time (mask 0b{missing:04b})")
         }

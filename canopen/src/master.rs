@@ -321,6 +321,22 @@ pub enum MasterFault {
         /// The error code.
         code: u16,
     },
+    /// A frame that only this master may send (SYNC, the setpoint RPDO, a
+    /// heartbeat with the master's node id) or an NMT command for one of
+    /// its drives (or for all nodes) came from another node: a second
+    /// master on the bus.
+    CobIdConflict {
+        /// The identifier.
+        id: u16,
+    },
+    /// Another client (a tool) wrote to one of the drives by SDO: the
+    /// configuration the master made and checks is no longer known.
+    ForeignSdoWrite {
+        /// The drive.
+        node: NodeId,
+        /// The object written.
+        address: ObjectAddress,
+    },
     /// These drives did not reach the requested state in time.
     StateTimeout {
         /// Bit mask of the late drives.
@@ -406,6 +422,8 @@ impl MasterFault {
             MasterFault::IdentityMismatch { .. } => "identity-mismatch",
             MasterFault::BringUpEmcy { .. } => "bring-up-emcy",
             MasterFault::StateTimeout { .. } => "state-timeout",
+            MasterFault::CobIdConflict { .. } => "cob-id-conflict",
+            MasterFault::ForeignSdoWrite { .. } => "foreign-sdo-write",
             MasterFault::HeartbeatLost { .. } => "heartbeat-lost",
             MasterFault::DriveLeftOperational { .. } => "drive-left-operational",
             MasterFault::Emcy { .. } => "emcy",
@@ -540,6 +558,17 @@ pub struct MasterStats {
     pub out_of_order: u64,
     /// EMCY of class [`EmcyClass::Warning`].
     pub emcy_warnings: u64,
+    /// Frames of other nodes and tools, tolerated (a normal bus): their
+    /// heartbeats, PDOs, EMCYs, SDO traffic with other nodes, NMT commands
+    /// for other nodes, LSS (`0x7E4`/`0x7E5`), TIME (`0x100`).
+    pub other_nodes: u64,
+    /// SDO requests to the master's drives that the master did not send
+    /// and that write nothing (reads, their segments, aborts): reported,
+    /// not a fault.
+    pub tool_sdo_reads: u64,
+    /// SDO responses of the drives that answer no request of the master
+    /// (a tool's transfer).
+    pub tool_sdo_responses: u64,
     /// Most frames received in one cycle.
     pub max_frames_per_cycle: u16,
     /// Longest run of consecutive cycles without fresh feedback of one
@@ -879,26 +908,69 @@ impl Master {
         if self.phase == Phase::Operational {
             self.cycle_frames = self.cycle_frames.saturating_add(1);
         }
-        let cob = match standard_id(frame).and_then(CobId::classify) {
-            Ok(c) => c,
+        let cob = match standard_id(frame) {
+            Ok(id) => match CobId::classify(id) {
+                Ok(c) => c,
+                Err(e) => {
+                    if self.other_traffic(id) {
+                        self.stats.other_nodes += 1;
+                        return MasterEvent::None;
+                    }
+                    self.stats.malformed += 1;
+                    self.protocol_error(now_us);
+                    return MasterEvent::Error(e);
+                }
+            },
             Err(e) => {
                 self.stats.malformed += 1;
                 self.protocol_error(now_us);
                 return MasterEvent::Error(e);
             }
         };
-        let node = match cob {
-            CobId::Heartbeat(n) | CobId::Feedback(n) | CobId::SdoResponse(n) | CobId::Emcy(n) => {
-                self.index_of(n).map(|i| (i, n))
-            }
-            _ => None,
+        // The master's own frames are not received (no loopback): every
+        // frame here comes from somebody else.
+        let conflict = |m: &mut Self| {
+            m.stats.foreign += 1;
+            m.conflict(cob.raw(), now_us);
+            MasterEvent::None
         };
-        let Some((i, n)) = node else {
-            // The master's own frames are not received (no loopback): these
-            // come from somebody else.
-            self.stats.foreign += 1;
-            self.protocol_error(now_us);
-            return MasterEvent::None;
+        let (i, n) = match cob {
+            CobId::Sync | CobId::Setpoints => return conflict(self),
+            CobId::Nmt => {
+                return match Nmt::decode(frame) {
+                    Ok(c) if c.target.is_none_or(|t| self.index_of(t).is_some()) => conflict(self),
+                    Ok(_) => {
+                        self.stats.other_nodes += 1;
+                        MasterEvent::None
+                    }
+                    Err(e) => {
+                        self.stats.malformed += 1;
+                        self.protocol_error(now_us);
+                        MasterEvent::Error(e)
+                    }
+                };
+            }
+            CobId::Heartbeat(n) if n == self.config.node => return conflict(self),
+            CobId::SdoRequest(n) => {
+                return match self.index_of(n) {
+                    Some(_) => self.on_tool_sdo(n, frame, now_us),
+                    None => {
+                        self.stats.other_nodes += 1;
+                        MasterEvent::None
+                    }
+                };
+            }
+            CobId::Heartbeat(n) | CobId::Feedback(n) | CobId::SdoResponse(n) | CobId::Emcy(n) => {
+                match self.index_of(n) {
+                    Some(i) => (i, n),
+                    None => {
+                        // Another node's heartbeat, TPDO1, SDO answer or
+                        // EMCY: a normal bus.
+                        self.stats.other_nodes += 1;
+                        return MasterEvent::None;
+                    }
+                }
+            }
         };
         let r = match cob {
             CobId::Heartbeat(_) => {
@@ -918,6 +990,67 @@ impl Master {
             }
             MasterEvent::Error(e)
         })
+    }
+
+    /// An identifier outside this layout that a normal CiA 301 bus carries
+    /// and that is none of the master's business: TIME (`0x100`), LSS
+    /// (`0x7E4`, `0x7E5`, CiA 305), and the PDOs of the predefined
+    /// connection set (`0x181..=0x57F`, CiA 301 §7.3.5) of a node that is
+    /// neither a drive nor the master. The other PDO identifiers of the
+    /// drives (which they do not send in this layout) stay protocol errors.
+    fn other_traffic(&self, id: u16) -> bool {
+        match id {
+            0x100 | 0x7E4 | 0x7E5 => true,
+            0x181..=0x57F => match NodeId::new((id & 0x7F) as u8) {
+                Some(n) => n != self.config.node && self.index_of(n).is_none(),
+                None => false,
+            },
+            _ => false,
+        }
+    }
+
+    /// A frame that conflicts with the master's own identifiers: a fault
+    /// at once in bring-up and while Operational (counted otherwise).
+    fn conflict(&mut self, id: u16, now_us: u64) {
+        let f = MasterFault::CobIdConflict { id };
+        if self.bringing_up() {
+            self.bring_up_fault(f, now_us);
+        } else if self.phase == Phase::Operational {
+            self.raise(f, now_us);
+        }
+    }
+
+    /// An SDO request to drive `node` that this master did not send (a
+    /// service tool; docs/can.md "Tools on the bus"). A write (an expedited
+    /// or segmented download initiate) is a fault in bring-up and while
+    /// Operational ([`MasterFault::ForeignSdoWrite`]): the drive's
+    /// configuration is no longer the one the master made. A read, a
+    /// segment or an abort is counted ([`MasterStats::tool_sdo_reads`]).
+    fn on_tool_sdo<F: embedded_can::Frame>(
+        &mut self,
+        node: NodeId,
+        frame: &F,
+        now_us: u64,
+    ) -> MasterEvent {
+        match SdoRequest::decode(frame) {
+            Ok(SdoRequest::Download(address, _) | SdoRequest::DownloadInit(address, _)) => {
+                let f = MasterFault::ForeignSdoWrite { node, address };
+                if self.bringing_up() {
+                    self.bring_up_fault(f, now_us)
+                } else if self.phase == Phase::Operational {
+                    self.raise(f, now_us)
+                } else {
+                    self.stats.tool_sdo_reads += 1;
+                    MasterEvent::None
+                }
+            }
+            // Reads, segments, aborts, and frames the drive itself will
+            // refuse (its abort answers the tool): not the master's.
+            _ => {
+                self.stats.tool_sdo_reads += 1;
+                MasterEvent::None
+            }
+        }
     }
 
     fn on_heartbeat(&mut self, i: usize, hb: Heartbeat, now_us: u64) -> MasterEvent {
@@ -957,6 +1090,7 @@ impl Master {
 
     fn on_sdo(&mut self, i: usize, resp: SdoResponse, now_us: u64) -> MasterEvent {
         if self.phase != Phase::Configuring || self.step.0 != i || self.sdo_sent_us.is_none() {
+            self.stats.tool_sdo_responses += 1;
             return MasterEvent::None;
         }
         let Some((node, req)) = self.sdo_request() else {
@@ -964,6 +1098,7 @@ impl Master {
         };
         let expected = req.address();
         if resp.address() != expected {
+            self.stats.tool_sdo_responses += 1;
             return MasterEvent::None;
         }
         match resp {

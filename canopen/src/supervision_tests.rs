@@ -7,6 +7,7 @@ use super::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample, DriveState
 use super::emcy::Emcy;
 use super::master::{BusState, Master, MasterConfig, MasterFault, Phase};
 use super::pdo::{Feedback, RawSetpoints};
+use super::sdo::ObjectAddress;
 use super::{CanFrame, NodeId};
 use crate::supervision::{ErrorBudget, SafeAction, SafeStop, SAFE_STOP_CYCLES};
 use std::vec::Vec;
@@ -283,8 +284,8 @@ fn malformed_frames_fault_by_rate_not_one_by_one() {
     let bad = [
         CanFrame::standard(0x182, &[1, 2, 3]).unwrap(), // wrong length
         CanFrame::standard(0x123, &[0; 8]).unwrap(),    // unknown id
-        CanFrame::standard(0x080, &[0]).unwrap(),       // another master's SYNC
-        CanFrame::standard(0x705, &[5]).unwrap(),       // a node not in the layout
+        CanFrame::standard(0x282, &[0; 8]).unwrap(),    // a PDO id drive 2 does not send
+        CanFrame::standard(0x280, &[0; 8]).unwrap(),    // no node's id
     ];
     // Sparse: one bad frame every 15 cycles for 1500 cycles.
     let mut rig = Rig::new(cfg);
@@ -681,5 +682,101 @@ fn the_cycle_period_is_written_at_bring_up_and_reset_with_communication() {
     for d in &mut rig.drives {
         let _ = d.on_frame(&f, now, &s);
         assert_eq!(d.sync_timeout_us(), None);
+    }
+}
+
+/// A normal bus (issue 13): a fifth node with its heartbeat, TPDO2, EMCY
+/// and NMT commands addressed to it, a service tool reading node 5 and
+/// drive 2 by SDO (drive 2's real answers included), LSS and TIME frames;
+/// for 1000 cycles. None of it is a protocol error, and the run goes on.
+#[test]
+fn other_nodes_tools_lss_and_their_emcy_are_not_faults() {
+    let f = |id: u16, d: &[u8]| CanFrame::standard(id, d).unwrap();
+    let even = [
+        f(0x705, &[0x05]),                                           // node 5 heartbeat
+        f(0x605, &[0x40, 0x18, 0x10, 0x01, 0, 0, 0, 0]),             // tool reads node 5
+        f(0x585, &[0x43, 0x18, 0x10, 0x01, 0x78, 0x56, 0x34, 0x12]), // its answer
+        f(0x602, &[0x40, 0x18, 0x10, 0x01, 0, 0, 0, 0]),             // tool reads drive 2
+        f(0x7E5, &[0x5E, 0, 0, 0, 0, 0, 0, 0]),                      // LSS inquire node id
+    ];
+    let odd = [
+        f(0x085, &[0x00, 0x50, 0x01, 0, 0, 0, 0, 0]), // node 5's EMCY 0x5000
+        f(0x000, &[0x02, 0x05]),                      // NMT stop node 5
+        f(0x285, &[1, 2, 3, 4]),                      // node 5's TPDO2
+        f(0x100, &[0, 0, 0, 0, 0, 0]),                // TIME
+        f(0x7E4, &[0x5E, 0x05, 0, 0, 0, 0, 0, 0]),    // LSS answer
+    ];
+    let mut rig = Rig::new(MasterConfig::default());
+    let before = rig.master.stats();
+    for k in 0..1000u64 {
+        for fr in if k % 2 == 0 { &even } else { &odd } {
+            // From outside: every drive and the master see it (99: no drive
+            // is the sender).
+            rig.deliver_from(99, *fr);
+        }
+        assert!(rig.cycle(HOLD), "cycle {k}: {:?}", rig.master.phase());
+    }
+    let s = rig.master.stats();
+    assert_eq!(s.malformed, before.malformed);
+    assert_eq!(s.foreign, before.foreign);
+    assert_eq!(s.other_nodes - before.other_nodes, 500 * 9);
+    assert_eq!(s.tool_sdo_reads - before.tool_sdo_reads, 500);
+    // Drive 2 answered the tool each time; the master saw those answers.
+    assert_eq!(s.tool_sdo_responses - before.tool_sdo_responses, 500);
+}
+
+/// What conflicts with the master's own identifiers is a fault at once:
+/// a second SYNC producer, setpoints from another sender, a heartbeat
+/// with the master's node id, NMT commands for a drive or for all; an SDO
+/// write to a drive by somebody else. NMT for another node is not.
+#[test]
+fn conflicts_with_the_masters_ids_and_foreign_sdo_writes_fault_at_once() {
+    let f = |id: u16, d: &[u8]| CanFrame::standard(id, d).unwrap();
+    let cases = [
+        (f(0x080, &[7]), 0x080),
+        (f(0x080, &[]), 0x080),
+        (f(0x200, &[0; 8]), 0x200),
+        (f(0x77F, &[0x05]), 0x77F),
+        (f(0x000, &[0x02, 0x02]), 0x000),
+        (f(0x000, &[0x81, 0x00]), 0x000),
+    ];
+    for (frame, id) in cases {
+        let mut rig = Rig::new(MasterConfig::default());
+        for _ in 0..5 {
+            assert!(rig.cycle(HOLD));
+        }
+        rig.master.on_frame(&frame, rig.now);
+        assert_eq!(
+            rig.master.fault(),
+            Some(MasterFault::CobIdConflict { id }),
+            "{frame:?}"
+        );
+    }
+    // NMT for node 5 only: fine.
+    let mut rig = Rig::new(MasterConfig::default());
+    rig.master.on_frame(&f(0x000, &[0x02, 0x05]), rig.now);
+    assert!(rig.cycle(HOLD));
+    // A tool writes 0 to drive 3's communication cycle period (expedited,
+    // 4 bytes) / starts a segmented write of its 0x1016:01.
+    for (frame, address) in [
+        (
+            f(0x603, &[0x23, 0x06, 0x10, 0x00, 0, 0, 0, 0]),
+            ObjectAddress::new(0x1006, 0),
+        ),
+        (
+            f(0x603, &[0x21, 0x16, 0x10, 0x01, 4, 0, 0, 0]),
+            ObjectAddress::new(0x1016, 1),
+        ),
+    ] {
+        let mut rig = Rig::new(MasterConfig::default());
+        assert!(rig.cycle(HOLD));
+        rig.master.on_frame(&frame, rig.now);
+        assert_eq!(
+            rig.master.fault(),
+            Some(MasterFault::ForeignSdoWrite {
+                node: n(3),
+                address
+            })
+        );
     }
 }

@@ -32,6 +32,8 @@ const DOC_BOUNDS_500HZ: &[(&str, Option<u64>)] = &[
     ("drive-heartbeat-lost", Some(152)),
     ("error-passive", Some(1)),
     ("bus-off", Some(1)),
+    ("normal-bus", None),
+    ("tool-sdo-write", Some(1)),
     ("sensor-nan", Some(1)),
     ("sensor-out-of-range", Some(7)),
     ("sensor-inconsistent", Some(7)),

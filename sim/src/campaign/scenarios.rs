@@ -47,6 +47,14 @@ fn heartbeat(n: u8) -> CanFrame {
     h.encode().unwrap_or_else(|_| unreachable!("valid frame"))
 }
 
+/// `frame` once per cycle.
+fn inject(frame: CanFrame) -> FaultAction {
+    FaultAction::Inject {
+        frame,
+        per_cycle: 1,
+    }
+}
+
 /// Every scenario, with bounds derived from `m` (the master's
 /// configuration) and `max_fk_failures` (the controller's).
 pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenario> {
@@ -277,6 +285,34 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
             Expect::BusOff(immediate),
         )
         .bus(Master, Tx, at, FaultAction::BusOff),
+        Scenario::new(
+            "normal-bus",
+            "a fifth node (heartbeat, EMCY, TPDO2) read by a service tool (SDO), LSS, a tool reading drive 2",
+            Expect::Completes,
+        )
+        .bus(Drives, Tx, at, inject(frame(0x705, &[0x05])))
+        .bus(Drives, Tx, at, inject(frame(0x605, &[0x40, 0x18, 0x10, 0x01, 0, 0, 0, 0])))
+        .bus(
+            Drives,
+            Tx,
+            at,
+            inject(frame(0x585, &[0x43, 0x18, 0x10, 0x01, 0x78, 0x56, 0x34, 0x12])),
+        )
+        .bus(Drives, Tx, at, inject(frame(0x085, &[0x00, 0x50, 0x01, 0, 0, 0, 0, 0])))
+        .bus(Drives, Tx, at, inject(frame(0x285, &[1, 2, 3, 4])))
+        .bus(Drives, Tx, at, inject(frame(0x7E5, &[0x5E, 0, 0, 0, 0, 0, 0, 0])))
+        .bus(Drives, Tx, at, inject(frame(0x602, &[0x40, 0x18, 0x10, 0x01, 0, 0, 0, 0]))),
+        Scenario::new(
+            "tool-sdo-write",
+            "a service tool writes drive 3's master-heartbeat consumer 0x1016:01",
+            Expect::Fault(&["foreign-sdo-write"], immediate),
+        )
+        .bus(
+            Drives,
+            Tx,
+            at,
+            inject(frame(0x603, &[0x23, 0x16, 0x10, 0x01, 0xF4, 0x01, 0x7F, 0x00])),
+        ),
         sensor(
             "sensor-nan",
             "leg 2's LVDT reads NaN",
