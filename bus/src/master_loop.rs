@@ -408,6 +408,32 @@ fn fault_text(f: &MasterFault) -> String {
             address.index,
             address.sub
         ),
+        MasterFault::DriveStatus { node, status } => format!(
+            "drive {} reports {} in its feedback (status 0x{status:X}) while the master commands it",
+            node.get(),
+            if status & pdo::status::FAULT != 0 { "FAULT" } else { "HOLD" }
+        ),
+        MasterFault::ForceTracking {
+            node,
+            commanded_raw,
+            measured_raw,
+        } => format!(
+            "drive {} does not follow its setpoint (commanded {:.1} N, measured {:.1} N)",
+            node.get(),
+            f64::from(*commanded_raw) * pdo::FORCE_FACTOR_N,
+            f64::from(*measured_raw) * pdo::FORCE_FACTOR_N
+        ),
+        MasterFault::ReadbackMismatch {
+            node,
+            address,
+            expected,
+            read,
+        } => format!(
+            "drive {}: 0x{:04X}:{:02X} read back as 0x{read:08X}, written 0x{expected:08X} (changed by somebody else)",
+            node.get(),
+            address.index,
+            address.sub
+        ),
         MasterFault::StateTimeout { missing } => {
             format!("drives did not reach the state in time (mask 0b{missing:04b})")
         }

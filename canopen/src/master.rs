@@ -58,7 +58,7 @@ use super::heartbeat::{Heartbeat, HeartbeatConsumer, HeartbeatProducer};
 use super::nmt::{Nmt, NmtCommand, NmtState};
 use super::od::object;
 use super::od::{self, OdEntry};
-use super::pdo::{self, Feedback, RawSetpoints};
+use super::pdo::{self, status, Feedback, RawSetpoints};
 use super::sdo::{ObjectAddress, SdoData, SdoRequest, SdoResponse};
 use super::sync::{Sync, SyncCounter};
 use super::{standard_id, DecodeError, EncodeError, NodeId};
@@ -114,6 +114,23 @@ pub struct MasterConfig {
     /// This many consecutive cycles with a saturated setpoint are a
     /// [`MasterFault::Saturation`] (0: never).
     pub saturation_cycles: u16,
+    /// A drive reporting HOLD in its feedback in this many consecutive
+    /// cycles, each after a cycle in which the master sent setpoints, is a
+    /// [`MasterFault::DriveStatus`] (0: never). FAULT is one at once.
+    pub status_hold_cycles: u8,
+    /// A drive whose measured force differs from the setpoint in effect by
+    /// more than this (0.1 N per bit; 0: not checked) ...
+    pub force_error_raw: u16,
+    /// ... in every cycle (each after a cycle with setpoints, the drive
+    /// reporting ENABLED) for this long (ms) does not follow its
+    /// setpoints: [`MasterFault::ForceTracking`].
+    pub force_error_ms: u16,
+    /// Read back one safety object of one drive every this many cycles
+    /// while Operational, round robin (`0x1006`, `0x1016:01`, `0x1017`,
+    /// and `0x2000` of a shoulder drive); a value other than the one
+    /// written at bring-up is a [`MasterFault::ReadbackMismatch`] (0: no
+    /// read-back).
+    pub readback_every: u16,
     /// What each drive is and how it is brought up (index `i` is drive
     /// `i`): the identity it must report, its profile, its init SDOs.
     pub setup: [DriveSetup; DRIVES],
@@ -250,6 +267,10 @@ impl Default for MasterConfig {
             flood_frames: 16,
             flood_cycles: 2,
             saturation_cycles: 20,
+            status_hold_cycles: 2,
+            force_error_raw: FORCE_ERROR_RAW,
+            force_error_ms: FORCE_ERROR_MS,
+            readback_every: 20,
             setup: [DriveSetup::SHOULDER; DRIVES],
             nmt_addressed: false,
         }
@@ -337,6 +358,36 @@ pub enum MasterFault {
         /// The object written.
         address: ObjectAddress,
     },
+    /// A drive's feedback reports FAULT, or HOLD although the master sends
+    /// it setpoints ([`MasterConfig::status_hold_cycles`]).
+    DriveStatus {
+        /// The drive.
+        node: NodeId,
+        /// Its status flags ([`pdo::status`]).
+        status: u8,
+    },
+    /// A drive's measured force did not follow the setpoint in effect
+    /// ([`MasterConfig::force_error_raw`], [`MasterConfig::force_error_cycles`]).
+    ForceTracking {
+        /// The drive.
+        node: NodeId,
+        /// The setpoint in effect (0.1 N).
+        commanded_raw: i16,
+        /// The measured force (0.1 N).
+        measured_raw: i16,
+    },
+    /// A safety object read back during the run differs from the value
+    /// written at bring-up (or the read was refused).
+    ReadbackMismatch {
+        /// The drive.
+        node: NodeId,
+        /// The object.
+        address: ObjectAddress,
+        /// The value written.
+        expected: u32,
+        /// The value read (the abort code when it was refused).
+        read: u32,
+    },
     /// These drives did not reach the requested state in time.
     StateTimeout {
         /// Bit mask of the late drives.
@@ -423,6 +474,9 @@ impl MasterFault {
             MasterFault::BringUpEmcy { .. } => "bring-up-emcy",
             MasterFault::StateTimeout { .. } => "state-timeout",
             MasterFault::CobIdConflict { .. } => "cob-id-conflict",
+            MasterFault::DriveStatus { .. } => "drive-status",
+            MasterFault::ForceTracking { .. } => "force-tracking",
+            MasterFault::ReadbackMismatch { .. } => "readback-mismatch",
             MasterFault::ForeignSdoWrite { .. } => "foreign-sdo-write",
             MasterFault::HeartbeatLost { .. } => "heartbeat-lost",
             MasterFault::DriveLeftOperational { .. } => "drive-left-operational",
@@ -569,6 +623,23 @@ pub struct MasterStats {
     /// SDO responses of the drives that answer no request of the master
     /// (a tool's transfer).
     pub tool_sdo_responses: u64,
+    /// Feedback frames with the LIMITED flag (the drive clamped a setpoint
+    /// at its own force limit).
+    pub limited: u64,
+    /// Feedback frames with the HOLD flag after a cycle with setpoints.
+    pub hold_reports: u64,
+    /// Feedback frames with the FAULT flag that were no fault: set since
+    /// before the run (an error the drive keeps from an earlier session)
+    /// or raised together with an EMCY warning the drive handled.
+    pub fault_reports: u64,
+    /// Largest |measured − commanded| force of a drive reporting ENABLED
+    /// after a cycle with setpoints (0.1 N).
+    pub max_force_error_raw: u16,
+    /// Safety objects read back and found as written.
+    pub readbacks: u64,
+    /// Read-backs that got no answer within [`MasterConfig::sdo_timeout_ms`]
+    /// (a protocol error each).
+    pub readback_timeouts: u64,
     /// Most frames received in one cycle.
     pub max_frames_per_cycle: u16,
     /// Longest run of consecutive cycles without fresh feedback of one
@@ -602,7 +673,42 @@ pub struct Master {
     saturated_run: u16,
     upstream_saturated: bool,
     fault_cycle: Option<u64>,
+    /// The last setpoints sent, and whether they went out since the last SYNC.
+    last_setpoints: Option<RawSetpoints>,
+    sent_since_sync: bool,
+    /// The setpoints in effect at the current SYNC, if setpoints went out in
+    /// the cycle before it.
+    in_effect: Option<RawSetpoints>,
+    hold_run: [u8; DRIVES],
+    /// Since when (µs) the drive's force error is beyond the threshold.
+    force_since: [Option<u64>; DRIVES],
+    /// The drive's feedback showed FAULT clear in this run.
+    fault_clear_seen: [bool; DRIVES],
+    /// The cycle of the drive's last EMCY warning.
+    warned_cycle: [Option<u64>; DRIVES],
+    /// Next (drive, object) pair of the read-back, and the one outstanding.
+    readback_next: usize,
+    readback_due: bool,
+    readback_out: Option<(usize, &'static OdEntry, u64)>,
 }
+
+/// Default of [`MasterConfig::force_error_raw`]: 50 N (docs/reliability.md,
+/// "Setpoints that do not take effect").
+pub const FORCE_ERROR_RAW: u16 = 500;
+
+/// Default of [`MasterConfig::force_error_ms`]: 25 ms, over twice the
+/// 11.6 ms a first-order drive of 3 ms lag takes to come within 50 N of a
+/// 2400 N step (`3 ms · ln(2400 / 50)`; docs/reliability.md).
+pub const FORCE_ERROR_MS: u16 = 25;
+
+/// The objects read back during the run, in order (the shoulder-only
+/// `0x2000` last).
+const READBACK: [&OdEntry; 4] = [
+    &od::CYCLE_PERIOD,
+    &od::CONSUMER_HEARTBEAT,
+    &od::HEARTBEAT_PERIOD,
+    &od::FORCE_LIMIT,
+];
 
 const ALL: u8 = (1 << DRIVES) - 1;
 
@@ -640,6 +746,16 @@ impl Master {
             saturated_run: 0,
             upstream_saturated: false,
             fault_cycle: None,
+            last_setpoints: None,
+            sent_since_sync: false,
+            in_effect: None,
+            hold_run: [0; DRIVES],
+            force_since: [None; DRIVES],
+            fault_clear_seen: [false; DRIVES],
+            warned_cycle: [None; DRIVES],
+            readback_next: 0,
+            readback_due: false,
+            readback_out: None,
         }
     }
 
@@ -774,6 +890,16 @@ impl Master {
         self.flooded = 0;
         self.saturated_run = 0;
         self.fault_cycle = None;
+        self.last_setpoints = None;
+        self.sent_since_sync = false;
+        self.in_effect = None;
+        self.hold_run = [0; DRIVES];
+        self.force_since = [None; DRIVES];
+        self.fault_clear_seen = [false; DRIVES];
+        self.warned_cycle = [None; DRIVES];
+        self.readback_next = 0;
+        self.readback_due = false;
+        self.readback_out = None;
         for c in &mut self.consumers {
             c.reset();
         }
@@ -810,6 +936,55 @@ impl Master {
             }
         };
         Some((node, req))
+    }
+
+    /// The next (drive, object) of the read-back round robin: every
+    /// drive's [`READBACK`] objects (`0x2000` for shoulder drives only).
+    fn readback_pair(&mut self) -> Option<(usize, &'static OdEntry)> {
+        let shoulder = self
+            .config
+            .setup
+            .map(|s| s.profile == DriveProfile::Shoulder);
+        let applies = |d: usize, e: &OdEntry| shoulder[d] || e.index < 0x2000;
+        let n: usize = (0..DRIVES)
+            .map(|d| READBACK.iter().filter(|e| applies(d, e)).count())
+            .sum();
+        if n == 0 {
+            return None;
+        }
+        let k = self.readback_next % n;
+        self.readback_next = (k + 1) % n;
+        (0..DRIVES)
+            .flat_map(|d| READBACK.iter().map(move |e| (d, *e)))
+            .filter(|(d, e)| applies(*d, e))
+            .nth(k)
+    }
+
+    /// A response to the outstanding read-back, if it is one.
+    fn on_readback(&mut self, i: usize, resp: &SdoResponse, now_us: u64) -> Option<MasterEvent> {
+        let (d, e, _) = self.readback_out?;
+        if d != i || resp.address() != Some(e.address()) {
+            return None;
+        }
+        let node = self.config.drives[d];
+        let expected = e.saturate(self.configured(e)?) as u32;
+        let read = match *resp {
+            SdoResponse::Upload(_, data) => data.as_u32(),
+            SdoResponse::Abort(_, code) => code,
+            _ => return None,
+        };
+        self.readback_out = None;
+        if matches!(resp, SdoResponse::Upload(..)) && read == expected {
+            self.stats.readbacks += 1;
+            return Some(MasterEvent::None);
+        }
+        let f = MasterFault::ReadbackMismatch {
+            node,
+            address: e.address(),
+            expected,
+            read,
+        };
+        Some(self.raise(f, now_us))
     }
 
     /// The value this master writes to an entry at bring-up.
@@ -884,6 +1059,15 @@ impl Master {
                 changed = Some(self.phase);
             }
             Phase::Operational => {
+                if core::mem::take(&mut self.readback_due) {
+                    if let Some((d, e)) = self.readback_pair() {
+                        let req = SdoRequest::Upload(e.address());
+                        if let Ok(f) = req.encode(self.config.drives[d]) {
+                            let _ = out.push(f);
+                            self.readback_out = Some((d, e, now_us));
+                        }
+                    }
+                }
                 for i in 0..DRIVES {
                     if self.consumers[i].check(now_us) {
                         let node = self.config.drives[i];
@@ -1089,6 +1273,11 @@ impl Master {
     }
 
     fn on_sdo(&mut self, i: usize, resp: SdoResponse, now_us: u64) -> MasterEvent {
+        if self.phase == Phase::Operational {
+            if let Some(ev) = self.on_readback(i, &resp, now_us) {
+                return ev;
+            }
+        }
         if self.phase != Phase::Configuring || self.step.0 != i || self.sdo_sent_us.is_none() {
             self.stats.tool_sdo_responses += 1;
             return MasterEvent::None;
@@ -1236,6 +1425,9 @@ impl Master {
                 EmcyClass::Reset => {}
                 EmcyClass::Warning => {
                     self.stats.emcy_warnings += 1;
+                    if let Some(i) = self.index_of(e.node) {
+                        self.warned_cycle[i] = Some(self.stats.syncs);
+                    }
                     self.protocol_error(now_us);
                 }
                 EmcyClass::Fault => {
@@ -1282,7 +1474,66 @@ impl Master {
         if !was_complete && self.cycle_complete() {
             self.stats.complete_cycles += 1;
         }
+        if let Some(fault) = self.check_status(i, &fb, now_us) {
+            return self.raise(fault, now_us);
+        }
         MasterEvent::Feedback(fb.node)
+    }
+
+    /// The status and force of drive `i`'s fresh feedback against what the
+    /// master commands (docs/reliability.md, "Trust nothing").
+    fn check_status(&mut self, i: usize, fb: &Feedback, now_us: u64) -> Option<MasterFault> {
+        let c = self.config;
+        let node = fb.node;
+        let fault = MasterFault::DriveStatus {
+            node,
+            status: fb.status,
+        };
+        if fb.status & status::LIMITED != 0 {
+            self.stats.limited += 1;
+        }
+        if fb.status & status::FAULT == 0 {
+            self.fault_clear_seen[i] = true;
+        } else {
+            // An error the drive kept from before this run, or one it
+            // raised with an EMCY warning of this or the last cycle (a
+            // malformed setpoint it ignored): reported. Any other rise of
+            // FAULT while Operational: a fault at once.
+            let warned = self.warned_cycle[i].is_some_and(|w| w + 1 >= self.stats.syncs);
+            if self.fault_clear_seen[i] && !warned {
+                return Some(fault);
+            }
+            self.stats.fault_reports += 1;
+        }
+        let sp = self.in_effect?;
+        if fb.status & status::HOLD != 0 {
+            self.stats.hold_reports += 1;
+            self.hold_run[i] = self.hold_run[i].saturating_add(1);
+            if c.status_hold_cycles > 0 && self.hold_run[i] >= c.status_hold_cycles {
+                return Some(fault);
+            }
+        } else {
+            self.hold_run[i] = 0;
+        }
+        if fb.status & status::ENABLED != 0 && c.force_error_raw > 0 {
+            let commanded_raw = sp.raw()[i];
+            let err = (i32::from(fb.force_raw) - i32::from(commanded_raw)).unsigned_abs();
+            let err = err.min(u32::from(u16::MAX)) as u16;
+            self.stats.max_force_error_raw = self.stats.max_force_error_raw.max(err);
+            if err > c.force_error_raw {
+                let since = *self.force_since[i].get_or_insert(now_us);
+                if now_us.saturating_sub(since) >= u64::from(c.force_error_ms) * 1000 {
+                    return Some(MasterFault::ForceTracking {
+                        node,
+                        commanded_raw,
+                        measured_raw: fb.force_raw,
+                    });
+                }
+            } else {
+                self.force_since[i] = None;
+            }
+        }
+        None
     }
 
     /// Starts a control cycle: the SYNC frame to send now. Only in
@@ -1302,6 +1553,23 @@ impl Master {
             if self.phase != Phase::Operational {
                 return None;
             }
+        }
+        self.in_effect = if self.sent_since_sync {
+            self.last_setpoints
+        } else {
+            None
+        };
+        self.sent_since_sync = false;
+        if let Some((_, _, t)) = self.readback_out {
+            if now_us.saturating_sub(t) > u64::from(self.config.sdo_timeout_ms) * 1000 {
+                self.readback_out = None;
+                self.stats.readback_timeouts += 1;
+                self.protocol_error(now_us);
+            }
+        }
+        let every = u64::from(self.config.readback_every);
+        if every > 0 && self.readback_out.is_none() && (self.stats.syncs + 1) % every == 0 {
+            self.readback_due = true;
         }
         let s: Sync = self.counter.next_sync();
         self.current = Some(s.counter);
@@ -1407,6 +1675,10 @@ impl Master {
         let upstream = core::mem::take(&mut self.upstream_saturated);
         match self.encode_setpoints(forces) {
             Ok((f, saturated)) => {
+                self.last_setpoints = RawSetpoints::saturating(forces, self.force_limit::<T>())
+                    .ok()
+                    .map(|r| r.0);
+                self.sent_since_sync = true;
                 if saturated || upstream {
                     self.saturated_run = self.saturated_run.saturating_add(1);
                     let n = self.config.saturation_cycles;

@@ -7,7 +7,7 @@ use super::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample, DriveState
 use super::emcy::Emcy;
 use super::master::{BusState, Master, MasterConfig, MasterFault, Phase};
 use super::pdo::{Feedback, RawSetpoints};
-use super::sdo::ObjectAddress;
+use super::sdo::{ObjectAddress, SdoData, SdoRequest};
 use super::{CanFrame, NodeId};
 use crate::supervision::{ErrorBudget, SafeAction, SafeStop, SAFE_STOP_CYCLES};
 use std::vec::Vec;
@@ -75,9 +75,11 @@ impl Rig {
                     if Some(i) == src {
                         continue;
                     }
+                    // The drive's load cell reads what its force loop
+                    // follows (10 N while it holds).
                     let s = DriveSample {
                         position_m: 0.28 + 0.001 * i as f64,
-                        force_n: 10.0,
+                        force_n: applied(&self.drives[i]),
                     };
                     let r = self.drives[i].on_frame(&f, self.now, &s);
                     queue.extend(r.frames.into_iter().map(|g| (Some(i), g)));
@@ -113,7 +115,7 @@ impl Rig {
                 if j != i {
                     let s = DriveSample {
                         position_m: 0.28,
-                        force_n: 10.0,
+                        force_n: applied(&self.drives[j]),
                     };
                     let r = self.drives[j].on_frame(&f, self.now, &s);
                     for g in r.frames {
@@ -155,6 +157,14 @@ impl Rig {
 }
 
 const HOLD: [f64; 4] = [10.0, 10.0, 20.0, 20.0];
+
+/// The force a drive applies now (an ideal force loop), 10 N when it holds.
+fn applied(d: &DriveNode) -> f64 {
+    match d.command::<f64>() {
+        DriveCommand::Force(f) => f,
+        DriveCommand::Hold => 10.0,
+    }
+}
 
 #[test]
 fn a_silent_drive_is_detected_within_stale_cycles() {
@@ -779,4 +789,160 @@ fn conflicts_with_the_masters_ids_and_foreign_sdo_writes_fault_at_once() {
             })
         );
     }
+}
+
+/// Sets the status nibble of drive `node`'s feedback frames.
+fn with_status(node: u8, flags: u8) -> impl FnMut(u64, CanFrame) -> Vec<CanFrame> {
+    move |_, f: CanFrame| {
+        if f.raw_id() == 0x180 + u32::from(node) {
+            let mut fb = Feedback::decode(n(node), &f).unwrap();
+            fb.status = flags;
+            std::vec![fb.encode().unwrap()]
+        } else {
+            std::vec![f]
+        }
+    }
+}
+
+/// FAULT rising in the feedback while Operational is a fault at once; a
+/// FAULT the drive reported from the first cycle on (an error kept from an
+/// earlier session) is only counted.
+#[test]
+fn a_drive_reporting_fault_is_a_fault_at_once_unless_it_always_did() {
+    use super::pdo::status;
+    let mut rig = Rig::new(MasterConfig::default());
+    for _ in 0..5 {
+        assert!(rig.cycle(HOLD));
+    }
+    let injected = rig.cycle_no() + 1;
+    rig.mutate = Some(std::boxed::Box::new(with_status(
+        2,
+        status::ENABLED | status::FAULT,
+    )));
+    let (fault, at) = rig.run_to_fault(5, HOLD).expect("detected");
+    assert_eq!(
+        fault,
+        MasterFault::DriveStatus {
+            node: n(2),
+            status: status::ENABLED | status::FAULT
+        }
+    );
+    assert_eq!(at, injected);
+    // From the start: 200 cycles, counted only.
+    let mut rig = Rig::new(MasterConfig::default());
+    rig.mutate = Some(std::boxed::Box::new(with_status(
+        2,
+        status::ENABLED | status::FAULT,
+    )));
+    for _ in 0..200 {
+        assert!(rig.cycle(HOLD), "{:?}", rig.master.phase());
+    }
+    assert_eq!(rig.master.stats().fault_reports, 200);
+}
+
+/// HOLD after setpoints in `status_hold_cycles` = 2 consecutive cycles is a
+/// fault; HOLD before the first setpoint (cycle 1) is not.
+#[test]
+fn a_drive_holding_while_commanded_is_a_fault_after_two_cycles() {
+    use super::pdo::status;
+    let cfg = MasterConfig::default();
+    let mut rig = Rig::new(cfg);
+    assert!(rig.cycle(HOLD));
+    assert_eq!(
+        rig.master.stats().hold_reports,
+        0,
+        "HOLD of cycle 1 counted"
+    );
+    for _ in 0..5 {
+        assert!(rig.cycle(HOLD));
+    }
+    let injected = rig.cycle_no() + 1;
+    rig.mutate = Some(std::boxed::Box::new(with_status(4, status::HOLD)));
+    let (fault, at) = rig.run_to_fault(10, HOLD).expect("detected");
+    assert_eq!(
+        fault,
+        MasterFault::DriveStatus {
+            node: n(4),
+            status: status::HOLD
+        }
+    );
+    assert_eq!(at, injected + u64::from(cfg.status_hold_cycles) - 1);
+}
+
+/// A drive whose measured force stays at 0 N while it is commanded 100 N
+/// (reporting ENABLED) does not follow: a fault after `force_error_ms` of
+/// 1 ms cycles; an error of 40 N (below the 50 N threshold) never is.
+#[test]
+fn setpoints_that_do_not_take_effect_are_detected_after_the_window() {
+    let cfg = MasterConfig::default();
+    let forces = [10.0, 10.0, 100.0, 20.0];
+    let stuck = |force_raw: i16| {
+        move |_, f: CanFrame| {
+            if f.raw_id() == 0x183 {
+                let mut fb = Feedback::decode(n(3), &f).unwrap();
+                fb.force_raw = force_raw;
+                std::vec![fb.encode().unwrap()]
+            } else {
+                std::vec![f]
+            }
+        }
+    };
+    let mut rig = Rig::new(cfg);
+    for _ in 0..5 {
+        assert!(rig.cycle(forces));
+    }
+    rig.mutate = Some(std::boxed::Box::new(stuck(600))); // 60 N: 40 N off
+    for _ in 0..200 {
+        assert!(rig.cycle(forces), "{:?}", rig.master.phase());
+    }
+    assert_eq!(rig.master.stats().max_force_error_raw, 400);
+    let injected = rig.cycle_no() + 1;
+    rig.mutate = Some(std::boxed::Box::new(stuck(0)));
+    let (fault, at) = rig.run_to_fault(100, forces).expect("detected");
+    assert_eq!(
+        fault,
+        MasterFault::ForceTracking {
+            node: n(3),
+            commanded_raw: 1000,
+            measured_raw: 0
+        }
+    );
+    // 25 ms of 1 ms cycles: the 26th feedback beyond the threshold.
+    assert_eq!(at - injected, u64::from(cfg.force_error_ms));
+}
+
+/// Somebody changes a drive's heartbeat period behind the master's back
+/// (the master does not see the write): the read-back finds it within one
+/// round (16 objects, one every `readback_every` cycles).
+#[test]
+fn a_safety_object_changed_unseen_is_found_by_the_read_back() {
+    let cfg = MasterConfig::default();
+    let mut rig = Rig::new(cfg);
+    for _ in 0..30 {
+        assert!(rig.cycle(HOLD));
+    }
+    let write = SdoRequest::Download(ObjectAddress::new(0x1017, 0), SdoData::u16(500))
+        .encode::<CanFrame>(n(3))
+        .unwrap();
+    let sample = DriveSample {
+        position_m: 0.28,
+        force_n: 10.0,
+    };
+    let r = rig.drives[2].on_frame(&write, rig.now, &sample);
+    assert_eq!(r.frames.len(), 1, "the drive answered the write");
+    let injected = rig.cycle_no() + 1;
+    let (fault, at) = rig
+        .run_to_fault(16 * cfg.readback_every as u64 + 5, HOLD)
+        .expect("detected");
+    assert_eq!(
+        fault,
+        MasterFault::ReadbackMismatch {
+            node: n(3),
+            address: ObjectAddress::new(0x1017, 0),
+            expected: 100,
+            read: 500
+        }
+    );
+    assert!(at - injected <= 16 * cfg.readback_every as u64 + 2);
+    assert!(rig.master.stats().readbacks >= 1);
 }

@@ -65,7 +65,12 @@ impl Bus {
                 if Some(i) == src || self.cut.contains(&i) {
                     continue;
                 }
-                let r = self.drives[i].on_frame(&f, self.now, &Self::sample(i));
+                let mut sample = Self::sample(i);
+                if let DriveCommand::Force(f) = self.drives[i].command::<f64>() {
+                    // An ideal force loop: the load cell reads the setpoint.
+                    sample.force_n = f;
+                }
+                let r = self.drives[i].on_frame(&f, self.now, &sample);
                 assert_eq!(r.error, None, "drive {} on {f:?}", i + 1);
                 queue.extend(r.frames.into_iter().map(|g| (Some(i), g)));
             }

@@ -29,8 +29,39 @@ pub const BUS_MAX_BYTES: u64 = 64 * 1024;
 pub struct BusConfig {
     /// The master.
     pub master: MasterSection,
+    /// The run-time checks of the drives (optional: the defaults).
+    #[serde(default)]
+    pub supervision: SupervisionSection,
     /// The drives, actuator 1 first: exactly four.
     pub drive: Vec<DriveSection>,
+}
+
+/// `[supervision]`: what the master checks of the drives during the run
+/// (docs/reliability.md, "Trust nothing").
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisionSection {
+    /// HOLD reported in this many consecutive cycles after setpoints: a
+    /// fault (0: never).
+    pub hold_cycles: u8,
+    /// A force error beyond this (N, 0: not checked) ...
+    pub force_error_n: f64,
+    /// ... for this long (ms): the drive does not follow its setpoints.
+    pub force_error_ms: u16,
+    /// One read-back of a safety object every this many cycles (0: none).
+    pub readback_every: u16,
+}
+
+impl Default for SupervisionSection {
+    fn default() -> Self {
+        let m = MasterConfig::default();
+        SupervisionSection {
+            hold_cycles: m.status_hold_cycles,
+            force_error_n: f64::from(m.force_error_raw) * shoulder_canopen::pdo::FORCE_FACTOR_N,
+            force_error_ms: m.force_error_ms,
+            readback_every: m.readback_every,
+        }
+    }
 }
 
 /// `[master]`: the master's node id, NMT form, timeouts and periods.
@@ -212,6 +243,20 @@ impl BusConfig {
         c.boot_timeout_ms = m.boot_timeout_ms;
         c.sdo_timeout_ms = m.sdo_timeout_ms;
         c.state_timeout_ms = m.state_timeout_ms;
+        let sv = &self.supervision;
+        let raw = sv.force_error_n / shoulder_canopen::pdo::FORCE_FACTOR_N;
+        if !(raw.is_finite()
+            && (0.0..=f64::from(shoulder_canopen::pdo::FORCE_RAW_MAX)).contains(&raw))
+        {
+            return Err(format!(
+                "[supervision] force_error_n = {}: must be 0..=2000 N",
+                sv.force_error_n
+            ));
+        }
+        c.status_hold_cycles = sv.hold_cycles;
+        c.force_error_raw = raw.round() as u16;
+        c.force_error_ms = sv.force_error_ms;
+        c.readback_every = sv.readback_every;
         if self.drive.len() != DRIVES {
             return Err(format!(
                 "{} [[drive]] tables: the shoulder has exactly {DRIVES} drives",

@@ -67,6 +67,17 @@ pub enum Corruption {
     OutOfRange(u8),
     /// The identifier replaced (an unknown or foreign id).
     Id(u16),
+    /// The 16-bit little-endian field at byte `offset` set to `value` (a
+    /// setpoint replaced: a drive that does not get what the master sends).
+    Set16 {
+        /// Byte offset.
+        offset: u8,
+        /// The value.
+        value: i16,
+    },
+    /// The feedback's status nibble (bits 28..31) set to these flags (a
+    /// drive reporting FAULT or HOLD).
+    Status(u8),
 }
 
 /// What a fault does.
@@ -281,6 +292,21 @@ impl<T: Transport> FaultyTransport<T> {
                 CanFrame::standard(id, &v)
             }
             Corruption::Id(new) => CanFrame::standard(new, d),
+            Corruption::Set16 { offset, value } => {
+                let mut v = d.to_vec();
+                let o = offset as usize;
+                if o + 1 < v.len() {
+                    v[o..o + 2].copy_from_slice(&value.to_le_bytes());
+                }
+                CanFrame::standard(id, &v)
+            }
+            Corruption::Status(flags) => {
+                let mut v = d.to_vec();
+                if let Some(b) = v.get_mut(3) {
+                    *b = (*b & 0x0F) | ((flags & 0x0F) << 4);
+                }
+                CanFrame::standard(id, &v)
+            }
         };
         self.stats.corrupted += 1;
         out.unwrap_or(*f)

@@ -298,3 +298,47 @@ fn the_built_in_default_is_can_bus_toml() {
     file.apply(&mut m);
     assert_eq!(m, before, "can/bus.toml changes the master's defaults");
 }
+
+/// The force-tracking threshold has its margin: on the whole sample
+/// trajectory (lockstep, 500 Hz) the largest |measured − commanded| force
+/// of a drive following its setpoints stays below a fifth of
+/// `FORCE_ERROR_RAW` (docs/reliability.md), and the run reports no HOLD,
+/// no FAULT and reads every safety object back as written.
+#[test]
+fn the_whole_sample_trajectory_stays_far_below_the_force_tracking_threshold() {
+    let (r, frames) = run([SimDrive::default(); 4], DEFAULT_BUS_TOML, 8.5);
+    let rep = r.expect("run");
+    assert_eq!(rep.stopped_early, None, "{:?}", rep.fault);
+    let s = rep.master_stats;
+    eprintln!(
+        "max force error {:.1} N, readbacks {}, timeouts {}, hold {}, fault {}, limited {}",
+        f64::from(s.max_force_error_raw) * 0.1,
+        s.readbacks,
+        s.readback_timeouts,
+        s.hold_reports,
+        s.fault_reports,
+        s.limited
+    );
+    assert!(
+        u32::from(s.max_force_error_raw) * 5 < u32::from(shoulder_canopen::master::FORCE_ERROR_RAW),
+        "{}",
+        s.max_force_error_raw
+    );
+    assert_eq!(
+        (s.hold_reports, s.fault_reports, s.readback_timeouts),
+        (0, 0, 0)
+    );
+    // One read-back every 20 cycles, each answered.
+    assert!(
+        s.readbacks + 1 >= rep.cycles / 20,
+        "{} of {}",
+        s.readbacks,
+        rep.cycles
+    );
+    let requests = frames
+        .iter()
+        .filter(|(id, d)| (0x601..=0x604).contains(id) && d[0] == 0x40)
+        .count() as u64;
+    // 4 identity/scale reads x 4 drives at bring-up... plus the read-backs.
+    assert!(requests >= s.readbacks, "{requests}");
+}

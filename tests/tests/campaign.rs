@@ -34,6 +34,11 @@ const DOC_BOUNDS_500HZ: &[(&str, Option<u64>)] = &[
     ("bus-off", Some(1)),
     ("normal-bus", None),
     ("tool-sdo-write", Some(1)),
+    ("drive-reports-fault", Some(1)),
+    // 25 ms at 500 Hz, + 2.
+    ("drive-ignores-setpoints", Some(15)),
+    // 16 objects x 20 cycles + 2.
+    ("watchdog-zeroed-unseen", Some(322)),
     ("sensor-nan", Some(1)),
     ("sensor-out-of-range", Some(7)),
     ("sensor-inconsistent", Some(7)),

@@ -106,6 +106,9 @@ pub struct Scenario {
     pub control: Option<ControlInjection>,
     /// A trajectory that leaves the workspace.
     pub bad_trajectory: bool,
+    /// The least run length (s) this scenario needs (a read-back round),
+    /// if longer than the campaign's `--duration`.
+    pub min_duration: Option<f64>,
     /// The expectation.
     pub expect: Expect,
 }
@@ -119,6 +122,7 @@ impl Scenario {
             sensor: None,
             control: None,
             bad_trajectory: false,
+            min_duration: None,
             expect,
         }
     }

@@ -181,7 +181,7 @@ pub fn run_one(
         model.controller(ControlLaw::ComputedTorque, FkMethod::ClosedForm, args.rate)?;
     let mut ctl = ScenarioController {
         inner: Tracking::new(controller, trajectory, 0.0, false),
-        duration: args.duration,
+        duration: args.duration.max(s.min_duration.unwrap_or(0.0)),
         inject: s.control,
         at,
         cycle: 0,

@@ -6,8 +6,9 @@ use crate::fault_inject::{Corruption, Direction, FaultAction, FaultSpec, Match, 
 use shoulder_canopen::cob_id::{CobId, NodeId, MASTER_NODE_ID};
 use shoulder_canopen::emcy::{code, register, Emcy};
 use shoulder_canopen::heartbeat::Heartbeat;
-use shoulder_canopen::master::MasterConfig;
+use shoulder_canopen::master::{DriveProfile, MasterConfig};
 use shoulder_canopen::nmt::NmtState;
+use shoulder_canopen::pdo::status;
 use shoulder_canopen::supervision::ErrorBudget;
 use shoulder_canopen::CanFrame;
 use std::time::Duration;
@@ -45,6 +46,21 @@ fn heartbeat(n: u8) -> CanFrame {
         state: NmtState::Operational,
     };
     h.encode().unwrap_or_else(|_| unreachable!("valid frame"))
+}
+
+/// Objects the master reads back in one round (every drive's
+/// `0x1006`, `0x1016:01`, `0x1017`, and `0x2000` of a shoulder drive).
+fn readback_pairs(m: &MasterConfig) -> u64 {
+    m.setup
+        .iter()
+        .map(|s| {
+            if s.profile == DriveProfile::Shoulder {
+                4
+            } else {
+                3
+            }
+        })
+        .sum()
 }
 
 /// `frame` once per cycle.
@@ -313,6 +329,63 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
             at,
             inject(frame(0x603, &[0x23, 0x16, 0x10, 0x01, 0xF4, 0x01, 0x7F, 0x00])),
         ),
+        Scenario::new(
+            "drive-reports-fault",
+            "drive 2's feedback reports FAULT (its EMCY lost)",
+            Expect::Fault(&["drive-status"], immediate),
+        )
+        .bus(
+            Master,
+            Rx,
+            at,
+            FaultAction::Corrupt {
+                frames: fb(2),
+                how: Corruption::Status(status::ENABLED | status::FAULT),
+            },
+        ),
+        Scenario::new(
+            "drive-ignores-setpoints",
+            "drive 3 applies 100 N whatever the master sends (its setpoint replaced on the way)",
+            Expect::Fault(
+                &["force-tracking"],
+                Bound::Millis(m.force_error_ms as f64, 2),
+            ),
+        )
+        .bus(
+            Drives,
+            Rx,
+            at,
+            FaultAction::Corrupt {
+                frames: id(CobId::Setpoints),
+                how: Corruption::Set16 {
+                    offset: 4,
+                    value: 1000,
+                },
+            },
+        ),
+        {
+            // The write reaches drive 3 but not the master (a tool behind
+            // a gateway): only the read-back can find it, within one round
+            // of every drive's objects.
+            let round = readback_pairs(m) * m.readback_every as u64;
+            let mut s = Scenario::new(
+                "watchdog-zeroed-unseen",
+                "a tool the master cannot hear writes drive 3's SYNC watchdog 0x1006 to 0",
+                Expect::Fault(&["readback-mismatch"], Bound::Cycles(round + 2)),
+            );
+            s.bus.push((
+                Drives,
+                FaultSpec {
+                    direction: Rx,
+                    start: at,
+                    end: Some(at + 1),
+                    action: inject(frame(0x603, &[0x23, 0x06, 0x10, 0x00, 0, 0, 0, 0])),
+                },
+            ));
+            // At 50..2000 Hz the round (and 100 cycles before it) fits.
+            s.min_duration = Some(2.0);
+            s
+        },
         sensor(
             "sensor-nan",
             "leg 2's LVDT reads NaN",
