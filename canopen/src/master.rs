@@ -367,7 +367,7 @@ pub enum MasterFault {
         status: u8,
     },
     /// A drive's measured force did not follow the setpoint in effect
-    /// ([`MasterConfig::force_error_raw`], [`MasterConfig::force_error_cycles`]).
+    /// ([`MasterConfig::force_error_raw`], [`MasterConfig::force_error_ms`]).
     ForceTracking {
         /// The drive.
         node: NodeId,
@@ -1568,7 +1568,8 @@ impl Master {
             }
         }
         let every = u64::from(self.config.readback_every);
-        if every > 0 && self.readback_out.is_none() && (self.stats.syncs + 1) % every == 0 {
+        if every > 0 && self.readback_out.is_none() && (self.stats.syncs + 1).is_multiple_of(every)
+        {
             self.readback_due = true;
         }
         let s: Sync = self.counter.next_sync();

@@ -430,9 +430,9 @@ mod tests {
             assert!(e.contains(want), "{to}: {e}");
         }
         let three = DEFAULT_BUS_TOML
-            .rsplitn(2, "[[drive]]")
-            .nth(1)
+            .rsplit_once("[[drive]]")
             .unwrap()
+            .0
             .to_string();
         assert!(parse(&three).unwrap_err().contains("exactly 4"));
     }

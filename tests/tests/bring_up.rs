@@ -45,13 +45,16 @@ impl CycleController for Short {
     }
 }
 
+/// The frames on the bus: (identifier, data).
+type Frames = Vec<(u16, Vec<u8>)>;
+
 /// One lockstep run of `duration` s with these drives and this bus file:
 /// the loop's result and every frame on the bus (id, data).
 fn run(
     drives: [SimDrive; 4],
     bus_toml: &str,
     duration: f64,
-) -> (Result<LoopReport, LoopError>, Vec<(u16, Vec<u8>)>) {
+) -> (Result<LoopReport, LoopError>, Frames) {
     let params = Params::default();
     let bus_file = BusConfig::parse(bus_toml, Path::new("test.toml")).expect("bus file");
     let bus = VirtualBus::new();
