@@ -387,6 +387,63 @@ fn fault_text(f: &MasterFault) -> String {
             address.index,
             address.sub
         ),
+        MasterFault::IdentityMismatch {
+            node,
+            address,
+            expected,
+            read,
+        } => format!(
+            "drive {}: identity 0x{:04X}:{:02X} is 0x{read:08X}, the bus configuration expects 0x{expected:08X}",
+            node.get(),
+            address.index,
+            address.sub
+        ),
+        MasterFault::BringUpEmcy { node, code } => format!(
+            "EMCY 0x{code:04X} ({}) from drive {} during bring-up",
+            shoulder_canopen::emcy::Emcy {
+                node: *node,
+                code: *code,
+                register: 0,
+                detail: [0; 5]
+            }
+            .describe(),
+            node.get()
+        ),
+        MasterFault::CobIdConflict { id } => format!(
+            "another node sent 0x{id:03X}, an identifier of this master (SYNC, setpoints, its heartbeat, NMT for its drives): a second master"
+        ),
+        MasterFault::ForeignSdoWrite { node, address } => format!(
+            "an SDO write to drive {} (0x{:04X}:{:02X}) that this master did not send",
+            node.get(),
+            address.index,
+            address.sub
+        ),
+        MasterFault::DriveStatus { node, status } => format!(
+            "drive {} reports {} in its feedback (status 0x{status:X}) while the master commands it",
+            node.get(),
+            if status & pdo::status::FAULT != 0 { "FAULT" } else { "HOLD" }
+        ),
+        MasterFault::ForceTracking {
+            node,
+            commanded_raw,
+            measured_raw,
+        } => format!(
+            "drive {} does not follow its setpoint (commanded {:.1} N, measured {:.1} N)",
+            node.get(),
+            f64::from(*commanded_raw) * pdo::FORCE_FACTOR_N,
+            f64::from(*measured_raw) * pdo::FORCE_FACTOR_N
+        ),
+        MasterFault::ReadbackMismatch {
+            node,
+            address,
+            expected,
+            read,
+        } => format!(
+            "drive {}: 0x{:04X}:{:02X} read back as 0x{read:08X}, written 0x{expected:08X} (changed by somebody else)",
+            node.get(),
+            address.index,
+            address.sub
+        ),
         MasterFault::StateTimeout { missing } => {
             format!("drives did not reach the state in time (mask 0b{missing:04b})")
         }
@@ -660,12 +717,17 @@ pub fn run_loop_stoppable(
         }
         io.poll()?;
         if let Phase::Fault(f) = io.master.phase() {
+            // The master queued NMT stop to every drive: send it.
+            io.poll()?;
             return Err(LoopError::BringUp(f));
         }
         if io.master.phase() == Phase::Operational {
             break;
         }
         if io.clock.now_s() > deadline {
+            let now = io.now_us();
+            io.master.shutdown(now);
+            io.poll()?;
             return Err(LoopError::BringUpTimeout);
         }
         // 500 µs of wall time (real time, as before the lockstep clock);

@@ -52,346 +52,76 @@
 //! for their Stopped heartbeats, [`Phase::Stopped`].
 
 use super::cob_id::{CobId, DRIVES, MASTER_NODE_ID};
-use super::drive::{Identity, Outbox};
+use super::drive::{Identity, Outbox, SIM_PRODUCT_CODE, SIM_VENDOR_ID};
 use super::emcy::Emcy;
 use super::heartbeat::{Heartbeat, HeartbeatConsumer, HeartbeatProducer};
 use super::nmt::{Nmt, NmtCommand, NmtState};
 use super::od::object;
 use super::od::{self, OdEntry};
-use super::pdo::{self, Feedback, RawSetpoints};
-use super::sdo::{ObjectAddress, SdoRequest, SdoResponse};
+use super::pdo::{self, status, Feedback, RawSetpoints};
+use super::sdo::{ObjectAddress, SdoData, SdoRequest, SdoResponse};
 use super::sync::{Sync, SyncCounter};
 use super::{standard_id, DecodeError, EncodeError, NodeId};
 use crate::supervision::{classify_emcy, ControlFault, EmcyClass, ErrorBudget};
 use shoulder_core::Real;
 
-/// Master configuration.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct MasterConfig {
-    /// The master's node id (its heartbeat id is `0x700 + id`).
-    pub node: NodeId,
-    /// The drives, index `i` is actuator `i + 1`.
-    pub drives: [NodeId; DRIVES],
-    /// The master's heartbeat period (ms).
-    pub heartbeat_ms: u16,
-    /// Heartbeat period written to the drives (ms).
-    pub drive_heartbeat_ms: u16,
-    /// Master-heartbeat consumer time written to the drives (ms).
-    pub drive_master_timeout_ms: u16,
-    /// A drive whose heartbeat is missing this long is lost (ms).
-    pub drive_timeout_ms: u16,
-    /// Force limit written to the drives and applied to the setpoints
-    /// (0.1 N per bit).
-    pub force_limit_raw: u16,
-    /// Communication cycle period written to the drives (`0x1006`, µs):
-    /// with it the drives drop a setpoint when the SYNC stops
-    /// ([`super::drive::DriveNode::sync_timeout_us`]); 0: they do not
-    /// supervise the SYNC.
-    pub cycle_period_us: u32,
-    /// How long to wait for the boot-up messages (ms).
-    pub boot_timeout_ms: u32,
-    /// How long to wait for one SDO response (ms).
-    pub sdo_timeout_ms: u16,
-    /// How long to wait for the Operational (or Stopped) heartbeats (ms).
-    pub state_timeout_ms: u16,
-    /// A drive without fresh feedback in this many consecutive cycles is
-    /// lost ([`MasterFault::FeedbackStale`]).
-    pub stale_cycles: u8,
-    /// Weight of one protocol error in the [`ErrorBudget`].
-    pub error_weight: u16,
-    /// Level of the [`ErrorBudget`] beyond which the errors are a fault.
-    pub error_limit: u16,
-    /// Weight of one missed cycle (feedback incomplete at the next SYNC) in
-    /// the missed-cycle [`ErrorBudget`].
-    pub missed_weight: u16,
-    /// Level of the missed-cycle budget beyond which the misses are a
-    /// [`MasterFault::MissedCycles`].
-    pub missed_limit: u16,
-    /// More frames than this received in one cycle is a flooded cycle.
-    pub flood_frames: u16,
-    /// This many consecutive flooded cycles are a [`MasterFault::BusFlood`].
-    pub flood_cycles: u8,
-    /// This many consecutive cycles with a saturated setpoint are a
-    /// [`MasterFault::Saturation`] (0: never).
-    pub saturation_cycles: u16,
-}
+mod types;
+pub use types::{
+    BusState, DriveProfile, DriveSetup, InitSdo, InitSdos, MasterConfig, MasterEvent, MasterFault,
+    MasterStats, Phase, FORCE_ERROR_MS, FORCE_ERROR_RAW, MAX_INIT_SDOS,
+};
 
-impl MasterConfig {
-    /// The force limit in N: [`MasterConfig::force_limit_raw`] within the
-    /// range of object `0x2000` ([`od::FORCE_LIMIT`]), at the PDO's force
-    /// scale ([`pdo::FORCE_FACTOR_N`]).
-    pub fn force_limit<T: Real>(&self) -> T {
-        pdo::force_from_raw(od::FORCE_LIMIT.saturate(self.force_limit_raw.into()) as i16)
+/// The configuration steps of drive `d`, in order: entries of the
+/// dictionary ([`od`]) and the drive's init SDOs. Identity reads first
+/// (vendor, product, revision only when it is checked, serial), then for
+/// a [`DriveProfile::Shoulder`] drive the PDO scales (`0x2001`); the
+/// heartbeat period, the master-heartbeat consumer time, the force limit
+/// (`0x2000`, shoulder only), the communication cycle period; the init
+/// SDOs.
+fn steps(setup: &DriveSetup) -> heapless::Vec<Step, MAX_STEPS> {
+    let shoulder = setup.profile == DriveProfile::Shoulder;
+    let mut v = heapless::Vec::new();
+    let mut add = |s: Step| {
+        // MAX_STEPS holds every step of the longest plan.
+        let _ = v.push(s);
+    };
+    add(Step::Read(&od::VENDOR_ID));
+    add(Step::Read(&od::PRODUCT_CODE));
+    if setup.identity.revision != 0 {
+        add(Step::Read(&od::REVISION));
     }
-}
-
-impl Default for MasterConfig {
-    fn default() -> Self {
-        let n = |i| NodeId::new(i).unwrap_or(MASTER_NODE_ID);
-        MasterConfig {
-            node: MASTER_NODE_ID,
-            drives: [n(1), n(2), n(3), n(4)],
-            heartbeat_ms: 50,
-            drive_heartbeat_ms: 100,
-            drive_master_timeout_ms: 150,
-            drive_timeout_ms: 300,
-            force_limit_raw: 12_000,
-            cycle_period_us: 0,
-            boot_timeout_ms: 2000,
-            sdo_timeout_ms: 100,
-            state_timeout_ms: 500,
-            stale_cycles: 5,
-            error_weight: 10,
-            error_limit: 50,
-            missed_weight: 4,
-            missed_limit: 40,
-            flood_frames: 16,
-            flood_cycles: 2,
-            saturation_cycles: 20,
-        }
+    add(Step::Read(&od::SERIAL));
+    if shoulder {
+        add(Step::Check(&od::FORCE_SCALE));
+        add(Step::Check(&od::POSITION_SCALE));
     }
-}
-
-/// The CAN controller's state as the transport reports it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BusState {
-    /// Error counters at the warning level (96): reported, not a fault.
-    Warning,
-    /// Error passive (128): the bus is badly disturbed; a fault.
-    Passive,
-    /// Bus-off: this node can no longer send; a fault (the drives hold by
-    /// themselves when the master's heartbeat stops).
-    BusOff,
-}
-
-/// Why the master gave up.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum MasterFault {
-    /// These drives (bit `i` = drive index `i`) sent no boot-up in time.
-    BootTimeout {
-        /// Bit mask of the missing drives.
-        missing: u8,
-    },
-    /// A drive aborted an SDO transfer.
-    SdoAbort {
-        /// The drive.
-        node: NodeId,
-        /// The object.
-        address: ObjectAddress,
-        /// The abort code.
-        code: u32,
-    },
-    /// A drive did not answer an SDO request in time.
-    SdoTimeout {
-        /// The drive.
-        node: NodeId,
-        /// The object.
-        address: ObjectAddress,
-    },
-    /// A drive uses other PDO scales than this master.
-    ScaleMismatch {
-        /// The drive.
-        node: NodeId,
-        /// The scale object.
-        address: ObjectAddress,
-        /// The value the drive reported.
-        value: u32,
-    },
-    /// These drives did not reach the requested state in time.
-    StateTimeout {
-        /// Bit mask of the late drives.
-        missing: u8,
-    },
-    /// A drive's heartbeat stopped.
-    HeartbeatLost {
-        /// The drive.
-        node: NodeId,
-    },
-    /// A drive reported another state than Operational while operational.
-    DriveLeftOperational {
-        /// The drive.
-        node: NodeId,
-        /// Its state.
-        state: NmtState,
-    },
-    /// A drive sent an emergency of class [`EmcyClass::Fault`].
-    Emcy {
-        /// The drive.
-        node: NodeId,
-        /// The error code.
-        code: u16,
-    },
-    /// No fresh feedback from a drive for [`MasterConfig::stale_cycles`]
-    /// consecutive cycles (silent drive, frames lost, stale counter echo).
-    FeedbackStale {
-        /// The drive.
-        node: NodeId,
-        /// Consecutive cycles without fresh feedback.
-        cycles: u8,
-    },
-    /// Two different feedback frames of one drive answer the same SYNC
-    /// (two nodes with one id, or a corrupted frame).
-    FeedbackConflict {
-        /// The drive.
-        node: NodeId,
-    },
-    /// The protocol errors exhausted the [`ErrorBudget`].
-    ProtocolErrors {
-        /// Errors counted since the start of the run.
-        count: u32,
-    },
-    /// Too many cycles missed their feedback (intermittently: the
-    /// consecutive case is [`MasterFault::FeedbackStale`]).
-    MissedCycles {
-        /// Missed cycles counted since the start of the run.
-        count: u32,
-    },
-    /// The bus is flooded.
-    BusFlood {
-        /// Frames received in the last cycle.
-        frames: u16,
-    },
-    /// The CAN controller went error passive or bus-off.
-    Bus {
-        /// The state.
-        state: BusState,
-    },
-    /// Setpoints saturated at the force limit for
-    /// [`MasterConfig::saturation_cycles`] consecutive cycles.
-    Saturation {
-        /// Consecutive saturated cycles.
-        cycles: u16,
-    },
-    /// The application asked for a non-finite setpoint (never sent).
-    NonFiniteSetpoint {
-        /// The drive index (0..=3) of the first non-finite value.
-        drive: u8,
-    },
-    /// The application (controller) reported a fault.
-    Control(ControlFault),
-}
-
-impl MasterFault {
-    /// A short stable name of the fault kind (for logs and tables).
-    pub fn kind(&self) -> &'static str {
-        match self {
-            MasterFault::BootTimeout { .. } => "boot-timeout",
-            MasterFault::SdoAbort { .. } => "sdo-abort",
-            MasterFault::SdoTimeout { .. } => "sdo-timeout",
-            MasterFault::ScaleMismatch { .. } => "scale-mismatch",
-            MasterFault::StateTimeout { .. } => "state-timeout",
-            MasterFault::HeartbeatLost { .. } => "heartbeat-lost",
-            MasterFault::DriveLeftOperational { .. } => "drive-left-operational",
-            MasterFault::Emcy { .. } => "emcy",
-            MasterFault::FeedbackStale { .. } => "feedback-stale",
-            MasterFault::FeedbackConflict { .. } => "feedback-conflict",
-            MasterFault::ProtocolErrors { .. } => "protocol-errors",
-            MasterFault::MissedCycles { .. } => "missed-cycles",
-            MasterFault::BusFlood { .. } => "bus-flood",
-            MasterFault::Bus { .. } => "bus-state",
-            MasterFault::Saturation { .. } => "saturation",
-            MasterFault::NonFiniteSetpoint { .. } => "non-finite-setpoint",
-            MasterFault::Control(ControlFault::Fk(_)) => "fk",
-            MasterFault::Control(ControlFault::NonFinite) => "control-non-finite",
-            MasterFault::Control(ControlFault::ForceSensor) => "force-sensor",
-            MasterFault::Control(ControlFault::SensorJump { .. }) => "sensor-jump",
-            MasterFault::Control(ControlFault::Motion(m)) => m.limit_kind.name(),
-            MasterFault::Control(ControlFault::Other) => "control",
-        }
+    add(Step::Write(&od::HEARTBEAT_PERIOD));
+    add(Step::Write(&od::CONSUMER_HEARTBEAT));
+    if shoulder {
+        add(Step::Write(&od::FORCE_LIMIT));
     }
+    add(Step::Write(&od::CYCLE_PERIOD));
+    for k in 0..setup.init.as_slice().len() {
+        add(Step::Init(k));
+    }
+    v
 }
 
-/// The master's phase.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Phase {
-    /// Not started.
-    Idle,
-    /// Waiting for the boot-up messages.
-    Booting,
-    /// SDO configuration of the drives.
-    Configuring,
-    /// Waiting for the drives to be Operational.
-    Starting,
-    /// Cyclic exchange.
-    Operational,
-    /// Waiting for the drives to be Stopped.
-    Stopping,
-    /// All drives stopped (or the wait timed out: see [`Master::stop_timed_out`]).
-    Stopped,
-    /// Gave up; [`Master::shutdown`] stops the drives.
-    Fault(MasterFault),
-}
-
-/// What one received frame meant to the master.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum MasterEvent {
-    /// Nothing of note.
-    None,
-    /// A feedback TPDO of the current cycle.
-    Feedback(NodeId),
-    /// A frame arrived that belongs to an earlier cycle (counter mismatch).
-    LateFeedback(NodeId),
-    /// The phase changed.
-    Phase(Phase),
-    /// An emergency (outside the operational phase it is only reported).
-    Emcy(Emcy),
-    /// A frame for the master did not decode.
-    Error(DecodeError),
-}
-
-/// The configuration steps of one drive, in order: entries of the
-/// dictionary ([`od`]).
-const STEPS: [Step; 9] = [
-    Step::Read(&od::VENDOR_ID),
-    Step::Read(&od::PRODUCT_CODE),
-    Step::Read(&od::SERIAL),
-    Step::Check(&od::FORCE_SCALE),
-    Step::Check(&od::POSITION_SCALE),
-    Step::Write(&od::HEARTBEAT_PERIOD),
-    Step::Write(&od::CONSUMER_HEARTBEAT),
-    Step::Write(&od::FORCE_LIMIT),
-    Step::Write(&od::CYCLE_PERIOD),
-];
+/// Most steps of one drive's plan ([`steps`]).
+const MAX_STEPS: usize = 10 + MAX_INIT_SDOS;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Step {
-    /// Read the entry and keep it (the identity).
+    /// Read the entry and keep it (the identity), checked against the
+    /// configured identity where that is not 0.
     Read(&'static OdEntry),
     /// Read a `const` entry and require the dictionary's value (the PDO
     /// scales: the drive's codec must be the master's).
     Check(&'static OdEntry),
     /// Write the configured value ([`Master::configured`]).
     Write(&'static OdEntry),
-}
-
-/// Counters of the cyclic exchange.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct MasterStats {
-    /// SYNCs sent.
-    pub syncs: u64,
-    /// Cycles in which all feedback arrived before the next SYNC.
-    pub complete_cycles: u64,
-    /// Feedback frames with the counter of an earlier SYNC.
-    pub late_feedback: u64,
-    /// Feedback missing when the next SYNC was sent (frames).
-    pub missing_feedback: u64,
-    /// Frames for the master that did not decode.
-    pub malformed: u64,
-    /// Frames with an identifier no drive of this layout sends (unknown
-    /// ids, other nodes, another master's SYNC/NMT/setpoints/SDO requests).
-    pub foreign: u64,
-    /// Identical repeats of a feedback frame within one cycle (discarded).
-    pub duplicate_feedback: u64,
-    /// Feedback whose counter is neither the current SYNC nor one of the
-    /// [`LATE_WINDOW`] before it.
-    pub out_of_order: u64,
-    /// EMCY of class [`EmcyClass::Warning`].
-    pub emcy_warnings: u64,
-    /// Most frames received in one cycle.
-    pub max_frames_per_cycle: u16,
-    /// Longest run of consecutive cycles without fresh feedback of one
-    /// drive.
-    pub max_stale_run: u8,
+    /// Write init SDO `k` of the drive's [`DriveSetup::init`].
+    Init(usize),
 }
 
 /// The master state machine.
@@ -420,7 +150,33 @@ pub struct Master {
     saturated_run: u16,
     upstream_saturated: bool,
     fault_cycle: Option<u64>,
+    /// The last setpoints sent, and whether they went out since the last SYNC.
+    last_setpoints: Option<RawSetpoints>,
+    sent_since_sync: bool,
+    /// The setpoints in effect at the current SYNC, if setpoints went out in
+    /// the cycle before it.
+    in_effect: Option<RawSetpoints>,
+    hold_run: [u8; DRIVES],
+    /// Since when (µs) the drive's force error is beyond the threshold.
+    force_since: [Option<u64>; DRIVES],
+    /// The drive's feedback showed FAULT clear in this run.
+    fault_clear_seen: [bool; DRIVES],
+    /// The cycle of the drive's last EMCY warning.
+    warned_cycle: [Option<u64>; DRIVES],
+    /// Next (drive, object) pair of the read-back, and the one outstanding.
+    readback_next: usize,
+    readback_due: bool,
+    readback_out: Option<(usize, &'static OdEntry, u64)>,
 }
+
+/// The objects read back during the run, in order (the shoulder-only
+/// `0x2000` last).
+const READBACK: [&OdEntry; 4] = [
+    &od::CYCLE_PERIOD,
+    &od::CONSUMER_HEARTBEAT,
+    &od::HEARTBEAT_PERIOD,
+    &od::FORCE_LIMIT,
+];
 
 const ALL: u8 = (1 << DRIVES) - 1;
 
@@ -458,6 +214,16 @@ impl Master {
             saturated_run: 0,
             upstream_saturated: false,
             fault_cycle: None,
+            last_setpoints: None,
+            sent_since_sync: false,
+            in_effect: None,
+            hold_run: [0; DRIVES],
+            force_since: [None; DRIVES],
+            fault_clear_seen: [false; DRIVES],
+            warned_cycle: [None; DRIVES],
+            readback_next: 0,
+            readback_due: false,
+            readback_out: None,
         }
     }
 
@@ -578,10 +344,7 @@ impl Master {
     /// Starts the bring-up (from any phase: a restart resets the drives).
     pub fn begin(&mut self, now_us: u64) {
         self.pending.clear();
-        let _ = self.pending.push(Nmt {
-            command: NmtCommand::ResetCommunication,
-            target: None,
-        });
+        self.nmt_all(NmtCommand::ResetCommunication);
         self.present = 0;
         self.step = (0, 0);
         self.sdo_sent_us = None;
@@ -595,6 +358,16 @@ impl Master {
         self.flooded = 0;
         self.saturated_run = 0;
         self.fault_cycle = None;
+        self.last_setpoints = None;
+        self.sent_since_sync = false;
+        self.in_effect = None;
+        self.hold_run = [0; DRIVES];
+        self.force_since = [None; DRIVES];
+        self.fault_clear_seen = [false; DRIVES];
+        self.warned_cycle = [None; DRIVES];
+        self.readback_next = 0;
+        self.readback_due = false;
+        self.readback_out = None;
         for c in &mut self.consumers {
             c.reset();
         }
@@ -604,27 +377,82 @@ impl Master {
 
     /// Stops the drives (NMT stop to all; they hold). Allowed in any phase.
     pub fn shutdown(&mut self, now_us: u64) {
-        let _ = self.pending.push(Nmt {
-            command: NmtCommand::Stop,
-            target: None,
-        });
+        self.nmt_all(NmtCommand::Stop);
         self.present = 0;
         self.current = None;
         self.set_phase(Phase::Stopping, now_us);
     }
 
-    fn sdo_request(&self) -> Option<(NodeId, SdoRequest)> {
+    fn current_step(&self) -> Option<Step> {
         let (d, s) = self.step;
+        steps(self.config.setup.get(d)?).get(s).copied()
+    }
+
+    fn sdo_request(&self) -> Option<(NodeId, SdoRequest)> {
+        let (d, _) = self.step;
         let node = *self.config.drives.get(d)?;
-        let req = match *STEPS.get(s)? {
+        let req = match self.current_step()? {
             Step::Read(e) | Step::Check(e) => SdoRequest::Upload(e.address()),
             Step::Write(e) => {
                 // Within the entry's range: the drive would refuse more.
                 let v = e.saturate(self.configured(e)?);
                 SdoRequest::Download(e.address(), e.encode(v)?)
             }
+            Step::Init(k) => {
+                let sdo = self.config.setup.get(d)?.init.as_slice().get(k)?;
+                SdoRequest::Download(sdo.address, sdo.data)
+            }
         };
         Some((node, req))
+    }
+
+    /// The next (drive, object) of the read-back round robin: every
+    /// drive's [`READBACK`] objects (`0x2000` for shoulder drives only).
+    fn readback_pair(&mut self) -> Option<(usize, &'static OdEntry)> {
+        let shoulder = self
+            .config
+            .setup
+            .map(|s| s.profile == DriveProfile::Shoulder);
+        let applies = |d: usize, e: &OdEntry| shoulder[d] || e.index < 0x2000;
+        let n: usize = (0..DRIVES)
+            .map(|d| READBACK.iter().filter(|e| applies(d, e)).count())
+            .sum();
+        if n == 0 {
+            return None;
+        }
+        let k = self.readback_next % n;
+        self.readback_next = (k + 1) % n;
+        (0..DRIVES)
+            .flat_map(|d| READBACK.iter().map(move |e| (d, *e)))
+            .filter(|(d, e)| applies(*d, e))
+            .nth(k)
+    }
+
+    /// A response to the outstanding read-back, if it is one.
+    fn on_readback(&mut self, i: usize, resp: &SdoResponse, now_us: u64) -> Option<MasterEvent> {
+        let (d, e, _) = self.readback_out?;
+        if d != i || resp.address() != Some(e.address()) {
+            return None;
+        }
+        let node = self.config.drives[d];
+        let expected = e.saturate(self.configured(e)?) as u32;
+        let read = match *resp {
+            SdoResponse::Upload(_, data) => data.as_u32(),
+            SdoResponse::Abort(_, code) => code,
+            _ => return None,
+        };
+        self.readback_out = None;
+        if matches!(resp, SdoResponse::Upload(..)) && read == expected {
+            self.stats.readbacks += 1;
+            return Some(MasterEvent::None);
+        }
+        let f = MasterFault::ReadbackMismatch {
+            node,
+            address: e.address(),
+            expected,
+            read,
+        };
+        Some(self.raise(f, now_us))
     }
 
     /// The value this master writes to an entry at bring-up.
@@ -667,7 +495,7 @@ impl Master {
                 let fault = MasterFault::BootTimeout {
                     missing: ALL & !self.present,
                 };
-                self.set_phase(Phase::Fault(fault), now_us);
+                self.bring_up_fault(fault, now_us);
                 changed = Some(self.phase);
             }
             Phase::Configuring => match self.sdo_sent_us {
@@ -682,10 +510,7 @@ impl Master {
                 Some(t) if now_us.saturating_sub(t) > self.config.sdo_timeout_ms as u64 * 1000 => {
                     if let Some((node, req)) = self.sdo_request() {
                         let address = req.address().unwrap_or(ObjectAddress::new(0, 0));
-                        self.set_phase(
-                            Phase::Fault(MasterFault::SdoTimeout { node, address }),
-                            now_us,
-                        );
+                        self.bring_up_fault(MasterFault::SdoTimeout { node, address }, now_us);
                         changed = Some(self.phase);
                     }
                 }
@@ -694,7 +519,7 @@ impl Master {
             Phase::Starting | Phase::Stopping if elapsed > self.config.state_timeout_ms as u64 => {
                 let missing = ALL & !self.present;
                 if self.phase == Phase::Starting {
-                    self.set_phase(Phase::Fault(MasterFault::StateTimeout { missing }), now_us);
+                    self.bring_up_fault(MasterFault::StateTimeout { missing }, now_us);
                 } else {
                     self.stop_timed_out = true;
                     self.set_phase(Phase::Stopped, now_us);
@@ -702,6 +527,15 @@ impl Master {
                 changed = Some(self.phase);
             }
             Phase::Operational => {
+                if core::mem::take(&mut self.readback_due) {
+                    if let Some((d, e)) = self.readback_pair() {
+                        let req = SdoRequest::Upload(e.address());
+                        if let Ok(f) = req.encode(self.config.drives[d]) {
+                            let _ = out.push(f);
+                            self.readback_out = Some((d, e, now_us));
+                        }
+                    }
+                }
                 for i in 0..DRIVES {
                     if self.consumers[i].check(now_us) {
                         let node = self.config.drives[i];
@@ -726,26 +560,69 @@ impl Master {
         if self.phase == Phase::Operational {
             self.cycle_frames = self.cycle_frames.saturating_add(1);
         }
-        let cob = match standard_id(frame).and_then(CobId::classify) {
-            Ok(c) => c,
+        let cob = match standard_id(frame) {
+            Ok(id) => match CobId::classify(id) {
+                Ok(c) => c,
+                Err(e) => {
+                    if self.other_traffic(id) {
+                        self.stats.other_nodes += 1;
+                        return MasterEvent::None;
+                    }
+                    self.stats.malformed += 1;
+                    self.protocol_error(now_us);
+                    return MasterEvent::Error(e);
+                }
+            },
             Err(e) => {
                 self.stats.malformed += 1;
                 self.protocol_error(now_us);
                 return MasterEvent::Error(e);
             }
         };
-        let node = match cob {
-            CobId::Heartbeat(n) | CobId::Feedback(n) | CobId::SdoResponse(n) | CobId::Emcy(n) => {
-                self.index_of(n).map(|i| (i, n))
-            }
-            _ => None,
+        // The master's own frames are not received (no loopback): every
+        // frame here comes from somebody else.
+        let conflict = |m: &mut Self| {
+            m.stats.foreign += 1;
+            m.conflict(cob.raw(), now_us);
+            MasterEvent::None
         };
-        let Some((i, n)) = node else {
-            // The master's own frames are not received (no loopback): these
-            // come from somebody else.
-            self.stats.foreign += 1;
-            self.protocol_error(now_us);
-            return MasterEvent::None;
+        let (i, n) = match cob {
+            CobId::Sync | CobId::Setpoints => return conflict(self),
+            CobId::Nmt => {
+                return match Nmt::decode(frame) {
+                    Ok(c) if c.target.is_none_or(|t| self.index_of(t).is_some()) => conflict(self),
+                    Ok(_) => {
+                        self.stats.other_nodes += 1;
+                        MasterEvent::None
+                    }
+                    Err(e) => {
+                        self.stats.malformed += 1;
+                        self.protocol_error(now_us);
+                        MasterEvent::Error(e)
+                    }
+                };
+            }
+            CobId::Heartbeat(n) if n == self.config.node => return conflict(self),
+            CobId::SdoRequest(n) => {
+                return match self.index_of(n) {
+                    Some(_) => self.on_tool_sdo(n, frame, now_us),
+                    None => {
+                        self.stats.other_nodes += 1;
+                        MasterEvent::None
+                    }
+                };
+            }
+            CobId::Heartbeat(n) | CobId::Feedback(n) | CobId::SdoResponse(n) | CobId::Emcy(n) => {
+                match self.index_of(n) {
+                    Some(i) => (i, n),
+                    None => {
+                        // Another node's heartbeat, TPDO1, SDO answer or
+                        // EMCY: a normal bus.
+                        self.stats.other_nodes += 1;
+                        return MasterEvent::None;
+                    }
+                }
+            }
         };
         let r = match cob {
             CobId::Heartbeat(_) => {
@@ -765,6 +642,67 @@ impl Master {
             }
             MasterEvent::Error(e)
         })
+    }
+
+    /// An identifier outside this layout that a normal CiA 301 bus carries
+    /// and that is none of the master's business: TIME (`0x100`), LSS
+    /// (`0x7E4`, `0x7E5`, CiA 305), and the PDOs of the predefined
+    /// connection set (`0x181..=0x57F`, CiA 301 §7.3.5) of a node that is
+    /// neither a drive nor the master. The other PDO identifiers of the
+    /// drives (which they do not send in this layout) stay protocol errors.
+    fn other_traffic(&self, id: u16) -> bool {
+        match id {
+            0x100 | 0x7E4 | 0x7E5 => true,
+            0x181..=0x57F => match NodeId::new((id & 0x7F) as u8) {
+                Some(n) => n != self.config.node && self.index_of(n).is_none(),
+                None => false,
+            },
+            _ => false,
+        }
+    }
+
+    /// A frame that conflicts with the master's own identifiers: a fault
+    /// at once in bring-up and while Operational (counted otherwise).
+    fn conflict(&mut self, id: u16, now_us: u64) {
+        let f = MasterFault::CobIdConflict { id };
+        if self.bringing_up() {
+            self.bring_up_fault(f, now_us);
+        } else if self.phase == Phase::Operational {
+            self.raise(f, now_us);
+        }
+    }
+
+    /// An SDO request to drive `node` that this master did not send (a
+    /// service tool; docs/can.md "Tools on the bus"). A write (an expedited
+    /// or segmented download initiate) is a fault in bring-up and while
+    /// Operational ([`MasterFault::ForeignSdoWrite`]): the drive's
+    /// configuration is no longer the one the master made. A read, a
+    /// segment or an abort is counted ([`MasterStats::tool_sdo_reads`]).
+    fn on_tool_sdo<F: embedded_can::Frame>(
+        &mut self,
+        node: NodeId,
+        frame: &F,
+        now_us: u64,
+    ) -> MasterEvent {
+        match SdoRequest::decode(frame) {
+            Ok(SdoRequest::Download(address, _) | SdoRequest::DownloadInit(address, _)) => {
+                let f = MasterFault::ForeignSdoWrite { node, address };
+                if self.bringing_up() {
+                    self.bring_up_fault(f, now_us)
+                } else if self.phase == Phase::Operational {
+                    self.raise(f, now_us)
+                } else {
+                    self.stats.tool_sdo_reads += 1;
+                    MasterEvent::None
+                }
+            }
+            // Reads, segments, aborts, and frames the drive itself will
+            // refuse (its abort answers the tool): not the master's.
+            _ => {
+                self.stats.tool_sdo_reads += 1;
+                MasterEvent::None
+            }
+        }
     }
 
     fn on_heartbeat(&mut self, i: usize, hb: Heartbeat, now_us: u64) -> MasterEvent {
@@ -803,7 +741,13 @@ impl Master {
     }
 
     fn on_sdo(&mut self, i: usize, resp: SdoResponse, now_us: u64) -> MasterEvent {
+        if self.phase == Phase::Operational {
+            if let Some(ev) = self.on_readback(i, &resp, now_us) {
+                return ev;
+            }
+        }
         if self.phase != Phase::Configuring || self.step.0 != i || self.sdo_sent_us.is_none() {
+            self.stats.tool_sdo_responses += 1;
             return MasterEvent::None;
         }
         let Some((node, req)) = self.sdo_request() else {
@@ -811,6 +755,7 @@ impl Master {
         };
         let expected = req.address();
         if resp.address() != expected {
+            self.stats.tool_sdo_responses += 1;
             return MasterEvent::None;
         }
         match resp {
@@ -820,33 +765,52 @@ impl Master {
                     address,
                     code,
                 };
-                return self.set_phase(Phase::Fault(f), now_us);
+                return self.bring_up_fault(f, now_us);
             }
             SdoResponse::Upload(address, data) => {
                 let v = data.as_u32();
+                let want = self.config.setup[i].identity;
+                let step = self.current_step();
                 let id = &mut self.identities[i];
-                let want = |w: u32| {
-                    (v != w).then_some(MasterFault::ScaleMismatch {
-                        node,
-                        address,
-                        value: v,
-                    })
-                };
-                let bad = match STEPS.get(self.step.1) {
+                let bad = match step {
                     Some(Step::Read(e)) => {
-                        match e.address() {
-                            object::VENDOR_ID => id.vendor = v,
-                            object::PRODUCT_CODE => id.product = v,
-                            object::SERIAL => id.serial = v,
-                            _ => {}
-                        }
-                        None
+                        let expected = match e.address() {
+                            object::VENDOR_ID => {
+                                id.vendor = v;
+                                want.vendor
+                            }
+                            object::PRODUCT_CODE => {
+                                id.product = v;
+                                want.product
+                            }
+                            object::REVISION => {
+                                id.revision = v;
+                                want.revision
+                            }
+                            object::SERIAL => {
+                                id.serial = v;
+                                want.serial
+                            }
+                            _ => 0,
+                        };
+                        (expected != 0 && v != expected).then_some(MasterFault::IdentityMismatch {
+                            node,
+                            address,
+                            expected,
+                            read: v,
+                        })
                     }
-                    Some(Step::Check(e)) => e.default_for(node).and_then(|w| want(w as u32)),
+                    Some(Step::Check(e)) => e.default_for(node).and_then(|w| {
+                        (v != w as u32).then_some(MasterFault::ScaleMismatch {
+                            node,
+                            address,
+                            value: v,
+                        })
+                    }),
                     _ => None,
                 };
                 if let Some(f) = bad {
-                    return self.set_phase(Phase::Fault(f), now_us);
+                    return self.bring_up_fault(f, now_us);
                 }
             }
             SdoResponse::Download(_) => {}
@@ -858,28 +822,80 @@ impl Master {
         }
         self.sdo_sent_us = None;
         let (d, s) = self.step;
-        self.step = if s + 1 < STEPS.len() {
-            (d, s + 1)
-        } else {
-            (d + 1, 0)
-        };
+        let n = self.config.setup.get(d).map_or(0, |c| steps(c).len());
+        self.step = if s + 1 < n { (d, s + 1) } else { (d + 1, 0) };
         if self.step.0 >= DRIVES {
-            let _ = self.pending.push(Nmt {
-                command: NmtCommand::Start,
-                target: None,
-            });
+            self.nmt_all(NmtCommand::Start);
             self.present = 0;
             return self.set_phase(Phase::Starting, now_us);
         }
         MasterEvent::None
     }
 
+    /// Queues `command` for every drive: one broadcast frame, or one frame
+    /// per drive ([`MasterConfig::nmt_addressed`]).
+    fn nmt_all(&mut self, command: NmtCommand) {
+        if self.config.nmt_addressed {
+            self.nmt_each(command);
+        } else {
+            let _ = self.pending.push(Nmt {
+                command,
+                target: None,
+            });
+        }
+    }
+
+    /// Queues `command` addressed to each drive.
+    fn nmt_each(&mut self, command: NmtCommand) {
+        for n in self.config.drives {
+            // The outbox holds 8 frames: 4 of these fit beside anything
+            // else queued (at most one other NMT command).
+            let _ = self.pending.push(Nmt {
+                command,
+                target: Some(n),
+            });
+        }
+    }
+
+    /// A bring-up that fails: [`Phase::Fault`] and NMT stop addressed to
+    /// every drive (all of them were reset by [`Master::begin`]: each was
+    /// touched), sent with the next [`Master::poll`]. A drive that was
+    /// started or configured part-way stops and holds; the others ignore
+    /// it (CiA 301 NMT stop is allowed from every state).
+    fn bring_up_fault(&mut self, fault: MasterFault, now_us: u64) -> MasterEvent {
+        if matches!(self.phase, Phase::Fault(_)) {
+            return MasterEvent::None;
+        }
+        self.nmt_each(NmtCommand::Stop);
+        self.sdo_sent_us = None;
+        self.set_phase(Phase::Fault(fault), now_us)
+    }
+
+    /// `true` while bringing the drives up.
+    fn bringing_up(&self) -> bool {
+        matches!(
+            self.phase,
+            Phase::Booting | Phase::Configuring | Phase::Starting
+        )
+    }
+
     fn on_emcy(&mut self, e: Emcy, now_us: u64) -> MasterEvent {
+        if self.bringing_up() && classify_emcy(e.code) != EmcyClass::Reset {
+            let f = MasterFault::BringUpEmcy {
+                node: e.node,
+                code: e.code,
+            };
+            self.bring_up_fault(f, now_us);
+            return MasterEvent::Emcy(e);
+        }
         if self.phase == Phase::Operational {
             match classify_emcy(e.code) {
                 EmcyClass::Reset => {}
                 EmcyClass::Warning => {
                     self.stats.emcy_warnings += 1;
+                    if let Some(i) = self.index_of(e.node) {
+                        self.warned_cycle[i] = Some(self.stats.syncs);
+                    }
                     self.protocol_error(now_us);
                 }
                 EmcyClass::Fault => {
@@ -926,7 +942,66 @@ impl Master {
         if !was_complete && self.cycle_complete() {
             self.stats.complete_cycles += 1;
         }
+        if let Some(fault) = self.check_status(i, &fb, now_us) {
+            return self.raise(fault, now_us);
+        }
         MasterEvent::Feedback(fb.node)
+    }
+
+    /// The status and force of drive `i`'s fresh feedback against what the
+    /// master commands (docs/reliability.md, "Trust nothing").
+    fn check_status(&mut self, i: usize, fb: &Feedback, now_us: u64) -> Option<MasterFault> {
+        let c = self.config;
+        let node = fb.node;
+        let fault = MasterFault::DriveStatus {
+            node,
+            status: fb.status,
+        };
+        if fb.status & status::LIMITED != 0 {
+            self.stats.limited += 1;
+        }
+        if fb.status & status::FAULT == 0 {
+            self.fault_clear_seen[i] = true;
+        } else {
+            // An error the drive kept from before this run, or one it
+            // raised with an EMCY warning of this or the last cycle (a
+            // malformed setpoint it ignored): reported. Any other rise of
+            // FAULT while Operational: a fault at once.
+            let warned = self.warned_cycle[i].is_some_and(|w| w + 1 >= self.stats.syncs);
+            if self.fault_clear_seen[i] && !warned {
+                return Some(fault);
+            }
+            self.stats.fault_reports += 1;
+        }
+        let sp = self.in_effect?;
+        if fb.status & status::HOLD != 0 {
+            self.stats.hold_reports += 1;
+            self.hold_run[i] = self.hold_run[i].saturating_add(1);
+            if c.status_hold_cycles > 0 && self.hold_run[i] >= c.status_hold_cycles {
+                return Some(fault);
+            }
+        } else {
+            self.hold_run[i] = 0;
+        }
+        if fb.status & status::ENABLED != 0 && c.force_error_raw > 0 {
+            let commanded_raw = sp.raw()[i];
+            let err = (i32::from(fb.force_raw) - i32::from(commanded_raw)).unsigned_abs();
+            let err = err.min(u32::from(u16::MAX)) as u16;
+            self.stats.max_force_error_raw = self.stats.max_force_error_raw.max(err);
+            if err > c.force_error_raw {
+                let since = *self.force_since[i].get_or_insert(now_us);
+                if now_us.saturating_sub(since) >= u64::from(c.force_error_ms) * 1000 {
+                    return Some(MasterFault::ForceTracking {
+                        node,
+                        commanded_raw,
+                        measured_raw: fb.force_raw,
+                    });
+                }
+            } else {
+                self.force_since[i] = None;
+            }
+        }
+        None
     }
 
     /// Starts a control cycle: the SYNC frame to send now. Only in
@@ -946,6 +1021,24 @@ impl Master {
             if self.phase != Phase::Operational {
                 return None;
             }
+        }
+        self.in_effect = if self.sent_since_sync {
+            self.last_setpoints
+        } else {
+            None
+        };
+        self.sent_since_sync = false;
+        if let Some((_, _, t)) = self.readback_out {
+            if now_us.saturating_sub(t) > u64::from(self.config.sdo_timeout_ms) * 1000 {
+                self.readback_out = None;
+                self.stats.readback_timeouts += 1;
+                self.protocol_error(now_us);
+            }
+        }
+        let every = u64::from(self.config.readback_every);
+        if every > 0 && self.readback_out.is_none() && (self.stats.syncs + 1).is_multiple_of(every)
+        {
+            self.readback_due = true;
         }
         let s: Sync = self.counter.next_sync();
         self.current = Some(s.counter);
@@ -1051,6 +1144,10 @@ impl Master {
         let upstream = core::mem::take(&mut self.upstream_saturated);
         match self.encode_setpoints(forces) {
             Ok((f, saturated)) => {
+                self.last_setpoints = RawSetpoints::saturating(forces, self.force_limit::<T>())
+                    .ok()
+                    .map(|r| r.0);
+                self.sent_since_sync = true;
                 if saturated || upstream {
                     self.saturated_run = self.saturated_run.saturating_add(1);
                     let n = self.config.saturation_cycles;
@@ -1095,39 +1192,4 @@ impl Master {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Every bring-up step names an entry of the dictionary that allows
-    /// what the step does, and every write the master makes with its
-    /// default configuration passes the dictionary's checks.
-    #[test]
-    fn the_steps_are_dictionary_entries_used_as_their_access_allows() {
-        let m = Master::new(MasterConfig::default());
-        for (s, step) in STEPS.iter().enumerate() {
-            match *step {
-                Step::Read(e) => assert!(e.access.readable() && e.access != od::Access::Const),
-                Step::Check(e) => assert_eq!(e.access, od::Access::Const, "{}", e.name),
-                Step::Write(e) => assert!(e.access.writable(), "{}", e.name),
-            }
-            let (Step::Read(e) | Step::Check(e) | Step::Write(e)) = *step;
-            assert_eq!(od::find(e.index, e.sub), Ok(e), "{}", e.name);
-            let master = Master {
-                step: (0, s),
-                ..m.clone()
-            };
-            let (_, req) = master.sdo_request().expect("a request");
-            match (req, step) {
-                (SdoRequest::Upload(a), Step::Read(e) | Step::Check(e)) => {
-                    assert_eq!(a, e.address())
-                }
-                (SdoRequest::Download(a, d), Step::Write(e)) => {
-                    assert_eq!(a, e.address());
-                    let v = e.decode_write(d.bytes()).expect("the drive accepts it");
-                    assert_eq!(Some(v), master.configured(e), "{}", e.name);
-                }
-                other => panic!("{other:?}"),
-            }
-        }
-    }
-}
+mod tests;

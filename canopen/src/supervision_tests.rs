@@ -7,6 +7,7 @@ use super::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample, DriveState
 use super::emcy::Emcy;
 use super::master::{BusState, Master, MasterConfig, MasterFault, Phase};
 use super::pdo::{Feedback, RawSetpoints};
+use super::sdo::{ObjectAddress, SdoData, SdoRequest};
 use super::{CanFrame, NodeId};
 use crate::supervision::{ErrorBudget, SafeAction, SafeStop, SAFE_STOP_CYCLES};
 use std::vec::Vec;
@@ -74,9 +75,11 @@ impl Rig {
                     if Some(i) == src {
                         continue;
                     }
+                    // The drive's load cell reads what its force loop
+                    // follows (10 N while it holds).
                     let s = DriveSample {
                         position_m: 0.28 + 0.001 * i as f64,
-                        force_n: 10.0,
+                        force_n: applied(&self.drives[i]),
                     };
                     let r = self.drives[i].on_frame(&f, self.now, &s);
                     queue.extend(r.frames.into_iter().map(|g| (Some(i), g)));
@@ -112,7 +115,7 @@ impl Rig {
                 if j != i {
                     let s = DriveSample {
                         position_m: 0.28,
-                        force_n: 10.0,
+                        force_n: applied(&self.drives[j]),
                     };
                     let r = self.drives[j].on_frame(&f, self.now, &s);
                     for g in r.frames {
@@ -154,6 +157,14 @@ impl Rig {
 }
 
 const HOLD: [f64; 4] = [10.0, 10.0, 20.0, 20.0];
+
+/// The force a drive applies now (an ideal force loop), 10 N when it holds.
+fn applied(d: &DriveNode) -> f64 {
+    match d.command::<f64>() {
+        DriveCommand::Force(f) => f,
+        DriveCommand::Hold => 10.0,
+    }
+}
 
 #[test]
 fn a_silent_drive_is_detected_within_stale_cycles() {
@@ -283,8 +294,8 @@ fn malformed_frames_fault_by_rate_not_one_by_one() {
     let bad = [
         CanFrame::standard(0x182, &[1, 2, 3]).unwrap(), // wrong length
         CanFrame::standard(0x123, &[0; 8]).unwrap(),    // unknown id
-        CanFrame::standard(0x080, &[0]).unwrap(),       // another master's SYNC
-        CanFrame::standard(0x705, &[5]).unwrap(),       // a node not in the layout
+        CanFrame::standard(0x282, &[0; 8]).unwrap(),    // a PDO id drive 2 does not send
+        CanFrame::standard(0x280, &[0; 8]).unwrap(),    // no node's id
     ];
     // Sparse: one bad frame every 15 cycles for 1500 cycles.
     let mut rig = Rig::new(cfg);
@@ -682,4 +693,256 @@ fn the_cycle_period_is_written_at_bring_up_and_reset_with_communication() {
         let _ = d.on_frame(&f, now, &s);
         assert_eq!(d.sync_timeout_us(), None);
     }
+}
+
+/// A normal bus (issue 13): a fifth node with its heartbeat, TPDO2, EMCY
+/// and NMT commands addressed to it, a service tool reading node 5 and
+/// drive 2 by SDO (drive 2's real answers included), LSS and TIME frames;
+/// for 1000 cycles. None of it is a protocol error, and the run goes on.
+#[test]
+fn other_nodes_tools_lss_and_their_emcy_are_not_faults() {
+    let f = |id: u16, d: &[u8]| CanFrame::standard(id, d).unwrap();
+    let even = [
+        f(0x705, &[0x05]),                                           // node 5 heartbeat
+        f(0x605, &[0x40, 0x18, 0x10, 0x01, 0, 0, 0, 0]),             // tool reads node 5
+        f(0x585, &[0x43, 0x18, 0x10, 0x01, 0x78, 0x56, 0x34, 0x12]), // its answer
+        f(0x602, &[0x40, 0x18, 0x10, 0x01, 0, 0, 0, 0]),             // tool reads drive 2
+        f(0x7E5, &[0x5E, 0, 0, 0, 0, 0, 0, 0]),                      // LSS inquire node id
+    ];
+    let odd = [
+        f(0x085, &[0x00, 0x50, 0x01, 0, 0, 0, 0, 0]), // node 5's EMCY 0x5000
+        f(0x000, &[0x02, 0x05]),                      // NMT stop node 5
+        f(0x285, &[1, 2, 3, 4]),                      // node 5's TPDO2
+        f(0x100, &[0, 0, 0, 0, 0, 0]),                // TIME
+        f(0x7E4, &[0x5E, 0x05, 0, 0, 0, 0, 0, 0]),    // LSS answer
+    ];
+    let mut rig = Rig::new(MasterConfig::default());
+    let before = rig.master.stats();
+    for k in 0..1000u64 {
+        for fr in if k % 2 == 0 { &even } else { &odd } {
+            // From outside: every drive and the master see it (99: no drive
+            // is the sender).
+            rig.deliver_from(99, *fr);
+        }
+        assert!(rig.cycle(HOLD), "cycle {k}: {:?}", rig.master.phase());
+    }
+    let s = rig.master.stats();
+    assert_eq!(s.malformed, before.malformed);
+    assert_eq!(s.foreign, before.foreign);
+    assert_eq!(s.other_nodes - before.other_nodes, 500 * 9);
+    assert_eq!(s.tool_sdo_reads - before.tool_sdo_reads, 500);
+    // Drive 2 answered the tool each time; the master saw those answers.
+    assert_eq!(s.tool_sdo_responses - before.tool_sdo_responses, 500);
+}
+
+/// What conflicts with the master's own identifiers is a fault at once:
+/// a second SYNC producer, setpoints from another sender, a heartbeat
+/// with the master's node id, NMT commands for a drive or for all; an SDO
+/// write to a drive by somebody else. NMT for another node is not.
+#[test]
+fn conflicts_with_the_masters_ids_and_foreign_sdo_writes_fault_at_once() {
+    let f = |id: u16, d: &[u8]| CanFrame::standard(id, d).unwrap();
+    let cases = [
+        (f(0x080, &[7]), 0x080),
+        (f(0x080, &[]), 0x080),
+        (f(0x200, &[0; 8]), 0x200),
+        (f(0x77F, &[0x05]), 0x77F),
+        (f(0x000, &[0x02, 0x02]), 0x000),
+        (f(0x000, &[0x81, 0x00]), 0x000),
+    ];
+    for (frame, id) in cases {
+        let mut rig = Rig::new(MasterConfig::default());
+        for _ in 0..5 {
+            assert!(rig.cycle(HOLD));
+        }
+        rig.master.on_frame(&frame, rig.now);
+        assert_eq!(
+            rig.master.fault(),
+            Some(MasterFault::CobIdConflict { id }),
+            "{frame:?}"
+        );
+    }
+    // NMT for node 5 only: fine.
+    let mut rig = Rig::new(MasterConfig::default());
+    rig.master.on_frame(&f(0x000, &[0x02, 0x05]), rig.now);
+    assert!(rig.cycle(HOLD));
+    // A tool writes 0 to drive 3's communication cycle period (expedited,
+    // 4 bytes) / starts a segmented write of its 0x1016:01.
+    for (frame, address) in [
+        (
+            f(0x603, &[0x23, 0x06, 0x10, 0x00, 0, 0, 0, 0]),
+            ObjectAddress::new(0x1006, 0),
+        ),
+        (
+            f(0x603, &[0x21, 0x16, 0x10, 0x01, 4, 0, 0, 0]),
+            ObjectAddress::new(0x1016, 1),
+        ),
+    ] {
+        let mut rig = Rig::new(MasterConfig::default());
+        assert!(rig.cycle(HOLD));
+        rig.master.on_frame(&frame, rig.now);
+        assert_eq!(
+            rig.master.fault(),
+            Some(MasterFault::ForeignSdoWrite {
+                node: n(3),
+                address
+            })
+        );
+    }
+}
+
+/// Sets the status nibble of drive `node`'s feedback frames.
+fn with_status(node: u8, flags: u8) -> impl FnMut(u64, CanFrame) -> Vec<CanFrame> {
+    move |_, f: CanFrame| {
+        if f.raw_id() == 0x180 + u32::from(node) {
+            let mut fb = Feedback::decode(n(node), &f).unwrap();
+            fb.status = flags;
+            std::vec![fb.encode().unwrap()]
+        } else {
+            std::vec![f]
+        }
+    }
+}
+
+/// FAULT rising in the feedback while Operational is a fault at once; a
+/// FAULT the drive reported from the first cycle on (an error kept from an
+/// earlier session) is only counted.
+#[test]
+fn a_drive_reporting_fault_is_a_fault_at_once_unless_it_always_did() {
+    use super::pdo::status;
+    let mut rig = Rig::new(MasterConfig::default());
+    for _ in 0..5 {
+        assert!(rig.cycle(HOLD));
+    }
+    let injected = rig.cycle_no() + 1;
+    rig.mutate = Some(std::boxed::Box::new(with_status(
+        2,
+        status::ENABLED | status::FAULT,
+    )));
+    let (fault, at) = rig.run_to_fault(5, HOLD).expect("detected");
+    assert_eq!(
+        fault,
+        MasterFault::DriveStatus {
+            node: n(2),
+            status: status::ENABLED | status::FAULT
+        }
+    );
+    assert_eq!(at, injected);
+    // From the start: 200 cycles, counted only.
+    let mut rig = Rig::new(MasterConfig::default());
+    rig.mutate = Some(std::boxed::Box::new(with_status(
+        2,
+        status::ENABLED | status::FAULT,
+    )));
+    for _ in 0..200 {
+        assert!(rig.cycle(HOLD), "{:?}", rig.master.phase());
+    }
+    assert_eq!(rig.master.stats().fault_reports, 200);
+}
+
+/// HOLD after setpoints in `status_hold_cycles` = 2 consecutive cycles is a
+/// fault; HOLD before the first setpoint (cycle 1) is not.
+#[test]
+fn a_drive_holding_while_commanded_is_a_fault_after_two_cycles() {
+    use super::pdo::status;
+    let cfg = MasterConfig::default();
+    let mut rig = Rig::new(cfg);
+    assert!(rig.cycle(HOLD));
+    assert_eq!(
+        rig.master.stats().hold_reports,
+        0,
+        "HOLD of cycle 1 counted"
+    );
+    for _ in 0..5 {
+        assert!(rig.cycle(HOLD));
+    }
+    let injected = rig.cycle_no() + 1;
+    rig.mutate = Some(std::boxed::Box::new(with_status(4, status::HOLD)));
+    let (fault, at) = rig.run_to_fault(10, HOLD).expect("detected");
+    assert_eq!(
+        fault,
+        MasterFault::DriveStatus {
+            node: n(4),
+            status: status::HOLD
+        }
+    );
+    assert_eq!(at, injected + u64::from(cfg.status_hold_cycles) - 1);
+}
+
+/// A drive whose measured force stays at 0 N while it is commanded 100 N
+/// (reporting ENABLED) does not follow: a fault after `force_error_ms` of
+/// 1 ms cycles; an error of 40 N (below the 50 N threshold) never is.
+#[test]
+fn setpoints_that_do_not_take_effect_are_detected_after_the_window() {
+    let cfg = MasterConfig::default();
+    let forces = [10.0, 10.0, 100.0, 20.0];
+    let stuck = |force_raw: i16| {
+        move |_, f: CanFrame| {
+            if f.raw_id() == 0x183 {
+                let mut fb = Feedback::decode(n(3), &f).unwrap();
+                fb.force_raw = force_raw;
+                std::vec![fb.encode().unwrap()]
+            } else {
+                std::vec![f]
+            }
+        }
+    };
+    let mut rig = Rig::new(cfg);
+    for _ in 0..5 {
+        assert!(rig.cycle(forces));
+    }
+    rig.mutate = Some(std::boxed::Box::new(stuck(600))); // 60 N: 40 N off
+    for _ in 0..200 {
+        assert!(rig.cycle(forces), "{:?}", rig.master.phase());
+    }
+    assert_eq!(rig.master.stats().max_force_error_raw, 400);
+    let injected = rig.cycle_no() + 1;
+    rig.mutate = Some(std::boxed::Box::new(stuck(0)));
+    let (fault, at) = rig.run_to_fault(100, forces).expect("detected");
+    assert_eq!(
+        fault,
+        MasterFault::ForceTracking {
+            node: n(3),
+            commanded_raw: 1000,
+            measured_raw: 0
+        }
+    );
+    // 25 ms of 1 ms cycles: the 26th feedback beyond the threshold.
+    assert_eq!(at - injected, u64::from(cfg.force_error_ms));
+}
+
+/// Somebody changes a drive's heartbeat period behind the master's back
+/// (the master does not see the write): the read-back finds it within one
+/// round (16 objects, one every `readback_every` cycles).
+#[test]
+fn a_safety_object_changed_unseen_is_found_by_the_read_back() {
+    let cfg = MasterConfig::default();
+    let mut rig = Rig::new(cfg);
+    for _ in 0..30 {
+        assert!(rig.cycle(HOLD));
+    }
+    let write = SdoRequest::Download(ObjectAddress::new(0x1017, 0), SdoData::u16(500))
+        .encode::<CanFrame>(n(3))
+        .unwrap();
+    let sample = DriveSample {
+        position_m: 0.28,
+        force_n: 10.0,
+    };
+    let r = rig.drives[2].on_frame(&write, rig.now, &sample);
+    assert_eq!(r.frames.len(), 1, "the drive answered the write");
+    let injected = rig.cycle_no() + 1;
+    let (fault, at) = rig
+        .run_to_fault(16 * cfg.readback_every as u64 + 5, HOLD)
+        .expect("detected");
+    assert_eq!(
+        fault,
+        MasterFault::ReadbackMismatch {
+            node: n(3),
+            address: ObjectAddress::new(0x1017, 0),
+            expected: 100,
+            read: 500
+        }
+    );
+    assert!(at - injected <= 16 * cfg.readback_every as u64 + 2);
+    assert!(rig.master.stats().readbacks >= 1);
 }

@@ -124,6 +124,9 @@ pub struct Scenario {
     pub params: Option<fn(&mut shoulder_params::Params)>,
     /// The run's length (s) instead of the campaign's.
     pub duration: Option<f64>,
+    /// The least run length (s) this scenario needs (a read-back round),
+    /// if longer than the campaign's `--duration`.
+    pub min_duration: Option<f64>,
     /// The expectation.
     pub expect: Expect,
 }
@@ -139,6 +142,7 @@ impl Scenario {
             trajectory: TrajectoryChoice::Sample,
             params: None,
             duration: None,
+            min_duration: None,
             expect,
         }
     }

@@ -156,7 +156,10 @@ pub fn run_one(
     // A changed parameter file or trajectory acts from the first cycle.
     let from_start = s.params.is_some() || s.trajectory == TrajectoryChoice::TooFast;
     let at = if from_start { 0 } else { args.inject_at };
-    let duration = s.duration.unwrap_or(args.duration);
+    let duration = s
+        .duration
+        .unwrap_or(args.duration)
+        .max(s.min_duration.unwrap_or(0.0));
     let mut o = Outcome {
         name: s.name,
         what: s.what,
