@@ -46,7 +46,8 @@ use super::heartbeat::{Heartbeat, HeartbeatConsumer, HeartbeatProducer, Liveness
 use super::nmt::{Nmt, NmtCommand, NmtState};
 use super::od::object;
 use super::od::{self, Access, DataType, OdDefault, OdEntry, OdError, ERROR_HISTORY_LEN};
-use super::pdo::{self, status, Feedback, RawSetpoints};
+use super::pdo::{self, status, Feedback};
+use super::pdo_map::{self, Direction, Pdo};
 use super::sdo::{abort, ObjectAddress, SdoRequest};
 use super::sdo_server::{ObjectStore, SdoServer};
 use super::sync::Sync;
@@ -232,6 +233,17 @@ pub struct DriveNode {
     sync_cob_id: u16,
     sync_overflow: u8,
     communication_error: u8,
+    rpdo: Pdo,
+    tpdo: Pdo,
+    /// SYNCs since the last TPDO (transmission type n: every n-th).
+    tpdo_syncs: u8,
+    /// A setpoint received by a synchronous RPDO, acting at the next SYNC.
+    pending_setpoint: Option<i16>,
+    /// `0x2002:00` as last received.
+    setpoint_object: i16,
+    /// The sensors at the last frame, raw (`0x2004:00`, `0x2006:00`).
+    position_raw: u32,
+    force_raw: i16,
 }
 
 fn push<F>(out: &mut Outbox<F>, frame: Option<F>) {
@@ -266,7 +278,32 @@ impl DriveNode {
             sync_cob_id: SYNC_COB_ID,
             sync_overflow: SYNC_OVERFLOW,
             communication_error: COMMUNICATION_ERROR,
+            rpdo: Self::rpdo_default(config.node),
+            tpdo: Self::tpdo_default(config.node),
+            tpdo_syncs: 0,
+            pending_setpoint: None,
+            setpoint_object: 0,
+            position_raw: 0,
+            force_raw: 0,
         }
+    }
+
+    fn rpdo_default(node: NodeId) -> Pdo {
+        Pdo::from_table(Direction::Receive, 0x1400, 0x1600, node)
+    }
+
+    fn tpdo_default(node: NodeId) -> Pdo {
+        Pdo::from_table(Direction::Transmit, 0x1800, 0x1A00, node)
+    }
+
+    /// The RPDO (`0x1400`, `0x1600`).
+    pub fn rpdo(&self) -> &Pdo {
+        &self.rpdo
+    }
+
+    /// The TPDO (`0x1800`, `0x1A00`).
+    pub fn tpdo(&self) -> &Pdo {
+        &self.tpdo
     }
 
     /// The error history (`0x1003:01..`), newest first.
@@ -387,7 +424,11 @@ impl DriveNode {
     fn enter(&mut self, state: DriveState) {
         if state != DriveState::Operational {
             self.setpoint_raw = None;
+            self.pending_setpoint = None;
             self.limited = false;
+        }
+        if state != self.state {
+            self.tpdo_syncs = 0;
         }
         if state == DriveState::Stopped {
             self.sdo.reset();
@@ -479,11 +520,18 @@ impl DriveNode {
         let Ok(id) = standard_id(frame) else {
             return r;
         };
+        self.sense(sample);
         if id == self.sync_cob_id {
             if self.state == DriveState::Operational {
                 let result = Sync::decode(frame)
                     .map(|s| self.on_sync(s.counter, now_us, sample, &mut r.frames));
                 r.error = result.err();
+            }
+            return r;
+        }
+        if self.rpdo.active() && id == self.rpdo.id() {
+            if self.state == DriveState::Operational && !frame.is_remote_frame() {
+                r.error = self.on_rpdo(id, frame.data()).err();
             }
             return r;
         }
@@ -495,20 +543,6 @@ impl DriveNode {
             CobId::Nmt => Nmt::decode(frame).map(|nmt| self.on_nmt(nmt, now_us, &mut r.frames)),
             CobId::Heartbeat(n) if n == self.config.master => Heartbeat::decode(n, frame)
                 .map(|hb| self.on_master_heartbeat(&hb, now_us, &mut r.frames)),
-            CobId::Setpoints if self.state == DriveState::Operational => {
-                match RawSetpoints::decode(frame) {
-                    Ok(sp) => {
-                        self.on_setpoints(&sp);
-                        Ok(())
-                    }
-                    Err(e) => {
-                        if e.is_malformed() {
-                            self.emcy_pending = Some((code::PDO_LENGTH, register::GENERIC));
-                        }
-                        Err(e)
-                    }
-                }
-            }
             CobId::SdoRequest(n) if n == me && self.state != DriveState::Stopped => {
                 let mut server = core::mem::take(&mut self.sdo);
                 let (resp, result) = match SdoRequest::decode(frame) {
@@ -542,6 +576,7 @@ impl DriveNode {
                 if app {
                     self.force_limit_raw = self.config.power_on_force_limit();
                     self.error_register = 0;
+                    self.setpoint_object = 0;
                 }
                 self.producer = HeartbeatProducer::new(self.config.heartbeat_ms, now_us);
                 self.consumer =
@@ -558,6 +593,9 @@ impl DriveNode {
                 self.sync_cob_id = SYNC_COB_ID;
                 self.sync_overflow = SYNC_OVERFLOW;
                 self.communication_error = COMMUNICATION_ERROR;
+                self.rpdo = Self::rpdo_default(self.config.node);
+                self.tpdo = Self::tpdo_default(self.config.node);
+                self.pending_setpoint = None;
                 self.state = DriveState::Initialising;
                 // Boot-up at once, then Pre-operational.
                 out.extend(self.poll::<F>(now_us));
@@ -597,12 +635,25 @@ impl DriveNode {
     ) {
         self.last_sync = Some(counter);
         self.last_sync_us = Some(now_us);
+        // A synchronous RPDO acts at the SYNC after its reception.
+        if let Some(raw) = self.pending_setpoint.take() {
+            self.apply_setpoint(raw);
+        }
         if self.setpoint_raw.is_some() {
             self.syncs_without_setpoint = self.syncs_without_setpoint.saturating_add(1);
             if self.syncs_without_setpoint > self.config.setpoint_timeout_syncs {
                 self.setpoint_raw = None;
             }
         }
+        if !self.tpdo.active() {
+            return;
+        }
+        // Transmission type n (1..=240): every n-th SYNC.
+        self.tpdo_syncs = self.tpdo_syncs.saturating_add(1);
+        if self.tpdo_syncs < self.tpdo.transmission {
+            return;
+        }
+        self.tpdo_syncs = 0;
         let fb = Feedback::saturating(
             self.config.node,
             counter,
@@ -611,7 +662,10 @@ impl DriveNode {
             self.status_flags(),
         );
         match fb {
-            Ok(fb) => push(out, fb.encode().ok()),
+            Ok(fb) => {
+                let (data, len) = self.tpdo.pack(|index, sub| self.pdo_value(index, sub, &fb));
+                push(out, super::data_frame(self.tpdo.id(), &data[..len]).ok());
+            }
             Err(_) => {
                 // A sensor reads NaN: report a hardware fault, send nothing
                 // that could be mistaken for a measurement.
@@ -622,12 +676,81 @@ impl DriveNode {
         }
     }
 
-    fn on_setpoints(&mut self, sp: &RawSetpoints) {
-        let i = self.config.node.get() as usize;
-        if !(1..=super::cob_id::DRIVES).contains(&i) {
-            return;
+    /// The value of a mapped object at a SYNC (the sample `fb`).
+    fn pdo_value(&self, index: u16, sub: u8, fb: &Feedback) -> i64 {
+        match ObjectAddress::new(index, sub) {
+            object::COUNTER_ECHO => fb.counter.into(),
+            object::POSITION => fb.position_raw.into(),
+            object::STATUS => fb.status.into(),
+            object::FORCE => fb.force_raw.into(),
+            object::FORCE_SETPOINT => self.setpoint_object.into(),
+            _ => 0,
         }
-        let raw = sp.raw()[i - 1];
+    }
+
+    /// Keeps the sensors' raw values (for an SDO read of `0x2004`,
+    /// `0x2006`); a NaN sensor leaves the last value.
+    fn sense<T: Real>(&mut self, sample: &DriveSample<T>) {
+        if let Ok(fb) =
+            Feedback::saturating(self.config.node, 0, sample.position_m, sample.force_n, 0)
+        {
+            self.position_raw = fb.position_raw;
+            self.force_raw = fb.force_raw;
+        }
+    }
+
+    /// A frame on the RPDO's COB-ID: decoded through the mapping. Fewer
+    /// bytes than mapped: ignored, EMCY `0x8210` (CiA 301); this drive's
+    /// setpoint beyond the protocol's range: ignored, EMCY `0x8210` too (as
+    /// before the mapping). The other fields are not looked at.
+    fn on_rpdo(&mut self, id: u16, data: &[u8]) -> Result<(), DecodeError> {
+        let mut setpoint = None;
+        let result = self.rpdo.unpack(data, |index, sub, v| {
+            if ObjectAddress::new(index, sub) == object::FORCE_SETPOINT {
+                setpoint = Some(v);
+            }
+        });
+        let error = match (result, setpoint) {
+            (Err(pdo_map::UnpackError::TooShort { needed }), _) => {
+                Some(DecodeError::Malformed(super::Malformed::WrongLength {
+                    id,
+                    expected: needed,
+                    got: data.len() as u8,
+                }))
+            }
+            (Ok(()), Some(v)) if od::FORCE_SETPOINT.check_value(v).is_err() => {
+                Some(DecodeError::out_of_range(
+                    super::Signal::ForceSetpoint(self.config.node.get().wrapping_sub(1)),
+                    v as i32,
+                ))
+            }
+            (Ok(()), Some(v)) => {
+                self.receive_setpoint(v as i16);
+                None
+            }
+            (Ok(()), None) => None,
+        };
+        match error {
+            Some(e) => {
+                self.emcy_pending = Some((code::PDO_LENGTH, register::GENERIC));
+                Err(e)
+            }
+            None => Ok(()),
+        }
+    }
+
+    /// A new value of `0x2002:00` (RPDO or SDO while Operational): acts at
+    /// once, or at the next SYNC for a synchronous RPDO (type 0..=240).
+    fn receive_setpoint(&mut self, raw: i16) {
+        self.setpoint_object = raw;
+        if self.rpdo.transmission <= 240 {
+            self.pending_setpoint = Some(raw);
+        } else {
+            self.apply_setpoint(raw);
+        }
+    }
+
+    fn apply_setpoint(&mut self, raw: i16) {
         let lim = self.force_limit_raw as i16;
         let clamped = raw.clamp(-lim, lim);
         self.limited = clamped != raw;
@@ -661,6 +784,19 @@ impl DriveNode {
             object::SYNC_OVERFLOW => self.sync_overflow.into(),
             object::COMMUNICATION_ERROR => self.communication_error.into(),
             object::FORCE_LIMIT => self.force_limit_raw.into(),
+            object::RPDO1_COB_ID => self.rpdo.cob_id.into(),
+            object::RPDO1_TRANSMISSION => self.rpdo.transmission.into(),
+            object::RPDO1_MAP_COUNT => self.rpdo.count().into(),
+            object::TPDO1_COB_ID => self.tpdo.cob_id.into(),
+            object::TPDO1_TRANSMISSION => self.tpdo.transmission.into(),
+            object::TPDO1_MAP_COUNT => self.tpdo.count().into(),
+            a if a.index == 0x1600 => self.rpdo.entry(a.sub).into(),
+            a if a.index == 0x1A00 => self.tpdo.entry(a.sub).into(),
+            object::FORCE_SETPOINT => self.setpoint_object.into(),
+            object::COUNTER_ECHO => self.last_sync.unwrap_or(0).into(),
+            object::POSITION => self.position_raw.into(),
+            object::STATUS => self.status_flags().into(),
+            object::FORCE => self.force_raw.into(),
             _ => return None,
         })
     }
@@ -696,6 +832,27 @@ impl DriveNode {
             }
             object::COMMUNICATION_ERROR => self.communication_error = v as u8,
             object::FORCE_LIMIT => self.force_limit_raw = v as u16,
+            object::RPDO1_COB_ID => self.rpdo.set_cob_id(v as u32)?,
+            object::TPDO1_COB_ID => self.tpdo.set_cob_id(v as u32)?,
+            object::RPDO1_TRANSMISSION => {
+                // 0..=240 synchronous, 0xFE/0xFF event driven.
+                if (241..=253).contains(&v) {
+                    return Err(abort::VALUE_RANGE);
+                }
+                self.rpdo.transmission = v as u8;
+            }
+            object::TPDO1_TRANSMISSION => self.tpdo.transmission = v as u8,
+            object::RPDO1_MAP_COUNT => self.rpdo.set_count(v as u8)?,
+            object::TPDO1_MAP_COUNT => self.tpdo.set_count(v as u8)?,
+            a if a.index == 0x1600 => self.rpdo.set_entry(a.sub, v as u32)?,
+            a if a.index == 0x1A00 => self.tpdo.set_entry(a.sub, v as u32)?,
+            object::FORCE_SETPOINT => {
+                if self.state == DriveState::Operational {
+                    self.receive_setpoint(v as i16);
+                } else {
+                    self.setpoint_object = v as i16;
+                }
+            }
             // A writable entry this drive keeps nowhere (the tests make sure
             // there is none).
             _ => return Err(abort::READ_ONLY),

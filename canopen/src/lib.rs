@@ -70,6 +70,7 @@ pub mod message;
 pub mod nmt;
 pub mod od;
 pub mod pdo;
+pub mod pdo_map;
 pub mod sdo;
 pub mod sdo_client;
 pub mod sdo_server;
@@ -279,6 +280,8 @@ pub fn exact_data<F: embedded_can::Frame>(frame: &F, len: u8) -> Result<&[u8], D
 mod drive_tests;
 #[cfg(test)]
 mod od_tests;
+#[cfg(test)]
+mod pdo_tests;
 #[cfg(test)]
 mod sdo_tests;
 #[cfg(test)]

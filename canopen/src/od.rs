@@ -157,6 +157,19 @@ pub enum OdDefault {
     NodeIdPlus(i64),
     /// A string (for [`DataType::VisibleString`]).
     Str(&'static str),
+    /// `own` on the node whose id is `node`, `other` on every other node:
+    /// the RPDO mapping of the broadcast setpoints, where drive `n` maps
+    /// its own field (sub-index `n`) and dummies elsewhere. CiA 306 has no
+    /// expression for it; the EDS gives `other` and says so in a comment
+    /// ([`crate::eds`]).
+    NodeSelect {
+        /// The node that has `own`.
+        node: u8,
+        /// Its value.
+        own: i64,
+        /// Every other node's value.
+        other: i64,
+    },
 }
 
 impl OdDefault {
@@ -166,6 +179,11 @@ impl OdDefault {
             OdDefault::Value(v) => Some(v),
             OdDefault::NodeIdPlus(v) => Some(v + node.get() as i64),
             OdDefault::Str(_) => None,
+            OdDefault::NodeSelect {
+                node: n,
+                own,
+                other,
+            } => Some(if n == node.get() { own } else { other }),
         }
     }
 }
@@ -752,6 +770,245 @@ pub const COMMUNICATION_ERROR: OdEntry = OdEntry {
     scale: None,
 };
 
+// The PDO communication and mapping parameters (CiA 301 §7.5.2.35-38).
+// Their writes follow CiA 301's rules beyond the table's ranges (the
+// drive's store, `crate::pdo_map`): a COB-ID's identifier changes only
+// while the PDO is not valid (bit 31), a mapping only while the PDO is not
+// valid and its count is 0.
+
+/// `0x1400:00` RPDO1 communication parameter: sub-indices 1 and 2.
+pub const RPDO1_COMM_COUNT: OdEntry = count(0x1400, 2);
+
+/// `0x1400:01` COB-ID used by RPDO1: the setpoint broadcast `0x200` (the
+/// same on every drive); bit 31 set: not valid (no RPDO taken). Bits 29
+/// (29-bit id) and 11..28 are refused, and so is a valid identifier that
+/// CiA 301 §7.3.5 restricts or another while the PDO is valid
+/// (`0x06090030`).
+pub const RPDO1_COB_ID: OdEntry = OdEntry {
+    index: 0x1400,
+    sub: 1,
+    name: "COB-ID used by RPDO",
+    data_type: DataType::U32,
+    access: Access::Rw,
+    default: OdDefault::Value(crate::cob_id::RPDO_SETPOINTS as i64),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x1400:02` RPDO1 transmission type: 0xFF (the default) or 0xFE, event
+/// driven: a setpoint acts on reception; 0..=240, synchronous: it acts at
+/// the next SYNC. 241..=253 are refused (`0x06090030`).
+pub const RPDO1_TRANSMISSION: OdEntry = OdEntry {
+    index: 0x1400,
+    sub: 2,
+    name: "Transmission type",
+    data_type: DataType::U8,
+    access: Access::Rw,
+    default: OdDefault::Value(0xFF),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// The sub-index 0 of a mapping parameter: the number of mapped objects,
+/// written only while the PDO is not valid; more than
+/// [`crate::pdo_map::MAX_ENTRIES`] or more than 64 bits `0x06040042`, an
+/// entry that cannot be mapped `0x06040041`.
+const fn map_count(index: u16, n: u8) -> OdEntry {
+    OdEntry {
+        index,
+        sub: 0,
+        name: "Number of mapped application objects in PDO",
+        data_type: DataType::U8,
+        access: Access::Rw,
+        default: OdDefault::Value(n as i64),
+        range: None,
+        pdo_mappable: false,
+        scale: None,
+    }
+}
+
+/// A mapping entry `sub` (1..=8): index << 16 | sub-index << 8 | length in
+/// bits ([`crate::pdo_map::map_entry`]); written only while the PDO is not
+/// valid and sub-index 0 is 0 (`0x06010000`).
+const fn map_entry_object(index: u16, sub: u8, default: OdDefault) -> OdEntry {
+    OdEntry {
+        index,
+        sub,
+        name: "Application object",
+        data_type: DataType::U32,
+        access: Access::Rw,
+        default,
+        range: None,
+        pdo_mappable: false,
+        scale: None,
+    }
+}
+
+/// `0x1600:0n` of drive `n` maps its own force (16 bits of
+/// [`FORCE_SETPOINT`]), the other fields of the broadcast are 16-bit
+/// dummies (`INTEGER16`, data type object `0x0003`, CiA 301 §7.4.3).
+const fn rpdo_field(sub: u8) -> OdEntry {
+    map_entry_object(
+        0x1600,
+        sub,
+        OdDefault::NodeSelect {
+            node: sub,
+            own: crate::pdo_map::map_entry(0x2002, 0, 16) as i64,
+            other: crate::pdo_map::map_entry(DataType::I16.code(), 0, 16) as i64,
+        },
+    )
+}
+
+/// `0x1600:00` RPDO1 mapping: four 16-bit fields.
+pub const RPDO1_MAP_COUNT: OdEntry = map_count(0x1600, 4);
+
+/// `0x1800:00` TPDO1 communication parameter: sub-indices 1 and 2.
+pub const TPDO1_COMM_COUNT: OdEntry = count(0x1800, 2);
+
+/// `0x1800:01` COB-ID used by TPDO1: `0x180` + node id; bit 31 set: not
+/// valid (no TPDO sent); bit 30 (no RTR) is kept but the drive answers no
+/// remote frame either way. The other rules as [`RPDO1_COB_ID`]'s.
+pub const TPDO1_COB_ID: OdEntry = OdEntry {
+    index: 0x1800,
+    sub: 1,
+    name: "COB-ID used by TPDO",
+    data_type: DataType::U32,
+    access: Access::Rw,
+    default: OdDefault::NodeIdPlus(crate::cob_id::TPDO1_BASE as i64),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x1800:02` TPDO1 transmission type: synchronous, sent on every n-th
+/// SYNC, n = 1..=240 (default 1). The acyclic and event-driven types (0,
+/// 0xFC..=0xFF) are not implemented and refused (`0x06090030`).
+pub const TPDO1_TRANSMISSION: OdEntry = OdEntry {
+    index: 0x1800,
+    sub: 2,
+    name: "Transmission type",
+    data_type: DataType::U8,
+    access: Access::Rw,
+    default: OdDefault::Value(1),
+    range: Some(Range { min: 1, max: 240 }),
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x1A00:00` TPDO1 mapping: four objects (today's feedback frame).
+pub const TPDO1_MAP_COUNT: OdEntry = map_count(0x1A00, 4);
+
+/// `0x1A00:01..08` the TPDO1 mapping: counter echo (8 bits), position (20
+/// bits), status (4 bits), force (16 bits), then four empty entries.
+const fn tpdo_field(sub: u8) -> OdEntry {
+    let v = match sub {
+        1 => crate::pdo_map::map_entry(0x2003, 0, 8),
+        2 => crate::pdo_map::map_entry(0x2004, 0, 20),
+        3 => crate::pdo_map::map_entry(0x2005, 0, 4),
+        4 => crate::pdo_map::map_entry(0x2006, 0, 16),
+        _ => 0,
+    };
+    map_entry_object(0x1A00, sub, OdDefault::Value(v as i64))
+}
+
+const fn empty_rpdo_field(sub: u8) -> OdEntry {
+    map_entry_object(0x1600, sub, OdDefault::Value(0))
+}
+
+/// `0x2002:00` force setpoint (0.1 N per bit): this drive's field of the
+/// setpoint RPDO, as received (the drive clamps it at its force limit
+/// before it acts). An SDO write while Operational acts as an RPDO would;
+/// in another state it is only stored (the drive holds).
+pub const FORCE_SETPOINT: OdEntry = OdEntry {
+    index: 0x2002,
+    sub: 0,
+    name: "Force setpoint",
+    data_type: DataType::I16,
+    access: Access::Rw,
+    default: OdDefault::Value(0),
+    range: Some(Range {
+        min: -(pdo::FORCE_RAW_MAX as i64),
+        max: pdo::FORCE_RAW_MAX as i64,
+    }),
+    pdo_mappable: true,
+    scale: Some(Scale {
+        num: 1,
+        den: 10,
+        unit: "N",
+    }),
+};
+
+/// `0x2003:00` SYNC counter echo: the counter of the last SYNC (0 for a
+/// SYNC without counter, and before the first).
+pub const COUNTER_ECHO: OdEntry = OdEntry {
+    index: 0x2003,
+    sub: 0,
+    name: "SYNC counter echo",
+    data_type: DataType::U8,
+    access: Access::Ro,
+    default: OdDefault::Value(0),
+    range: Some(Range {
+        min: 0,
+        max: crate::sync::MAX_OVERFLOW as i64,
+    }),
+    pdo_mappable: true,
+    scale: None,
+};
+
+/// `0x2004:00` leg length (µm, the LVDT): an `UNSIGNED32` whose values fit
+/// 20 bits, mapped with 20 bits in the default TPDO (a mapping may take the
+/// low bits of an object; the value is never above `0xFFFFF`).
+pub const POSITION: OdEntry = OdEntry {
+    index: 0x2004,
+    sub: 0,
+    name: "Position",
+    data_type: DataType::U32,
+    access: Access::Ro,
+    default: OdDefault::Value(0),
+    range: Some(Range {
+        min: 0,
+        max: pdo::POSITION_RAW_MAX as i64,
+    }),
+    pdo_mappable: true,
+    scale: Some(Scale::unit("µm")),
+};
+
+/// `0x2005:00` status flags ([`pdo::status`]): an `UNSIGNED8` whose values
+/// fit 4 bits, mapped with 4 bits in the default TPDO.
+pub const STATUS: OdEntry = OdEntry {
+    index: 0x2005,
+    sub: 0,
+    name: "Status",
+    data_type: DataType::U8,
+    access: Access::Ro,
+    default: OdDefault::Value(pdo::status::HOLD as i64),
+    range: Some(Range { min: 0, max: 0xF }),
+    pdo_mappable: true,
+    scale: None,
+};
+
+/// `0x2006:00` force (0.1 N per bit, the load cell).
+pub const FORCE: OdEntry = OdEntry {
+    index: 0x2006,
+    sub: 0,
+    name: "Force",
+    data_type: DataType::I16,
+    access: Access::Ro,
+    default: OdDefault::Value(0),
+    range: Some(Range {
+        min: -(pdo::FORCE_RAW_MAX as i64),
+        max: pdo::FORCE_RAW_MAX as i64,
+    }),
+    pdo_mappable: true,
+    scale: Some(Scale {
+        num: 1,
+        den: 10,
+        unit: "N",
+    }),
+};
+
 /// `0x2000:00` force limit, 0.1 N per bit, at most the protocol's range
 /// ([`pdo::FORCE_RAW_MAX`]); default 1200 N.
 pub const FORCE_LIMIT: OdEntry = OdEntry {
@@ -868,6 +1125,50 @@ pub const OBJECTS: &[OdObject] = &[
         kind: ObjectKind::Array,
         subs: &[ERROR_BEHAVIOUR_COUNT, COMMUNICATION_ERROR],
     },
+    OdObject {
+        index: 0x1400,
+        name: "RPDO1 communication parameter",
+        kind: ObjectKind::Record,
+        subs: &[RPDO1_COMM_COUNT, RPDO1_COB_ID, RPDO1_TRANSMISSION],
+    },
+    OdObject {
+        index: 0x1600,
+        name: "RPDO1 mapping parameter",
+        kind: ObjectKind::Record,
+        subs: &[
+            RPDO1_MAP_COUNT,
+            rpdo_field(1),
+            rpdo_field(2),
+            rpdo_field(3),
+            rpdo_field(4),
+            empty_rpdo_field(5),
+            empty_rpdo_field(6),
+            empty_rpdo_field(7),
+            empty_rpdo_field(8),
+        ],
+    },
+    OdObject {
+        index: 0x1800,
+        name: "TPDO1 communication parameter",
+        kind: ObjectKind::Record,
+        subs: &[TPDO1_COMM_COUNT, TPDO1_COB_ID, TPDO1_TRANSMISSION],
+    },
+    OdObject {
+        index: 0x1A00,
+        name: "TPDO1 mapping parameter",
+        kind: ObjectKind::Record,
+        subs: &[
+            TPDO1_MAP_COUNT,
+            tpdo_field(1),
+            tpdo_field(2),
+            tpdo_field(3),
+            tpdo_field(4),
+            tpdo_field(5),
+            tpdo_field(6),
+            tpdo_field(7),
+            tpdo_field(8),
+        ],
+    },
     OdObject::var(&FORCE_LIMIT),
     OdObject {
         index: 0x2001,
@@ -875,6 +1176,11 @@ pub const OBJECTS: &[OdObject] = &[
         kind: ObjectKind::Record,
         subs: &[SCALES_COUNT, FORCE_SCALE, POSITION_SCALE],
     },
+    OdObject::var(&FORCE_SETPOINT),
+    OdObject::var(&COUNTER_ECHO),
+    OdObject::var(&POSITION),
+    OdObject::var(&STATUS),
+    OdObject::var(&FORCE),
 ];
 
 /// The addresses of the dictionary's entries, derived from them, usable as
@@ -920,6 +1226,28 @@ pub mod object {
     pub const FORCE_SCALE: ObjectAddress = od::FORCE_SCALE.address();
     /// [`od::POSITION_SCALE`], `0x2001:02`.
     pub const POSITION_SCALE: ObjectAddress = od::POSITION_SCALE.address();
+    /// [`od::RPDO1_COB_ID`], `0x1400:01`.
+    pub const RPDO1_COB_ID: ObjectAddress = od::RPDO1_COB_ID.address();
+    /// [`od::RPDO1_TRANSMISSION`], `0x1400:02`.
+    pub const RPDO1_TRANSMISSION: ObjectAddress = od::RPDO1_TRANSMISSION.address();
+    /// [`od::RPDO1_MAP_COUNT`], `0x1600:00`.
+    pub const RPDO1_MAP_COUNT: ObjectAddress = od::RPDO1_MAP_COUNT.address();
+    /// [`od::TPDO1_COB_ID`], `0x1800:01`.
+    pub const TPDO1_COB_ID: ObjectAddress = od::TPDO1_COB_ID.address();
+    /// [`od::TPDO1_TRANSMISSION`], `0x1800:02`.
+    pub const TPDO1_TRANSMISSION: ObjectAddress = od::TPDO1_TRANSMISSION.address();
+    /// [`od::TPDO1_MAP_COUNT`], `0x1A00:00`.
+    pub const TPDO1_MAP_COUNT: ObjectAddress = od::TPDO1_MAP_COUNT.address();
+    /// [`od::FORCE_SETPOINT`], `0x2002:00`.
+    pub const FORCE_SETPOINT: ObjectAddress = od::FORCE_SETPOINT.address();
+    /// [`od::COUNTER_ECHO`], `0x2003:00`.
+    pub const COUNTER_ECHO: ObjectAddress = od::COUNTER_ECHO.address();
+    /// [`od::POSITION`], `0x2004:00`.
+    pub const POSITION: ObjectAddress = od::POSITION.address();
+    /// [`od::STATUS`], `0x2005:00`.
+    pub const STATUS: ObjectAddress = od::STATUS.address();
+    /// [`od::FORCE`], `0x2006:00`.
+    pub const FORCE: ObjectAddress = od::FORCE.address();
 }
 
 #[cfg(test)]
@@ -959,6 +1287,12 @@ mod tests {
                     assert_eq!(o.subs[0], ERROR_COUNT);
                     assert_eq!(o.subs.len(), ERROR_HISTORY_LEN + 1);
                 }
+                // A PDO mapping's sub-index 0 is its writable number of
+                // mapped objects (CiA 301 §7.5.2.36), up to 8 entries.
+                ObjectKind::Record if matches!(o.index, 0x1600 | 0x1A00) => {
+                    assert_eq!(o.subs[0].access, Access::Rw);
+                    assert_eq!(o.subs.len(), crate::pdo_map::MAX_ENTRIES + 1);
+                }
                 ObjectKind::Array | ObjectKind::Record => {
                     let last = o.subs[o.subs.len() - 1].sub;
                     assert_eq!(o.subs[0], count(o.index, last), "0x{:04X}:00", o.index);
@@ -974,7 +1308,7 @@ mod tests {
             assert!(seen.insert((e.index, e.sub)), "duplicate {:?}", e.address());
             assert_eq!(find(e.index, e.sub), Ok(e));
         }
-        assert_eq!(seen.len(), 31);
+        assert_eq!(seen.len(), 31 + 3 + 9 + 3 + 9 + 5);
     }
 
     #[test]
@@ -1004,8 +1338,13 @@ mod tests {
             if let Some(s) = e.scale {
                 assert!(s.num > 0 && s.den > 0 && !s.unit.is_empty(), "{}", e.name);
             }
-            // Nothing is mappable yet: the PDOs have a fixed mapping.
-            assert!(!e.pdo_mappable, "{}", e.name);
+            // The process values are mappable, nothing else.
+            assert_eq!(
+                e.pdo_mappable,
+                (0x2002..=0x2006).contains(&e.index),
+                "{}",
+                e.name
+            );
         }
         assert_eq!(FORCE_LIMIT.limits(), Some((0, pdo::FORCE_RAW_MAX as i64)));
         assert_eq!(

@@ -88,8 +88,19 @@ fn write(d: &mut DriveNode, e: &OdEntry, v: i64) -> SdoResponse {
     sdo(d, SdoRequest::Download(e.address(), data))
 }
 
+/// What a fresh drive reads: the table's default, but the position, which
+/// the drive samples at every frame: [`SAMPLE`]'s 0.3 m in µm.
 fn default(e: &OdEntry, node: NodeId) -> i64 {
+    if e.address() == od::object::POSITION {
+        return 300_000;
+    }
     e.default_for(node).unwrap_or(0)
+}
+
+/// A PDO communication or mapping parameter: written under CiA 301's
+/// rules of their own (`pdo_tests.rs`), not by the generic walks here.
+fn pdo_parameter(e: &OdEntry) -> bool {
+    (0x1400..=0x1BFF).contains(&e.index)
 }
 
 /// An allowed value other than the default.
@@ -105,7 +116,9 @@ fn other_value(e: &OdEntry, node: NodeId) -> i64 {
 /// The writable entries, the cycle period last (`0x1019` may be written
 /// only while it is 0, CiA 301).
 fn writable() -> impl Iterator<Item = &'static OdEntry> {
-    let mut v: Vec<_> = od::entries().filter(|e| e.access.writable()).collect();
+    let mut v: Vec<_> = od::entries()
+        .filter(|e| e.access.writable() && !pdo_parameter(e))
+        .collect();
     v.sort_by_key(|e| e.address() == od::object::CYCLE_PERIOD);
     v.into_iter()
 }
@@ -151,7 +164,7 @@ fn reset_communication_restores_the_communication_area_only() {
         };
         assert_eq!(read(&mut d, e), want, "{}", e.name);
     }
-    assert_eq!(kept, 1, "the force limit");
+    assert_eq!(kept, 2, "the force limit and the force setpoint");
 }
 
 #[test]
@@ -172,6 +185,9 @@ fn writes_follow_the_tables_access_length_and_range() {
             continue;
         };
         let before = read(&mut d, e);
+        if pdo_parameter(e) && e.access.writable() {
+            continue;
+        }
         // Writing the present value: allowed exactly when writable.
         let want = if e.access.writable() {
             SdoResponse::Download(a)
@@ -239,8 +255,8 @@ fn writes_follow_the_tables_access_length_and_range() {
         assert_eq!(before, default(e, node), "{}", e.name);
     }
     // 0x1003:00 above, 0x1005 below and above, 0x1016:01 below and above,
-    // 0x1019 above, 0x1029:01 above, 0x2000 above.
-    assert_eq!(refused_ranges, 8);
+    // 0x1019 above, 0x1029:01 above, 0x2000 above, 0x2002 below and above.
+    assert_eq!(refused_ranges, 10);
 }
 
 #[test]

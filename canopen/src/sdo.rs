@@ -35,12 +35,22 @@ pub mod abort {
     pub const BAD_COMMAND: u32 = 0x0504_0001;
     /// Out of memory.
     pub const OUT_OF_MEMORY: u32 = 0x0504_0005;
+    /// Unsupported access to an object (a PDO mapping written while the
+    /// PDO is valid, or an entry while sub-index 0 is not 0).
+    pub const UNSUPPORTED_ACCESS: u32 = 0x0601_0000;
     /// Attempt to read a write-only object.
     pub const WRITE_ONLY: u32 = 0x0601_0001;
     /// Attempt to write a read-only object.
     pub const READ_ONLY: u32 = 0x0601_0002;
     /// Object does not exist in the object dictionary.
     pub const NO_OBJECT: u32 = 0x0602_0000;
+    /// Object cannot be mapped to the PDO.
+    pub const NO_MAP: u32 = 0x0604_0041;
+    /// The number and length of the objects to be mapped would exceed the
+    /// PDO length.
+    pub const MAP_LENGTH: u32 = 0x0604_0042;
+    /// General parameter incompatibility.
+    pub const INCOMPATIBLE: u32 = 0x0604_0043;
     /// Data type does not match, length of service parameter does not match.
     pub const LENGTH_MISMATCH: u32 = 0x0607_0010;
     /// Data type does not match, length of service parameter too high.
@@ -67,7 +77,11 @@ pub mod abort {
             TIMEOUT => "SDO protocol timed out",
             BAD_COMMAND => "command specifier not valid",
             OUT_OF_MEMORY => "out of memory",
+            UNSUPPORTED_ACCESS => "unsupported access to an object",
             WRITE_ONLY => "object is write-only",
+            NO_MAP => "object cannot be mapped to the PDO",
+            MAP_LENGTH => "mapped objects exceed the PDO length",
+            INCOMPATIBLE => "general parameter incompatibility",
             READ_ONLY => "object is read-only",
             NO_OBJECT => "object does not exist",
             LENGTH_MISMATCH => "length does not match",

@@ -109,6 +109,16 @@ fn int(s: &str) -> Option<i64> {
 }
 
 fn parse_default(s: &str) -> Option<OdDefault> {
+    // `$NODEID=n ? own : other`.
+    if let Some(rest) = s.strip_prefix("$NODEID=") {
+        let (n, rest) = rest.split_once(" ? ")?;
+        let (own, other) = rest.split_once(" : ")?;
+        return Some(OdDefault::NodeSelect {
+            node: int(n)?.try_into().ok()?,
+            own: int(own)?,
+            other: int(other)?,
+        });
+    }
     if let Some(n) = s.strip_prefix("$NODEID+") {
         return int(n).map(OdDefault::NodeIdPlus);
     }
