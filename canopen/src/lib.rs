@@ -62,6 +62,7 @@
 pub mod busload;
 pub mod cob_id;
 pub mod drive;
+pub mod eds;
 pub mod emcy;
 pub mod frame;
 pub mod heartbeat;

@@ -5,6 +5,7 @@ pub mod args;
 pub mod campaign;
 pub mod can;
 pub mod can_shoulder;
+pub mod eds;
 pub mod fk;
 pub mod fk_table;
 pub mod kin;
@@ -59,6 +60,8 @@ pub enum Command {
     Decode(can::DecodeArgs),
     /// The computed worst-case CAN bus load of the layout.
     Busload(can::BusloadArgs),
+    /// The drives' electronic data sheet (CiA 306 EDS) from the object dictionary.
+    Eds,
     /// CAN: the simulated hydraulic shoulder (four drives, plant model, real time).
     Sim(can_shoulder::SimArgs),
     /// CAN: the controller (bring-up, SYNC, tracking of the sample trajectory, safe stop).
@@ -89,6 +92,7 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
         Command::Scan(a) => can::scan(shoulder_bus::open(&cli.iface)?.as_mut(), a, cli.json, out),
         Command::Decode(a) => can::decode(a, cli.json, out),
         Command::Busload(a) => can::busload(a, cli.json, out),
+        Command::Eds => eds::run(out),
         Command::Sim(a) => can_shoulder::sim(&cli.iface, &params, a, cli.json, out),
         Command::Run(a) => can_shoulder::run(&cli.iface, &params, a, cli.json, out),
         Command::Robust(args) => robust::run(args, &params, cli.json, out),
