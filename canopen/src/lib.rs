@@ -70,6 +70,7 @@ pub mod master;
 pub mod message;
 pub mod nmt;
 pub mod od;
+pub mod od_types;
 pub mod pdo;
 pub mod pdo_map;
 pub mod sdo;

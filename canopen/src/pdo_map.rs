@@ -44,10 +44,7 @@ pub const COB_ID_NO_RTR: u32 = 1 << 30;
 /// COB-ID bit 29: a 29-bit identifier (not supported).
 pub const COB_ID_EXTENDED: u32 = 1 << 29;
 
-/// A mapping entry: the object `index:sub`, `bits` long.
-pub const fn map_entry(index: u16, sub: u8, bits: u8) -> u32 {
-    ((index as u32) << 16) | ((sub as u32) << 8) | bits as u32
-}
+pub use crate::od_types::map_entry;
 
 /// The object and length of a mapping entry.
 pub const fn split_entry(entry: u32) -> (u16, u8, u8) {
