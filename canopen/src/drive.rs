@@ -241,9 +241,8 @@ pub struct DriveNode {
     pending_setpoint: Option<i16>,
     /// `0x2002:00` as last received.
     setpoint_object: i16,
-    /// The sensors at the last frame, raw (`0x2004:00`, `0x2006:00`).
-    position_raw: u32,
-    force_raw: i16,
+    /// The sensors at the last frame (m, N) for `0x2004:00`, `0x2006:00`.
+    sensed: (f64, f64),
 }
 
 fn push<F>(out: &mut Outbox<F>, frame: Option<F>) {
@@ -283,8 +282,7 @@ impl DriveNode {
             tpdo_syncs: 0,
             pending_setpoint: None,
             setpoint_object: 0,
-            position_raw: 0,
-            force_raw: 0,
+            sensed: (0.0, 0.0),
         }
     }
 
@@ -688,15 +686,19 @@ impl DriveNode {
         }
     }
 
-    /// Keeps the sensors' raw values (for an SDO read of `0x2004`,
-    /// `0x2006`); a NaN sensor leaves the last value.
+    /// Keeps the sensors (for an SDO read of `0x2004`, `0x2006`, converted
+    /// then); a NaN sensor leaves the last finite sample.
     fn sense<T: Real>(&mut self, sample: &DriveSample<T>) {
-        if let Ok(fb) =
-            Feedback::saturating(self.config.node, 0, sample.position_m, sample.force_n, 0)
-        {
-            self.position_raw = fb.position_raw;
-            self.force_raw = fb.force_raw;
+        let (p, f) = (sample.position_m.to_f64(), sample.force_n.to_f64());
+        if p.is_finite() && f.is_finite() {
+            self.sensed = (p, f);
         }
+    }
+
+    /// The raw position and force of the last finite sample.
+    fn sensed_raw(&self) -> (u32, i16) {
+        Feedback::saturating(self.config.node, 0, self.sensed.0, self.sensed.1, 0)
+            .map_or((0, 0), |fb| (fb.position_raw, fb.force_raw))
     }
 
     /// A frame on the RPDO's COB-ID: decoded through the mapping. Fewer
@@ -794,9 +796,9 @@ impl DriveNode {
             a if a.index == 0x1A00 => self.tpdo.entry(a.sub).into(),
             object::FORCE_SETPOINT => self.setpoint_object.into(),
             object::COUNTER_ECHO => self.last_sync.unwrap_or(0).into(),
-            object::POSITION => self.position_raw.into(),
+            object::POSITION => self.sensed_raw().0.into(),
             object::STATUS => self.status_flags().into(),
-            object::FORCE => self.force_raw.into(),
+            object::FORCE => self.sensed_raw().1.into(),
             _ => return None,
         })
     }
