@@ -14,10 +14,12 @@
 //! index, each with its [`OdEntry`]s (sub-indices) sorted by sub-index. A
 //! simple variable ([`ObjectKind::Var`]) has the one sub-index 0; an array
 //! or a record has at sub-index 0 the `const` `u8` count of the sub-indices
-//! after it ([`count`]). A [`DataType::VisibleString`] entry, with an
-//! [`OdDefault::Str`] default, is part of the table's vocabulary for the
-//! segmented objects to come (none is in the table yet: the SDO server is
-//! expedited only).
+//! after it ([`count`]), but for the writable counts of `0x1003` and of
+//! the PDO mappings `0x1600`, `0x1A00`. The strings `0x1008..=0x100A` are
+//! [`DataType::VisibleString`] entries with an [`OdDefault::Str`] default
+//! (segmented upload). The vocabulary (types, entries, refusals) is in
+//! `od_types.rs`, re-exported here; the EDS ([`crate::eds`]) and the PDO
+//! parameters ([`crate::pdo_map`]) are written from this table.
 //!
 //! The defaults are the power-on values of a drive configured with
 //! [`crate::drive::DriveConfig::new`], which reads them from here, so they
@@ -39,6 +41,7 @@ pub use crate::od_types::{
     count, map_entry, Access, DataType, ObjectKind, OdDefault, OdEntry, OdError, OdObject, Range,
     Scale,
 };
+
 /// The object at `index`.
 pub fn object(index: u16) -> Result<&'static OdObject, OdError> {
     OBJECTS
