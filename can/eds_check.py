@@ -15,8 +15,9 @@ $NODEID resolved by python-canopen), but for the sensor values (0x2004
 position, 0x2006 force: the fixed 0.3 m and 12.5 N of drive_stdio) and
 the RPDO mapping entry of the node's own field, which the EDS's [Comments]
 state (0x20020010 on node n). Also: [DummyUsage] gives the dummy objects
-0x0002..0x0007, the mappable entries are exactly 0x2002..0x2006, 0x2002 is
-'rww', a write to a 'ro'/'const' entry is refused 0x06010002 and one to an
+0x0002..0x0007, the mappable entries are exactly 0x2002..0x2006 and the
+profile's control and status words 0x6040, 0x6041, 0x2002 and 0x6040 are
+'rww', the hold set-point 0x6394 has unit 0x21 (newton) and prefix -1, a write to a 'ro'/'const' entry is refused 0x06010002 and one to an
 'rw' entry with its own default is accepted. Prints each check; exit code
 1 on the first failure.
 """
@@ -93,8 +94,17 @@ def check_node(eds, exe, node_id):
                 if e.code != 0x06090011:
                     check("0x%04X:%02X abort" % (obj.index, last + 1), False, hex(e.code))
         check("node %d: past the last sub-index of each record: 0x06090011" % node_id, True)
-        check("node %d: PDO-mappable: 0x2002..0x2006" % node_id, mappable == set(range(0x2002, 0x2007)), str(sorted(mappable)))
+        want_mappable = set(range(0x2002, 0x2007)) | {0x6040, 0x6041}
+        check("node %d: PDO-mappable: 0x2002..0x2006, 0x6040, 0x6041" % node_id, mappable == want_mappable, str(sorted(mappable)))
         check("node %d: 0x2002 is rww" % node_id, od[0x2002].access_type == "rww", od[0x2002].access_type)
+        check("node %d: 0x6040 is rww" % node_id, od[0x6040].access_type == "rww", od[0x6040].access_type)
+        check(
+            "node %d: 0x6394 unit newton, prefix deci" % node_id,
+            (od[0x6394][2].default, od[0x6394][3].default) == (0x21, -1),
+            str((od[0x6394][2].default, od[0x6394][3].default)),
+        )
+        status = int.from_bytes(node.sdo.upload(0x6041, 0), "little")
+        check("node %d: status word ACTIVE (RMHD 1111) at power-on" % node_id, status == 0b1111, hex(status))
         check(
             "node %d: 0x1800:01 $NODEID+0x180 resolved" % node_id,
             od[0x1800][1].default == 0x180 + node_id,

@@ -48,6 +48,7 @@ use super::od::object;
 use super::od::{self, Access, DataType, OdDefault, OdEntry, OdError, ERROR_HISTORY_LEN};
 use super::pdo::{self, status, Feedback};
 use super::pdo_map::{self, Direction, Pdo};
+use super::profile408::{DeviceState, Profile};
 use super::sdo::{abort, ObjectAddress, SdoRequest};
 use super::sdo_server::{ObjectStore, SdoServer};
 use super::sync::Sync;
@@ -243,6 +244,10 @@ pub struct DriveNode {
     setpoint_object: i16,
     /// The sensors at the last frame (m, N) for `0x2004:00`, `0x2006:00`.
     sensed: (f64, f64),
+    /// The device state machine (`0x6040`, `0x6041`).
+    profile: Profile,
+    /// `0x6394:01` hold set-point (0.1 N).
+    hold_setpoint: i16,
 }
 
 fn push<F>(out: &mut Outbox<F>, frame: Option<F>) {
@@ -283,7 +288,14 @@ impl DriveNode {
             pending_setpoint: None,
             setpoint_object: 0,
             sensed: (0.0, 0.0),
+            profile: Profile::power_on(),
+            hold_setpoint: od::HOLD_SETPOINT.const_default() as i16,
         }
+    }
+
+    /// The device state machine (CiA 408-style, [`crate::profile408`]).
+    pub fn profile(&self) -> &Profile {
+        &self.profile
     }
 
     fn rpdo_default(node: NodeId) -> Pdo {
@@ -361,11 +373,20 @@ impl DriveNode {
         self.last_sync
     }
 
-    /// What the force loop must do now.
+    /// What the force loop must do now: in the device state ACTIVE the bus
+    /// set-point, in HOLD and FAULT_HOLD the hold set-point (`0x6394:01`,
+    /// within the force limit), both only while Operational with the
+    /// master alive (and, for the bus set-point, fresh); otherwise hold
+    /// (the valve off: the leg is held where it is).
     pub fn command<T: Real>(&self) -> DriveCommand<T> {
-        match (self.state, self.setpoint_raw) {
-            (DriveState::Operational, Some(raw)) if self.master_ok() => {
-                DriveCommand::Force(pdo::force_from_raw(raw))
+        if self.state != DriveState::Operational || !self.master_ok() {
+            return DriveCommand::Hold;
+        }
+        match (self.profile.state(), self.setpoint_raw) {
+            (DeviceState::Active, Some(raw)) => DriveCommand::Force(pdo::force_from_raw(raw)),
+            (DeviceState::Hold | DeviceState::FaultHold, _) => {
+                let lim = self.force_limit_raw as i16;
+                DriveCommand::Force(pdo::force_from_raw(self.hold_setpoint.clamp(-lim, lim)))
             }
             _ => DriveCommand::Hold,
         }
@@ -376,9 +397,12 @@ impl DriveNode {
     }
 
     fn status_flags(&self) -> u8 {
-        let mut s = match self.command::<f64>() {
-            DriveCommand::Force(_) => status::ENABLED,
-            DriveCommand::Hold => status::HOLD,
+        let following = self.profile.state() == DeviceState::Active
+            && matches!(self.command::<f64>(), DriveCommand::Force(_));
+        let mut s = if following {
+            status::ENABLED
+        } else {
+            status::HOLD
         };
         if self.limited {
             s |= status::LIMITED;
@@ -575,6 +599,9 @@ impl DriveNode {
                     self.force_limit_raw = self.config.power_on_force_limit();
                     self.error_register = 0;
                     self.setpoint_object = 0;
+                    // The device profile area (0x6000..) to power-on values.
+                    self.profile = Profile::power_on();
+                    self.hold_setpoint = od::HOLD_SETPOINT.const_default() as i16;
                 }
                 self.producer = HeartbeatProducer::new(self.config.heartbeat_ms, now_us);
                 self.consumer =
@@ -668,6 +695,8 @@ impl DriveNode {
                 // A sensor reads NaN: report a hardware fault, send nothing
                 // that could be mistaken for a measurement.
                 self.error_register |= register::GENERIC;
+                // A device fault (TR8): valve off (TR12, FAULT_DISABLED).
+                self.profile.fault(false);
                 let f = self.emcy(code::HARDWARE);
                 push(out, f);
             }
@@ -682,6 +711,8 @@ impl DriveNode {
             object::STATUS => fb.status.into(),
             object::FORCE => fb.force_raw.into(),
             object::FORCE_SETPOINT => self.setpoint_object.into(),
+            object::CONTROL_WORD => self.profile.control().into(),
+            object::STATUS_WORD => self.profile.status_word(self.limited).into(),
             _ => 0,
         }
     }
@@ -707,11 +738,17 @@ impl DriveNode {
     /// before the mapping). The other fields are not looked at.
     fn on_rpdo(&mut self, id: u16, data: &[u8]) -> Result<(), DecodeError> {
         let mut setpoint = None;
-        let result = self.rpdo.unpack(data, |index, sub, v| {
-            if ObjectAddress::new(index, sub) == object::FORCE_SETPOINT {
-                setpoint = Some(v);
-            }
-        });
+        let mut control = None;
+        let result = self
+            .rpdo
+            .unpack(data, |index, sub, v| match ObjectAddress::new(index, sub) {
+                object::FORCE_SETPOINT => setpoint = Some(v),
+                object::CONTROL_WORD => control = Some(v as u16),
+                _ => {}
+            });
+        if let (Ok(()), Some(cw)) = (&result, control) {
+            self.profile.write_control(cw);
+        }
         let error = match (result, setpoint) {
             (Err(pdo_map::UnpackError::TooShort { needed }), _) => {
                 Some(DecodeError::Malformed(super::Malformed::WrongLength {
@@ -799,6 +836,11 @@ impl DriveNode {
             object::POSITION => self.sensed_raw().0.into(),
             object::STATUS => self.status_flags().into(),
             object::FORCE => self.sensed_raw().1.into(),
+            object::CONTROL_WORD => self.profile.control().into(),
+            object::STATUS_WORD => self.profile.status_word(self.limited).into(),
+            object::DEVICE_MODE => od::DEVICE_MODE.const_default(),
+            object::CONTROL_MODE => od::CONTROL_MODE.const_default(),
+            object::HOLD_SETPOINT => self.hold_setpoint.into(),
             _ => return None,
         })
     }
@@ -855,6 +897,10 @@ impl DriveNode {
                     self.setpoint_object = v as i16;
                 }
             }
+            object::CONTROL_WORD => self.profile.write_control(v as u16),
+            // The range admits the one supported mode only.
+            object::DEVICE_MODE | object::CONTROL_MODE => {}
+            object::HOLD_SETPOINT => self.hold_setpoint = v as i16,
             // A writable entry this drive keeps nowhere (the tests make sure
             // there is none).
             _ => return Err(abort::READ_ONLY),

@@ -73,6 +73,7 @@ pub mod od;
 pub mod od_types;
 pub mod pdo;
 pub mod pdo_map;
+pub mod profile408;
 pub mod sdo;
 pub mod sdo_client;
 pub mod sdo_server;
@@ -284,6 +285,8 @@ mod drive_tests;
 mod od_tests;
 #[cfg(test)]
 mod pdo_tests;
+#[cfg(test)]
+mod profile_tests;
 #[cfg(test)]
 mod sdo_tests;
 #[cfg(test)]

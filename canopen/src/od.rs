@@ -625,6 +625,122 @@ pub const POSITION_SCALE: OdEntry = OdEntry {
     scale: Some(Scale::unit("nm")),
 };
 
+// ---------------------------------------------------------------------------
+// The device profile (CiA 408-style, `crate::profile408`; object numbers of
+// the Moog ACV manual B99224-DV018-D-211 §5.2.3, §6.2.1, §6.2.4.3, §7.1.1).
+
+/// `0x6040:00` control word: bits 0..3 `D`, `H`, `M`, `R`
+/// ([`crate::profile408::control`]); power-on `D|H|M` (ACTIVE, the drive's
+/// behaviour before the profile).
+pub const CONTROL_WORD: OdEntry = OdEntry {
+    index: 0x6040,
+    sub: 0,
+    name: "Control word",
+    data_type: DataType::U16,
+    access: Access::Rw,
+    default: OdDefault::Value(crate::profile408::POWER_ON_CONTROL as i64),
+    range: None,
+    pdo_mappable: true,
+    scale: None,
+};
+
+/// `0x6041:00` status word: bits 0..3 `D`, `H`, `M`, `R` of the state,
+/// bit 10 limit reached ([`crate::profile408::status`]); power-on ACTIVE.
+pub const STATUS_WORD: OdEntry = OdEntry {
+    index: 0x6041,
+    sub: 0,
+    name: "Status word",
+    data_type: DataType::U16,
+    access: Access::Ro,
+    default: OdDefault::Value(crate::profile408::DeviceState::Active.status_bits() as i64),
+    range: None,
+    pdo_mappable: true,
+    scale: None,
+};
+
+/// `0x6042:00` device mode: 1, set-point input via the bus (the only one;
+/// another value aborts `0x06090030`).
+pub const DEVICE_MODE: OdEntry = OdEntry {
+    index: 0x6042,
+    sub: 0,
+    name: "Device mode",
+    data_type: DataType::I8,
+    access: Access::Rw,
+    default: OdDefault::Value(1),
+    range: Some(Range { min: 1, max: 1 }),
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x6043:00` control mode: 4, pressure closed loop, here the
+/// pressure difference across the piston, i.e. the leg force (the only one;
+/// another value aborts `0x06090030`). The value 4 is CiA 408's numbering as
+/// this project reads it (the ACV manual lists 1, 2, 5 = spool open loop,
+/// spool closed loop, p/Q; 4 was not confirmed in a stored source).
+pub const CONTROL_MODE: OdEntry = OdEntry {
+    index: 0x6043,
+    sub: 0,
+    name: "Control mode",
+    data_type: DataType::I8,
+    access: Access::Rw,
+    default: OdDefault::Value(4),
+    range: Some(Range { min: 4, max: 4 }),
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x6394:00` the number of hold set-point sub-indices (3).
+pub const HOLD_SETPOINT_COUNT: OdEntry = count(0x6394, 3);
+
+/// `0x6394:01` hold set-point (0.1 N per bit): the force of HOLD and
+/// FAULT_HOLD (ACV §6.2.4.3, "Prs hold setpoint"), within the force limit.
+pub const HOLD_SETPOINT: OdEntry = OdEntry {
+    index: 0x6394,
+    sub: 1,
+    name: "Hold set-point",
+    data_type: DataType::I16,
+    access: Access::Rw,
+    default: OdDefault::Value(0),
+    range: Some(Range {
+        min: -(pdo::FORCE_RAW_MAX as i64),
+        max: pdo::FORCE_RAW_MAX as i64,
+    }),
+    pdo_mappable: false,
+    scale: Some(Scale {
+        num: 1,
+        den: 10,
+        unit: "N",
+    }),
+};
+
+/// `0x6394:02` unit of the hold set-point: newton, `0x21` (CiA DR-303-2
+/// §4.3).
+pub const HOLD_SETPOINT_UNIT: OdEntry = OdEntry {
+    index: 0x6394,
+    sub: 2,
+    name: "Unit",
+    data_type: DataType::U8,
+    access: Access::Const,
+    default: OdDefault::Value(0x21),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x6394:03` prefix of the hold set-point: 10^-1 (deci), as the
+/// exponent (CiA DR-303-2 §5; the ACV manual's `-3` for ms).
+pub const HOLD_SETPOINT_PREFIX: OdEntry = OdEntry {
+    index: 0x6394,
+    sub: 3,
+    name: "Prefix",
+    data_type: DataType::I8,
+    access: Access::Const,
+    default: OdDefault::Value(-1),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
 // Every string fits the drive's SDO buffer.
 const _: () = {
     let mut i = 0;
@@ -745,6 +861,21 @@ pub const OBJECTS: &[OdObject] = &[
     OdObject::var(&POSITION),
     OdObject::var(&STATUS),
     OdObject::var(&FORCE),
+    OdObject::var(&CONTROL_WORD),
+    OdObject::var(&STATUS_WORD),
+    OdObject::var(&DEVICE_MODE),
+    OdObject::var(&CONTROL_MODE),
+    OdObject {
+        index: 0x6394,
+        name: "Hold set-point",
+        kind: ObjectKind::Record,
+        subs: &[
+            HOLD_SETPOINT_COUNT,
+            HOLD_SETPOINT,
+            HOLD_SETPOINT_UNIT,
+            HOLD_SETPOINT_PREFIX,
+        ],
+    },
 ];
 
 /// The addresses of the dictionary's entries, derived from them, usable as
@@ -812,6 +943,16 @@ pub mod object {
     pub const STATUS: ObjectAddress = od::STATUS.address();
     /// [`od::FORCE`], `0x2006:00`.
     pub const FORCE: ObjectAddress = od::FORCE.address();
+    /// [`od::CONTROL_WORD`], `0x6040:00`.
+    pub const CONTROL_WORD: ObjectAddress = od::CONTROL_WORD.address();
+    /// [`od::STATUS_WORD`], `0x6041:00`.
+    pub const STATUS_WORD: ObjectAddress = od::STATUS_WORD.address();
+    /// [`od::DEVICE_MODE`], `0x6042:00`.
+    pub const DEVICE_MODE: ObjectAddress = od::DEVICE_MODE.address();
+    /// [`od::CONTROL_MODE`], `0x6043:00`.
+    pub const CONTROL_MODE: ObjectAddress = od::CONTROL_MODE.address();
+    /// [`od::HOLD_SETPOINT`], `0x6394:01`.
+    pub const HOLD_SETPOINT: ObjectAddress = od::HOLD_SETPOINT.address();
 }
 
 #[cfg(test)]
@@ -872,7 +1013,7 @@ mod tests {
             assert!(seen.insert((e.index, e.sub)), "duplicate {:?}", e.address());
             assert_eq!(find(e.index, e.sub), Ok(e));
         }
-        assert_eq!(seen.len(), 31 + 3 + 9 + 3 + 9 + 5);
+        assert_eq!(seen.len(), 31 + 3 + 9 + 3 + 9 + 5 + 4 + 4);
     }
 
     #[test]
@@ -902,10 +1043,11 @@ mod tests {
             if let Some(s) = e.scale {
                 assert!(s.num > 0 && s.den > 0 && !s.unit.is_empty(), "{}", e.name);
             }
-            // The process values are mappable, nothing else.
+            // The process values and the control and status words are
+            // mappable, nothing else.
             assert_eq!(
                 e.pdo_mappable,
-                (0x2002..=0x2006).contains(&e.index),
+                (0x2002..=0x2006).contains(&e.index) || matches!(e.index, 0x6040 | 0x6041),
                 "{}",
                 e.name
             );

@@ -164,7 +164,10 @@ fn reset_communication_restores_the_communication_area_only() {
         };
         assert_eq!(read(&mut d, e), want, "{}", e.name);
     }
-    assert_eq!(kept, 2, "the force limit and the force setpoint");
+    assert_eq!(
+        kept, 6,
+        "the force limit, the force setpoint, 0x6040, 0x6042, 0x6043, 0x6394:01"
+    );
 }
 
 #[test]
@@ -255,15 +258,16 @@ fn writes_follow_the_tables_access_length_and_range() {
         assert_eq!(before, default(e, node), "{}", e.name);
     }
     // 0x1003:00 above, 0x1005 below and above, 0x1016:01 below and above,
-    // 0x1019 above, 0x1029:01 above, 0x2000 above, 0x2002 below and above.
-    assert_eq!(refused_ranges, 10);
+    // 0x1019 above, 0x1029:01 above, 0x2000 above, 0x2002 below and above;
+    // 0x6042, 0x6043 (one mode each) and 0x6394:01 below and above.
+    assert_eq!(refused_ranges, 16);
 }
 
 #[test]
 fn addresses_outside_the_table_abort_as_cia301_says() {
     let mut d = drive(1);
     let mut objects = 0;
-    for index in 0x0000..=0x2FFFu16 {
+    for index in 0x0000..=0x6FFFu16 {
         let a = ObjectAddress::new(index, 0);
         let want = match od::object(index) {
             Ok(o) => {
