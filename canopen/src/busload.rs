@@ -117,6 +117,17 @@ pub fn worst_case_load(frames: &[PeriodicFrame], bitrate: f64) -> f64 {
 /// the setpoint RPDO (8 bytes), `drives` feedback TPDOs (6 bytes), and the
 /// heartbeats of the drives and the master every `heartbeat_ms` (0: none).
 pub fn layout_frames(rate_hz: f64, drives: u32, heartbeat_ms: u16) -> [PeriodicFrame; 4] {
+    layout_frames_with_feedback(rate_hz, drives, heartbeat_ms, super::pdo::FEEDBACK_LEN)
+}
+
+/// [`layout_frames`] with feedback TPDOs of `feedback_bytes` (e.g. 8 when
+/// the TPDO also carries the 16-bit CiA 408 status word `0x6041`).
+pub fn layout_frames_with_feedback(
+    rate_hz: f64,
+    drives: u32,
+    heartbeat_ms: u16,
+    feedback_bytes: u8,
+) -> [PeriodicFrame; 4] {
     let t = 1.0 / rate_hz;
     let hb_period = if heartbeat_ms == 0 {
         f64::INFINITY
@@ -135,7 +146,7 @@ pub fn layout_frames(rate_hz: f64, drives: u32, heartbeat_ms: u16) -> [PeriodicF
             period_s: t,
         },
         PeriodicFrame {
-            bytes: super::pdo::FEEDBACK_LEN,
+            bytes: feedback_bytes,
             count: drives,
             period_s: t,
         },
@@ -229,5 +240,13 @@ mod tests {
         let naive = worst_case_load(&naive_frames(1000.0, 4), 1e6);
         // 55 + 8 * 135 = 1135 bits per ms.
         assert!((naive - 1.135).abs() < 1e-12, "{naive}");
+        // The status word 0x6041 in the TPDO too: 8 + 20 + 4 + 16 + 16 =
+        // 64 bits, 8 bytes: 65 + 135 + 4 * 135 = 740 bits per ms.
+        let with_status = worst_case_load(&layout_frames_with_feedback(1000.0, 4, 0, 8), 1e6);
+        assert!((with_status - 0.740).abs() < 1e-12, "{with_status}");
+        assert_eq!(
+            layout_frames_with_feedback(1000.0, 4, 0, 6),
+            layout_frames(1000.0, 4, 0)
+        );
     }
 }

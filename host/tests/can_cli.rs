@@ -240,3 +240,33 @@ fn the_binary_fails_clearly_without_can_and_decodes_logs_offline() {
         (Some(1), Some(1))
     );
 }
+
+#[test]
+fn busload_with_the_status_word_in_the_feedback() {
+    let run = |fb: u8| {
+        let args = can::BusloadArgs {
+            rate: 1000.0,
+            bitrate: 1e6,
+            heartbeat_ms: 100,
+            feedback_bytes: fb,
+        };
+        let mut out = Vec::new();
+        can::busload(&args, true, &mut out)
+            .map(|()| serde_json::from_slice::<serde_json::Value>(&out).unwrap())
+    };
+    // Davis et al. 2007: 34 + 8s + 13 + floor((34 + 8s - 1) / 4) bits; 135
+    // for 8 bytes, 115 for 6, 65 for 1. Per 1 ms: SYNC + setpoints + 4
+    // feedback frames; heartbeats 4 x 65 bits / 100 ms + 65 bits / 50 ms.
+    let hb = (4.0 * 65.0 / 0.1 + 65.0 / 0.05) / 1e6;
+    for (fb, bits) in [(6u8, 115.0), (8, 135.0)] {
+        let v = run(fb).unwrap();
+        let cyclic = (65.0 + 135.0 + 4.0 * bits) / 1000.0;
+        assert!(
+            (v["cyclic"].as_f64().unwrap() - cyclic).abs() < 1e-12,
+            "{v}"
+        );
+        assert!((v["total"].as_f64().unwrap() - (cyclic + hb)).abs() < 1e-12);
+        assert_eq!(v["bits"]["feedback"].as_f64(), Some(bits));
+    }
+    assert!(run(0).is_err() && run(9).is_err());
+}

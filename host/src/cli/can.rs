@@ -453,13 +453,21 @@ pub struct BusloadArgs {
     /// Heartbeat period of the drives (ms; the master's is half of it).
     #[arg(long, default_value_t = 100)]
     pub heartbeat_ms: u16,
+    /// Data bytes of each feedback TPDO (1..=8; 6 by default, 8 with the
+    /// CiA 408 status word `0x6041` mapped too).
+    #[arg(long, default_value_t = shoulder_canopen::pdo::FEEDBACK_LEN)]
+    pub feedback_bytes: u8,
 }
 
 /// The computed worst-case bus load of the layout and of the naive one.
 pub fn busload(args: &BusloadArgs, json: bool, out: &mut dyn Write) -> Result<()> {
     use shoulder_canopen::busload::{
-        frame_bits_worst, layout_frames, naive_frames, worst_case_load,
+        frame_bits_worst, layout_frames_with_feedback, naive_frames, worst_case_load,
     };
+    let fb = args.feedback_bytes;
+    if !(1..=8).contains(&fb) {
+        return Err(HostError::arg("--feedback-bytes", "must be 1..=8"));
+    }
     if !(args.rate.is_finite() && args.rate > 0.0) {
         return Err(HostError::arg("--rate", "must be a positive number (Hz)"));
     }
@@ -469,7 +477,10 @@ pub fn busload(args: &BusloadArgs, json: bool, out: &mut dyn Write) -> Result<()
             "must be a positive number (bit/s)",
         ));
     }
-    let cyclic = worst_case_load(&layout_frames(args.rate, 4, 0), args.bitrate);
+    let cyclic = worst_case_load(
+        &layout_frames_with_feedback(args.rate, 4, 0, fb),
+        args.bitrate,
+    );
     let hb = if args.heartbeat_ms == 0 {
         0.0
     } else {
@@ -484,16 +495,17 @@ pub fn busload(args: &BusloadArgs, json: bool, out: &mut dyn Write) -> Result<()
         let v = json!({"rate_hz": args.rate, "bitrate": args.bitrate, "cyclic": cyclic,
                        "heartbeats": hb, "total": cyclic + hb, "naive": naive,
                        "bits": {"sync": frame_bits_worst(1), "setpoints": frame_bits_worst(8),
-                                "feedback": frame_bits_worst(6)}});
+                                "feedback": frame_bits_worst(fb)}, "feedback_bytes": fb});
         return write_out(out, &(v.to_string() + "\n"));
     }
     let t = format!(
-        "worst-case frame lengths (Davis et al. 2007, 11-bit ids): SYNC(1) {} bits, setpoints(8) {} bits, feedback(6) {} bits\n\
+        "worst-case frame lengths (Davis et al. 2007, 11-bit ids): SYNC(1) {} bits, setpoints(8) {} bits, feedback({}) {} bits\n\
          layout at {} Hz, {} bit/s: cyclic {:.1} %, heartbeats {:.2} %, total {:.1} %\n\
          naive layout (SYNC without data, 8-byte command and feedback per drive): {:.1} %\n",
         frame_bits_worst(1),
         frame_bits_worst(8),
-        frame_bits_worst(6),
+        fb,
+        frame_bits_worst(fb),
         args.rate,
         args.bitrate,
         100.0 * cyclic,
