@@ -39,6 +39,15 @@
 //! expedited (with and without size) and segmented transfers; none in
 //! Stopped (a transfer in progress is dropped on entering Stopped and on a
 //! reset).
+//!
+//! Device profile ([`crate::profile408`], CiA 408-style): the control word
+//! `0x6040` moves the device state (INIT, DISABLED, HOLD, ACTIVE and the
+//! fault states), the status word `0x6041` reports it. The bus set-point
+//! acts in ACTIVE only, the hold set-point `0x6394:01` in HOLD and
+//! FAULT_HOLD; the other states hold. The power-on control word `D|H|M`
+//! makes ACTIVE the power-on state, so a master that never writes `0x6040`
+//! sees the behaviour above unchanged. A sensor reading NaN is the device
+//! fault (FAULT_DISABLED until a reset by the control word).
 
 use super::cob_id::CobId;
 use super::emcy::{code, register, Emcy};

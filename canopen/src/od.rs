@@ -19,7 +19,9 @@
 //! [`DataType::VisibleString`] entries with an [`OdDefault::Str`] default
 //! (segmented upload). The vocabulary (types, entries, refusals) is in
 //! `od_types.rs`, re-exported here; the EDS ([`crate::eds`]) and the PDO
-//! parameters ([`crate::pdo_map`]) are written from this table.
+//! parameters ([`crate::pdo_map`]) are written from this table. The device
+//! profile's objects (`0x6040..=0x6043`, `0x6394`, [`crate::profile408`])
+//! come last.
 //!
 //! The defaults are the power-on values of a drive configured with
 //! [`crate::drive::DriveConfig::new`], which reads them from here, so they
