@@ -62,6 +62,7 @@
 pub mod busload;
 pub mod cob_id;
 pub mod drive;
+pub mod eds;
 pub mod emcy;
 pub mod frame;
 pub mod heartbeat;
@@ -69,7 +70,10 @@ pub mod master;
 pub mod message;
 pub mod nmt;
 pub mod od;
+pub mod od_types;
 pub mod pdo;
+pub mod pdo_map;
+pub mod profile408;
 pub mod sdo;
 pub mod sdo_client;
 pub mod sdo_server;
@@ -279,6 +283,10 @@ pub fn exact_data<F: embedded_can::Frame>(frame: &F, len: u8) -> Result<&[u8], D
 mod drive_tests;
 #[cfg(test)]
 mod od_tests;
+#[cfg(test)]
+mod pdo_tests;
+#[cfg(test)]
+mod profile_tests;
 #[cfg(test)]
 mod sdo_tests;
 #[cfg(test)]

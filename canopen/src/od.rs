@@ -14,10 +14,14 @@
 //! index, each with its [`OdEntry`]s (sub-indices) sorted by sub-index. A
 //! simple variable ([`ObjectKind::Var`]) has the one sub-index 0; an array
 //! or a record has at sub-index 0 the `const` `u8` count of the sub-indices
-//! after it ([`count`]). A [`DataType::VisibleString`] entry, with an
-//! [`OdDefault::Str`] default, is part of the table's vocabulary for the
-//! segmented objects to come (none is in the table yet: the SDO server is
-//! expedited only).
+//! after it ([`count`]), but for the writable counts of `0x1003` and of
+//! the PDO mappings `0x1600`, `0x1A00`. The strings `0x1008..=0x100A` are
+//! [`DataType::VisibleString`] entries with an [`OdDefault::Str`] default
+//! (segmented upload). The vocabulary (types, entries, refusals) is in
+//! `od_types.rs`, re-exported here; the EDS ([`crate::eds`]) and the PDO
+//! parameters ([`crate::pdo_map`]) are written from this table. The device
+//! profile's objects (`0x6040..=0x6043`, `0x6394`, [`crate::profile408`])
+//! come last.
 //!
 //! The defaults are the power-on values of a drive configured with
 //! [`crate::drive::DriveConfig::new`], which reads them from here, so they
@@ -33,432 +37,12 @@
 
 use crate::cob_id::MASTER_NODE_ID;
 use crate::pdo;
-use crate::sdo::{abort, ObjectAddress, SdoData};
 use crate::NodeId;
-use core::fmt;
 
-/// The data type of an entry (CiA 301 §7.1.2).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum DataType {
-    /// `INTEGER8`.
-    I8,
-    /// `INTEGER16`.
-    I16,
-    /// `INTEGER32`.
-    I32,
-    /// `UNSIGNED8`.
-    U8,
-    /// `UNSIGNED16`.
-    U16,
-    /// `UNSIGNED32`.
-    U32,
-    /// `VISIBLE_STRING`: ASCII, as many bytes as it has (segmented SDO).
-    VisibleString,
-}
-
-impl DataType {
-    /// The size in bytes of a value; `None` for a string (its length is
-    /// its value's).
-    pub const fn size(self) -> Option<usize> {
-        match self {
-            DataType::I8 | DataType::U8 => Some(1),
-            DataType::I16 | DataType::U16 => Some(2),
-            DataType::I32 | DataType::U32 => Some(4),
-            DataType::VisibleString => None,
-        }
-    }
-
-    /// The CiA 301 data type index (the `DataType=` of an EDS, CiA 306).
-    pub const fn code(self) -> u16 {
-        match self {
-            DataType::I8 => 0x0002,
-            DataType::I16 => 0x0003,
-            DataType::I32 => 0x0004,
-            DataType::U8 => 0x0005,
-            DataType::U16 => 0x0006,
-            DataType::U32 => 0x0007,
-            DataType::VisibleString => 0x0009,
-        }
-    }
-
-    /// `true` for the signed integer types.
-    pub const fn is_signed(self) -> bool {
-        matches!(self, DataType::I8 | DataType::I16 | DataType::I32)
-    }
-
-    /// The least and greatest value of an integer type; `None` for a string.
-    pub const fn bounds(self) -> Option<(i64, i64)> {
-        match self {
-            DataType::I8 => Some((i8::MIN as i64, i8::MAX as i64)),
-            DataType::I16 => Some((i16::MIN as i64, i16::MAX as i64)),
-            DataType::I32 => Some((i32::MIN as i64, i32::MAX as i64)),
-            DataType::U8 => Some((0, u8::MAX as i64)),
-            DataType::U16 => Some((0, u16::MAX as i64)),
-            DataType::U32 => Some((0, u32::MAX as i64)),
-            DataType::VisibleString => None,
-        }
-    }
-
-    /// The short name the docs use (`u8`, `i16`, ..., `string`).
-    pub const fn name(self) -> &'static str {
-        match self {
-            DataType::I8 => "i8",
-            DataType::I16 => "i16",
-            DataType::I32 => "i32",
-            DataType::U8 => "u8",
-            DataType::U16 => "u16",
-            DataType::U32 => "u32",
-            DataType::VisibleString => "string",
-        }
-    }
-}
-
-/// Who may read and write an entry (CiA 301 §7.4.5; CiA 306 `AccessType`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Access {
-    /// Read-only: the device's state (it may change, an SDO cannot).
-    Ro,
-    /// Write-only.
-    Wo,
-    /// Read and write.
-    Rw,
-    /// Read-only and constant: the value is the table's default.
-    Const,
-}
-
-impl Access {
-    /// An SDO upload is allowed.
-    pub const fn readable(self) -> bool {
-        !matches!(self, Access::Wo)
-    }
-
-    /// An SDO download is allowed.
-    pub const fn writable(self) -> bool {
-        matches!(self, Access::Wo | Access::Rw)
-    }
-
-    /// The CiA 306 spelling (`ro`, `wo`, `rw`, `const`), which the docs use.
-    pub const fn name(self) -> &'static str {
-        match self {
-            Access::Ro => "ro",
-            Access::Wo => "wo",
-            Access::Rw => "rw",
-            Access::Const => "const",
-        }
-    }
-}
-
-/// The default (power-on) value of an entry.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum OdDefault {
-    /// An integer.
-    Value(i64),
-    /// The node id plus this (CiA 306 `$NODEID+n`).
-    NodeIdPlus(i64),
-    /// A string (for [`DataType::VisibleString`]).
-    Str(&'static str),
-}
-
-impl OdDefault {
-    /// The integer default of node `node`; `None` for a string.
-    pub const fn for_node(self, node: NodeId) -> Option<i64> {
-        match self {
-            OdDefault::Value(v) => Some(v),
-            OdDefault::NodeIdPlus(v) => Some(v + node.get() as i64),
-            OdDefault::Str(_) => None,
-        }
-    }
-}
-
-/// The allowed values of an integer entry, both ends included.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct Range {
-    /// The least value.
-    pub min: i64,
-    /// The greatest value.
-    pub max: i64,
-}
-
-/// The physical meaning of an integer entry: one unit of the value is
-/// `num / den` of `unit`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct Scale {
-    /// Numerator.
-    pub num: u32,
-    /// Denominator (not 0).
-    pub den: u32,
-    /// The unit symbol (`ms`, `N`, ...).
-    pub unit: &'static str,
-}
-
-impl Scale {
-    /// One unit of the value is one `unit`.
-    pub const fn unit(unit: &'static str) -> Self {
-        Scale {
-            num: 1,
-            den: 1,
-            unit,
-        }
-    }
-}
-
-/// One entry (index, sub-index) of the dictionary.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct OdEntry {
-    /// The object's index.
-    pub index: u16,
-    /// The sub-index.
-    pub sub: u8,
-    /// The name (CiA 301's where the object is a CiA 301 one).
-    pub name: &'static str,
-    /// The data type.
-    pub data_type: DataType,
-    /// Read and write access.
-    pub access: Access,
-    /// The power-on value.
-    pub default: OdDefault,
-    /// The allowed values where they are fewer than the type's; `None`: any
-    /// value of the type.
-    pub range: Option<Range>,
-    /// The entry may be mapped into a PDO.
-    pub pdo_mappable: bool,
-    /// Unit and scale, where the value is a physical quantity.
-    pub scale: Option<Scale>,
-}
-
-/// The sub-index 0 of an array or record at `index`: the highest
-/// sub-index supported, `n` (a `const` `u8`).
-pub const fn count(index: u16, n: u8) -> OdEntry {
-    OdEntry {
-        index,
-        sub: 0,
-        name: "Highest sub-index supported",
-        data_type: DataType::U8,
-        access: Access::Const,
-        default: OdDefault::Value(n as i64),
-        range: None,
-        pdo_mappable: false,
-        scale: None,
-    }
-}
-
-impl OdEntry {
-    /// `index:sub`.
-    pub const fn address(&self) -> ObjectAddress {
-        ObjectAddress::new(self.index, self.sub)
-    }
-
-    /// The default of node `node` as an integer; `None` for a string.
-    pub const fn default_for(&self, node: NodeId) -> Option<i64> {
-        self.default.for_node(node)
-    }
-
-    /// The integer default, for `const` items (where a wrong table is a
-    /// compile error).
-    ///
-    /// # Panics
-    ///
-    /// When the default is not an [`OdDefault::Value`].
-    pub const fn const_default(&self) -> i64 {
-        match self.default {
-            OdDefault::Value(v) => v,
-            _ => panic!("the default is not a plain integer"),
-        }
-    }
-
-    /// The least and greatest value allowed: the range, or the type's
-    /// bounds; `None` for a string.
-    pub const fn limits(&self) -> Option<(i64, i64)> {
-        match (self.range, self.data_type.bounds()) {
-            (Some(r), Some(_)) => Some((r.min, r.max)),
-            (None, b) => b,
-            (Some(_), None) => None,
-        }
-    }
-
-    /// Whether an SDO upload may read the entry.
-    pub const fn check_read(&self) -> Result<(), OdError> {
-        if self.access.readable() {
-            Ok(())
-        } else {
-            Err(OdError::WriteOnly)
-        }
-    }
-
-    /// Whether `value` is allowed: [`OdError::ValueTooLow`] or
-    /// [`OdError::ValueTooHigh`] outside [`OdEntry::limits`].
-    pub const fn check_value(&self, value: i64) -> Result<(), OdError> {
-        match self.limits() {
-            Some((min, _)) if value < min => Err(OdError::ValueTooLow),
-            Some((_, max)) if value > max => Err(OdError::ValueTooHigh),
-            Some(_) => Ok(()),
-            None => Err(OdError::LengthMismatch),
-        }
-    }
-
-    /// The value an SDO download of `data` writes, checked in the order of
-    /// the drive's SDO server: access ([`OdError::ReadOnly`]), length
-    /// ([`OdError::LengthMismatch`]), range ([`OdEntry::check_value`]).
-    pub fn decode_write(&self, data: &[u8]) -> Result<i64, OdError> {
-        if !self.access.writable() {
-            return Err(OdError::ReadOnly);
-        }
-        let Some(size) = self.data_type.size() else {
-            return Err(OdError::LengthMismatch);
-        };
-        if data.len() != size {
-            return Err(OdError::LengthMismatch);
-        }
-        let mut b = [0u8; 4];
-        b[..size].copy_from_slice(data);
-        let raw = u32::from_le_bytes(b);
-        let value = if self.data_type.is_signed() {
-            // Sign-extend from the top bit of the value's size.
-            let shift = 32 - 8 * size as u32;
-            (((raw << shift) as i32) >> shift) as i64
-        } else {
-            raw as i64
-        };
-        self.check_value(value)?;
-        Ok(value)
-    }
-
-    /// The SDO data of `value` (the low bytes of its two's complement, as
-    /// many as the type has); `None` for a string (segmented, not
-    /// supported).
-    pub fn encode(&self, value: i64) -> Option<SdoData> {
-        let size = self.data_type.size()?;
-        SdoData::new(&(value as u32).to_le_bytes()[..size])
-    }
-
-    /// `value` brought within [`OdEntry::limits`] (unchanged for a string
-    /// entry, which has none).
-    pub const fn saturate(&self, value: i64) -> i64 {
-        match self.limits() {
-            Some((min, _)) if value < min => min,
-            Some((_, max)) if value > max => max,
-            _ => value,
-        }
-    }
-}
-
-/// What kind of object an index is (CiA 301 §7.4.3; CiA 306 `ObjectType`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum ObjectKind {
-    /// A simple variable: sub-index 0 only.
-    Var,
-    /// Sub-indices 1.. of one type, sub-index 0 their count.
-    Array,
-    /// Sub-indices 1.. of any types, sub-index 0 their count.
-    Record,
-}
-
-impl ObjectKind {
-    /// The CiA 301 object code (`0x7` VAR, `0x8` ARRAY, `0x9` RECORD).
-    pub const fn code(self) -> u8 {
-        match self {
-            ObjectKind::Var => 0x7,
-            ObjectKind::Array => 0x8,
-            ObjectKind::Record => 0x9,
-        }
-    }
-}
-
-/// One object (index) of the dictionary.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct OdObject {
-    /// The index.
-    pub index: u16,
-    /// The object's name (for a variable the same as its entry's).
-    pub name: &'static str,
-    /// Variable, array or record.
-    pub kind: ObjectKind,
-    /// The entries, sorted by sub-index.
-    pub subs: &'static [OdEntry],
-}
-
-impl OdObject {
-    /// A simple variable: the one entry `entry` (sub-index 0).
-    pub const fn var(entry: &'static OdEntry) -> Self {
-        OdObject {
-            index: entry.index,
-            name: entry.name,
-            kind: ObjectKind::Var,
-            subs: core::slice::from_ref(entry),
-        }
-    }
-
-    /// The entry at sub-index `sub`.
-    pub fn sub(&self, sub: u8) -> Result<&'static OdEntry, OdError> {
-        let subs: &'static [OdEntry] = self.subs;
-        subs.binary_search_by_key(&sub, |e| e.sub)
-            .map(|i| &subs[i])
-            .map_err(|_| OdError::NoSubIndex)
-    }
-}
-
-/// Why the dictionary refuses an access. [`OdError::abort_code`] is the SDO
-/// abort code the drive answers with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum OdError {
-    /// No object at this index.
-    NoObject,
-    /// The object has no such sub-index.
-    NoSubIndex,
-    /// A write to a `ro` or `const` entry.
-    ReadOnly,
-    /// A read of a `wo` entry.
-    WriteOnly,
-    /// The data's length is not the type's.
-    LengthMismatch,
-    /// A value above the entry's range.
-    ValueTooHigh,
-    /// A value below the entry's range.
-    ValueTooLow,
-    /// A value within the range that the entry still refuses (a field of a
-    /// packed value).
-    ValueRange,
-}
-
-impl OdError {
-    /// The SDO abort code the drives answer with (CiA 301 §7.2.4.3.17).
-    ///
-    /// A value out of range is the general "value range of parameter
-    /// exceeded" `0x06090030` whichever end it passed, as the drives have
-    /// always answered (docs/can.md); [`OdError::detailed_abort_code`] has
-    /// the specific codes.
-    pub const fn abort_code(self) -> u32 {
-        match self {
-            OdError::NoObject => abort::NO_OBJECT,
-            OdError::NoSubIndex => abort::NO_SUBINDEX,
-            OdError::ReadOnly => abort::READ_ONLY,
-            OdError::WriteOnly => abort::WRITE_ONLY,
-            OdError::LengthMismatch => abort::LENGTH_MISMATCH,
-            OdError::ValueTooHigh | OdError::ValueTooLow | OdError::ValueRange => {
-                abort::VALUE_RANGE
-            }
-        }
-    }
-
-    /// The most specific CiA 301 abort code: as [`OdError::abort_code`] but
-    /// "value too high" `0x06090031` and "value too low" `0x06090032`.
-    pub const fn detailed_abort_code(self) -> u32 {
-        match self {
-            OdError::ValueTooHigh => abort::VALUE_TOO_HIGH,
-            OdError::ValueTooLow => abort::VALUE_TOO_LOW,
-            e => e.abort_code(),
-        }
-    }
-}
-
-impl fmt::Display for OdError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(abort::describe(self.detailed_abort_code()))
-    }
-}
-
-#[cfg(feature = "std")]
-impl std::error::Error for OdError {}
+pub use crate::od_types::{
+    count, map_entry, Access, DataType, ObjectKind, OdDefault, OdEntry, OdError, OdObject, Range,
+    Scale,
+};
 
 /// The object at `index`.
 pub fn object(index: u16) -> Result<&'static OdObject, OdError> {
@@ -752,6 +336,245 @@ pub const COMMUNICATION_ERROR: OdEntry = OdEntry {
     scale: None,
 };
 
+// The PDO communication and mapping parameters (CiA 301 §7.5.2.35-38).
+// Their writes follow CiA 301's rules beyond the table's ranges (the
+// drive's store, `crate::pdo_map`): a COB-ID's identifier changes only
+// while the PDO is not valid (bit 31), a mapping only while the PDO is not
+// valid and its count is 0.
+
+/// `0x1400:00` RPDO1 communication parameter: sub-indices 1 and 2.
+pub const RPDO1_COMM_COUNT: OdEntry = count(0x1400, 2);
+
+/// `0x1400:01` COB-ID used by RPDO1: the setpoint broadcast `0x200` (the
+/// same on every drive); bit 31 set: not valid (no RPDO taken). Bits 29
+/// (29-bit id) and 11..28 are refused, and so is a valid identifier that
+/// CiA 301 §7.3.5 restricts or another while the PDO is valid
+/// (`0x06090030`).
+pub const RPDO1_COB_ID: OdEntry = OdEntry {
+    index: 0x1400,
+    sub: 1,
+    name: "COB-ID used by RPDO",
+    data_type: DataType::U32,
+    access: Access::Rw,
+    default: OdDefault::Value(crate::cob_id::RPDO_SETPOINTS as i64),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x1400:02` RPDO1 transmission type: 0xFF (the default) or 0xFE, event
+/// driven: a setpoint acts on reception; 0..=240, synchronous: it acts at
+/// the next SYNC. 241..=253 are refused (`0x06090030`).
+pub const RPDO1_TRANSMISSION: OdEntry = OdEntry {
+    index: 0x1400,
+    sub: 2,
+    name: "Transmission type",
+    data_type: DataType::U8,
+    access: Access::Rw,
+    default: OdDefault::Value(0xFF),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// The sub-index 0 of a mapping parameter: the number of mapped objects,
+/// written only while the PDO is not valid; more than
+/// 8 (`pdo_map::MAX_ENTRIES`) or more than 64 bits `0x06040042`, an
+/// entry that cannot be mapped `0x06040041`.
+const fn map_count(index: u16, n: u8) -> OdEntry {
+    OdEntry {
+        index,
+        sub: 0,
+        name: "Number of mapped application objects in PDO",
+        data_type: DataType::U8,
+        access: Access::Rw,
+        default: OdDefault::Value(n as i64),
+        range: None,
+        pdo_mappable: false,
+        scale: None,
+    }
+}
+
+/// A mapping entry `sub` (1..=8): index << 16 | sub-index << 8 | length in
+/// bits ([`map_entry`]); written only while the PDO is not
+/// valid and sub-index 0 is 0 (`0x06010000`).
+const fn map_entry_object(index: u16, sub: u8, default: OdDefault) -> OdEntry {
+    OdEntry {
+        index,
+        sub,
+        name: "Application object",
+        data_type: DataType::U32,
+        access: Access::Rw,
+        default,
+        range: None,
+        pdo_mappable: false,
+        scale: None,
+    }
+}
+
+/// `0x1600:0n` of drive `n` maps its own force (16 bits of
+/// [`FORCE_SETPOINT`]), the other fields of the broadcast are 16-bit
+/// dummies (`INTEGER16`, data type object `0x0003`, CiA 301 §7.4.3).
+const fn rpdo_field(sub: u8) -> OdEntry {
+    map_entry_object(
+        0x1600,
+        sub,
+        OdDefault::NodeSelect {
+            node: sub,
+            own: map_entry(0x2002, 0, 16) as i64,
+            other: map_entry(DataType::I16.code(), 0, 16) as i64,
+        },
+    )
+}
+
+/// `0x1600:00` RPDO1 mapping: four 16-bit fields.
+pub const RPDO1_MAP_COUNT: OdEntry = map_count(0x1600, 4);
+
+/// `0x1800:00` TPDO1 communication parameter: sub-indices 1 and 2.
+pub const TPDO1_COMM_COUNT: OdEntry = count(0x1800, 2);
+
+/// `0x1800:01` COB-ID used by TPDO1: `0x180` + node id; bit 31 set: not
+/// valid (no TPDO sent); bit 30 (no RTR) is kept but the drive answers no
+/// remote frame either way. The other rules as [`RPDO1_COB_ID`]'s.
+pub const TPDO1_COB_ID: OdEntry = OdEntry {
+    index: 0x1800,
+    sub: 1,
+    name: "COB-ID used by TPDO",
+    data_type: DataType::U32,
+    access: Access::Rw,
+    default: OdDefault::NodeIdPlus(crate::cob_id::TPDO1_BASE as i64),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x1800:02` TPDO1 transmission type: synchronous, sent on every n-th
+/// SYNC, n = 1..=240 (default 1). The acyclic and event-driven types (0,
+/// 0xFC..=0xFF) are not implemented and refused (`0x06090030`).
+pub const TPDO1_TRANSMISSION: OdEntry = OdEntry {
+    index: 0x1800,
+    sub: 2,
+    name: "Transmission type",
+    data_type: DataType::U8,
+    access: Access::Rw,
+    default: OdDefault::Value(1),
+    range: Some(Range { min: 1, max: 240 }),
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x1A00:00` TPDO1 mapping: four objects (today's feedback frame).
+pub const TPDO1_MAP_COUNT: OdEntry = map_count(0x1A00, 4);
+
+/// `0x1A00:01..08` the TPDO1 mapping: counter echo (8 bits), position (20
+/// bits), status (4 bits), force (16 bits), then four empty entries.
+const fn tpdo_field(sub: u8) -> OdEntry {
+    let v = match sub {
+        1 => map_entry(0x2003, 0, 8),
+        2 => map_entry(0x2004, 0, 20),
+        3 => map_entry(0x2005, 0, 4),
+        4 => map_entry(0x2006, 0, 16),
+        _ => 0,
+    };
+    map_entry_object(0x1A00, sub, OdDefault::Value(v as i64))
+}
+
+const fn empty_rpdo_field(sub: u8) -> OdEntry {
+    map_entry_object(0x1600, sub, OdDefault::Value(0))
+}
+
+/// `0x2002:00` force setpoint (0.1 N per bit): this drive's field of the
+/// setpoint RPDO, as received (the drive clamps it at its force limit
+/// before it acts). An SDO write while Operational acts as an RPDO would;
+/// in another state it is only stored (the drive holds).
+pub const FORCE_SETPOINT: OdEntry = OdEntry {
+    index: 0x2002,
+    sub: 0,
+    name: "Force setpoint",
+    data_type: DataType::I16,
+    access: Access::Rw,
+    default: OdDefault::Value(0),
+    range: Some(Range {
+        min: -(pdo::FORCE_RAW_MAX as i64),
+        max: pdo::FORCE_RAW_MAX as i64,
+    }),
+    pdo_mappable: true,
+    scale: Some(Scale {
+        num: 1,
+        den: 10,
+        unit: "N",
+    }),
+};
+
+/// `0x2003:00` SYNC counter echo: the counter of the last SYNC (0 for a
+/// SYNC without counter, and before the first).
+pub const COUNTER_ECHO: OdEntry = OdEntry {
+    index: 0x2003,
+    sub: 0,
+    name: "SYNC counter echo",
+    data_type: DataType::U8,
+    access: Access::Ro,
+    default: OdDefault::Value(0),
+    range: Some(Range {
+        min: 0,
+        max: crate::sync::MAX_OVERFLOW as i64,
+    }),
+    pdo_mappable: true,
+    scale: None,
+};
+
+/// `0x2004:00` leg length (µm, the LVDT): an `UNSIGNED32` whose values fit
+/// 20 bits, mapped with 20 bits in the default TPDO (a mapping may take the
+/// low bits of an object; the value is never above `0xFFFFF`).
+pub const POSITION: OdEntry = OdEntry {
+    index: 0x2004,
+    sub: 0,
+    name: "Position",
+    data_type: DataType::U32,
+    access: Access::Ro,
+    default: OdDefault::Value(0),
+    range: Some(Range {
+        min: 0,
+        max: pdo::POSITION_RAW_MAX as i64,
+    }),
+    pdo_mappable: true,
+    scale: Some(Scale::unit("µm")),
+};
+
+/// `0x2005:00` status flags ([`pdo::status`]): an `UNSIGNED8` whose values
+/// fit 4 bits, mapped with 4 bits in the default TPDO.
+pub const STATUS: OdEntry = OdEntry {
+    index: 0x2005,
+    sub: 0,
+    name: "Status",
+    data_type: DataType::U8,
+    access: Access::Ro,
+    default: OdDefault::Value(pdo::status::HOLD as i64),
+    range: Some(Range { min: 0, max: 0xF }),
+    pdo_mappable: true,
+    scale: None,
+};
+
+/// `0x2006:00` force (0.1 N per bit, the load cell).
+pub const FORCE: OdEntry = OdEntry {
+    index: 0x2006,
+    sub: 0,
+    name: "Force",
+    data_type: DataType::I16,
+    access: Access::Ro,
+    default: OdDefault::Value(0),
+    range: Some(Range {
+        min: -(pdo::FORCE_RAW_MAX as i64),
+        max: pdo::FORCE_RAW_MAX as i64,
+    }),
+    pdo_mappable: true,
+    scale: Some(Scale {
+        num: 1,
+        den: 10,
+        unit: "N",
+    }),
+};
+
 /// `0x2000:00` force limit, 0.1 N per bit, at most the protocol's range
 /// ([`pdo::FORCE_RAW_MAX`]); default 1200 N.
 pub const FORCE_LIMIT: OdEntry = OdEntry {
@@ -802,6 +625,122 @@ pub const POSITION_SCALE: OdEntry = OdEntry {
     range: None,
     pdo_mappable: false,
     scale: Some(Scale::unit("nm")),
+};
+
+// ---------------------------------------------------------------------------
+// The device profile (CiA 408-style, `crate::profile408`; object numbers of
+// the Moog ACV manual B99224-DV018-D-211 §5.2.3, §6.2.1, §6.2.4.3, §7.1.1).
+
+/// `0x6040:00` control word: bits 0..3 `D`, `H`, `M`, `R`
+/// ([`crate::profile408::control`]); power-on `D|H|M` (ACTIVE, the drive's
+/// behaviour before the profile).
+pub const CONTROL_WORD: OdEntry = OdEntry {
+    index: 0x6040,
+    sub: 0,
+    name: "Control word",
+    data_type: DataType::U16,
+    access: Access::Rw,
+    default: OdDefault::Value(crate::profile408::POWER_ON_CONTROL as i64),
+    range: None,
+    pdo_mappable: true,
+    scale: None,
+};
+
+/// `0x6041:00` status word: bits 0..3 `D`, `H`, `M`, `R` of the state,
+/// bit 10 limit reached ([`crate::profile408::status`]); power-on ACTIVE.
+pub const STATUS_WORD: OdEntry = OdEntry {
+    index: 0x6041,
+    sub: 0,
+    name: "Status word",
+    data_type: DataType::U16,
+    access: Access::Ro,
+    default: OdDefault::Value(crate::profile408::DeviceState::Active.status_bits() as i64),
+    range: None,
+    pdo_mappable: true,
+    scale: None,
+};
+
+/// `0x6042:00` device mode: 1, set-point input via the bus (the only one;
+/// another value aborts `0x06090030`).
+pub const DEVICE_MODE: OdEntry = OdEntry {
+    index: 0x6042,
+    sub: 0,
+    name: "Device mode",
+    data_type: DataType::I8,
+    access: Access::Rw,
+    default: OdDefault::Value(1),
+    range: Some(Range { min: 1, max: 1 }),
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x6043:00` control mode: 4, pressure closed loop, here the
+/// pressure difference across the piston, i.e. the leg force (the only one;
+/// another value aborts `0x06090030`). The value 4 is CiA 408's numbering as
+/// this project reads it (the ACV manual lists 1, 2, 5 = spool open loop,
+/// spool closed loop, p/Q; 4 was not confirmed in a stored source).
+pub const CONTROL_MODE: OdEntry = OdEntry {
+    index: 0x6043,
+    sub: 0,
+    name: "Control mode",
+    data_type: DataType::I8,
+    access: Access::Rw,
+    default: OdDefault::Value(4),
+    range: Some(Range { min: 4, max: 4 }),
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x6394:00` the number of hold set-point sub-indices (3).
+pub const HOLD_SETPOINT_COUNT: OdEntry = count(0x6394, 3);
+
+/// `0x6394:01` hold set-point (0.1 N per bit): the force of HOLD and
+/// FAULT_HOLD (ACV §6.2.4.3, "Prs hold setpoint"), within the force limit.
+pub const HOLD_SETPOINT: OdEntry = OdEntry {
+    index: 0x6394,
+    sub: 1,
+    name: "Hold set-point",
+    data_type: DataType::I16,
+    access: Access::Rw,
+    default: OdDefault::Value(0),
+    range: Some(Range {
+        min: -(pdo::FORCE_RAW_MAX as i64),
+        max: pdo::FORCE_RAW_MAX as i64,
+    }),
+    pdo_mappable: false,
+    scale: Some(Scale {
+        num: 1,
+        den: 10,
+        unit: "N",
+    }),
+};
+
+/// `0x6394:02` unit of the hold set-point: newton, `0x21` (CiA DR-303-2
+/// §4.3).
+pub const HOLD_SETPOINT_UNIT: OdEntry = OdEntry {
+    index: 0x6394,
+    sub: 2,
+    name: "Unit",
+    data_type: DataType::U8,
+    access: Access::Const,
+    default: OdDefault::Value(0x21),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
+};
+
+/// `0x6394:03` prefix of the hold set-point: 10^-1 (deci), as the
+/// exponent (CiA DR-303-2 §5; the ACV manual's `-3` for ms).
+pub const HOLD_SETPOINT_PREFIX: OdEntry = OdEntry {
+    index: 0x6394,
+    sub: 3,
+    name: "Prefix",
+    data_type: DataType::I8,
+    access: Access::Const,
+    default: OdDefault::Value(-1),
+    range: None,
+    pdo_mappable: false,
+    scale: None,
 };
 
 // Every string fits the drive's SDO buffer.
@@ -868,12 +807,76 @@ pub const OBJECTS: &[OdObject] = &[
         kind: ObjectKind::Array,
         subs: &[ERROR_BEHAVIOUR_COUNT, COMMUNICATION_ERROR],
     },
+    OdObject {
+        index: 0x1400,
+        name: "RPDO1 communication parameter",
+        kind: ObjectKind::Record,
+        subs: &[RPDO1_COMM_COUNT, RPDO1_COB_ID, RPDO1_TRANSMISSION],
+    },
+    OdObject {
+        index: 0x1600,
+        name: "RPDO1 mapping parameter",
+        kind: ObjectKind::Record,
+        subs: &[
+            RPDO1_MAP_COUNT,
+            rpdo_field(1),
+            rpdo_field(2),
+            rpdo_field(3),
+            rpdo_field(4),
+            empty_rpdo_field(5),
+            empty_rpdo_field(6),
+            empty_rpdo_field(7),
+            empty_rpdo_field(8),
+        ],
+    },
+    OdObject {
+        index: 0x1800,
+        name: "TPDO1 communication parameter",
+        kind: ObjectKind::Record,
+        subs: &[TPDO1_COMM_COUNT, TPDO1_COB_ID, TPDO1_TRANSMISSION],
+    },
+    OdObject {
+        index: 0x1A00,
+        name: "TPDO1 mapping parameter",
+        kind: ObjectKind::Record,
+        subs: &[
+            TPDO1_MAP_COUNT,
+            tpdo_field(1),
+            tpdo_field(2),
+            tpdo_field(3),
+            tpdo_field(4),
+            tpdo_field(5),
+            tpdo_field(6),
+            tpdo_field(7),
+            tpdo_field(8),
+        ],
+    },
     OdObject::var(&FORCE_LIMIT),
     OdObject {
         index: 0x2001,
         name: "PDO scales",
         kind: ObjectKind::Record,
         subs: &[SCALES_COUNT, FORCE_SCALE, POSITION_SCALE],
+    },
+    OdObject::var(&FORCE_SETPOINT),
+    OdObject::var(&COUNTER_ECHO),
+    OdObject::var(&POSITION),
+    OdObject::var(&STATUS),
+    OdObject::var(&FORCE),
+    OdObject::var(&CONTROL_WORD),
+    OdObject::var(&STATUS_WORD),
+    OdObject::var(&DEVICE_MODE),
+    OdObject::var(&CONTROL_MODE),
+    OdObject {
+        index: 0x6394,
+        name: "Hold set-point",
+        kind: ObjectKind::Record,
+        subs: &[
+            HOLD_SETPOINT_COUNT,
+            HOLD_SETPOINT,
+            HOLD_SETPOINT_UNIT,
+            HOLD_SETPOINT_PREFIX,
+        ],
     },
 ];
 
@@ -920,6 +923,38 @@ pub mod object {
     pub const FORCE_SCALE: ObjectAddress = od::FORCE_SCALE.address();
     /// [`od::POSITION_SCALE`], `0x2001:02`.
     pub const POSITION_SCALE: ObjectAddress = od::POSITION_SCALE.address();
+    /// [`od::RPDO1_COB_ID`], `0x1400:01`.
+    pub const RPDO1_COB_ID: ObjectAddress = od::RPDO1_COB_ID.address();
+    /// [`od::RPDO1_TRANSMISSION`], `0x1400:02`.
+    pub const RPDO1_TRANSMISSION: ObjectAddress = od::RPDO1_TRANSMISSION.address();
+    /// [`od::RPDO1_MAP_COUNT`], `0x1600:00`.
+    pub const RPDO1_MAP_COUNT: ObjectAddress = od::RPDO1_MAP_COUNT.address();
+    /// [`od::TPDO1_COB_ID`], `0x1800:01`.
+    pub const TPDO1_COB_ID: ObjectAddress = od::TPDO1_COB_ID.address();
+    /// [`od::TPDO1_TRANSMISSION`], `0x1800:02`.
+    pub const TPDO1_TRANSMISSION: ObjectAddress = od::TPDO1_TRANSMISSION.address();
+    /// [`od::TPDO1_MAP_COUNT`], `0x1A00:00`.
+    pub const TPDO1_MAP_COUNT: ObjectAddress = od::TPDO1_MAP_COUNT.address();
+    /// [`od::FORCE_SETPOINT`], `0x2002:00`.
+    pub const FORCE_SETPOINT: ObjectAddress = od::FORCE_SETPOINT.address();
+    /// [`od::COUNTER_ECHO`], `0x2003:00`.
+    pub const COUNTER_ECHO: ObjectAddress = od::COUNTER_ECHO.address();
+    /// [`od::POSITION`], `0x2004:00`.
+    pub const POSITION: ObjectAddress = od::POSITION.address();
+    /// [`od::STATUS`], `0x2005:00`.
+    pub const STATUS: ObjectAddress = od::STATUS.address();
+    /// [`od::FORCE`], `0x2006:00`.
+    pub const FORCE: ObjectAddress = od::FORCE.address();
+    /// [`od::CONTROL_WORD`], `0x6040:00`.
+    pub const CONTROL_WORD: ObjectAddress = od::CONTROL_WORD.address();
+    /// [`od::STATUS_WORD`], `0x6041:00`.
+    pub const STATUS_WORD: ObjectAddress = od::STATUS_WORD.address();
+    /// [`od::DEVICE_MODE`], `0x6042:00`.
+    pub const DEVICE_MODE: ObjectAddress = od::DEVICE_MODE.address();
+    /// [`od::CONTROL_MODE`], `0x6043:00`.
+    pub const CONTROL_MODE: ObjectAddress = od::CONTROL_MODE.address();
+    /// [`od::HOLD_SETPOINT`], `0x6394:01`.
+    pub const HOLD_SETPOINT: ObjectAddress = od::HOLD_SETPOINT.address();
 }
 
 #[cfg(test)]
@@ -959,6 +994,12 @@ mod tests {
                     assert_eq!(o.subs[0], ERROR_COUNT);
                     assert_eq!(o.subs.len(), ERROR_HISTORY_LEN + 1);
                 }
+                // A PDO mapping's sub-index 0 is its writable number of
+                // mapped objects (CiA 301 §7.5.2.36), up to 8 entries.
+                ObjectKind::Record if matches!(o.index, 0x1600 | 0x1A00) => {
+                    assert_eq!(o.subs[0].access, Access::Rw);
+                    assert_eq!(o.subs.len(), 9);
+                }
                 ObjectKind::Array | ObjectKind::Record => {
                     let last = o.subs[o.subs.len() - 1].sub;
                     assert_eq!(o.subs[0], count(o.index, last), "0x{:04X}:00", o.index);
@@ -974,7 +1015,7 @@ mod tests {
             assert!(seen.insert((e.index, e.sub)), "duplicate {:?}", e.address());
             assert_eq!(find(e.index, e.sub), Ok(e));
         }
-        assert_eq!(seen.len(), 31);
+        assert_eq!(seen.len(), 31 + 3 + 9 + 3 + 9 + 5 + 4 + 4);
     }
 
     #[test]
@@ -1004,8 +1045,14 @@ mod tests {
             if let Some(s) = e.scale {
                 assert!(s.num > 0 && s.den > 0 && !s.unit.is_empty(), "{}", e.name);
             }
-            // Nothing is mappable yet: the PDOs have a fixed mapping.
-            assert!(!e.pdo_mappable, "{}", e.name);
+            // The process values and the control and status words are
+            // mappable, nothing else.
+            assert_eq!(
+                e.pdo_mappable,
+                (0x2002..=0x2006).contains(&e.index) || matches!(e.index, 0x6040 | 0x6041),
+                "{}",
+                e.name
+            );
         }
         assert_eq!(FORCE_LIMIT.limits(), Some((0, pdo::FORCE_RAW_MAX as i64)));
         assert_eq!(
