@@ -15,7 +15,21 @@ pub fn workspace() -> PathBuf {
 
 /// `Ok(())` when `python3` imports `canopen` and `can`, else why not. Run
 /// outside the workspace: its `canopen/` folder would shadow the module.
+///
+/// With `SHOULDER_REQUIRE_PYTHON=1` (set by `.ci/run`, which installs the
+/// two packages) a missing module is a failure, not a skip, so that CI
+/// cannot pass these checks by skipping them.
 pub fn python_canopen() -> Result<(), String> {
+    let found = find_python_canopen();
+    if let Err(why) = &found {
+        if std::env::var("SHOULDER_REQUIRE_PYTHON").as_deref() == Ok("1") {
+            panic!("SHOULDER_REQUIRE_PYTHON=1, but {why}");
+        }
+    }
+    found
+}
+
+fn find_python_canopen() -> Result<(), String> {
     let out = Command::new("python3")
         .args(["-c", "import canopen, can"])
         .current_dir(std::env::temp_dir())
