@@ -18,6 +18,7 @@ pub mod candump;
 pub mod clock;
 pub mod describe;
 pub mod master_loop;
+pub mod sdo_tool;
 pub mod signals;
 pub mod socketcan_bus;
 pub mod stats;

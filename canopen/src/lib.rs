@@ -59,6 +59,7 @@
 // `!(x > y)` is deliberate throughout: it is true for NaN, which is the point.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod abort_codes;
 pub mod busload;
 pub mod cob_id;
 pub mod drive;

@@ -40,6 +40,9 @@ pub enum HostError {
     /// The clock or the real-time settings.
     #[error(transparent)]
     Clock(#[from] shoulder_bus::clock::ClockError),
+    /// An SDO transfer or an NMT command of the bring-up tools.
+    #[error(transparent)]
+    Tool(#[from] shoulder_bus::sdo_tool::ToolError),
     /// The simulated shoulder or the campaign.
     #[error(transparent)]
     Sim(#[from] shoulder_sim::SimError),

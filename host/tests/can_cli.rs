@@ -6,7 +6,7 @@ use shoulder_bus::candump::{format_frame, parse_log};
 use shoulder_bus::virtual_bus::VirtualBus;
 use shoulder_bus::{Received, Transport};
 use shoulder_canopen::CanFrame;
-use shoulder_host::cli::can::{self, DumpArgs, MonitorArgs, ReplayArgs, ScanArgs, SendArgs};
+use shoulder_host::cli::can::{self, DumpArgs, MonitorArgs, ReplayArgs, SendArgs};
 use shoulder_sim::drives::{run_sim, Legs, SimConfig};
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -126,20 +126,16 @@ fn scan_finds_four_drives_with_their_identity() {
     let bus = VirtualBus::new();
     let (stop, h) = drives(&bus);
     let mut ep = bus.endpoint();
-    let nodes = can::scan_nodes(
-        &mut ep,
-        &ScanArgs {
-            listen_ms: 350,
-            sdo_timeout_ms: 200,
-        },
-    )
-    .unwrap();
+    // The drives boot when their thread first polls.
+    std::thread::sleep(Duration::from_millis(100));
+    let r = shoulder_bus::sdo_tool::scan(&mut ep, 1..=127, Duration::from_millis(350)).unwrap();
     stop.store(true, Ordering::Relaxed);
     h.join().unwrap();
+    let nodes = r.nodes;
     assert_eq!(nodes.len(), 4, "{nodes:?}");
     for (i, n) in nodes.iter().enumerate() {
         assert_eq!(n.node.get() as usize, i + 1);
-        assert_eq!(n.state.name(), "pre-operational");
+        assert_eq!(n.state.map(|s| s.name()), Some("pre-operational"));
         assert_eq!(n.identity[0], Some(shoulder_canopen::drive::SIM_VENDOR_ID));
         assert_eq!(n.identity[3], Some(1001 + i as u32));
     }

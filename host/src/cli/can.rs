@@ -1,13 +1,11 @@
-//! `host --iface IFACE monitor|dump|replay|send|scan` and `host decode`.
+//! `host --iface IFACE monitor|dump|replay|send` and `host decode` (`scan`,
+//! `sdo`, `nmt`: [`super::tools`]).
 //!
 //! Each command is a function over a [`Transport`], so that the tests run
 //! them on the in-process virtual bus exactly as the binary runs them on
 //! SocketCAN.
 //!
-//! JSON (`--json`): `scan` prints
-//! `{"nodes": [{"node": n, "state": "operational"|..., "vendor": u32|null,
-//! "product": .., "revision": .., "serial": ..}]}`; `decode --summary`
-//! prints `{"frames", "seconds", "load", "malformed", "sync_gaps",
+//! JSON (`--json`): `decode --summary` prints `{"frames", "seconds", "load", "malformed", "sync_gaps",
 //! "stale_feedback", "syncs", "per_node": {"1": count, ...}}`.
 
 use super::write_out;
@@ -17,13 +15,8 @@ use serde_json::json;
 use shoulder_bus::candump::{format_line, parse_frame};
 use shoulder_bus::describe::describe;
 use shoulder_bus::stats::TrafficStats;
-use shoulder_bus::{now, BusCondition, Filter, Received, TimedFrame, Transport};
-use shoulder_canopen::cob_id::{CobId, HEARTBEAT_BASE, SDO_TX_BASE};
-use shoulder_canopen::heartbeat::Heartbeat;
-use shoulder_canopen::nmt::NmtState;
-use shoulder_canopen::od::object;
-use shoulder_canopen::sdo::{ObjectAddress, SdoRequest, SdoResponse};
-use shoulder_canopen::{CanFrame, Message, NodeId};
+use shoulder_bus::{now, BusCondition, Received, TimedFrame, Transport};
+use shoulder_canopen::CanFrame;
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::PathBuf;
@@ -72,17 +65,6 @@ pub struct ReplayArgs {
 pub struct SendArgs {
     /// The frame in cansend syntax: 123#DEADBEEF, 123#R, 1F334455#11.22.
     pub frame: String,
-}
-
-/// `scan` options.
-#[derive(Debug, Clone, Args)]
-pub struct ScanArgs {
-    /// How long to listen for heartbeats (ms).
-    #[arg(long, default_value_t = 350)]
-    pub listen_ms: u64,
-    /// SDO response timeout (ms).
-    #[arg(long, default_value_t = 100)]
-    pub sdo_timeout_ms: u64,
 }
 
 /// `decode` options.
@@ -270,124 +252,6 @@ pub fn parse_send(args: &SendArgs) -> Result<CanFrame> {
 pub fn send(bus: &mut dyn Transport, args: &SendArgs) -> Result<()> {
     bus.send(&parse_send(args)?)?;
     Ok(())
-}
-
-/// A node found by [`scan`].
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ScannedNode {
-    /// The node.
-    pub node: NodeId,
-    /// Its last heartbeat state.
-    pub state: NmtState,
-    /// `0x1018:01..04` (None where the node did not answer).
-    pub identity: [Option<u32>; 4],
-}
-
-fn sdo_read(
-    bus: &mut dyn Transport,
-    node: NodeId,
-    a: ObjectAddress,
-    timeout: Duration,
-) -> Result<Option<u32>> {
-    let req: CanFrame = SdoRequest::Upload(a)
-        .encode(node)
-        .map_err(HostError::Encode)?;
-    bus.send(&req)?;
-    let end = Instant::now() + timeout;
-    while let Some(left) = end.checked_duration_since(Instant::now()) {
-        if let Some(Received::Frame(f)) = bus.recv(left)? {
-            if f.frame.raw_id() == (SDO_TX_BASE + node.get() as u16) as u32 {
-                match SdoResponse::decode(&f.frame) {
-                    Ok(SdoResponse::Upload(b, d)) if b == a => return Ok(Some(d.as_u32())),
-                    Ok(SdoResponse::Abort(b, _)) if b == a => return Ok(None),
-                    _ => {}
-                }
-            }
-        }
-    }
-    Ok(None)
-}
-
-/// Listens for heartbeats, then reads each node's identity by SDO.
-pub fn scan_nodes(bus: &mut dyn Transport, args: &ScanArgs) -> Result<Vec<ScannedNode>> {
-    bus.set_filters(&[
-        Filter {
-            id: HEARTBEAT_BASE as u32,
-            mask: 0x780,
-        },
-        Filter {
-            id: SDO_TX_BASE as u32,
-            mask: 0x780,
-        },
-    ])?;
-    let mut seen: BTreeMap<NodeId, NmtState> = BTreeMap::new();
-    let end = Instant::now() + Duration::from_millis(args.listen_ms);
-    while let Some(left) = end.checked_duration_since(Instant::now()) {
-        if let Some(Received::Frame(f)) = bus.recv(left)? {
-            if let Ok(Message::Heartbeat(Heartbeat { node, state })) = Message::decode(&f.frame) {
-                seen.insert(node, state);
-            }
-        }
-    }
-    let timeout = Duration::from_millis(args.sdo_timeout_ms);
-    let mut nodes = Vec::new();
-    for (node, state) in seen {
-        let mut identity = [None; 4];
-        if state != NmtState::Stopped && CobId::classify(SDO_TX_BASE + node.get() as u16).is_ok() {
-            for (slot, a) in identity.iter_mut().zip([
-                object::VENDOR_ID,
-                object::PRODUCT_CODE,
-                object::REVISION,
-                object::SERIAL,
-            ]) {
-                *slot = sdo_read(bus, node, a, timeout)?;
-            }
-        }
-        nodes.push(ScannedNode {
-            node,
-            state,
-            identity,
-        });
-    }
-    bus.set_filters(&[])?;
-    Ok(nodes)
-}
-
-/// `scan`: prints the nodes found.
-pub fn scan(
-    bus: &mut dyn Transport,
-    args: &ScanArgs,
-    json: bool,
-    out: &mut dyn Write,
-) -> Result<()> {
-    let nodes = scan_nodes(bus, args)?;
-    if json {
-        let v: Vec<_> = nodes
-            .iter()
-            .map(|n| {
-                json!({"node": n.node.get(), "state": n.state.name(), "vendor": n.identity[0],
-                       "product": n.identity[1], "revision": n.identity[2], "serial": n.identity[3]})
-            })
-            .collect();
-        return write_out(out, &(json!({ "nodes": v }).to_string() + "\n"));
-    }
-    let hex = |v: Option<u32>| v.map_or("-".to_string(), |v| format!("0x{v:08X}"));
-    let mut t = format!(
-        "{} node(s)\nnode  state            vendor      product     revision    serial\n",
-        nodes.len()
-    );
-    for n in &nodes {
-        t += &format!(
-            "{:<5} {:<16} {:<11} {:<11} {:<11} {}\n",
-            n.node.get(),
-            n.state.name(),
-            hex(n.identity[0]),
-            hex(n.identity[1]),
-            hex(n.identity[2]),
-            n.identity[3].map_or("-".to_string(), |v| v.to_string())
-        );
-    }
-    write_out(out, &t)
 }
 
 /// Decodes a candump log offline: every frame (unless `--summary`), then

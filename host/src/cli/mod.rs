@@ -9,6 +9,7 @@ pub mod fk;
 pub mod fk_table;
 pub mod kin;
 pub mod robust;
+pub mod tools;
 
 use crate::error::Result;
 use clap::{Parser, Subcommand};
@@ -53,8 +54,13 @@ pub enum Command {
     Replay(can::ReplayArgs),
     /// CAN: send one frame (cansend syntax, 123#DEADBEEF).
     Send(can::SendArgs),
-    /// CAN: the nodes present (heartbeat, SDO identity).
-    Scan(can::ScanArgs),
+    /// CAN: the nodes present (SDO probe of 0x1000 on every node, then identity and strings).
+    Scan(tools::ScanArgs),
+    /// CAN: read or write an object of any node by SDO (expedited or segmented).
+    #[command(subcommand)]
+    Sdo(tools::SdoCommand),
+    /// CAN: send an NMT command (start, stop, preop, reset, reset-comm) to one node or all.
+    Nmt(tools::NmtArgs),
     /// Decode a candump -L log offline and check it (no interface needed).
     Decode(can::DecodeArgs),
     /// The computed worst-case CAN bus load of the layout.
@@ -86,7 +92,9 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
             shoulder_bus::open(&cli.iface)?.send(&frame)?;
             Ok(())
         }
-        Command::Scan(a) => can::scan(shoulder_bus::open(&cli.iface)?.as_mut(), a, cli.json, out),
+        Command::Scan(a) => tools::scan(&cli.iface, &params, a, cli.json, out),
+        Command::Sdo(c) => tools::sdo(&cli.iface, &params, c, cli.json, out),
+        Command::Nmt(a) => tools::nmt(&cli.iface, &params, a, cli.json, out),
         Command::Decode(a) => can::decode(a, cli.json, out),
         Command::Busload(a) => can::busload(a, cli.json, out),
         Command::Sim(a) => can_shoulder::sim(&cli.iface, &params, a, cli.json, out),
