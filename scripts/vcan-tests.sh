@@ -25,9 +25,40 @@ if [ "${1:-}" = "--static" ]; then
     cargo_args=(--target x86_64-unknown-linux-gnu)
 fi
 
-# The VM (apt, kernel download, initramfs) is prepared while cargo builds.
+# python-canopen for tests/tests/vcan_python.rs (docs/vcan-vm.md, "Python
+# in the VM"): the two PyPI packages, pinned, installed with pip into
+# target/vcan-py (used through PYTHONPATH; nothing is installed into the
+# interpreter), byte-compiled on the host so that the guest only reads them.
+# The interpreter itself goes into the VM (VCAN_VM_PYTHON).
+PY=${VCAN_PYTHON:-python3}
+PY_PKGS=(canopen==2.4.1 python-can==4.6.1)
+PY_DIR=$ROOT/target/vcan-py
+install_python_packages() {
+    if PYTHONPATH=$PY_DIR "$PY" -c 'import importlib.metadata as m, sys
+sys.exit(0 if (m.version("canopen"), m.version("python-can")) == ("2.4.1", "4.6.1") else 1)' 2>/dev/null; then
+        return 0
+    fi
+    echo "vcan-tests: pip install --target $PY_DIR ${PY_PKGS[*]}"
+    rm -rf "$PY_DIR"
+    "$PY" -m pip install --quiet --disable-pip-version-check --no-warn-script-location \
+        --target "$PY_DIR" "${PY_PKGS[@]}"
+    "$PY" -m compileall -q "$PY_DIR" >/dev/null
+}
+if command -v "$PY" >/dev/null; then
+    VCAN_VM_PYTHON=$("$PY" -c 'import os, sys; print(os.path.realpath(sys.executable))')
+    export VCAN_VM_PYTHON
+    export SHOULDER_PYTHON=$VCAN_VM_PYTHON SHOULDER_PYTHONPATH=$PY_DIR
+else
+    echo "vcan-tests: no $PY: the python-canopen tests will fail" >&2
+fi
+
+# The VM (apt, kernel download, initramfs) and the Python packages are
+# prepared while cargo builds.
 prep_log=$(mktemp)
-"$ROOT/scripts/vcan-vm.sh" prepare > "$prep_log" 2>&1 &
+{
+    "$ROOT/scripts/vcan-vm.sh" prepare
+    if [ -n "${VCAN_VM_PYTHON:-}" ]; then install_python_packages; fi
+} > "$prep_log" 2>&1 &
 prep_pid=$!
 
 build_status=0

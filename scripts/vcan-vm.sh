@@ -24,6 +24,11 @@
 #   VCAN_VM_ENV      extra space-separated variable names to pass into the
 #                    guest (CARGO_*, RUST_*, SHOULDER_*, VCAN_* always pass)
 #   VCAN_VM_VERBOSE  1: show the whole serial console (kernel messages too)
+#   VCAN_VM_PYTHON   a Python interpreter to run in the guest: the binary
+#                    and the shared libraries of it and of its extension
+#                    modules go into the initramfs (at their host paths),
+#                    its standard library is shared over 9p at the same
+#                    path (docs/vcan-vm.md, "Python in the VM")
 #
 # Run as root on Debian 12 (apt-get is used to install what is missing).
 set -euo pipefail
@@ -37,7 +42,7 @@ SMP=${VCAN_VM_SMP:-2}
 ACCEL=${VCAN_VM_ACCEL:-tcg}
 
 # Bump when the initramfs layout or /init changes, to force a rebuild.
-LAYOUT_VERSION=6
+LAYOUT_VERSION=7
 
 # Guest kernel modules (dependencies are resolved with modprobe).
 MODULES=(can can_raw can_bcm can_gw can_dev vcan
@@ -199,6 +204,46 @@ copy_with_libs() {
     done
 }
 
+# The interpreter named by VCAN_VM_PYTHON (symlinks and pyenv shims
+# resolved through the interpreter itself), or nothing.
+python_bin() {
+    [ -n "${VCAN_VM_PYTHON:-}" ] || return 0
+    local exe
+    exe=$("$VCAN_VM_PYTHON" -c 'import sys; print(sys.executable)') \
+        || die "VCAN_VM_PYTHON=$VCAN_VM_PYTHON does not run"
+    readlink -f "$exe"
+}
+
+# Its standard library directory (shared with the guest at the same path).
+python_stdlib() {
+    local py
+    py=$(python_bin)
+    [ -n "$py" ] || return 0
+    "$py" -c 'import sysconfig; print(sysconfig.get_paths()["stdlib"])'
+}
+
+# Copy the interpreter and the libraries of its extension modules (all
+# of lib-dynload but tkinter, which would bring X11 and Tcl/Tk).
+copy_python() {
+    local root=$1 py stdlib so lib
+    py=$(python_bin)
+    stdlib=$(python_stdlib)
+    copy_with_libs "$root" "$py"
+    for so in "$stdlib"/lib-dynload/*.so; do
+        case "$(basename "$so")" in _tkinter*) continue ;; esac
+        for lib in $(ldd "$so" 2>/dev/null | awk '/=> \// {print $3} /^\t\// {print $1}'); do
+            [ -e "$root$lib" ] || install -D -m 0755 "$(readlink -f "$lib")" "$root$lib"
+        done
+    done
+    # Debug sections only make the initramfs large (libpython: 23 MB).
+    if command -v strip >/dev/null; then
+        strip --strip-debug "$root$py" 2>/dev/null || true
+        for lib in $(ldd "$py" 2>/dev/null | awk '/=> \// {print $3}'); do
+            case "$lib" in /lib/*|/usr/lib/*) ;; *) strip --strip-debug "$root$lib" 2>/dev/null || true ;; esac
+        done
+    fi
+}
+
 write_init() {
     cat > "$1" <<'EOF'
 #!/bin/sh
@@ -265,7 +310,10 @@ build_initramfs() {
     # binaries that run in the guest).
     libsum=$(for l in "${RUST_LIBS[@]}" libc.so.6; do lib_path "$l"; done \
         | xargs -r readlink -f | xargs -r md5sum | md5sum | cut -c1-12)
-    stamp="layout=$LAYOUT_VERSION kernel=$kver modules=${MODULES[*]} utils=${CAN_UTILS[*]} libs=$libsum"
+    local pybin pysum=""
+    pybin=$(python_bin)
+    [ -n "$pybin" ] && pysum="$pybin:$(md5sum < "$pybin" | cut -c1-12)"
+    stamp="layout=$LAYOUT_VERSION kernel=$kver modules=${MODULES[*]} utils=${CAN_UTILS[*]} libs=$libsum python=$pysum"
     if [ -f "$CACHE/initramfs.img" ] && [ "$(cat "$CACHE/initramfs.stamp" 2>/dev/null)" = "$stamp" ]; then
         return
     fi
@@ -309,6 +357,7 @@ build_initramfs() {
         [ -n "$p" ] || die "library $l not found on this host"
         install -D -m 0755 "$(readlink -f "$p")" "$root$p"
     done
+    [ -n "$pybin" ] && copy_python "$root"
     # What the guest can resolve, for the runner's check of dynamic binaries.
     (cd "$root" && find . \( -name '*.so*' -o -name 'ld-linux*' \) | sed 's|^\.||') \
         > "$CACHE/initramfs.libs.tmp"
@@ -427,7 +476,7 @@ run() {
     local start rc qrc=0
     start=${EPOCHREALTIME/./}
     set +e
-    boot "$job" "$bin_dir" "$runs" | filter_console
+    boot "$job" "$bin_dir" "$runs" $(python_stdlib) | filter_console
     qrc=${PIPESTATUS[0]}
     set -e
     if [ -f "$job/status" ]; then
