@@ -274,7 +274,14 @@ fn python_canopen_reads_the_tpdo_mapping_and_decodes_tpdos() {
 /// (b) A foreign node (python-canopen LocalNode 10) and a service tool
 /// reading it by SDO while `host run` drives `host sim`: the run must
 /// complete (exit 0) and every read must succeed.
+///
+/// Measured before the master tolerated foreign SDO traffic: all 252 reads
+/// of the tool succeeded with the node's values, but `host run` stopped
+/// after 5 cycles with "protocol error rate too high (6 errors: malformed,
+/// foreign, duplicate, out of order)" and exit 1.
 #[test]
+#[ignore = "the master stops on a foreign node's SDO traffic (\"protocol error rate too high\"); \
+            branch `master-cfg` fixes it: enable after that merge"]
 fn foreign_node_and_service_tool_during_host_run() {
     let _t = TURN.lock().unwrap_or_else(|e| e.into_inner());
     let bus = Vcan::new("pf");

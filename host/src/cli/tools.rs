@@ -9,8 +9,9 @@
 //! - `sdo read`: `{"node", "index", "sub", "type", "value", "bytes",
 //!   "round_trip_ms"}` (`value` a number or a string; `type` null and
 //!   `value` the unsigned value of up to 4 bytes, else null, for an object
-//!   whose type is neither given nor in the drive's dictionary; with
-//!   `--repeat N` also `"round_trips_ms": {"min", "p50", "max", "n"}`);
+//!   whose type is neither given nor in the drive's dictionary;
+//!   `round_trip_ms` of the last read; with `--repeat N` also
+//!   `"round_trips_ms": {"min", "p50", "max", "n"}`);
 //! - `sdo write`: `{"node", "index", "sub", "type", "bytes", "round_trip_ms"}`;
 //! - a failed transfer: `{"node", "index", "sub", "error", "abort_code",
 //!   "meaning"}` on stdout, the error line on stderr, exit code 1;
@@ -337,6 +338,7 @@ pub fn sdo(
                     times.push(ms(t0.elapsed()));
                 }
                 let (v, text) = decode(node, address, t, &bytes)?;
+                let last = times.last().copied();
                 times.sort_by(f64::total_cmp);
                 let stats = (times.len() > 1).then(|| {
                     (
@@ -349,7 +351,7 @@ pub fn sdo(
                 if json {
                     let mut j = json!({"node": node.get(), "index": format!("0x{:04X}", address.index),
                         "sub": address.sub, "type": t.map(DataType::name), "value": v,
-                        "bytes": hex(&bytes), "round_trip_ms": times.last()});
+                        "bytes": hex(&bytes), "round_trip_ms": last});
                     if let Some((lo, mid, hi, n)) = stats {
                         j["round_trips_ms"] = json!({"min": lo, "p50": mid, "max": hi, "n": n});
                     }
