@@ -79,6 +79,9 @@ pub enum ToolError {
         /// The timeout.
         ms: u64,
     },
+    /// A frame could not be encoded (not expected for valid node ids).
+    #[error("{0}")]
+    Encode(shoulder_canopen::EncodeError),
     /// The value is longer than the tool's buffer or the frame allows.
     #[error(
         "node {node}, object 0x{:04X}:{:02X}: value longer than {MAX_VALUE} bytes",
@@ -246,7 +249,7 @@ pub fn nmt(
         target: node,
     }
     .encode()
-    .map_err(|_| BusError::Closed)?;
+    .map_err(ToolError::Encode)?;
     let r = (|| {
         bus.send(&frame)?;
         let mut seen = BTreeMap::new();
@@ -337,11 +340,11 @@ pub fn scan(
     ];
     bus.set_filters(&probe_filters)?;
     let mut states: BTreeMap<NodeId, NmtState> = BTreeMap::new();
-    let mut answered: BTreeMap<NodeId, std::result::Result<u32, u32>> = BTreeMap::new();
+    let mut answered: BTreeMap<NodeId, std::result::Result<u32, ToolError>> = BTreeMap::new();
     let listen = |bus: &mut dyn Transport,
                   until: Instant,
                   states: &mut BTreeMap<NodeId, NmtState>,
-                  answered: &mut BTreeMap<NodeId, std::result::Result<u32, u32>>|
+                  answered: &mut BTreeMap<NodeId, std::result::Result<u32, ToolError>>|
      -> Result<()> {
         while let Some(left) = until.checked_duration_since(Instant::now()) {
             let Some(Received::Frame(f)) = bus.recv(left)? else {
@@ -363,18 +366,28 @@ pub fn scan(
                         answered.insert(node, Ok(d.as_u32()));
                     }
                     Ok(SdoResponse::Abort(a, code)) if a == DEVICE_TYPE => {
-                        answered.insert(node, Err(code));
+                        let e = ToolError::Aborted {
+                            node: node.get(),
+                            address: a,
+                            code,
+                        };
+                        answered.insert(node, Err(e));
                     }
                     Ok(SdoResponse::UploadInit(a, _)) if a == DEVICE_TYPE => {
                         // A segmented answer to a 4-byte object: present,
                         // but its value is not read here.
-                        answered.insert(node, Err(shoulder_canopen::sdo::abort::BAD_COMMAND));
+                        let e = ToolError::Protocol {
+                            node: node.get(),
+                            address: a,
+                            code: shoulder_canopen::sdo::abort::BAD_COMMAND,
+                        };
+                        answered.insert(node, Err(e));
                         let abort: CanFrame = SdoRequest::Abort(
                             DEVICE_TYPE,
                             shoulder_canopen::sdo::abort::BAD_COMMAND,
                         )
                         .encode(node)
-                        .map_err(|_| BusError::Closed)?;
+                        .map_err(ToolError::Encode)?;
                         bus.send(&abort)?;
                     }
                     _ => {}
@@ -390,7 +403,7 @@ pub fn scan(
             };
             let f: CanFrame = SdoRequest::Upload(DEVICE_TYPE)
                 .encode(node)
-                .map_err(|_| BusError::Closed)?;
+                .map_err(ToolError::Encode)?;
             bus.send(&f)?;
         }
         listen(bus, Instant::now() + timeout, &mut states, &mut answered)
@@ -398,16 +411,13 @@ pub fn scan(
     bus.set_filters(&[])?;
     r?;
     let mut report = ScanReport::default();
-    for (&node, first) in &answered {
+    let responders: Vec<NodeId> = answered.keys().copied().collect();
+    for (node, first) in answered {
         let mut errors = Vec::new();
-        let device_type = match *first {
+        let device_type = match first {
             Ok(v) => Some(v),
-            Err(code) => {
-                errors.push(ToolError::Aborted {
-                    node: node.get(),
-                    address: DEVICE_TYPE,
-                    code,
-                });
+            Err(e) => {
+                errors.push(e);
                 None
             }
         };
@@ -443,7 +453,7 @@ pub fn scan(
     }
     report.heartbeat_only = states
         .iter()
-        .filter(|(n, _)| !answered.contains_key(n))
+        .filter(|(n, _)| !responders.contains(n))
         .filter(|(n, _)| nodes.contains(&n.get()))
         .map(|(&n, &s)| (n, s))
         .collect();

@@ -217,6 +217,14 @@ fn python_canopen_masters_host_sim() {
             "node {n}: {c} TPDOs for {syncs:.0} SYNCs"
         );
     }
+    // The feedback TPDO (6 bytes) echoes the SYNC's counter in byte 0: 0
+    // for the SYNC without counter (docs/can.md, "SYNC").
+    for n in 1..=4 {
+        for f in v["tpdo_frames"][n.to_string()].as_array().unwrap() {
+            let f = f.as_str().unwrap();
+            assert!(f.len() == 12 && f.starts_with("00"), "node {n}: TPDO {f}");
+        }
+    }
     assert_eq!(v["tpdo_before_sync"], 0);
     assert_eq!(v["tpdo_after_sync"], 0);
     assert_eq!(report["decode_errors"], 0);

@@ -122,7 +122,7 @@ fn hex_field(text: &str, max: u32) -> Option<u32> {
     u32::from_str_radix(h, 16).ok().filter(|&v| v <= max)
 }
 
-/// `INDEX[:SUB]`: both hexadecimal (`0x` optional), as the docs write
+/// `INDEX` or `INDEX:SUB`: both hexadecimal (`0x` optional), as the docs write
 /// them (`1018:04`, `0x1008`); the sub-index defaults to 0.
 pub fn parse_address(text: &str) -> Result<shoulder_canopen::sdo::ObjectAddress> {
     let (i, s) = text.split_once(':').unwrap_or((text, "0"));

@@ -77,9 +77,9 @@ impl ValueType {
 /// `sdo` subcommands.
 #[derive(Debug, Clone, Subcommand)]
 pub enum SdoCommand {
-    /// Read an object: NODE INDEX[:SUB] [TYPE].
+    /// Read an object: NODE, INDEX or INDEX:SUB, optionally TYPE.
     Read(SdoReadArgs),
-    /// Write an object: NODE INDEX[:SUB] TYPE VALUE.
+    /// Write an object: NODE, INDEX or INDEX:SUB, TYPE, VALUE.
     Write(SdoWriteArgs),
 }
 
@@ -88,7 +88,7 @@ pub enum SdoCommand {
 pub struct SdoReadArgs {
     /// Node id, 1..=127.
     pub node: String,
-    /// Object: INDEX[:SUB], both hexadecimal (`0x` optional): 1018:04, 0x1008.
+    /// Object: INDEX or INDEX:SUB, both hexadecimal (0x optional): 1018:04, 0x1008.
     pub object: String,
     /// Value type (default: the drive dictionary's type of the object, else raw bytes).
     #[arg(value_enum)]
@@ -106,7 +106,7 @@ pub struct SdoReadArgs {
 pub struct SdoWriteArgs {
     /// Node id, 1..=127.
     pub node: String,
-    /// Object: INDEX[:SUB], both hexadecimal (`0x` optional).
+    /// Object: INDEX or INDEX:SUB, both hexadecimal (0x optional).
     pub object: String,
     /// Value type.
     #[arg(value_enum)]
@@ -480,7 +480,7 @@ pub fn scan(
                                 | ToolError::TooLong { address, .. } => {
                                     (Some(address.index), Some(address.sub))
                                 }
-                                ToolError::Bus(_) => (None, None),
+                                ToolError::Bus(_) | ToolError::Encode(_) => (None, None),
                             };
                             let code = e.abort_code();
                             json!({"index": index.map(|i| format!("0x{i:04X}")), "sub": sub,
