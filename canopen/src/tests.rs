@@ -446,7 +446,7 @@ fn an_sdo_abort_in_bring_up_stops_every_drive() {
         setup: {
             let mut s = [super::master::DriveSetup::SHOULDER; 4];
             let _ = s[0].init.push(super::master::InitSdo {
-                address: super::sdo::ObjectAddress::new(0x6043, 0),
+                address: super::sdo::ObjectAddress::new(0x6100, 0),
                 data: SdoData::u16(1),
             });
             s

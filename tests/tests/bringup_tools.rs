@@ -11,7 +11,7 @@ use shoulder_bus::sdo_tool::{self, ToolError};
 use shoulder_bus::virtual_bus::VirtualBus;
 use shoulder_bus::Transport;
 use shoulder_canopen::nmt::{NmtCommand, NmtState};
-use shoulder_canopen::od::{self, DataType, OdDefault};
+use shoulder_canopen::od::{self, Access, DataType, OdDefault};
 use shoulder_canopen::sdo::ObjectAddress;
 use shoulder_canopen::NodeId;
 use shoulder_host::cli::{run, Cli};
@@ -124,6 +124,18 @@ fn every_readable_entry_reads_its_default_and_writes_read_back() {
                 continue;
             }
             let bytes = r.unwrap_or_else(|err| panic!("{err}"));
+            if e.access == Access::Ro && e.pdo_mappable {
+                // A process input (the feedback TPDO's values): the drive's
+                // measured state, not a default. The leg length must be a
+                // leg length (docs/design.md: legs of 0.1-0.45 m).
+                if e.index == 0x2004 {
+                    let mut w = [0u8; 4];
+                    w.copy_from_slice(&bytes);
+                    let um = u32::from_le_bytes(w);
+                    assert!((100_000..450_000).contains(&um), "leg length {um} um");
+                }
+                continue;
+            }
             match e.data_type {
                 DataType::VisibleString => {
                     assert_eq!(bytes, string_default(e).as_bytes());
