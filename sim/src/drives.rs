@@ -8,6 +8,7 @@
 //! hydraulic axis with blocked valve ports does.
 
 use crate::error::{Result, SimError};
+use crate::miswire::Miswiring;
 use shoulder_bus::clock::SimClock;
 use shoulder_bus::{Received, Transport};
 use shoulder_canopen::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample};
@@ -105,6 +106,8 @@ pub struct SimConfig {
     pub hold: HoldLaw,
     /// Force limit of the plant's drives (N).
     pub force_limit: f64,
+    /// Miswiring faults (`--miswire`, [`crate::miswire`]); none by default.
+    pub miswire: Miswiring,
 }
 
 impl Default for SimConfig {
@@ -119,6 +122,7 @@ impl Default for SimConfig {
             time_scale: 1.0,
             hold: HoldLaw::default(),
             force_limit: 1200.0,
+            miswire: Miswiring::none(),
         }
     }
 }
@@ -231,19 +235,31 @@ pub(crate) struct DriveBank {
     s: Readings,
     /// Plant steps since the sensors were last read.
     unread: u32,
+    miswire: Miswiring,
+    /// True leg lengths at power-on (the LVDTs' zero).
+    zero: [f64; 4],
 }
 
 impl DriveBank {
     /// Four drives (Initialising) on `legs`, sensors read once.
     pub(crate) fn new(legs: &mut dyn Legs, config: &SimConfig) -> Self {
         let h = config.step;
-        let (lengths, forces) = legs.sensors();
+        let (zero, forces) = legs.sensors();
+        let miswire = config.miswire;
+        let mut lengths = zero;
+        miswire.apply_lengths(&mut lengths, &zero);
         DriveBank {
-            drives: (1..=4u8)
-                .filter_map(NodeId::new)
-                .map(|n| Drive {
-                    node: DriveNode::new(DriveConfig::new(n)),
-                    hold_at: None,
+            // The drive of leg i answers to node i + 1 (unless miswired)
+            // and carries serial number 1000 + i + 1 either way.
+            drives: (0..4usize)
+                .filter_map(|i| Some((i, NodeId::new(miswire.node_of(i))?)))
+                .map(|(i, n)| {
+                    let mut c = DriveConfig::new(n);
+                    c.identity.serial = 1001 + i as u32;
+                    Drive {
+                        node: DriveNode::new(c),
+                        hold_at: None,
+                    }
                 })
                 .collect(),
             h,
@@ -256,6 +272,8 @@ impl DriveBank {
                 rates: [0.0; 4],
             },
             unread: 0,
+            miswire,
+            zero,
         }
     }
 
@@ -287,7 +305,8 @@ impl DriveBank {
         if self.unread == 0 {
             return;
         }
-        let (l, f) = legs.sensors();
+        let (mut l, f) = legs.sensors();
+        self.miswire.apply_lengths(&mut l, &self.zero);
         // `unread` steps of the low-pass at once.
         let a = 1.0 - (1.0 - self.alpha).powi(self.unread as i32);
         let span = self.unread as f64 * self.h;
@@ -499,10 +518,17 @@ fn step_drives(
 ) -> bool {
     let mut gravity: Option<Option<[f64; 4]>> = None;
     let mut holding = false;
+    let mut setpoint = [false; 4];
     for (i, d) in drives.iter_mut().enumerate() {
-        commands[i] = match d.node.command::<f64>() {
+        let command = match d.node.command::<f64>() {
+            // A stuck drive (`--miswire stuck:I`) keeps its local hold.
+            DriveCommand::Force(_) if config.miswire.stuck(i) => DriveCommand::Hold,
+            c => c,
+        };
+        commands[i] = match command {
             DriveCommand::Force(f) => {
                 d.hold_at = None;
+                setpoint[i] = true;
                 f
             }
             DriveCommand::Hold => {
@@ -518,5 +544,6 @@ fn step_drives(
             }
         };
     }
+    config.miswire.apply_commands(commands, &setpoint);
     holding
 }

@@ -17,6 +17,7 @@ pub mod drives;
 mod error;
 pub mod fault_inject;
 pub mod lockstep;
+pub mod miswire;
 pub mod model;
 pub mod virtual_sim;
 

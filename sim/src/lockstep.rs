@@ -233,8 +233,18 @@ pub fn shoulder(
     bus: &VirtualBus,
     params: &Params,
 ) -> Result<LockstepBus<VirtualEndpoint, PlantLegs>> {
+    shoulder_miswired(bus, params, crate::miswire::Miswiring::none())
+}
+
+/// [`shoulder`] on a miswired machine (`--miswire`, [`crate::miswire`]).
+pub fn shoulder_miswired(
+    bus: &VirtualBus,
+    params: &Params,
+    miswire: crate::miswire::Miswiring,
+) -> Result<LockstepBus<VirtualEndpoint, PlantLegs>> {
     let model = ShoulderModel::from_params(params)?;
-    let config = crate::virtual_sim::sim_config(&model);
+    let mut config = crate::virtual_sim::sim_config(&model);
+    config.miswire = miswire;
     let start = model.sample_trajectory()?.sample(0.0).theta;
     let legs = PlantLegs::new(model.dynamics, model.plant, start)?;
     let drives = bus.endpoint();

@@ -4,6 +4,7 @@
 
 use crate::drives::{run_sim, SimConfig, SimReport};
 use crate::error::{Result, SimError};
+use crate::miswire::Miswiring;
 use crate::model::{PlantLegs, ShoulderModel};
 use shoulder_bus::virtual_bus::VirtualBus;
 use shoulder_bus::Transport;
@@ -61,9 +62,22 @@ impl VirtualSim {
         rt_priority: Option<u8>,
         time_scale: f64,
     ) -> Result<VirtualSim> {
+        Self::start_miswired(bus, params, rt_priority, time_scale, Miswiring::none())
+    }
+
+    /// [`VirtualSim::start_scaled`] on a miswired machine (`--miswire`,
+    /// [`crate::miswire`]).
+    pub fn start_miswired(
+        bus: &VirtualBus,
+        params: &Params,
+        rt_priority: Option<u8>,
+        time_scale: f64,
+        miswire: Miswiring,
+    ) -> Result<VirtualSim> {
         let model = ShoulderModel::from_params(params)?;
         let mut config = sim_config(&model);
         config.time_scale = time_scale;
+        config.miswire = miswire;
         config.validate().map_err(SimError::Config)?;
         let stop = Arc::new(AtomicBool::new(false));
         let s = stop.clone();

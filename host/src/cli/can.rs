@@ -283,7 +283,9 @@ pub struct ScannedNode {
     pub identity: [Option<u32>; 4],
 }
 
-fn sdo_read(
+/// Reads one object by expedited SDO upload; `None` on an abort or no
+/// answer within `timeout`.
+pub fn sdo_read(
     bus: &mut dyn Transport,
     node: NodeId,
     a: ObjectAddress,

@@ -2,6 +2,7 @@
 //! only holds the top-level parser and the dispatch.
 
 pub mod args;
+pub mod bringup;
 pub mod campaign;
 pub mod can;
 pub mod can_shoulder;
@@ -67,6 +68,9 @@ pub enum Command {
     Robust(robust::RobustArgs),
     /// Fault-injection campaign on the simulated shoulder (in-process virtual bus).
     Campaign(campaign::CampaignArgs),
+    /// Staged bring-up of a new machine (identify, configuration, sensors,
+    /// force path and axis motions, hold, closed loop; docs/bringup.md).
+    Bringup(bringup::BringupArgs),
 }
 
 /// Runs a parsed command line, writing its output to `out`.
@@ -93,6 +97,7 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
         Command::Run(a) => can_shoulder::run(&cli.iface, &params, a, cli.json, out),
         Command::Robust(args) => robust::run(args, &params, cli.json, out),
         Command::Campaign(a) => campaign::run(&params, a, cli.json, out),
+        Command::Bringup(a) => bringup::run(&cli.iface, &params, a, cli.json, out),
         Command::Fk(cmd) => fk::run(cmd, &params, cli.json, out),
         Command::Params => {
             let text = if cli.json {
