@@ -901,10 +901,7 @@ impl Procedure<'_> {
 /// follows (two cycles later, the drives' force lag): its own (passes),
 /// its own inverted, another drive's (legs swapped), or none (it does not
 /// follow its setpoint).
-fn force_path(
-    samples: &[Sample],
-    force_rms: f64,
-) -> (Option<Cause>, String, Value) {
+fn force_path(samples: &[Sample], force_rms: f64) -> (Option<Cause>, String, Value) {
     const LAG: usize = 2;
     let n = samples.len().saturating_sub(LAG);
     if n < 5 {
