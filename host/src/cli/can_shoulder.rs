@@ -50,6 +50,7 @@ use shoulder_bus::{Received, Transport, VIRTUAL};
 use shoulder_core::control::{ControlLaw, FkMethod};
 use shoulder_params::files::{check_outputs, write_atomic, OutputFile};
 use shoulder_params::Params;
+use shoulder_sim::miswire::Miswiring;
 use shoulder_sim::model::{ShoulderModel, Tracking};
 use shoulder_sim::virtual_sim::{run_shoulder, sim_config, VirtualSim};
 use std::io::Write;
@@ -78,6 +79,11 @@ pub struct SimArgs {
     /// priority (1-99; root or CAP_SYS_NICE), ahead of normal threads.
     #[arg(long, value_name = "PRIO")]
     pub rt_priority: Option<u8>,
+    /// A miswiring fault of the simulated machine (repeatable;
+    /// docs/bringup.md): legs-swapped:I,J, force-inverted:I,
+    /// lvdt-offset:I:M, lvdt-scale:I:S, nodes-swapped:I,J, stuck:I.
+    #[arg(long, value_name = "FAULT")]
+    pub miswire: Vec<String>,
 }
 
 /// `run` options.
@@ -119,6 +125,10 @@ pub struct RunArgs {
     /// `--iface virtual` only.
     #[arg(long)]
     pub lockstep: bool,
+    /// With `--iface virtual`: a miswiring fault of the simulated machine
+    /// (repeatable; see `sim --miswire`).
+    #[arg(long, value_name = "FAULT")]
+    pub miswire: Vec<String>,
 }
 
 fn model(params: &Params) -> Result<ShoulderModel> {
@@ -169,6 +179,7 @@ pub fn sim(
             ))
         }
     };
+    config.miswire = Miswiring::parse(&args.miswire)?;
     config.validate().map_err(shoulder_sim::SimError::Config)?;
     let mut bus = shoulder_bus::open(iface)?;
     let ready = format!("sim: four drives (nodes 1-4) on {iface}, waiting for the master\n");
@@ -266,6 +277,13 @@ pub fn run(
     if args.lockstep {
         shoulder_sim::lockstep::check_lockstep(iface, time_scale)?;
     }
+    let miswire = Miswiring::parse(&args.miswire)?;
+    if !miswire.is_none() && iface != VIRTUAL {
+        return Err(HostError::arg(
+            "--miswire",
+            "needs --iface virtual (give it to `host sim` for a vcan interface)",
+        ));
+    }
     let model = model(params)?;
     let controller = model.controller(args.law, args.fk, args.rate)?;
     let trajectory = model.sample_trajectory()?;
@@ -296,7 +314,7 @@ pub fn run(
             .capture
             .clone()
             .map(|p| recorder(Box::new(bus.endpoint()), p, stop_rec.clone()));
-        let mut lb = shoulder_sim::lockstep::shoulder(&bus, params)?;
+        let mut lb = shoulder_sim::lockstep::shoulder_miswired(&bus, params, miswire)?;
         let clock = lb.clock();
         let report = run_loop_stoppable(&mut lb, &mut tracking, &config, clock, stop);
         (report, None, rec)
@@ -306,7 +324,7 @@ pub fn run(
             .capture
             .clone()
             .map(|p| recorder(Box::new(bus.endpoint()), p, stop_rec.clone()));
-        let sim = VirtualSim::start_scaled(&bus, params, args.rt_priority, time_scale)?;
+        let sim = VirtualSim::start_miswired(&bus, params, args.rt_priority, time_scale, miswire)?;
         let mut ep = bus.endpoint();
         let report = SimClock::start(time_scale)
             .map_err(|e| shoulder_bus::master_loop::LoopError::config("--time-scale", e))
