@@ -1,0 +1,38 @@
+//! `host bringup` is abortable (issue 14): SIGINT in the middle of the
+//! motion stages (real time, `--iface virtual`) ends the procedure through
+//! the loop's safe stop and the final NMT stop to every node, confirmed by
+//! the drives' Stopped heartbeats; the JSON report still comes out whole
+//! and the exit code is 128 + SIGINT.
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+#[test]
+fn sigint_during_the_motion_stages_ends_safe_with_the_report() {
+    let child = Command::new(env!("CARGO_BIN_EXE_host"))
+        .args(["--iface", "virtual", "--json", "bringup"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Stages 1, 2 and 4 take about 1 s; stage 3's axis motions 6 s more.
+    std::thread::sleep(Duration::from_millis(3000));
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_default();
+    let ctx = format!("code {:?}\nstderr {stderr}\njson {v}", out.status.code());
+    assert_eq!(out.status.code(), Some(128 + libc::SIGINT), "{ctx}");
+    assert!(!stderr.contains("panicked"), "{ctx}");
+    assert_eq!(v["passed"], false, "{ctx}");
+    assert!(
+        v["error"].as_str().is_some_and(|e| e.contains("operator")),
+        "{ctx}"
+    );
+    assert_eq!(v["stop_confirmed"], true, "{ctx}");
+    // The stages before the signal passed and are reported.
+    let stages = v["stages"].as_array().expect("stages");
+    assert!(stages.len() >= 3, "{ctx}");
+    assert!(stages.iter().all(|s| s["passed"] == true), "{ctx}");
+}
