@@ -799,7 +799,20 @@ impl Procedure<'_> {
         let hold = self.trajectory(&[(0.0, self.rest), (1.0, self.rest)])?;
         let mut probe = self.probe(&self.tight_params(), hold, 1.0)?;
         let stopped = self.run(&mut probe, self.args.force_limit)?;
-        let drift = probe.tracking.max_error;
+        // Drift: how far the estimate moves once the hold has settled
+        // (from 0.2 s on; before, the loop takes the platform from where
+        // the previous stage's stop left it to the rest pose).
+        let log = &probe.tracking.log;
+        let settled = log.iter().find(|r| r.0 >= 0.2).map(|r| r.2);
+        let drift = match settled {
+            Some(s0) => log
+                .iter()
+                .filter(|r| r.0 >= 0.2)
+                .flat_map(|r| (0..3).map(move |k| (r.2[k] - s0[k]).abs()))
+                .fold(0.0f64, f64::max),
+            None => f64::NAN,
+        };
+        let initial = probe.tracking.max_error;
         let (cause, detail) = if let Some(why) = stopped {
             (Some(Cause::Stopped), format!("stopped early: {why}"))
         } else if !(drift <= self.limits.hold_drift) {
@@ -815,9 +828,11 @@ impl Procedure<'_> {
             (
                 None,
                 format!(
-                    "1 s hold: drift {:.3} mrad (limit {:.1} mrad)",
+                    "1 s hold: drift {:.3} mrad after 0.2 s (limit {:.1} mrad); largest error \
+                     against the rest pose {:.3} mrad",
                     drift * 1e3,
-                    self.limits.hold_drift * 1e3
+                    self.limits.hold_drift * 1e3,
+                    initial * 1e3
                 ),
             )
         };
@@ -826,7 +841,7 @@ impl Procedure<'_> {
             name: "hold",
             detail,
             cause,
-            figures: json!({ "drift_rad": drift }),
+            figures: json!({ "drift_rad": drift, "max_error_rad": initial }),
         })
     }
 
