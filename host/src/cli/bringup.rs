@@ -954,7 +954,7 @@ fn force_path(samples: &[Sample], force_rms: f64) -> (Option<Cause>, String, Val
         let b = best[i];
         // The own setpoint explains the force (within the floor), or
         // nothing else explains it much better.
-        if own <= force_rms || (b != i && b != 8 && rms[i][b] > 0.5 * own) {
+        if own <= force_rms || b == i || rms[i][b] > 0.5 * own {
             continue;
         }
         let leg = i as u8 + 1;
