@@ -117,8 +117,8 @@ impl Default for Limits {
             angular_rate: 0.3,
             leg_rate: 0.05,
             hold_drift: 2e-3,
-            reduced_error: 0.01,
-            full_error: 0.01,
+            reduced_error: 0.02,
+            full_error: 0.02,
         }
     }
 }
