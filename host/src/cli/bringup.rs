@@ -156,8 +156,6 @@ pub enum Cause {
     Tracking,
     /// The stage's run stopped early for another reason.
     Stopped,
-    /// The operator stopped the procedure.
-    Operator,
 }
 
 impl Cause {
@@ -179,7 +177,6 @@ impl Cause {
             Cause::Drift => "drift",
             Cause::Tracking => "tracking",
             Cause::Stopped => "stopped",
-            Cause::Operator => "operator",
         }
     }
 
