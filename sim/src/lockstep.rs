@@ -233,7 +233,12 @@ pub fn shoulder(
     bus: &VirtualBus,
     params: &Params,
 ) -> Result<LockstepBus<VirtualEndpoint, PlantLegs>> {
-    shoulder_with(bus, params, [crate::drives::SimDrive::default(); 4])
+    shoulder_configured(
+        bus,
+        params,
+        [crate::drives::SimDrive::default(); 4],
+        crate::miswire::Miswiring::none(),
+    )
 }
 
 /// [`shoulder`] with these kinds of drive
@@ -243,9 +248,34 @@ pub fn shoulder_with(
     params: &Params,
     drives: [crate::drives::SimDrive; 4],
 ) -> Result<LockstepBus<VirtualEndpoint, PlantLegs>> {
+    shoulder_configured(bus, params, drives, crate::miswire::Miswiring::none())
+}
+
+/// [`shoulder`] on a miswired machine (`--miswire`, [`crate::miswire`]).
+pub fn shoulder_miswired(
+    bus: &VirtualBus,
+    params: &Params,
+    miswire: crate::miswire::Miswiring,
+) -> Result<LockstepBus<VirtualEndpoint, PlantLegs>> {
+    shoulder_configured(
+        bus,
+        params,
+        [crate::drives::SimDrive::default(); 4],
+        miswire,
+    )
+}
+
+/// [`shoulder`] with these kinds of drive, miswired as `miswire` says.
+pub fn shoulder_configured(
+    bus: &VirtualBus,
+    params: &Params,
+    drives: [crate::drives::SimDrive; 4],
+    miswire: crate::miswire::Miswiring,
+) -> Result<LockstepBus<VirtualEndpoint, PlantLegs>> {
     let model = ShoulderModel::from_params(params)?;
     let mut config = crate::virtual_sim::sim_config(&model);
     config.drives = drives;
+    config.miswire = miswire;
     let start = model.sample_trajectory()?.sample(0.0).theta;
     let legs = PlantLegs::new(model.dynamics, model.plant, start)?;
     let drives = bus.endpoint();

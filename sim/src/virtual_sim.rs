@@ -4,6 +4,7 @@
 
 use crate::drives::{run_sim, SimConfig, SimDrive, SimReport};
 use crate::error::{Result, SimError};
+use crate::miswire::Miswiring;
 use crate::model::{PlantLegs, ShoulderModel};
 use shoulder_bus::virtual_bus::VirtualBus;
 use shoulder_bus::Transport;
@@ -79,12 +80,13 @@ impl VirtualSim {
         rt_priority: Option<u8>,
         time_scale: f64,
     ) -> Result<VirtualSim> {
-        Self::start_with(
+        Self::start_configured(
             bus,
             params,
             rt_priority,
             time_scale,
             [SimDrive::default(); 4],
+            Miswiring::none(),
         )
     }
 
@@ -97,10 +99,50 @@ impl VirtualSim {
         time_scale: f64,
         drives: [SimDrive; 4],
     ) -> Result<VirtualSim> {
+        Self::start_configured(
+            bus,
+            params,
+            rt_priority,
+            time_scale,
+            drives,
+            Miswiring::none(),
+        )
+    }
+
+    /// [`VirtualSim::start_scaled`] on a miswired machine (`--miswire`,
+    /// [`crate::miswire`]).
+    pub fn start_miswired(
+        bus: &VirtualBus,
+        params: &Params,
+        rt_priority: Option<u8>,
+        time_scale: f64,
+        miswire: Miswiring,
+    ) -> Result<VirtualSim> {
+        Self::start_configured(
+            bus,
+            params,
+            rt_priority,
+            time_scale,
+            [SimDrive::default(); 4],
+            miswire,
+        )
+    }
+
+    /// [`VirtualSim::start_scaled`] with these kinds of drive, miswired as
+    /// `miswire` says.
+    pub fn start_configured(
+        bus: &VirtualBus,
+        params: &Params,
+        rt_priority: Option<u8>,
+        time_scale: f64,
+        drives: [SimDrive; 4],
+        miswire: Miswiring,
+    ) -> Result<VirtualSim> {
         let model = ShoulderModel::from_params(params)?;
         let mut config = sim_config(&model);
         config.time_scale = time_scale;
         config.drives = drives;
+        config.miswire = miswire;
         config.validate().map_err(SimError::Config)?;
         let stop = Arc::new(AtomicBool::new(false));
         let s = stop.clone();
