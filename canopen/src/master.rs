@@ -15,7 +15,9 @@
 //!    product, serial), read and check the PDO scales (`0x2001`), write the
 //!    heartbeat period (`0x1017`), the master-heartbeat consumer time
 //!    (`0x1016:01`), the force limit (`0x2000`) and the communication cycle
-//!    period (`0x1006`). One request at a time,
+//!    period (`0x1006`), the init SDOs, and for a drive with a
+//!    [`DriveSetup::tpdo`] the CiA 301 re-mapping of its TPDO1, read back
+//!    ([`MasterFault::PdoMismatch`]). One request at a time,
 //!    each with [`MasterConfig::sdo_timeout_ms`].
 //! 3. *Starting*: NMT start to all; wait for every drive's Operational
 //!    heartbeat.
@@ -59,6 +61,7 @@ use super::nmt::{Nmt, NmtCommand, NmtState};
 use super::od::object;
 use super::od::{self, OdEntry};
 use super::pdo::{self, status, Feedback, RawSetpoints};
+use super::pdo_map;
 use super::sdo::{ObjectAddress, SdoData, SdoRequest, SdoResponse};
 use super::sync::{Sync, SyncCounter};
 use super::{standard_id, DecodeError, EncodeError, NodeId};
@@ -68,7 +71,7 @@ use shoulder_core::Real;
 mod types;
 pub use types::{
     BusState, DriveProfile, DriveSetup, InitSdo, InitSdos, MasterConfig, MasterEvent, MasterFault,
-    MasterStats, Phase, FORCE_ERROR_MS, FORCE_ERROR_RAW, MAX_INIT_SDOS,
+    MasterStats, PdoSetup, PdoSetupError, Phase, FORCE_ERROR_MS, FORCE_ERROR_RAW, MAX_INIT_SDOS,
 };
 
 /// The configuration steps of drive `d`, in order: entries of the
@@ -104,11 +107,79 @@ fn steps(setup: &DriveSetup) -> heapless::Vec<Step, MAX_STEPS> {
     for k in 0..setup.init.as_slice().len() {
         add(Step::Init(k));
     }
+    if let Some(t) = &setup.tpdo {
+        // CiA 301 §7.5.2.35-38: make the PDO not valid, empty the mapping,
+        // write the entries, then their number; the transmission type;
+        // valid again. Then read the mapping back.
+        add(Step::Pdo(PdoStep::Disable));
+        add(Step::Pdo(PdoStep::ClearCount));
+        for k in 1..=t.mapped().len() as u8 {
+            add(Step::Pdo(PdoStep::Entry(k)));
+        }
+        add(Step::Pdo(PdoStep::SetCount));
+        add(Step::Pdo(PdoStep::Transmission));
+        add(Step::Pdo(PdoStep::Enable));
+        add(Step::Pdo(PdoStep::ReadCount));
+        for k in 1..=t.mapped().len() as u8 {
+            add(Step::Pdo(PdoStep::ReadEntry(k)));
+        }
+    }
     v
 }
 
 /// Most steps of one drive's plan ([`steps`]).
-const MAX_STEPS: usize = 10 + MAX_INIT_SDOS;
+const MAX_STEPS: usize = 10 + MAX_INIT_SDOS + 6 + 2 * pdo_map::MAX_ENTRIES;
+
+/// One SDO of the TPDO re-mapping ([`DriveSetup::tpdo`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum PdoStep {
+    /// `0x1800:01` = COB-ID | bit 31 (not valid).
+    Disable,
+    /// `0x1A00:00` = 0.
+    ClearCount,
+    /// `0x1A00:k` = entry `k`.
+    Entry(u8),
+    /// `0x1A00:00` = the number of entries.
+    SetCount,
+    /// `0x1800:02` = the transmission type.
+    Transmission,
+    /// `0x1800:01` = COB-ID (valid).
+    Enable,
+    /// Read `0x1A00:00`.
+    ReadCount,
+    /// Read `0x1A00:k`.
+    ReadEntry(u8),
+}
+
+/// The TPDO1 communication and mapping objects.
+const TPDO_COMM: u16 = 0x1800;
+const TPDO_MAP: u16 = 0x1A00;
+
+/// The request of a re-mapping step, and the value a read must return.
+fn pdo_request(t: &PdoSetup, p: PdoStep) -> (SdoRequest, u32) {
+    let entry = |k: u8| {
+        t.mapped()
+            .get(usize::from(k).wrapping_sub(1))
+            .copied()
+            .unwrap_or(0)
+    };
+    let down = |i, s, d| (SdoRequest::Download(ObjectAddress::new(i, s), d), 0);
+    let up = |s: u8, v| (SdoRequest::Upload(ObjectAddress::new(TPDO_MAP, s)), v);
+    match p {
+        PdoStep::Disable => down(
+            TPDO_COMM,
+            1,
+            SdoData::u32(t.cob_id | pdo_map::COB_ID_INVALID),
+        ),
+        PdoStep::ClearCount => down(TPDO_MAP, 0, SdoData::u8(0)),
+        PdoStep::Entry(k) => down(TPDO_MAP, k, SdoData::u32(entry(k))),
+        PdoStep::SetCount => down(TPDO_MAP, 0, SdoData::u8(t.count)),
+        PdoStep::Transmission => down(TPDO_COMM, 2, SdoData::u8(t.transmission)),
+        PdoStep::Enable => down(TPDO_COMM, 1, SdoData::u32(t.cob_id)),
+        PdoStep::ReadCount => up(0, u32::from(t.count)),
+        PdoStep::ReadEntry(k) => up(k, entry(k)),
+    }
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Step {
@@ -122,6 +193,8 @@ enum Step {
     Write(&'static OdEntry),
     /// Write init SDO `k` of the drive's [`DriveSetup::init`].
     Init(usize),
+    /// A step of the TPDO re-mapping ([`DriveSetup::tpdo`]).
+    Pdo(PdoStep),
 }
 
 /// The master state machine.
@@ -402,6 +475,7 @@ impl Master {
                 let sdo = self.config.setup.get(d)?.init.as_slice().get(k)?;
                 SdoRequest::Download(sdo.address, sdo.data)
             }
+            Step::Pdo(p) => pdo_request(self.config.setup.get(d)?.tpdo.as_ref()?, p).0,
         };
         Some((node, req))
     }
@@ -628,9 +702,11 @@ impl Master {
             CobId::Heartbeat(_) => {
                 Heartbeat::decode(n, frame).map(|hb| self.on_heartbeat(i, hb, now_us))
             }
-            CobId::Feedback(_) => {
-                Feedback::decode(n, frame).map(|fb| self.on_feedback(i, fb, now_us))
+            CobId::Feedback(_) => match &self.config.setup[i].tpdo {
+                Some(t) => Feedback::decode_mapped(n, frame, &t.pdo()),
+                None => Feedback::decode(n, frame),
             }
+            .map(|fb| self.on_feedback(i, fb, now_us)),
             CobId::SdoResponse(_) => SdoResponse::decode(frame).map(|r| self.on_sdo(i, r, now_us)),
             CobId::Emcy(_) => Emcy::decode(n, frame).map(|e| self.on_emcy(e, now_us)),
             _ => Ok(MasterEvent::None),
@@ -805,6 +881,15 @@ impl Master {
                             node,
                             address,
                             value: v,
+                        })
+                    }),
+                    Some(Step::Pdo(p)) => self.config.setup[i].tpdo.and_then(|t| {
+                        let expected = pdo_request(&t, p).1;
+                        (v != expected).then_some(MasterFault::PdoMismatch {
+                            node,
+                            address,
+                            expected,
+                            read: v,
                         })
                     }),
                     _ => None,

@@ -173,6 +173,21 @@ impl Pdo {
         }
     }
 
+    /// A PDO with these parameters and the first [`MAX_ENTRIES`] of
+    /// `entries` as its mapping (not checked: see [`check_entry`]).
+    pub fn new(dir: Direction, cob_id: u32, transmission: u8, entries: &[u32]) -> Self {
+        let mut e = [0u32; MAX_ENTRIES];
+        let n = entries.len().min(MAX_ENTRIES);
+        e[..n].copy_from_slice(&entries[..n]);
+        Pdo {
+            dir,
+            cob_id,
+            transmission,
+            count: n as u8,
+            entries: e,
+        }
+    }
+
     /// The PDO is valid (COB-ID bit 31 clear) and maps something.
     pub fn active(&self) -> bool {
         self.cob_id & COB_ID_INVALID == 0 && self.count > 0

@@ -22,6 +22,8 @@ struct Bus {
     /// Drives that are cut off the bus (their frames are lost both ways).
     cut: Vec<usize>,
     master_silent: bool,
+    /// Applied to every frame a drive sends (a drive that misbehaves).
+    rewrite: Option<fn(CanFrame) -> CanFrame>,
 }
 
 impl Bus {
@@ -39,6 +41,7 @@ impl Bus {
             now: 0,
             cut: Vec::new(),
             master_silent: false,
+            rewrite: None,
         }
     }
 
@@ -53,7 +56,10 @@ impl Bus {
     /// recursively, until the bus is quiet.
     fn deliver(&mut self, mut queue: Vec<(Option<usize>, CanFrame)>) {
         while !queue.is_empty() {
-            let (src, f) = queue.remove(0);
+            let (src, mut f) = queue.remove(0);
+            if let (Some(_), Some(r)) = (src, self.rewrite) {
+                f = r(f);
+            }
             if src.is_some_and(|s| self.cut.contains(&s)) || (src.is_none() && self.master_silent) {
                 continue;
             }
@@ -473,5 +479,141 @@ fn an_sdo_abort_in_bring_up_stops_every_drive() {
         })
         .count();
     assert_eq!(stops, 4);
+    assert!(bus.drives.iter().all(|d| d.state() == DriveState::Stopped));
+}
+
+/// Force (16 bits), position (32 bits), counter echo (8 bits): 7 bytes,
+/// no status.
+fn remapped() -> super::master::PdoSetup {
+    use super::pdo_map::map_entry;
+    let mut entries = [0u32; 8];
+    entries[..3].copy_from_slice(&[
+        map_entry(0x2006, 0, 16),
+        map_entry(0x2004, 0, 32),
+        map_entry(0x2003, 0, 8),
+    ]);
+    super::master::PdoSetup {
+        cob_id: 0x182,
+        transmission: 1,
+        entries,
+        count: 3,
+    }
+}
+
+fn remap_config() -> MasterConfig {
+    let mut c = MasterConfig::default();
+    c.setup[1].tpdo = Some(remapped());
+    c
+}
+
+/// Drive 2 re-mapped by the master: the SDOs on the bus are CiA 301's
+/// (§7.2.4.3.3 expedited download `0x23` 4 bytes / `0x2F` 1 byte, upload
+/// `0x40`; §7.5.2.35-38 the procedure), the drive then sends 7-byte
+/// feedback, and the master decodes it to the drive's sample.
+#[test]
+fn a_remapped_tpdo_is_configured_by_cia301_sdos_and_decoded() {
+    let mut bus = Bus::with(remap_config());
+    bus.bring_up();
+    let to2: Vec<[u8; 8]> = bus
+        .log
+        .iter()
+        .filter(|f| {
+            embedded_can::Frame::id(*f)
+                == embedded_can::Id::Standard(embedded_can::StandardId::new(0x602).unwrap())
+        })
+        .map(|f| {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(embedded_can::Frame::data(f));
+            b
+        })
+        .filter(|b| matches!((b[1], b[2]), (0x00, 0x18) | (0x00, 0x1A)))
+        .collect();
+    let want: [[u8; 8]; 12] = [
+        [0x23, 0x00, 0x18, 0x01, 0x82, 0x01, 0x00, 0x80], // COB-ID 0x80000182
+        [0x2F, 0x00, 0x1A, 0x00, 0, 0, 0, 0],             // 0x1A00:00 = 0
+        [0x23, 0x00, 0x1A, 0x01, 0x10, 0x00, 0x06, 0x20], // 0x20060010
+        [0x23, 0x00, 0x1A, 0x02, 0x20, 0x00, 0x04, 0x20], // 0x20040020
+        [0x23, 0x00, 0x1A, 0x03, 0x08, 0x00, 0x03, 0x20], // 0x20030008
+        [0x2F, 0x00, 0x1A, 0x00, 3, 0, 0, 0],             // 0x1A00:00 = 3
+        [0x2F, 0x00, 0x18, 0x02, 1, 0, 0, 0],             // transmission type 1
+        [0x23, 0x00, 0x18, 0x01, 0x82, 0x01, 0x00, 0x00], // COB-ID 0x182
+        [0x40, 0x00, 0x1A, 0x00, 0, 0, 0, 0],
+        [0x40, 0x00, 0x1A, 0x01, 0, 0, 0, 0],
+        [0x40, 0x00, 0x1A, 0x02, 0, 0, 0, 0],
+        [0x40, 0x00, 0x1A, 0x03, 0, 0, 0, 0],
+    ];
+    assert_eq!(to2, want);
+    // Nobody else was re-mapped.
+    for id in [0x601u16, 0x603, 0x604] {
+        assert!(!bus.log.iter().any(|f| {
+            let d = embedded_can::Frame::data(f);
+            embedded_can::Frame::id(f)
+                == embedded_can::Id::Standard(embedded_can::StandardId::new(id).unwrap())
+                && d[2] == 0x1A
+        }));
+    }
+    bus.cycle([100.0, -200.0, 300.0, 0.0]);
+    bus.cycle([100.0, -200.0, 300.0, 0.0]);
+    let fb2: Vec<&CanFrame> = bus
+        .log
+        .iter()
+        .filter(|f| {
+            embedded_can::Frame::id(*f)
+                == embedded_can::Id::Standard(embedded_can::StandardId::new(0x182).unwrap())
+        })
+        .collect();
+    assert!(fb2.len() >= 2);
+    assert!(fb2.iter().all(|f| embedded_can::Frame::data(*f).len() == 7));
+    let fb = bus.master.feedback()[1].expect("drive 2 feedback");
+    // Drive 2's sample: 0.281 m, and the ideal force loop reads back the
+    // setpoint -200 N.
+    assert_eq!(fb.position_raw, 281_000);
+    assert_eq!(fb.force_raw, -2000);
+    // The bytes: force -2000 = 0xF830 LE first, then 281000 = 0x000449A8
+    // LE, then the echo.
+    let d = embedded_can::Frame::data(*fb2.last().unwrap());
+    assert_eq!(&d[..6], &[0x30, 0xF8, 0xA8, 0x49, 0x04, 0x00]);
+    assert_eq!(d[6], fb.counter);
+    assert_eq!(bus.master.phase(), Phase::Operational);
+    let fb1 = bus.master.feedback()[0].expect("drive 1 feedback");
+    assert_eq!(fb1.position_raw, 280_000);
+}
+
+/// A drive that reads back another mapping entry than was written: the
+/// bring-up fails naming node, object and both values; NMT stop to all.
+#[test]
+fn a_pdo_readback_mismatch_fails_bring_up_and_stops_every_drive() {
+    let mut bus = Bus::with(remap_config());
+    // Drive 2's upload answer of 0x1A00:02 says 20 bits instead of 32.
+    bus.rewrite = Some(|f| {
+        let d = embedded_can::Frame::data(&f);
+        if embedded_can::Frame::id(&f)
+            == embedded_can::Id::Standard(embedded_can::StandardId::new(0x582).unwrap())
+            && d[..4] == [0x43, 0x00, 0x1A, 0x02]
+        {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(d);
+            b[4] = 0x14;
+            return <CanFrame as embedded_can::Frame>::new(
+                embedded_can::StandardId::new(0x582).unwrap(),
+                &b,
+            )
+            .unwrap();
+        }
+        f
+    });
+    bus.step_us(0);
+    bus.master.begin(bus.now);
+    bus.run_until(1_000_000, |b| matches!(b.master.phase(), Phase::Fault(_)));
+    assert_eq!(
+        bus.master.phase(),
+        Phase::Fault(MasterFault::PdoMismatch {
+            node: n(2),
+            address: super::sdo::ObjectAddress::new(0x1A00, 2),
+            expected: 0x2004_0020,
+            read: 0x2004_0014,
+        })
+    );
+    bus.step_us(100);
     assert!(bus.drives.iter().all(|d| d.state() == DriveState::Stopped));
 }

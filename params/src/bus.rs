@@ -9,10 +9,13 @@
 use crate::error::ParamsError;
 use serde::Deserialize;
 use shoulder_canopen::cob_id::DRIVES;
+use shoulder_canopen::cob_id::TPDO1_BASE;
 use shoulder_canopen::drive::Identity;
 use shoulder_canopen::master::{
-    DriveProfile, DriveSetup, InitSdo, InitSdos, MasterConfig, MAX_INIT_SDOS,
+    DriveProfile, DriveSetup, InitSdo, InitSdos, MasterConfig, PdoSetup, PdoSetupError,
+    MAX_INIT_SDOS,
 };
+use shoulder_canopen::pdo_map::{map_entry, MAX_ENTRIES};
 use shoulder_canopen::sdo::{ObjectAddress, SdoData};
 use shoulder_canopen::NodeId;
 use std::path::Path;
@@ -112,6 +115,89 @@ pub struct DriveSection {
     /// Init SDOs, written in this order after the master's own writes.
     #[serde(default)]
     pub sdo: Vec<SdoEntry>,
+    /// `[drive.tpdo]`: the feedback TPDO1 the master configures and
+    /// decodes; absent: the drive's power-on layout.
+    #[serde(default)]
+    pub tpdo: Option<TpdoSection>,
+}
+
+/// `[drive.tpdo]`: the feedback TPDO1 (`0x1800`/`0x1A00`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TpdoSection {
+    /// COB-ID (`0x1800:01`); absent: `0x180 + node` (the only one the
+    /// master accepts).
+    #[serde(default)]
+    pub cob_id: Option<u32>,
+    /// Transmission type (`0x1800:02`); absent: 1 (every SYNC, the only
+    /// one the master accepts).
+    #[serde(default)]
+    pub transmission: Option<u8>,
+    /// The mapped objects, first at bit 0.
+    pub map: Vec<MapEntry>,
+}
+
+/// One mapping entry: `{ index = 0x2006, sub = 0, bits = 16 }`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MapEntry {
+    /// Object index.
+    pub index: u16,
+    /// Sub-index.
+    #[serde(default)]
+    pub sub: u8,
+    /// Mapped length in bits.
+    pub bits: u8,
+}
+
+impl TpdoSection {
+    /// The master's [`PdoSetup`] for drive `node`, checked
+    /// ([`PdoSetup::check`]); an error message otherwise.
+    pub fn setup(&self, node: NodeId) -> Result<PdoSetup, String> {
+        if self.map.len() > MAX_ENTRIES {
+            return Err(format!(
+                "{} map entries, at most {MAX_ENTRIES}",
+                self.map.len()
+            ));
+        }
+        let mut entries = [0u32; MAX_ENTRIES];
+        for (slot, e) in entries.iter_mut().zip(&self.map) {
+            *slot = map_entry(e.index, e.sub, e.bits);
+        }
+        let t = PdoSetup {
+            cob_id: self
+                .cob_id
+                .unwrap_or(u32::from(TPDO1_BASE) + u32::from(node.get())),
+            transmission: self.transmission.unwrap_or(1),
+            entries,
+            count: self.map.len() as u8,
+        };
+        t.check(node).map_err(|e| match e {
+            PdoSetupError::Count(n) => format!("{n} map entries: 1..={MAX_ENTRIES}"),
+            PdoSetupError::Entry { sub, abort } => {
+                let m = &self.map[usize::from(sub) - 1];
+                format!(
+                    "map entry {sub} (0x{:04X}:{:02X}, {} bits): not a mappable readable \
+                     object of that length (the drive would abort 0x{abort:08X})",
+                    m.index, m.sub, m.bits
+                )
+            }
+            PdoSetupError::TooLong(b) => format!("the map takes {b} bits, at most 64"),
+            PdoSetupError::Missing(i) => format!(
+                "the map lacks 0x{i:04X} (the master needs the counter echo 0x2003, \
+                 position 0x2004 and force 0x2006)"
+            ),
+            PdoSetupError::Twice(i) => format!("0x{i:04X} mapped twice"),
+            PdoSetupError::CobId(c) => format!(
+                "cob_id = 0x{c:X}: must be 0x{:X} (0x180 + node)",
+                u32::from(TPDO1_BASE) + u32::from(node.get())
+            ),
+            PdoSetupError::Transmission(t) => {
+                format!("transmission = {t}: must be 1 (synchronous, every SYNC)")
+            }
+        })?;
+        Ok(t)
+    }
 }
 
 /// One init SDO: `{ index = 0x1029, sub = 1, type = "u8", value = 1 }`.
@@ -317,6 +403,13 @@ impl BusConfig {
                 },
                 profile,
                 init,
+                tpdo: match &d.tpdo {
+                    Some(t) => Some(
+                        t.setup(node)
+                            .map_err(|m| format!("{at} [drive.tpdo]: {m}"))?,
+                    ),
+                    None => None,
+                },
             };
         }
         Ok(c)
@@ -435,5 +528,60 @@ mod tests {
             .0
             .to_string();
         assert!(parse(&three).unwrap_err().contains("exactly 4"));
+    }
+
+    const TPDO: &str = "[drive.tpdo]\nmap = [ { index = 0x2006, bits = 16 }, \
+        { index = 0x2004, bits = 32 }, { index = 0x2003, bits = 8 } ]\n";
+
+    /// The second drive's table with `tpdo` appended.
+    fn with_tpdo(tpdo: &str) -> String {
+        let at = "[[drive]]\nnode = 3";
+        assert!(DEFAULT_BUS_TOML.contains(at));
+        DEFAULT_BUS_TOML.replacen(at, &format!("{tpdo}\n{at}"), 1)
+    }
+
+    #[test]
+    fn a_tpdo_description_gives_the_mapping_entries() {
+        let m = parse(&with_tpdo(TPDO))
+            .unwrap()
+            .master_config(MasterConfig::default())
+            .unwrap();
+        let t = m.setup[1].tpdo.expect("drive 2 re-mapped");
+        // CiA 301 §7.5.2.36: index << 16 | sub << 8 | bits.
+        assert_eq!(t.mapped(), &[0x2006_0010, 0x2004_0020, 0x2003_0008]);
+        assert_eq!((t.cob_id, t.transmission), (0x182, 1));
+        assert_eq!(m.setup[0].tpdo, None);
+        assert_eq!(m.setup[2], MasterConfig::default().setup[2]);
+    }
+
+    #[test]
+    fn bad_tpdo_descriptions_are_refused_naming_the_drive() {
+        let bad = [
+            ("{ index = 0x2004, bits = 32 }, ", "", "lacks 0x2004"),
+            ("{ index = 0x2006, bits = 16 }, ", "", "lacks 0x2006"),
+            (", { index = 0x2003, bits = 8 }", "", "lacks 0x2003"),
+            ("bits = 32", "bits = 33", "map entry 2 (0x2004:00, 33 bits)"),
+            (
+                "0x2004, bits = 32",
+                "0x1017, bits = 16",
+                "map entry 2 (0x1017:00",
+            ),
+            (
+                "map =",
+                "cob_id = 0x185\nmap =",
+                "cob_id = 0x185: must be 0x182",
+            ),
+            ("map =", "transmission = 254\nmap =", "transmission = 254"),
+            ("map =", "colour = 1\nmap =", "unknown field"),
+        ];
+        for (from, to, want) in bad {
+            let tpdo = TPDO.replacen(from, to, 1);
+            assert_ne!(tpdo, TPDO, "{from}");
+            let e = parse(&with_tpdo(&tpdo)).expect_err(to);
+            assert!(e.contains(want), "{to}: {e}");
+            if !want.contains("unknown") {
+                assert!(e.contains("[[drive]] 2 (node 2) [drive.tpdo]"), "{e}");
+            }
+        }
     }
 }

@@ -14,6 +14,7 @@ fn the_steps_are_dictionary_entries_used_as_their_access_allows() {
             Step::Check(e) => assert_eq!(e.access, od::Access::Const, "{}", e.name),
             Step::Write(e) => assert!(e.access.writable(), "{}", e.name),
             Step::Init(_) => panic!("no init SDO by default"),
+            Step::Pdo(_) => panic!("no re-mapping by default"),
         }
         let (Step::Read(e) | Step::Check(e) | Step::Write(e)) = *step else {
             unreachable!()

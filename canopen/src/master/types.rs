@@ -155,6 +155,113 @@ pub struct DriveSetup {
     pub profile: DriveProfile,
     /// Written after the master's own configuration writes, in order.
     pub init: InitSdos,
+    /// The feedback TPDO1 (`0x1800`/`0x1A00`) the master configures by
+    /// SDO after the init SDOs and decodes the feedback through; `None`:
+    /// the drive's power-on layout, decoded as the fixed frame
+    /// ([`pdo::Feedback::decode`]) and not written.
+    pub tpdo: Option<PdoSetup>,
+}
+
+/// A TPDO the master configures by the CiA 301 re-mapping procedure
+/// (§7.5.2.35-38; docs/can.md "Bus configuration").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PdoSetup {
+    /// COB-ID (`0x1800:01`) without bit 31.
+    pub cob_id: u32,
+    /// Transmission type (`0x1800:02`).
+    pub transmission: u8,
+    /// The mapping entries ([`crate::pdo_map::map_entry`]); the first
+    /// `count` are used.
+    pub entries: [u32; crate::pdo_map::MAX_ENTRIES],
+    /// The number of entries (`0x1A00:00`).
+    pub count: u8,
+}
+
+/// Why a [`PdoSetup`] is refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PdoSetupError {
+    /// No entry, or more than [`crate::pdo_map::MAX_ENTRIES`].
+    Count(u8),
+    /// Entry `sub` is not a mappable, readable object of this length
+    /// (the abort code the drive would answer).
+    Entry {
+        /// Its sub-index (1..=8).
+        sub: u8,
+        /// The abort code ([`crate::abort_codes`]).
+        abort: u32,
+    },
+    /// The entries take more than 64 bits.
+    TooLong(u32),
+    /// An object the master needs is not mapped (index).
+    Missing(u16),
+    /// An object is mapped twice (index).
+    Twice(u16),
+    /// The COB-ID is not `0x180 + node` (the master receives feedback only
+    /// there) or has bits above the 11-bit identifier.
+    CobId(u32),
+    /// A transmission type other than synchronous, every SYNC (1): the
+    /// master expects one feedback per SYNC.
+    Transmission(u8),
+}
+
+impl PdoSetup {
+    /// The entries in use.
+    pub fn mapped(&self) -> &[u32] {
+        &self.entries[..(self.count as usize).min(self.entries.len())]
+    }
+
+    /// The mapping as a [`crate::pdo_map::Pdo`] (for decoding).
+    pub fn pdo(&self) -> crate::pdo_map::Pdo {
+        crate::pdo_map::Pdo::new(
+            crate::pdo_map::Direction::Transmit,
+            self.cob_id,
+            self.transmission,
+            self.mapped(),
+        )
+    }
+
+    /// Checks it for drive `node`: COB-ID `0x180 + node`, transmission
+    /// type 1, 1..=8 readable mappable entries of at most 64 bits together,
+    /// each object at most once, the counter echo `0x2003`, position
+    /// `0x2004` and force `0x2006` mapped (status `0x2005` may be left out).
+    pub fn check(&self, node: NodeId) -> Result<(), PdoSetupError> {
+        use crate::pdo_map::{check_entry, split_entry, Direction, MAX_BITS, MAX_ENTRIES};
+        if self.cob_id != crate::cob_id::TPDO1_BASE as u32 + node.get() as u32 {
+            return Err(PdoSetupError::CobId(self.cob_id));
+        }
+        if self.transmission != 1 {
+            return Err(PdoSetupError::Transmission(self.transmission));
+        }
+        if self.count == 0 || self.count as usize > MAX_ENTRIES {
+            return Err(PdoSetupError::Count(self.count));
+        }
+        let mut bits = 0u32;
+        for (k, &e) in self.mapped().iter().enumerate() {
+            check_entry(e, Direction::Transmit).map_err(|abort| PdoSetupError::Entry {
+                sub: k as u8 + 1,
+                abort,
+            })?;
+            bits += u32::from(e as u8);
+            let index = split_entry(e).0;
+            let dummy = crate::pdo_map::dummy_type(index, 0).is_some();
+            if !dummy
+                && self.mapped()[..k]
+                    .iter()
+                    .any(|&p| split_entry(p).0 == index)
+            {
+                return Err(PdoSetupError::Twice(index));
+            }
+        }
+        if bits > MAX_BITS {
+            return Err(PdoSetupError::TooLong(bits));
+        }
+        for need in [0x2003u16, 0x2004, 0x2006] {
+            if !self.mapped().iter().any(|&e| split_entry(e).0 == need) {
+                return Err(PdoSetupError::Missing(need));
+            }
+        }
+        Ok(())
+    }
 }
 
 impl DriveSetup {
@@ -169,6 +276,7 @@ impl DriveSetup {
         },
         profile: DriveProfile::Shoulder,
         init: InitSdos::EMPTY,
+        tpdo: None,
     };
 }
 
@@ -325,6 +433,18 @@ pub enum MasterFault {
         /// The value read (the abort code when it was refused).
         read: u32,
     },
+    /// A PDO parameter read back after the re-mapping differs from the
+    /// value written.
+    PdoMismatch {
+        /// The drive.
+        node: NodeId,
+        /// The object (`0x1A00:00..08`).
+        address: ObjectAddress,
+        /// The value written.
+        expected: u32,
+        /// The value read.
+        read: u32,
+    },
     /// These drives did not reach the requested state in time.
     StateTimeout {
         /// Bit mask of the late drives.
@@ -414,6 +534,7 @@ impl MasterFault {
             MasterFault::DriveStatus { .. } => "drive-status",
             MasterFault::ForceTracking { .. } => "force-tracking",
             MasterFault::ReadbackMismatch { .. } => "readback-mismatch",
+            MasterFault::PdoMismatch { .. } => "pdo-mismatch",
             MasterFault::ForeignSdoWrite { .. } => "foreign-sdo-write",
             MasterFault::HeartbeatLost { .. } => "heartbeat-lost",
             MasterFault::DriveLeftOperational { .. } => "drive-left-operational",
