@@ -444,6 +444,17 @@ fn fault_text(f: &MasterFault) -> String {
             address.index,
             address.sub
         ),
+        MasterFault::PdoMismatch {
+            node,
+            address,
+            expected,
+            read,
+        } => format!(
+            "drive {}: TPDO mapping 0x{:04X}:{:02X} read back as 0x{read:08X} after the re-mapping, written 0x{expected:08X}",
+            node.get(),
+            address.index,
+            address.sub
+        ),
         MasterFault::StateTimeout { missing } => {
             format!("drives did not reach the state in time (mask 0b{missing:04b})")
         }
