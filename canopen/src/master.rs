@@ -68,7 +68,10 @@ use super::{standard_id, DecodeError, EncodeError, NodeId};
 use crate::supervision::{classify_emcy, ControlFault, EmcyClass, ErrorBudget};
 use shoulder_core::Real;
 
+mod readback;
+mod remap;
 mod types;
+use remap::{pdo_request, PdoStep};
 pub use types::{
     BusState, DriveProfile, DriveSetup, InitSdo, InitSdos, MasterConfig, MasterEvent, MasterFault,
     MasterStats, PdoSetup, PdoSetupError, Phase, FORCE_ERROR_MS, FORCE_ERROR_RAW, MAX_INIT_SDOS,
@@ -108,78 +111,13 @@ fn steps(setup: &DriveSetup) -> heapless::Vec<Step, MAX_STEPS> {
         add(Step::Init(k));
     }
     if let Some(t) = &setup.tpdo {
-        // CiA 301 §7.5.2.35-38: make the PDO not valid, empty the mapping,
-        // write the entries, then their number; the transmission type;
-        // valid again. Then read the mapping back.
-        add(Step::Pdo(PdoStep::Disable));
-        add(Step::Pdo(PdoStep::ClearCount));
-        for k in 1..=t.mapped().len() as u8 {
-            add(Step::Pdo(PdoStep::Entry(k)));
-        }
-        add(Step::Pdo(PdoStep::SetCount));
-        add(Step::Pdo(PdoStep::Transmission));
-        add(Step::Pdo(PdoStep::Enable));
-        add(Step::Pdo(PdoStep::ReadCount));
-        for k in 1..=t.mapped().len() as u8 {
-            add(Step::Pdo(PdoStep::ReadEntry(k)));
-        }
+        remap::steps(t).for_each(|p| add(Step::Pdo(p)));
     }
     v
 }
 
 /// Most steps of one drive's plan ([`steps`]).
 const MAX_STEPS: usize = 10 + MAX_INIT_SDOS + 6 + 2 * pdo_map::MAX_ENTRIES;
-
-/// One SDO of the TPDO re-mapping ([`DriveSetup::tpdo`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum PdoStep {
-    /// `0x1800:01` = COB-ID | bit 31 (not valid).
-    Disable,
-    /// `0x1A00:00` = 0.
-    ClearCount,
-    /// `0x1A00:k` = entry `k`.
-    Entry(u8),
-    /// `0x1A00:00` = the number of entries.
-    SetCount,
-    /// `0x1800:02` = the transmission type.
-    Transmission,
-    /// `0x1800:01` = COB-ID (valid).
-    Enable,
-    /// Read `0x1A00:00`.
-    ReadCount,
-    /// Read `0x1A00:k`.
-    ReadEntry(u8),
-}
-
-/// The TPDO1 communication and mapping objects.
-const TPDO_COMM: u16 = 0x1800;
-const TPDO_MAP: u16 = 0x1A00;
-
-/// The request of a re-mapping step, and the value a read must return.
-fn pdo_request(t: &PdoSetup, p: PdoStep) -> (SdoRequest, u32) {
-    let entry = |k: u8| {
-        t.mapped()
-            .get(usize::from(k).wrapping_sub(1))
-            .copied()
-            .unwrap_or(0)
-    };
-    let down = |i, s, d| (SdoRequest::Download(ObjectAddress::new(i, s), d), 0);
-    let up = |s: u8, v| (SdoRequest::Upload(ObjectAddress::new(TPDO_MAP, s)), v);
-    match p {
-        PdoStep::Disable => down(
-            TPDO_COMM,
-            1,
-            SdoData::u32(t.cob_id | pdo_map::COB_ID_INVALID),
-        ),
-        PdoStep::ClearCount => down(TPDO_MAP, 0, SdoData::u8(0)),
-        PdoStep::Entry(k) => down(TPDO_MAP, k, SdoData::u32(entry(k))),
-        PdoStep::SetCount => down(TPDO_MAP, 0, SdoData::u8(t.count)),
-        PdoStep::Transmission => down(TPDO_COMM, 2, SdoData::u8(t.transmission)),
-        PdoStep::Enable => down(TPDO_COMM, 1, SdoData::u32(t.cob_id)),
-        PdoStep::ReadCount => up(0, u32::from(t.count)),
-        PdoStep::ReadEntry(k) => up(k, entry(k)),
-    }
-}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Step {
@@ -480,55 +418,6 @@ impl Master {
         Some((node, req))
     }
 
-    /// The next (drive, object) of the read-back round robin: every
-    /// drive's [`READBACK`] objects (`0x2000` for shoulder drives only).
-    fn readback_pair(&mut self) -> Option<(usize, &'static OdEntry)> {
-        let shoulder = self
-            .config
-            .setup
-            .map(|s| s.profile == DriveProfile::Shoulder);
-        let applies = |d: usize, e: &OdEntry| shoulder[d] || e.index < 0x2000;
-        let n: usize = (0..DRIVES)
-            .map(|d| READBACK.iter().filter(|e| applies(d, e)).count())
-            .sum();
-        if n == 0 {
-            return None;
-        }
-        let k = self.readback_next % n;
-        self.readback_next = (k + 1) % n;
-        (0..DRIVES)
-            .flat_map(|d| READBACK.iter().map(move |e| (d, *e)))
-            .filter(|(d, e)| applies(*d, e))
-            .nth(k)
-    }
-
-    /// A response to the outstanding read-back, if it is one.
-    fn on_readback(&mut self, i: usize, resp: &SdoResponse, now_us: u64) -> Option<MasterEvent> {
-        let (d, e, _) = self.readback_out?;
-        if d != i || resp.address() != Some(e.address()) {
-            return None;
-        }
-        let node = self.config.drives[d];
-        let expected = e.saturate(self.configured(e)?) as u32;
-        let read = match *resp {
-            SdoResponse::Upload(_, data) => data.as_u32(),
-            SdoResponse::Abort(_, code) => code,
-            _ => return None,
-        };
-        self.readback_out = None;
-        if matches!(resp, SdoResponse::Upload(..)) && read == expected {
-            self.stats.readbacks += 1;
-            return Some(MasterEvent::None);
-        }
-        let f = MasterFault::ReadbackMismatch {
-            node,
-            address: e.address(),
-            expected,
-            read,
-        };
-        Some(self.raise(f, now_us))
-    }
-
     /// The value this master writes to an entry at bring-up.
     fn configured(&self, e: &OdEntry) -> Option<i64> {
         let c = &self.config;
@@ -703,7 +592,7 @@ impl Master {
                 Heartbeat::decode(n, frame).map(|hb| self.on_heartbeat(i, hb, now_us))
             }
             CobId::Feedback(_) => match &self.config.setup[i].tpdo {
-                Some(t) => Feedback::decode_mapped(n, frame, &t.pdo()),
+                Some(t) => t.decode_feedback(n, frame),
                 None => Feedback::decode(n, frame),
             }
             .map(|fb| self.on_feedback(i, fb, now_us)),
@@ -883,15 +772,9 @@ impl Master {
                             value: v,
                         })
                     }),
-                    Some(Step::Pdo(p)) => self.config.setup[i].tpdo.and_then(|t| {
-                        let expected = pdo_request(&t, p).1;
-                        (v != expected).then_some(MasterFault::PdoMismatch {
-                            node,
-                            address,
-                            expected,
-                            read: v,
-                        })
-                    }),
+                    Some(Step::Pdo(p)) => {
+                        (self.config.setup[i].tpdo).and_then(|t| remap::check(&t, p, node, v))
+                    }
                     _ => None,
                 };
                 if let Some(f) = bad {

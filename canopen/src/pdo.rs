@@ -287,59 +287,6 @@ impl Feedback {
             force_raw: check_force(i16::from_le_bytes([d[4], d[5]]), Signal::Force)?,
         })
     }
-
-    /// Decodes a feedback TPDO laid out by `map` (a mapping that
-    /// [`crate::master::PdoSetup::check`] accepted): exactly
-    /// [`crate::pdo_map::Pdo::len`] bytes, each value within its object's
-    /// range. An unmapped status reads as [`status::ENABLED`] (the drive
-    /// reports nothing to check); an unmapped counter as 0.
-    pub fn decode_mapped<F: embedded_can::Frame>(
-        node: NodeId,
-        frame: &F,
-        map: &crate::pdo_map::Pdo,
-    ) -> Result<Self, DecodeError> {
-        let d = exact_data(frame, map.len())?;
-        let mut fb = Feedback {
-            node,
-            counter: 0,
-            position_raw: 0,
-            status: status::ENABLED,
-            force_raw: 0,
-        };
-        let mut bad: Option<DecodeError> = None;
-        let _ = map.unpack(d, |index, _, v| {
-            let out = |s: Signal| DecodeError::out_of_range(s, v as i32);
-            let r = match index {
-                0x2003 if (0..=MAX_OVERFLOW as i64).contains(&v) => {
-                    fb.counter = v as u8;
-                    Ok(())
-                }
-                0x2003 => Err(out(Signal::SyncCounter)),
-                0x2004 if (0..=POSITION_RAW_MAX as i64).contains(&v) => {
-                    fb.position_raw = v as u32;
-                    Ok(())
-                }
-                0x2004 => Err(out(Signal::Position)),
-                0x2005 if (0..=0xF).contains(&v) => {
-                    fb.status = v as u8;
-                    Ok(())
-                }
-                0x2005 => Err(out(Signal::Status)),
-                0x2006 => match i16::try_from(v) {
-                    Ok(f) => check_force(f, Signal::Force).map(|f| fb.force_raw = f),
-                    Err(_) => Err(out(Signal::Force)),
-                },
-                _ => Ok(()),
-            };
-            if let Err(e) = r {
-                bad.get_or_insert(e);
-            }
-        });
-        match bad {
-            Some(e) => Err(e),
-            None => Ok(fb),
-        }
-    }
 }
 
 #[cfg(test)]

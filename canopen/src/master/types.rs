@@ -220,6 +220,55 @@ impl PdoSetup {
         )
     }
 
+    /// Decodes a feedback TPDO of drive `node` laid out by this mapping
+    /// (one that [`PdoSetup::check`] accepted): exactly the mapping's bytes,
+    /// each value within its object's range. An unmapped status reads as
+    /// [`pdo::status::ENABLED`] (the drive reports nothing to check).
+    pub fn decode_feedback<F: embedded_can::Frame>(
+        &self,
+        node: NodeId,
+        frame: &F,
+    ) -> Result<pdo::Feedback, crate::DecodeError> {
+        use crate::{DecodeError, Signal};
+        let map = self.pdo();
+        let d = crate::exact_data(frame, map.len())?;
+        let mut fb = pdo::Feedback {
+            node,
+            counter: 0,
+            position_raw: 0,
+            status: pdo::status::ENABLED,
+            force_raw: 0,
+        };
+        let mut bad: Option<DecodeError> = None;
+        let force_max = i64::from(pdo::FORCE_RAW_MAX);
+        let _ = map.unpack(d, |index, _, v| {
+            let (ok, signal) = match index {
+                0x2003 => (
+                    v <= i64::from(crate::sync::MAX_OVERFLOW),
+                    Signal::SyncCounter,
+                ),
+                0x2004 => (v <= i64::from(pdo::POSITION_RAW_MAX), Signal::Position),
+                0x2005 => (v <= 0xF, Signal::Status),
+                0x2006 => ((-force_max..=force_max).contains(&v), Signal::Force),
+                _ => return,
+            };
+            if !ok || v < 0 && index != 0x2006 {
+                bad.get_or_insert(DecodeError::out_of_range(signal, v as i32));
+                return;
+            }
+            match index {
+                0x2003 => fb.counter = v as u8,
+                0x2004 => fb.position_raw = v as u32,
+                0x2005 => fb.status = v as u8,
+                _ => fb.force_raw = v as i16,
+            }
+        });
+        match bad {
+            Some(e) => Err(e),
+            None => Ok(fb),
+        }
+    }
+
     /// Checks it for drive `node`: COB-ID `0x180 + node`, transmission
     /// type 1, 1..=8 readable mappable entries of at most 64 bits together,
     /// each object at most once, the counter echo `0x2003`, position
