@@ -15,7 +15,9 @@
 //!    product, serial), read and check the PDO scales (`0x2001`), write the
 //!    heartbeat period (`0x1017`), the master-heartbeat consumer time
 //!    (`0x1016:01`), the force limit (`0x2000`) and the communication cycle
-//!    period (`0x1006`). One request at a time,
+//!    period (`0x1006`), the init SDOs, and for a drive with a
+//!    [`DriveSetup::tpdo`] the CiA 301 re-mapping of its TPDO1, read back
+//!    ([`MasterFault::PdoMismatch`]). One request at a time,
 //!    each with [`MasterConfig::sdo_timeout_ms`].
 //! 3. *Starting*: NMT start to all; wait for every drive's Operational
 //!    heartbeat.
@@ -59,16 +61,20 @@ use super::nmt::{Nmt, NmtCommand, NmtState};
 use super::od::object;
 use super::od::{self, OdEntry};
 use super::pdo::{self, status, Feedback, RawSetpoints};
+use super::pdo_map;
 use super::sdo::{ObjectAddress, SdoData, SdoRequest, SdoResponse};
 use super::sync::{Sync, SyncCounter};
 use super::{standard_id, DecodeError, EncodeError, NodeId};
 use crate::supervision::{classify_emcy, ControlFault, EmcyClass, ErrorBudget};
 use shoulder_core::Real;
 
+mod readback;
+mod remap;
 mod types;
+use remap::{pdo_request, PdoStep};
 pub use types::{
     BusState, DriveProfile, DriveSetup, InitSdo, InitSdos, MasterConfig, MasterEvent, MasterFault,
-    MasterStats, Phase, FORCE_ERROR_MS, FORCE_ERROR_RAW, MAX_INIT_SDOS,
+    MasterStats, PdoSetup, PdoSetupError, Phase, FORCE_ERROR_MS, FORCE_ERROR_RAW, MAX_INIT_SDOS,
 };
 
 /// The configuration steps of drive `d`, in order: entries of the
@@ -104,11 +110,14 @@ fn steps(setup: &DriveSetup) -> heapless::Vec<Step, MAX_STEPS> {
     for k in 0..setup.init.as_slice().len() {
         add(Step::Init(k));
     }
+    if let Some(t) = &setup.tpdo {
+        remap::steps(t).for_each(|p| add(Step::Pdo(p)));
+    }
     v
 }
 
 /// Most steps of one drive's plan ([`steps`]).
-const MAX_STEPS: usize = 10 + MAX_INIT_SDOS;
+const MAX_STEPS: usize = 10 + MAX_INIT_SDOS + 6 + 2 * pdo_map::MAX_ENTRIES;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Step {
@@ -122,6 +131,8 @@ enum Step {
     Write(&'static OdEntry),
     /// Write init SDO `k` of the drive's [`DriveSetup::init`].
     Init(usize),
+    /// A step of the TPDO re-mapping ([`DriveSetup::tpdo`]).
+    Pdo(PdoStep),
 }
 
 /// The master state machine.
@@ -402,57 +413,9 @@ impl Master {
                 let sdo = self.config.setup.get(d)?.init.as_slice().get(k)?;
                 SdoRequest::Download(sdo.address, sdo.data)
             }
+            Step::Pdo(p) => pdo_request(self.config.setup.get(d)?.tpdo.as_ref()?, p).0,
         };
         Some((node, req))
-    }
-
-    /// The next (drive, object) of the read-back round robin: every
-    /// drive's [`READBACK`] objects (`0x2000` for shoulder drives only).
-    fn readback_pair(&mut self) -> Option<(usize, &'static OdEntry)> {
-        let shoulder = self
-            .config
-            .setup
-            .map(|s| s.profile == DriveProfile::Shoulder);
-        let applies = |d: usize, e: &OdEntry| shoulder[d] || e.index < 0x2000;
-        let n: usize = (0..DRIVES)
-            .map(|d| READBACK.iter().filter(|e| applies(d, e)).count())
-            .sum();
-        if n == 0 {
-            return None;
-        }
-        let k = self.readback_next % n;
-        self.readback_next = (k + 1) % n;
-        (0..DRIVES)
-            .flat_map(|d| READBACK.iter().map(move |e| (d, *e)))
-            .filter(|(d, e)| applies(*d, e))
-            .nth(k)
-    }
-
-    /// A response to the outstanding read-back, if it is one.
-    fn on_readback(&mut self, i: usize, resp: &SdoResponse, now_us: u64) -> Option<MasterEvent> {
-        let (d, e, _) = self.readback_out?;
-        if d != i || resp.address() != Some(e.address()) {
-            return None;
-        }
-        let node = self.config.drives[d];
-        let expected = e.saturate(self.configured(e)?) as u32;
-        let read = match *resp {
-            SdoResponse::Upload(_, data) => data.as_u32(),
-            SdoResponse::Abort(_, code) => code,
-            _ => return None,
-        };
-        self.readback_out = None;
-        if matches!(resp, SdoResponse::Upload(..)) && read == expected {
-            self.stats.readbacks += 1;
-            return Some(MasterEvent::None);
-        }
-        let f = MasterFault::ReadbackMismatch {
-            node,
-            address: e.address(),
-            expected,
-            read,
-        };
-        Some(self.raise(f, now_us))
     }
 
     /// The value this master writes to an entry at bring-up.
@@ -628,9 +591,11 @@ impl Master {
             CobId::Heartbeat(_) => {
                 Heartbeat::decode(n, frame).map(|hb| self.on_heartbeat(i, hb, now_us))
             }
-            CobId::Feedback(_) => {
-                Feedback::decode(n, frame).map(|fb| self.on_feedback(i, fb, now_us))
+            CobId::Feedback(_) => match &self.config.setup[i].tpdo {
+                Some(t) => t.decode_feedback(n, frame),
+                None => Feedback::decode(n, frame),
             }
+            .map(|fb| self.on_feedback(i, fb, now_us)),
             CobId::SdoResponse(_) => SdoResponse::decode(frame).map(|r| self.on_sdo(i, r, now_us)),
             CobId::Emcy(_) => Emcy::decode(n, frame).map(|e| self.on_emcy(e, now_us)),
             _ => Ok(MasterEvent::None),
@@ -807,6 +772,9 @@ impl Master {
                             value: v,
                         })
                     }),
+                    Some(Step::Pdo(p)) => {
+                        (self.config.setup[i].tpdo).and_then(|t| remap::check(&t, p, node, v))
+                    }
                     _ => None,
                 };
                 if let Some(f) = bad {
