@@ -90,5 +90,49 @@ fn extreme_numeric_arguments_are_refused_cleanly() {
         &[],
         &out,
     );
+    for arg in ["--rate", "--bitrate", "--heartbeat-ms", "--feedback-bytes"] {
+        check(exe, &["busload"], arg, &[], &out);
+    }
+    // Every value of VALUES is refused before any training starts.
+    check(
+        exe,
+        &["fk", "train", "--model", "mlp", "--out", o],
+        "--samples",
+        &[],
+        &out,
+    );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Values that used to be accepted or to panic: each is refused with exit 1
+/// and one line naming the argument.
+#[test]
+fn out_of_range_values_are_refused_with_one_line() {
+    let exe = env!("CARGO_BIN_EXE_host");
+    let out = std::env::temp_dir().join(format!("extreme-args-one-{}.fkm", std::process::id()));
+    let o = out.to_str().unwrap();
+    for (args, name) in [
+        (vec!["busload", "--rate", "1e300"], "--rate"),
+        (vec!["busload", "--bitrate", "2000000"], "--bitrate"),
+        (
+            vec![
+                "fk",
+                "train",
+                "--model",
+                "mlp",
+                "--out",
+                o,
+                "--samples",
+                "18446744073709551615",
+            ],
+            "--samples",
+        ),
+    ] {
+        let r = Command::new(exe).args(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(1), "{args:?}: {stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{args:?}: {stderr}");
+        assert!(stderr.contains(name), "{args:?}: {stderr}");
+        assert!(!out.exists(), "{args:?} wrote {o}");
+    }
 }

@@ -56,9 +56,15 @@ pub struct Dataset {
     pub test: Vec<Sample>,
 }
 
+/// The largest data set [`generate`] makes (the recipes use up to about
+/// 15,000; 2,000,000 is some 200 MB).
+pub const MAX_SAMPLES: usize = 2_000_000;
+
 /// Generates a data set: angles uniform in `[-limit, limit]^3`, lengths by
 /// the IK, then noise; the first `train` samples train, the next validate,
 /// the rest test.
+///
+/// At most [`MAX_SAMPLES`] samples (about 100 B each in memory).
 pub fn generate(g: &Geometry<f64>, cfg: &DataConfig) -> Result<Dataset> {
     let fr_ok = |f: f64| f.is_finite() && (0.0..0.9).contains(&f);
     if !fr_ok(cfg.val_fraction)
@@ -74,6 +80,12 @@ pub fn generate(g: &Geometry<f64>, cfg: &DataConfig) -> Result<Dataset> {
         return Err(TrainError::arg(
             "--noise",
             "length noise must be a standard deviation in [0, 0.01) m",
+        ));
+    }
+    if cfg.samples > MAX_SAMPLES {
+        return Err(TrainError::arg(
+            "--samples",
+            "at most 2000000 samples (the data set is held in memory)",
         ));
     }
     let n_val = (cfg.samples as f64 * cfg.val_fraction).round() as usize;

@@ -332,13 +332,16 @@ pub fn busload(args: &BusloadArgs, json: bool, out: &mut dyn Write) -> Result<()
     if !(1..=8).contains(&fb) {
         return Err(HostError::arg("--feedback-bytes", "must be 1..=8"));
     }
-    if !(args.rate.is_finite() && args.rate > 0.0) {
-        return Err(HostError::arg("--rate", "must be a positive number (Hz)"));
+    // Above 100 kHz no CAN frame fits one cycle even at 1 Mbit/s (a
+    // frame is at least 44 bits); classic CAN (ISO 11898-1) tops out at
+    // 1 Mbit/s.
+    if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 100_000.0) {
+        return Err(HostError::arg("--rate", "must be in (0, 100000] Hz"));
     }
-    if !(args.bitrate.is_finite() && args.bitrate > 0.0) {
+    if !(args.bitrate.is_finite() && args.bitrate >= 1000.0 && args.bitrate <= 1_000_000.0) {
         return Err(HostError::arg(
             "--bitrate",
-            "must be a positive number (bit/s)",
+            "must be 1000..=1000000 bit/s (classic CAN)",
         ));
     }
     let cyclic = worst_case_load(
