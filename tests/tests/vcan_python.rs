@@ -313,11 +313,11 @@ fn foreign_node_and_service_tool_during_host_run() {
         .args(["--rate", "250", "--time-scale", &scale.to_string()])
         .output()
         .expect("start host run");
-    // Our own tool reads the foreign node too, after the run.
-    let tool = Command::new(workspace_bin("host"))
-        .args(["--iface", bus.name(), "--json", "sdo", "read", "10", "1008"])
-        .output()
-        .expect("host sdo read");
+    // No second SDO client here: the python tool already uses the node's
+    // default SDO channel (0x60A/0x58A), and CiA 301 gives a server SDO
+    // one client at a time: a `host sdo read 10 1008` during the tool's
+    // reads collided with them (tried: the python tool's segmented upload
+    // failed). Our tool over vcan is test (c), `host_scan_and_sdo_read_against_host_sim`.
     let status = foreign.0.wait().expect("wait for the foreign node");
     let mut rest = String::new();
     fout.read_to_string(&mut rest).expect("foreign node output");
@@ -381,8 +381,6 @@ fn foreign_node_and_service_tool_during_host_run() {
     // The master's NMT reached the foreign node too (reset communication,
     // start, stop: all nodes).
     assert!(!f["nmt_commands"].as_array().unwrap().is_empty(), "{f}");
-    let t: Value = last_json(&tool.stdout, "host sdo read 10 1008");
-    assert_eq!(t["value"], e["name"]);
 }
 
 fn hex_le(v: u32) -> String {
