@@ -10,6 +10,7 @@ use shoulder_bus::VIRTUAL;
 use shoulder_core::control::{ControlLaw, FkMethod};
 use shoulder_core::{trajectory, Geometry};
 use shoulder_params::Params;
+use shoulder_sim::miswire::Miswiring;
 use shoulder_sim::virtual_sim::VirtualSim;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -369,7 +370,8 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
             let (sim_report, legs) = lb.into_parts();
             (run, Some((sim_report, legs.theta())))
         } else {
-            let sim = VirtualSim::start_with(&bus, params, None, 1.0, drives)?;
+            let sim =
+                VirtualSim::start_configured(&bus, params, None, 1.0, drives, Miswiring::none())?;
             let mut ep = bus.endpoint();
             let run = can_node::run_on_bus(&setup, &c.traj, &mut ep, &config);
             let (sim_report, legs) = sim.stop()?;

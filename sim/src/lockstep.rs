@@ -251,20 +251,6 @@ pub fn shoulder_with(
     shoulder_configured(bus, params, drives, crate::miswire::Miswiring::none())
 }
 
-/// [`shoulder`] on a miswired machine (`--miswire`, [`crate::miswire`]).
-pub fn shoulder_miswired(
-    bus: &VirtualBus,
-    params: &Params,
-    miswire: crate::miswire::Miswiring,
-) -> Result<LockstepBus<VirtualEndpoint, PlantLegs>> {
-    shoulder_configured(
-        bus,
-        params,
-        [crate::drives::SimDrive::default(); 4],
-        miswire,
-    )
-}
-
 /// [`shoulder`] with these kinds of drive, miswired as `miswire` says.
 pub fn shoulder_configured(
     bus: &VirtualBus,

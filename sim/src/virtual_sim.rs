@@ -90,44 +90,6 @@ impl VirtualSim {
         )
     }
 
-    /// [`VirtualSim::start_scaled`] with these kinds of drive
-    /// ([`sim_drives`]).
-    pub fn start_with(
-        bus: &VirtualBus,
-        params: &Params,
-        rt_priority: Option<u8>,
-        time_scale: f64,
-        drives: [SimDrive; 4],
-    ) -> Result<VirtualSim> {
-        Self::start_configured(
-            bus,
-            params,
-            rt_priority,
-            time_scale,
-            drives,
-            Miswiring::none(),
-        )
-    }
-
-    /// [`VirtualSim::start_scaled`] on a miswired machine (`--miswire`,
-    /// [`crate::miswire`]).
-    pub fn start_miswired(
-        bus: &VirtualBus,
-        params: &Params,
-        rt_priority: Option<u8>,
-        time_scale: f64,
-        miswire: Miswiring,
-    ) -> Result<VirtualSim> {
-        Self::start_configured(
-            bus,
-            params,
-            rt_priority,
-            time_scale,
-            [SimDrive::default(); 4],
-            miswire,
-        )
-    }
-
     /// [`VirtualSim::start_scaled`] with these kinds of drive, miswired as
     /// `miswire` says.
     pub fn start_configured(

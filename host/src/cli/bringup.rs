@@ -45,6 +45,7 @@ use shoulder_core::fk::{closed_form, FkOptions};
 use shoulder_core::kinematics::{inverse_kinematics, LegLengths, Pose};
 use shoulder_core::trajectory::{Trajectory, ViaPoint};
 use shoulder_params::Params;
+use shoulder_sim::drives::SimDrive;
 use shoulder_sim::miswire::Miswiring;
 use shoulder_sim::model::{ShoulderModel, Tracking};
 use shoulder_sim::virtual_sim::VirtualSim;
@@ -239,7 +240,12 @@ impl Machine {
         }
         let vbus = VirtualBus::new();
         if args.lockstep {
-            let lb = shoulder_sim::lockstep::shoulder_miswired(&vbus, params, miswire)?;
+            let lb = shoulder_sim::lockstep::shoulder_configured(
+                &vbus,
+                params,
+                [SimDrive::default(); 4],
+                miswire,
+            )?;
             let clock = lb.clock();
             return Ok(Machine {
                 bus: Box::new(lb),
@@ -247,7 +253,14 @@ impl Machine {
                 sim: None,
             });
         }
-        let sim = VirtualSim::start_miswired(&vbus, params, None, 1.0, miswire)?;
+        let sim = VirtualSim::start_configured(
+            &vbus,
+            params,
+            None,
+            1.0,
+            [SimDrive::default(); 4],
+            miswire,
+        )?;
         Ok(Machine {
             bus: Box::new(vbus.endpoint()),
             clock: None,

@@ -18,17 +18,6 @@ fn frame(id: u16, d: &[u8]) -> CanFrame {
     CanFrame::standard(id, d).unwrap_or_else(|| unreachable!("valid frame"))
 }
 
-/// The motion rules on measured data (the fault kinds of
-/// [`shoulder_core::supervision::MotionLimit`] a disturbed motion trips).
-const MOTION_MEASURED: &[&str] = &[
-    "motion-stroke",
-    "motion-leg-rate",
-    "motion-workspace",
-    "motion-angular-rate",
-    "motion-tracking-error",
-    "motion-saturation",
-];
-
 /// A drive that does not follow its setpoint: the master's force-tracking
 /// rule, or a motion rule when the wrong force moves the platform faster
 /// than the force window (25 ms) elapses.
@@ -41,6 +30,11 @@ const FORCE_OR_MOTION: &[&str] = &[
     "motion-tracking-error",
     "motion-saturation",
 ];
+
+/// The motion rules on measured data (the fault kinds of
+/// [`shoulder_core::supervision::MotionLimit`] a disturbed motion trips):
+/// [`FORCE_OR_MOTION`] without the force-tracking rule.
+const MOTION_MEASURED: &[&str] = FORCE_OR_MOTION.split_at(1).1;
 
 /// A setpoint frame with these forces (N).
 fn setpoints(f: [f64; 4]) -> CanFrame {
