@@ -283,6 +283,8 @@ pub fn exact_data<F: embedded_can::Frame>(frame: &F, len: u8) -> Result<&[u8], D
 #[cfg(test)]
 mod drive_tests;
 #[cfg(test)]
+mod fixture_tests;
+#[cfg(test)]
 mod od_tests;
 #[cfg(test)]
 mod pdo_tests;

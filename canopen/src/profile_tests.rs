@@ -6,70 +6,11 @@
 //! into the TPDO. Expected values from the Moog ACV manual's figure 19
 //! (status `RMHD`) and CiA 301 abort codes, not from the code.
 
-use super::drive::{DriveCommand, DriveConfig, DriveNode, DriveSample, DriveState};
-use super::{CanFrame, NodeId};
+use super::drive::{DriveCommand, DriveNode, DriveSample};
+use super::fixture_tests::{bits, f, on, operational, read, write, NODE};
+use super::CanFrame;
 use embedded_can::Frame;
 use std::vec::Vec;
-
-const NODE: u8 = 3;
-
-const SAMPLE: DriveSample<f64> = DriveSample {
-    position_m: 0.287714,
-    force_n: -123.4,
-};
-
-fn f(id: u16, data: &[u8]) -> CanFrame {
-    CanFrame::standard(id, data).unwrap()
-}
-
-/// Drive `NODE`, booted, master heartbeat seen, Operational.
-fn operational() -> DriveNode {
-    let mut d = DriveNode::new(DriveConfig::new(NodeId::new(NODE).unwrap()));
-    let _ = d.poll::<CanFrame>(0);
-    let _ = d.on_frame(&f(0x77F, &[0x05]), 0, &SAMPLE);
-    let _ = on(&mut d, f(0x000, &[0x01, NODE]));
-    assert_eq!(d.state(), DriveState::Operational);
-    d
-}
-
-fn on(d: &mut DriveNode, frame: CanFrame) -> Vec<CanFrame> {
-    d.on_frame(&frame, 0, &SAMPLE).frames.into_iter().collect()
-}
-
-/// An expedited download: the abort code, `None` when accepted.
-fn write(d: &mut DriveNode, index: u16, sub: u8, v: u32, len: usize) -> Option<u32> {
-    let cs = match len {
-        1 => 0x2F,
-        2 => 0x2B,
-        _ => 0x23,
-    };
-    let i = index.to_le_bytes();
-    let b = v.to_le_bytes();
-    let out = on(
-        d,
-        f(
-            0x600 + NODE as u16,
-            &[cs, i[0], i[1], sub, b[0], b[1], b[2], b[3]],
-        ),
-    );
-    let r = out[0].data();
-    match r[0] {
-        0x60 => None,
-        0x80 => Some(u32::from_le_bytes([r[4], r[5], r[6], r[7]])),
-        other => panic!("answer {other:#x}"),
-    }
-}
-
-fn read(d: &mut DriveNode, index: u16, sub: u8) -> u32 {
-    let i = index.to_le_bytes();
-    let out = on(
-        d,
-        f(0x600 + NODE as u16, &[0x40, i[0], i[1], sub, 0, 0, 0, 0]),
-    );
-    let r = out[0].data();
-    assert_eq!(r[0] & 0xE3, 0x43, "{r:02X?}");
-    u32::from_le_bytes([r[4], r[5], r[6], r[7]])
-}
 
 /// The broadcast setpoint frame with `raw` (0.1 N) in drive 3's field.
 fn setpoint(d: &mut DriveNode, raw: i16) {
@@ -86,15 +27,6 @@ fn force(d: &DriveNode) -> Option<f64> {
 
 fn close(a: Option<f64>, b: f64) -> bool {
     a.is_some_and(|a| (a - b).abs() < 1e-9)
-}
-
-/// Bits `offset..offset + len` of `data`, bit 0 the least significant bit
-/// of byte 0 (CiA 301).
-fn bits(data: &[u8], offset: usize, len: usize) -> u64 {
-    (0..len).fold(0u64, |acc, i| {
-        let bit = offset + i;
-        acc | (u64::from((data[bit / 8] >> (bit % 8)) & 1) << i)
-    })
 }
 
 const RMHD_INIT: u32 = 0b1000;
