@@ -20,14 +20,7 @@ use std::time::Duration;
 
 #[test]
 fn sigint_during_the_motion_stages_ends_safe_with_the_report() {
-    let default = concat!(env!("CARGO_MANIFEST_DIR"), "/../can/bus.toml");
-    let text = std::fs::read_to_string(default).expect("can/bus.toml");
-    let text = text.replacen(
-        "readback_every = 20",
-        "readback_every = 20\nstale_cycles = 25",
-        1,
-    );
-    assert!(text.contains("stale_cycles = 25"), "can/bus.toml changed");
+    let text = shoulder_params::bus::default_bus_toml_with_stale_cycles(25);
     let bus = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("bringup_signal_bus.toml");
     std::fs::write(&bus, text).expect("write bus file");
     // An attempt in which the procedure stopped on its own before the

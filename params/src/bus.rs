@@ -24,6 +24,18 @@ use std::path::Path;
 /// The default bus file, `can/bus.toml` (built in).
 pub const DEFAULT_BUS_TOML: &str = include_str!("../../can/bus.toml");
 
+/// The default bus file with `[supervision] stale_cycles = n`: the text a
+/// test or an operator writes for a machine that deschedules the drives for
+/// longer than the loop's own rule allows (an emulator, a loaded host). The
+/// rule itself is unchanged; only its threshold.
+pub fn default_bus_toml_with_stale_cycles(n: u8) -> String {
+    DEFAULT_BUS_TOML.replacen(
+        "[supervision]",
+        &format!("[supervision]\nstale_cycles = {n}"),
+        1,
+    )
+}
+
 /// Largest bus file read (bytes).
 pub const BUS_MAX_BYTES: u64 = 64 * 1024;
 
@@ -612,6 +624,24 @@ mod tests {
         assert!(e("i8", -129).data().is_err());
         assert!(e("u32", -1).data().is_err());
         assert!(e("f32", 1).data().is_err());
+    }
+
+    #[test]
+    fn the_default_with_a_stale_rule_parses_to_that_rule_and_nothing_else() {
+        for n in [1u8, 10, 25, 255] {
+            let text = default_bus_toml_with_stale_cycles(n);
+            let c = parse(&text).unwrap();
+            assert_eq!(c.supervision.stale_cycles, Some(n));
+            let m = c.master_config(MasterConfig::default()).unwrap();
+            assert_eq!(m.stale_cycles, n);
+            // Everything else as the default file says.
+            let mut d = parse(DEFAULT_BUS_TOML).unwrap();
+            assert_eq!(d.supervision.stale_cycles, None);
+            d.supervision.stale_cycles = Some(n);
+            assert_eq!(c, d);
+        }
+        // 0 is refused by the file's own check.
+        assert!(parse(&default_bus_toml_with_stale_cycles(0)).is_err());
     }
 
     #[test]

@@ -57,11 +57,7 @@ fn bringup_against_sim(tag: &str, miswire: &[&str], time_scale: &str) -> (Output
     // first run stopped at stage 4 on "no fresh feedback from drive 4 for 5
     // cycles").
     let bus_file = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("vcan_bringup_bus.toml");
-    let text = shoulder_params::bus::DEFAULT_BUS_TOML.replace(
-        "readback_every = 20",
-        "readback_every = 20\nstale_cycles = 10",
-    );
-    assert!(text.contains("stale_cycles = 10"));
+    let text = shoulder_params::bus::default_bus_toml_with_stale_cycles(10);
     std::fs::write(&bus_file, text).expect("write bus file");
     let bus_file = bus_file.to_str().expect("utf-8 path");
     // candump on `any`: the kernel hands a frame to such sockets before the

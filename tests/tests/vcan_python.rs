@@ -313,12 +313,7 @@ fn foreign_node_and_service_tool_during_host_run() {
     // tier run ("no fresh feedback from drive 2 for 5 cycles"); what this
     // test checks is the tolerance of foreign traffic, not the VM's latency.
     let bus_file = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("vcan_python_bus.toml");
-    let text = shoulder_params::bus::DEFAULT_BUS_TOML.replacen(
-        "readback_every = 20",
-        "readback_every = 20\nstale_cycles = 20",
-        1,
-    );
-    assert!(text.contains("stale_cycles = 20"));
+    let text = shoulder_params::bus::default_bus_toml_with_stale_cycles(20);
     std::fs::write(&bus_file, text).expect("write bus file");
     let run = Command::new(workspace_bin("host"))
         .args(["--params", &params, "--iface", bus.name(), "--json", "run"])

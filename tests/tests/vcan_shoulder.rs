@@ -155,12 +155,7 @@ fn sim_and_run_as_two_processes_over_vcan() {
     // (the guest descheduled); this test is about the two processes over
     // SocketCAN, the rule itself is tested in lockstep.
     let bus_file = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("vcan_shoulder_bus.toml");
-    let text = shoulder_params::bus::DEFAULT_BUS_TOML.replacen(
-        "readback_every = 20",
-        "readback_every = 20\nstale_cycles = 10",
-        1,
-    );
-    assert!(text.contains("stale_cycles = 10"));
+    let text = shoulder_params::bus::default_bus_toml_with_stale_cycles(10);
     std::fs::write(&bus_file, text).expect("write bus file");
     let out = Command::new(&host)
         .args(["--params", params, "--iface", bus.name(), "--json", "run"])
