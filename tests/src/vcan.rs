@@ -43,6 +43,40 @@ pub fn run(cmd: &mut Command) -> String {
     text
 }
 
+/// Kills the child on drop, so a failing assertion leaves no orphan process
+/// in the VM.
+pub struct KillOnDrop(pub Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Sends `kill -SIG` (e.g. `"TERM"`, `"INT"`) to `child` as an operator's
+/// Ctrl-C or a service manager would, and waits up to `limit` for it to
+/// exit; panics naming the signal if it is still running then.
+pub fn signal_and_wait(child: &mut Child, sig: &str, limit: Duration) -> std::process::ExitStatus {
+    let pid = child.id().to_string();
+    let killed = Command::new("kill")
+        .args([&format!("-{sig}"), &pid])
+        .status();
+    assert!(killed.is_ok_and(|s| s.success()), "kill -{sig} {pid}");
+    let t = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().expect("wait for the child") {
+            return s;
+        }
+        assert!(
+            t.elapsed() < limit,
+            "pid {pid} still running {} s after SIG{sig}",
+            limit.as_secs()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 /// A vcan interface of its own for one test, so tests running in parallel
 /// never see each other's frames. Deleted on drop.
 pub struct Vcan {

@@ -15,13 +15,15 @@
 #![cfg(feature = "vcan_tests")]
 
 use std::io::{BufRead, BufReader, Read};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use shoulder_canopen::message::Message;
 use shoulder_canopen::nmt::{NmtCommand, NmtState};
 use shoulder_tests::candump::LogRecord;
-use shoulder_tests::vcan::{to_socketcan, workspace_bin, Candump, Vcan};
+use shoulder_tests::vcan::{
+    signal_and_wait, to_socketcan, workspace_bin, Candump, KillOnDrop, Vcan,
+};
 
 /// An eighth of real time (`vcan_shoulder.rs` runs `host run` at a
 /// quarter): at 0.25 the first cycles of a stage after the loop's bring-up
@@ -32,16 +34,6 @@ use shoulder_tests::vcan::{to_socketcan, workspace_bin, Candump, Vcan};
 const TIME_SCALE: &str = "0.125";
 const RATE_HZ: &str = "250";
 const PLANT_DT: &str = "1e-3";
-
-/// Kills the child on drop, so a failing assertion leaves no orphan.
-struct KillOnDrop(Child);
-
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 /// One `host sim` (optionally miswired) and one `host bringup` on a fresh
 /// vcan interface: bringup's output and the capture.
@@ -115,20 +107,7 @@ fn bringup_against_sim(tag: &str, miswire: &[&str], time_scale: &str) -> (Output
         out.status.code()
     );
     // Ctrl-C (SIGTERM) for the sim, which reports and exits 0.
-    let pid = sim.0.id().to_string();
-    let killed = Command::new("kill").args(["-TERM", &pid]).status();
-    assert!(killed.is_ok_and(|s| s.success()), "kill -TERM {pid}");
-    let t_kill = Instant::now();
-    let status = loop {
-        if let Some(s) = sim.0.try_wait().expect("wait for sim") {
-            break s;
-        }
-        assert!(
-            t_kill.elapsed() < Duration::from_secs(20),
-            "sim did not stop"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let status = signal_and_wait(&mut sim.0, "TERM", Duration::from_secs(20));
     let mut rest = String::new();
     let _ = sim_err.read_to_string(&mut rest);
     assert!(status.success(), "sim: {status}: {rest}");
@@ -211,22 +190,7 @@ fn sim_stops_on(sig: &str) {
         "sim said: {line:?}"
     );
     std::thread::sleep(Duration::from_millis(500));
-    let pid = sim.0.id().to_string();
-    let killed = Command::new("kill")
-        .args([&format!("-{sig}"), &pid])
-        .status();
-    assert!(killed.is_ok_and(|s| s.success()), "kill -{sig} {pid}");
-    let t = Instant::now();
-    let status = loop {
-        if let Some(s) = sim.0.try_wait().expect("wait for sim") {
-            break s;
-        }
-        assert!(
-            t.elapsed() < Duration::from_secs(20),
-            "sim ignored SIG{sig}"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let status = signal_and_wait(&mut sim.0, sig, Duration::from_secs(20));
     let mut out = String::new();
     sim.0
         .stdout

@@ -33,12 +33,12 @@
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 use shoulder_tests::candump::LogRecord;
-use shoulder_tests::vcan::{workspace_bin, Candump, Vcan};
+use shoulder_tests::vcan::{workspace_bin, Candump, KillOnDrop, Vcan};
 
 /// The control rate: the lowest rate above the bound the gains allow
 /// (194.3 Hz, `host run` refuses less; docs/control.md, "Sampling-rate
@@ -89,16 +89,6 @@ fn env_f64(name: &str, default: f64) -> f64 {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(default)
-}
-
-/// Kills the child on drop, so a failing assertion leaves no orphan.
-struct KillOnDrop(Child);
-
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }
 
 fn workspace() -> PathBuf {

@@ -13,27 +13,17 @@
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 use shoulder_canopen::od::{self, OdDefault};
 use shoulder_canopen::NodeId;
-use shoulder_tests::vcan::{workspace_bin, Vcan};
+use shoulder_tests::vcan::{workspace_bin, KillOnDrop, Vcan};
 
 /// One test at a time: two emulated CPUs.
 static TURN: Mutex<()> = Mutex::new(());
-
-/// Kills the child on drop, so a failing assertion leaves no orphan.
-struct KillOnDrop(Child);
-
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 fn workspace() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

@@ -42,14 +42,16 @@
 #![cfg(feature = "vcan_tests")]
 
 use std::io::{BufRead, BufReader, Read};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use shoulder_canopen::message::Message;
 use shoulder_canopen::nmt::{NmtCommand, NmtState};
 use shoulder_tests::candump::LogRecord;
 use shoulder_tests::dbc;
-use shoulder_tests::vcan::{to_socketcan, workspace_bin, Candump, Vcan};
+use shoulder_tests::vcan::{
+    signal_and_wait, to_socketcan, workspace_bin, Candump, KillOnDrop, Vcan,
+};
 
 /// Control rate inside the emulated VM (the design's 1 kHz is not
 /// realistic under TCG; the virtual-bus test uses 500 Hz in debug).
@@ -91,16 +93,6 @@ const RMS_ERROR_RAD: f64 = 0.02;
 /// At most this fraction of cycles may miss their feedback deadline (the
 /// virtual-bus test allows 1/4; relaxed to 1/3 for TCG).
 const MISSED_FRACTION: f64 = 1.0 / 3.0;
-
-/// Kills the child on drop, so a failing assertion leaves no orphan.
-struct KillOnDrop(Child);
-
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 fn position(log: &[(LogRecord, Message)], from: usize, pred: impl Fn(&Message) -> bool) -> usize {
     log.iter()
@@ -167,20 +159,7 @@ fn sim_and_run_as_two_processes_over_vcan() {
     let run_s = t_run.elapsed().as_secs_f64();
     let stdout = String::from_utf8_lossy(&out.stdout);
     // The sim has no end of its own: Ctrl-C (SIGTERM here) makes it report.
-    let pid = sim.0.id().to_string();
-    let killed = Command::new("kill").args(["-TERM", &pid]).status();
-    assert!(killed.is_ok_and(|s| s.success()), "kill -TERM {pid}");
-    let t_kill = Instant::now();
-    let sim_status = loop {
-        if let Some(s) = sim.0.try_wait().expect("wait for sim") {
-            break s;
-        }
-        assert!(
-            t_kill.elapsed() < Duration::from_secs(20),
-            "sim did not stop on SIGTERM"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let sim_status = signal_and_wait(&mut sim.0, "TERM", Duration::from_secs(20));
     let mut sim_out = String::new();
     sim.0
         .stdout
