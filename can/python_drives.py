@@ -54,7 +54,8 @@ with the object dictionary imported from the EDS with its node id):
 Model (class Shoulder): the platform a rigid body turning about the centre
 C of the spherical joint, its mass at C1 = R (0, 0, lp), its principal
 inertia about C1 (platform axes) moved to C by the parallel-axis theorem;
-gravity along -z0; leg i pushes along its unit vector s_i from a_i to P_i,
+a payload ([payload]: mass, centre of mass from C1, principal inertia) the
+same way, fixed to the platform; gravity along -z0; leg i pushes along its unit vector s_i from a_i to P_i,
 torque P_i x (F_i s_i) about C; Euler's equations in the platform frame,
 orientation as a unit quaternion. Each drive's force follows its command
 with the first-order lag force_lag (exact over a step, command held), and
@@ -95,6 +96,10 @@ DEFAULTS = {
     "dynamics": {"platform_mass": 1.0, "platform_inertia": [1.0e-3, 1.0e-3, 1.5e-3], "gravity": 9.81,
                  "cylinder_mass": 0.3, "cylinder_com": 0.06, "rod_mass": 0.1, "rod_com": 0.05},
     "plant": {"force_lag": 0.003, "force_limit": 1200.0},
+    # [payload]: a rigid body fixed to the platform (an arm), centre of mass
+    # from C1 in the platform frame, principal inertia about it along the
+    # platform axes (docs/control.md, "Payload"). Zero: none.
+    "payload": {"mass": 0.0, "com": [0.0, 0.0, 0.0], "inertia": [0.0, 0.0, 0.0]},
     "sensors": {"length_noise": 1e-6, "force_noise": 0.2, "seed": 1},
 }
 
@@ -203,6 +208,18 @@ class Shoulder:
         # plus the legs' inertia at home (below), in the platform frame.
         inertia = [[ix + m * self.lp ** 2, 0.0, 0.0], [0.0, iy + m * self.lp ** 2, 0.0],
                    [0.0, 0.0, iz]]
+        # The payload: its centre of mass c = (0, 0, lp) + com from C, its
+        # inertia about C by the parallel-axis theorem, I_l + m (|c|^2 1 - c c^T),
+        # constant in the platform frame; its weight at R c.
+        pay = params.get("payload", DEFAULTS["payload"])
+        self.pm = pay["mass"]
+        com = pay["com"]
+        self.pc = (com[0], com[1], self.lp + com[2])
+        c2 = sum(x * x for x in self.pc)
+        self.payload_inertia = [[(pay["inertia"][a] if a == b else 0.0)
+                                 + self.pm * ((c2 if a == b else 0.0) - self.pc[a] * self.pc[b])
+                                 for b in range(3)] for a in range(3)]
+        inertia = [[inertia[a][b] + self.payload_inertia[a][b] for b in range(3)] for a in range(3)]
         self.q, self.w = (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
         self._kinematics()
         legs = self.legs_inertia()
@@ -303,7 +320,17 @@ class Shoulder:
         # Gravity at C1 = R (0, 0, lp): (R13, R23, R33) lp x (0, 0, -m g).
         tx += -self.mg * r[1][2] * self.lp
         ty += self.mg * r[0][2] * self.lp
+        # The payload's weight at R c: (R c) x (0, 0, -m g).
+        if self.pm:
+            rc = self.payload_com()
+            tx += -self.pm * self.g * rc[1]
+            ty += self.pm * self.g * rc[0]
         return tx, ty, tz
+
+    def payload_com(self):
+        """The payload's centre of mass from C in the base frame, R c."""
+        r, c = self.r, self.pc
+        return tuple(r[a][0] * c[0] + r[a][1] * c[1] + r[a][2] * c[2] for a in range(3))
 
     def step(self, plan):
         """One step of h. `plan[i]` is drive i's command for the step:
@@ -360,7 +387,7 @@ class Shoulder:
         I = self.inertia
         w = self.w
         kin = 0.5 * sum(w[a] * I[a][b] * w[b] for a in range(3) for b in range(3))
-        return kin + self.mg * self.lp * self.r[2][2]
+        return kin + self.mg * self.lp * self.r[2][2] + self.pm * self.g * self.payload_com()[2]
 
 
 # --- a self-test of the model against facts of docs/design.md ---
@@ -443,7 +470,8 @@ def self_test():
 
     def potential(mm):
         c1z = mm.r[2][2] * mm.lp
-        return mm.mg * c1z + mm.g * sum(mass * pt[2] for mass, pt in leg_points(mm))
+        return (mm.mg * c1z + mm.g * sum(mass * pt[2] for mass, pt in leg_points(mm))
+                + mm.pm * mm.g * mm.payload_com()[2])
     tq = m.torque([0.0] * 4)
     u0 = potential(m)
     q0 = m.q
@@ -459,6 +487,58 @@ def self_test():
         m._kinematics()
     out["gravity_torque_vs_potential_nm"] = worst
     ok &= worst < 1e-6
+    # A payload off the axis (a light arm, centre of mass shifted sideways):
+    # its gravity torque against -dU/dtheta as above, and its inertia
+    # against the kinetic energy of six points m/6 at c +- d_k e_k (d_k^2 =
+    # 3 J_kk / m, J_kk = (I_ii + I_jj - I_kk) / 2: the same second moments)
+    # moved along a small rotation.
+    pay = load_params(None)
+    pay["payload"] = {"mass": 3.5, "com": [0.02, -0.015, 0.31], "inertia": [0.15, 0.16, 0.012]}
+    m = Shoulder(pay, 1e-4)
+    m.set_pose((0.2, -0.25, 0.1))
+    tq = m.torque([0.0] * 4)
+    u0 = potential(m)
+    q0 = m.q
+    worst = 0.0
+    for axis in range(3):
+        dq = [math.cos(0.5e-7), 0.0, 0.0, 0.0]
+        dq[1 + axis] = math.sin(0.5e-7)
+        m.q = quat_mul(tuple(dq), q0)
+        m._kinematics()
+        worst = max(worst, abs(tq[axis] + (potential(m) - u0) / 1e-7))
+        m.q = q0
+        m._kinematics()
+    out["payload_gravity_torque_vs_potential_nm"] = worst
+    ok &= worst < 1e-5
+    pm, pc, pi = 3.5, m.pc, pay["payload"]["inertia"]
+    pts = []
+    for k in range(3):
+        i, j = (k + 1) % 3, (k + 2) % 3
+        dk = math.sqrt(3.0 * 0.5 * (pi[i] + pi[j] - pi[k]) / pm)
+        for sgn in (1.0, -1.0):
+            pts.append([pc[a] + (sgn * dk if a == k else 0.0) for a in range(3)])
+    worst = 0.0
+    for w in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (0.3, -0.7, 0.5)):
+        # w in the platform frame: each point (fixed in it) moves with w x p.
+        ke_pts = 0.5 * (pm / 6.0) * sum(
+            (w[1] * p[2] - w[2] * p[1]) ** 2 + (w[2] * p[0] - w[0] * p[2]) ** 2
+            + (w[0] * p[1] - w[1] * p[0]) ** 2 for p in pts)
+        D = m.payload_inertia
+        ke = 0.5 * sum(w[a] * D[a][b] * w[b] for a in range(3) for b in range(3))
+        worst = max(worst, abs(ke - ke_pts) / ke_pts)
+    out["payload_inertia_vs_points_rel"] = worst
+    ok &= worst < 1e-12
+    # Free motion with the payload (no leg masses): energy conserved.
+    pay["dynamics"]["cylinder_mass"] = pay["dynamics"]["rod_mass"] = 0.0
+    m = Shoulder(pay, 1e-5)
+    m.set_pose((0.05, 0.03, 0.0))
+    m.w = (0.2, -0.1, 1.0)
+    m._kinematics()
+    e0 = m.energy()
+    for _ in range(20000):
+        m.step(ZERO)
+    out["payload_energy_drift_rel"] = abs(m.energy() - e0) / abs(e0)
+    ok &= out["payload_energy_drift_rel"] < 1e-3
     # Free motion with gravity and no leg force: energy conserved (to the
     # integrator's first order at h = 1e-5 s over 0.2 s).
     m = Shoulder(pp, 1e-5)

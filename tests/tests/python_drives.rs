@@ -3,7 +3,8 @@
 //! `--self-test` prints one JSON object of figures, each against truth
 //! that does not come from the model itself (docs/design.md §1.7's leg
 //! length at home, differences of positions and of the potential energy,
-//! the lag's exact value at one time constant, statics by virtual work).
+//! the lag's exact value at one time constant, statics by virtual work,
+//! a payload's torque, inertia and energy).
 //! Needs only `python3` (no python-canopen); skipped without it.
 
 use std::process::Command;
@@ -42,6 +43,12 @@ fn python_drives_model_self_test() {
     // the point masses' positions; gravity's torque against -dU/dtheta.
     assert!(f("legs_inertia_vs_energy_rel") < 1e-5);
     assert!(f("gravity_torque_vs_potential_nm") < 1e-6);
+    // A payload off the axis (3.5 kg, centre of mass shifted sideways):
+    // its gravity torque against -dU/dtheta, its parallel-axis inertia
+    // against six point masses with the same second moments, energy kept.
+    assert!(f("payload_gravity_torque_vs_potential_nm") < 1e-5);
+    assert!(f("payload_inertia_vs_points_rel") < 1e-12);
+    assert!(f("payload_energy_drift_rel") < 1e-3);
     // Free motion conserves energy; statics by virtual work hold still.
     assert!(f("energy_drift_rel") < 1e-3);
     assert!(f("static_drift_rad") < 1e-6);
