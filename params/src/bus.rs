@@ -72,6 +72,13 @@ pub struct SupervisionSection {
     /// machine that descheduled the drives for longer (an emulator) sets
     /// more.
     pub stale_cycles: Option<u8>,
+    /// Level of the missed-cycle budget (each cycle whose feedback is
+    /// incomplete at the next SYNC adds the budget's weight, each complete
+    /// one takes one off) beyond which the misses are a fault (1..=65535).
+    /// Absent: the master's default ([`MasterConfig::missed_limit`]); a
+    /// machine that deschedules the drives now and then (an emulator, a
+    /// loaded host) sets more.
+    pub missed_limit: Option<u16>,
 }
 
 impl Default for SupervisionSection {
@@ -83,6 +90,7 @@ impl Default for SupervisionSection {
             force_error_ms: m.force_error_ms,
             readback_every: m.readback_every,
             stale_cycles: None,
+            missed_limit: None,
         }
     }
 }
@@ -461,6 +469,12 @@ impl BusConfig {
             }
             c.stale_cycles = n;
         }
+        if let Some(n) = sv.missed_limit {
+            if n == 0 {
+                return Err("[supervision] missed_limit = 0: must be 1..=65535".into());
+            }
+            c.missed_limit = n;
+        }
         if self.drive.len() != DRIVES {
             return Err(format!(
                 "{} [[drive]] tables: the shoulder has exactly {DRIVES} drives",
@@ -642,6 +656,35 @@ mod tests {
         }
         // 0 is refused by the file's own check.
         assert!(parse(&default_bus_toml_with_stale_cycles(0)).is_err());
+    }
+
+    #[test]
+    fn missed_limit_reaches_the_master_and_zero_is_refused() {
+        let text = |v: &str| {
+            DEFAULT_BUS_TOML.replacen(
+                "[supervision]",
+                &format!("[supervision]\nmissed_limit = {v}"),
+                1,
+            )
+        };
+        let base = MasterConfig::default();
+        let absent = parse(DEFAULT_BUS_TOML)
+            .unwrap()
+            .master_config(base)
+            .unwrap();
+        assert_eq!(absent.missed_limit, base.missed_limit);
+        for n in [1u16, 200, 65535] {
+            let m = parse(&text(&n.to_string()))
+                .unwrap()
+                .master_config(base)
+                .unwrap();
+            assert_eq!(m.missed_limit, n);
+            assert_eq!(m.stale_cycles, base.stale_cycles);
+        }
+        for bad in ["0", "-1", "65536", "1.5", "\"x\""] {
+            let e = parse(&text(bad)).unwrap_err();
+            assert!(e.contains("missed_limit"), "{bad}: {e}");
+        }
     }
 
     #[test]
