@@ -18,6 +18,20 @@ use shoulder_sim::virtual_sim::VirtualSim;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+/// `println!` that does not panic: a reader that went away (`| head`) ends
+/// the output, not the program (a `can` run still stops safely and writes
+/// its files); any other write error is said on stderr.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout().lock(), $($arg)*) {
+            if e.kind() != std::io::ErrorKind::BrokenPipe {
+                eprintln!("error: writing to stdout: {e}");
+            }
+        }
+    }};
+}
+
 /// Runs the Hydraulic Shoulder controller against the simulated machine.
 #[derive(Debug, Parser)]
 #[command(name = "firmware-sim", version, about)]
@@ -236,27 +250,27 @@ fn run_bode(params: &Params, args: &BodeArgs) -> Result<(), SimError> {
     let b = firmware_sim::bode::sweep(&hp, h, every, args.amplitude, pp.force_lag);
     firmware_sim::bode::plot(&args.out, &b)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&b).unwrap_or_default());
+        out!("{}", serde_json::to_string_pretty(&b).unwrap_or_default());
     } else {
         let bw = b
             .bandwidth_hz
             .map_or("above 1000 Hz".into(), |f| format!("{f:.1} Hz"));
-        println!(
+        out!(
             "force loop, piston held, +-{} N: -3 dB at {bw}",
             args.amplitude
         );
-        println!(
+        out!(
             "equivalent delay {:.2} ms at 10 Hz, {:.2} ms at 50 Hz (first-order lag {:.2} ms: -3 dB at {:.1} Hz)",
             b.delay_10hz * 1e3,
             b.delay_50hz * 1e3,
             pp.force_lag * 1e3,
             1.0 / (2.0 * std::f64::consts::PI * pp.force_lag)
         );
-        println!(
+        out!(
             "linearised time constant {:.2} ms",
             hp.force_loop_time_constant() * 1e3
         );
-        println!("wrote {}", args.out.display());
+        out!("wrote {}", args.out.display());
     }
     Ok(())
 }
@@ -408,13 +422,13 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
     }
     if runs.len() == 2 {
         let (ct, pd) = (&runs[0].0, &runs[1].0);
-        println!(
+        out!(
             "PD / computed torque: max error {:.0}x, RMS error {:.0}x",
             pd.max_error() / ct.max_error(),
             rms_norm(pd) / rms_norm(ct)
         );
     }
-    println!("wrote {}", args_out.display());
+    out!("wrote {}", args_out.display());
     // A motion fault stopped a run: its outputs are written; the shell
     // sees a failure naming the fault.
     if let Some((s, _)) = runs.iter().find(|(s, _)| s.motion_fault.is_some()) {
@@ -495,7 +509,7 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
     let r = &run.report;
     print!("{}", s.to_text());
     let us = |p: f64| r.latency_quantile(p).map_or("-".into(), |v| v.to_string());
-    println!(
+    out!(
         "  CAN {}: bring-up {:.3} s; missed cycles {}, late feedback {}, late SYNCs {}, \
          malformed {}; SYNC-to-setpoint p50 {} us, p99 {} us, max {} us",
         args.iface,
@@ -508,7 +522,7 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
         us(0.99),
         us(1.0)
     );
-    println!(
+    out!(
         "  tracking is the FK estimate vs desired (the controller sees only the bus); {}; {}",
         match &r.stopped_early {
             Some(why) => format!("stopped early: {why}"),
@@ -522,7 +536,7 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
     );
     if let Some((sr, th)) = &plant {
         let end = c.traj.desired(c.traj.end_time()).theta;
-        println!(
+        out!(
             "  plant (true): final angles {:.4} {:.4} {:.4} rad, trajectory end {:.4} {:.4} {:.4} rad; \
              slipped {:.3} s",
             th[0], th[1], th[2], end[0], end[1], end[2], sr.slipped_s
@@ -554,7 +568,7 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
         let title = format!("{} over CAN ({}), FK estimate", law.title(), args.iface);
         firmware_sim::plots::write(out, "closed_loop_can", &[(title, run.samples.as_slice())])?;
     }
-    println!("wrote {}", out.display());
+    out!("wrote {}", out.display());
     if r.stopped_by_operator {
         // The safe stop and the outputs are done; main reports the signal.
         return Ok(());

@@ -112,3 +112,28 @@ fn bad_input_is_one_line() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `firmware-sim run | head -1`: the reader goes away before the summary
+/// is written; the run still ends normally (files written, exit 0), no
+/// panic on the broken pipe.
+#[test]
+fn a_closed_stdout_ends_the_output_not_the_run() {
+    use std::process::Stdio;
+    let dir = std::env::temp_dir().join(format!("fsim-pipe-{}", std::process::id()));
+    let out_dir = dir.join("out");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
+        .args(["run", "--controller", "ct", "--duration", "0.2", "--out"])
+        .arg(&out_dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the firmware-sim binary runs");
+    // Close the read end at once: every write to stdout fails with EPIPE.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("wait");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(out.status.success(), "{}: {err}", out.status);
+    assert!(out_dir.join("summary_ct.json").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
