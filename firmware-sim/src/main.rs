@@ -18,18 +18,24 @@ use shoulder_sim::virtual_sim::VirtualSim;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-/// `println!` that does not panic: a reader that went away (`| head`) ends
-/// the output, not the program (a `can` run still stops safely and writes
-/// its files); any other write error is said on stderr.
-macro_rules! out {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        if let Err(e) = writeln!(std::io::stdout().lock(), $($arg)*) {
-            if e.kind() != std::io::ErrorKind::BrokenPipe {
-                eprintln!("error: writing to stdout: {e}");
-            }
+/// Writes `text` to stdout without panicking: a reader that went away
+/// (`| head`) ends the output, not the program (a `can` run still stops
+/// safely and writes its files); any other write error is said on stderr.
+fn emit(text: &str) {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            eprintln!("error: writing to stdout: {e}");
         }
-    }};
+    }
+}
+
+/// `println!` through [`emit`].
+macro_rules! out {
+    ($($arg:tt)*) => {
+        emit(&format!("{}\n", format_args!($($arg)*)))
+    };
 }
 
 /// Runs the Hydraulic Shoulder controller against the simulated machine.
@@ -396,7 +402,7 @@ fn run_closed_loop(params: &Params, args: &RunArgs) -> Result<(), SimError> {
         };
         let mut samples = Vec::new();
         let summary = firmware_sim::run(&setup, &traj, &mut |s| samples.push(*s))?;
-        print!("{}", summary.to_text());
+        emit(&summary.to_text());
         let name = law.as_str();
         let csv = args_out.join(format!("timeseries_{name}.csv"));
         firmware_sim::write_csv(&csv, &samples)?;
@@ -507,7 +513,7 @@ fn run_on_can(params: &Params, args: &CanArgs) -> Result<(), SimError> {
     };
     let s = &run.summary;
     let r = &run.report;
-    print!("{}", s.to_text());
+    emit(&s.to_text());
     let us = |p: f64| r.latency_quantile(p).map_or("-".into(), |v| v.to_string());
     out!(
         "  CAN {}: bring-up {:.3} s; missed cycles {}, late feedback {}, late SYNCs {}, \
