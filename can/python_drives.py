@@ -472,21 +472,24 @@ def self_test():
         c1z = mm.r[2][2] * mm.lp
         return (mm.mg * c1z + mm.g * sum(mass * pt[2] for mass, pt in leg_points(mm))
                 + mm.pm * mm.g * mm.payload_com()[2])
-    tq = m.torque([0.0] * 4)
-    u0 = potential(m)
-    q0 = m.q
-    worst = 0.0
-    for axis in range(3):
-        dq = [1.0, 0.0, 0.0, 0.0]
-        dq[1 + axis] = math.sin(0.5e-7)
-        dq[0] = math.cos(0.5e-7)
-        m.q = quat_mul(tuple(dq), q0)
-        m._kinematics()
-        worst = max(worst, abs(tq[axis] + (potential(m) - u0) / 1e-7))
-        m.q = q0
-        m._kinematics()
-    out["gravity_torque_vs_potential_nm"] = worst
-    ok &= worst < 1e-6
+
+    def gravity_vs_potential(mm):
+        """Worst |tau_k + dU/dphi_k| over rotations about the base axes."""
+        tq = mm.torque([0.0] * 4)
+        u0 = potential(mm)
+        q0 = mm.q
+        worst = 0.0
+        for axis in range(3):
+            dq = [math.cos(0.5e-7), 0.0, 0.0, 0.0]
+            dq[1 + axis] = math.sin(0.5e-7)
+            mm.q = quat_mul(tuple(dq), q0)
+            mm._kinematics()
+            worst = max(worst, abs(tq[axis] + (potential(mm) - u0) / 1e-7))
+            mm.q = q0
+            mm._kinematics()
+        return worst
+    out["gravity_torque_vs_potential_nm"] = gravity_vs_potential(m)
+    ok &= out["gravity_torque_vs_potential_nm"] < 1e-6
     # A payload off the axis (a light arm, centre of mass shifted sideways):
     # its gravity torque against -dU/dtheta as above, and its inertia
     # against the kinetic energy of six points m/6 at c +- d_k e_k (d_k^2 =
@@ -496,20 +499,8 @@ def self_test():
     pay["payload"] = {"mass": 3.5, "com": [0.02, -0.015, 0.31], "inertia": [0.15, 0.16, 0.012]}
     m = Shoulder(pay, 1e-4)
     m.set_pose((0.2, -0.25, 0.1))
-    tq = m.torque([0.0] * 4)
-    u0 = potential(m)
-    q0 = m.q
-    worst = 0.0
-    for axis in range(3):
-        dq = [math.cos(0.5e-7), 0.0, 0.0, 0.0]
-        dq[1 + axis] = math.sin(0.5e-7)
-        m.q = quat_mul(tuple(dq), q0)
-        m._kinematics()
-        worst = max(worst, abs(tq[axis] + (potential(m) - u0) / 1e-7))
-        m.q = q0
-        m._kinematics()
-    out["payload_gravity_torque_vs_potential_nm"] = worst
-    ok &= worst < 1e-5
+    out["payload_gravity_torque_vs_potential_nm"] = gravity_vs_potential(m)
+    ok &= out["payload_gravity_torque_vs_potential_nm"] < 1e-5
     pm, pc, pi = 3.5, m.pc, pay["payload"]["inertia"]
     pts = []
     for k in range(3):
@@ -528,28 +519,23 @@ def self_test():
         worst = max(worst, abs(ke - ke_pts) / ke_pts)
     out["payload_inertia_vs_points_rel"] = worst
     ok &= worst < 1e-12
-    # Free motion with the payload (no leg masses): energy conserved.
-    pay["dynamics"]["cylinder_mass"] = pay["dynamics"]["rod_mass"] = 0.0
-    m = Shoulder(pay, 1e-5)
-    m.set_pose((0.05, 0.03, 0.0))
-    m.w = (0.2, -0.1, 1.0)
-    m._kinematics()
-    e0 = m.energy()
-    for _ in range(20000):
-        m.step(ZERO)
-    out["payload_energy_drift_rel"] = abs(m.energy() - e0) / abs(e0)
-    ok &= out["payload_energy_drift_rel"] < 1e-3
     # Free motion with gravity and no leg force: energy conserved (to the
-    # integrator's first order at h = 1e-5 s over 0.2 s).
-    m = Shoulder(pp, 1e-5)
-    m.set_pose((0.05, 0.03, 0.0))
-    m.w = (0.2, -0.1, 1.0)
-    m._kinematics()
-    e0 = m.energy()
-    for _ in range(20000):
-        m.step(ZERO)
-    out["energy_drift_rel"] = abs(m.energy() - e0) / abs(e0)
-    ok &= out["energy_drift_rel"] < 1e-3
+    # integrator's first order at h = 1e-5 s over 0.2 s), the platform alone
+    # and with the payload (no leg masses: their inertia is frozen).
+
+    def energy_drift(params):
+        mm = Shoulder(params, 1e-5)
+        mm.set_pose((0.05, 0.03, 0.0))
+        mm.w = (0.2, -0.1, 1.0)
+        mm._kinematics()
+        e0 = mm.energy()
+        for _ in range(20000):
+            mm.step(ZERO)
+        return abs(mm.energy() - e0) / abs(e0)
+    pay["dynamics"]["cylinder_mass"] = pay["dynamics"]["rod_mass"] = 0.0
+    out["payload_energy_drift_rel"] = energy_drift(pay)
+    out["energy_drift_rel"] = energy_drift(pp)
+    ok &= out["payload_energy_drift_rel"] < 1e-3 and out["energy_drift_rel"] < 1e-3
     # Statics: gravity torque m g lp sin(theta) about x0 at theta_x = 0.3
     # (the centre of mass leans towards -y0), balanced by legs 3, 4 (P2) vs
     # 1, 2 (P1) forces from the principle of virtual work, computed here by
