@@ -399,9 +399,14 @@ ZERO = ((0.0,), (0.0,), (0.0,), (0.0,))
 def self_test():
     """Checks of the mechanics against independent truth; prints one JSON
     object, exits 1 when a check fails."""
+    # The platform and the legs without a payload (whatever DEFAULTS says;
+    # the payload has its own checks below).
+    no_payload = {"mass": 0.0, "com": [0.0, 0.0, 0.0], "inertia": [0.0, 0.0, 0.0]}
     p = load_params(None)
+    p["payload"] = dict(no_payload)
     # The platform alone (no leg masses) for the energy and statics checks.
     pp = load_params(None)
+    pp["payload"] = dict(no_payload)
     pp["dynamics"]["cylinder_mass"] = pp["dynamics"]["rod_mass"] = 0.0
     out = {}
     ok = True
