@@ -25,9 +25,21 @@
 //! * Drive: every `1 / drive_rate` a PI law on the hydraulic force
 //!   `p_A A_1 - p_B A_2` (the drive's pressure transducers), `u = k_p e +
 //!   k_i int e + u_ff`, clamped to `[-1, 1]` with the integral frozen
-//!   while clamped (anti-windup), held between updates; `u_ff = k_ff A_1 x'
-//!   / (K_v sqrt((p_s - p_t) / 2))` is the opening that passes the flow the
-//!   piston's motion takes (flow feed-forward from the drive's LVDT rate).
+//!   while clamped (anti-windup), held between updates; `u_ff = k_ff x_ff`
+//!   is the opening at which the valve passes the flow the piston's motion
+//!   takes without changing the hydraulic force (flow feed-forward from the
+//!   drive's LVDT position and rate and its pressure transducers, the
+//!   inverse valve model of Jelali and Kroll ch. 7): from `dF_h/dt = 0`,
+//!   `x_ff = x' (A_1^2/V_A + A_2^2/V_B) / (K_v (A_1 f(dp_A)/V_A + A_2
+//!   f(dp_B)/V_B))` with the land drops of the opening's sign (`x' > 0`:
+//!   `dp_A = p_s - p_A`, `dp_B = p_B - p_t`; `x' < 0`: `p_A - p_t`, `p_s -
+//!   p_B`), underlap neglected.
+//!   The force the loop is closed on is `F_h - c F_c(x')`, a friction
+//!   feed-forward from the drive's LVDT rate: `F_c(v) = (F_c + (F_s - F_c)
+//!   exp(-(v / v_s)^2)) tanh(v / v_c)`, the seal model's Coulomb and
+//!   Stribeck level (viscous part left out: the seals' damping stays) with
+//!   its own, wider smoothing `v_c` ([`HydraulicParams::friction_compensation`],
+//!   [`HydraulicParams::compensation_smoothing`]).
 //!
 //! Integration ([`LegHydraulics::step`]): one sub-step `h` updates the
 //! spool semi-implicitly (velocity first), then each chamber pressure by a
@@ -107,12 +119,23 @@ pub struct HydraulicParams {
     /// Integral gain of the force loop (valve opening per N s). Default
     /// 0.016 /(N s).
     pub force_ki: f64,
-    /// Flow feed-forward of the drive (0 = none, 1 = full): the valve
-    /// opening that passes the flow `A_1 x'` the piston's motion takes, at
-    /// half the supply pressure across each land, added to the PI output
-    /// (the drive measures `x'` with its LVDT). Default 0.5 (1 makes the
-    /// sample run unstable: docs/control.md).
+    /// Flow feed-forward of the drive (0 = none, 1 = full): the fraction
+    /// of the valve opening that passes the flow the piston's motion takes
+    /// at the measured chamber pressures without changing the hydraulic
+    /// force (module docs), added to the PI output (the drive measures
+    /// `x'` with its LVDT). Default 1 (docs/control.md, "Drive").
     pub flow_feedforward: f64,
+    /// Friction compensation of the drive's force loop, `c` in `[0, 1]`:
+    /// the loop regulates `F_h - c F_c(x')` to the command, `F_c` the
+    /// seals' Coulomb and Stribeck level (module docs) at the drive's LVDT
+    /// rate. 0: the pressure-difference loop alone (the seals' friction is
+    /// outside it). Default 0 (docs/control.md, "Drive").
+    pub friction_compensation: f64,
+    /// Velocity of the `tanh` of the friction feed-forward (m/s), at least
+    /// `friction_smoothing`: wider than the seals' own so that the
+    /// feed-forward's slope at rest stays below the friction's. Default
+    /// 10 mm/s.
+    pub compensation_smoothing: f64,
     /// Sub-steps of the hydraulics per plant step. Default 1 (100 us at the
     /// 10 kHz plant step; 2 and 4 move the sample run's tracking error by
     /// under 1 %, docs/control.md).
@@ -146,7 +169,9 @@ impl Default for HydraulicParams {
             drive_rate: 10_000.0,
             force_kp: 2.0e-4,
             force_ki: 0.016,
-            flow_feedforward: 0.5,
+            flow_feedforward: 1.0,
+            friction_compensation: 0.0,
+            compensation_smoothing: 0.01,
             substeps: 1,
         }
     }
@@ -221,6 +246,8 @@ impl HydraulicParams {
             ("force_kp", self.force_kp),
             ("force_ki", self.force_ki),
             ("flow_feedforward", self.flow_feedforward),
+            ("friction_compensation", self.friction_compensation),
+            ("compensation_smoothing", self.compensation_smoothing),
         ];
         for (n, v) in all {
             if !v.is_finite() {
@@ -239,6 +266,7 @@ impl HydraulicParams {
                     | "viscous_friction"
                     | "force_ki"
                     | "flow_feedforward"
+                    | "friction_compensation"
             );
             if may_be_zero && v < 0.0 {
                 return Err(HydraulicError::Negative(n));
@@ -258,6 +286,16 @@ impl HydraulicParams {
         if self.rod >= self.bore {
             return Err(HydraulicError::Inconsistent(
                 "rod must be thinner than bore",
+            ));
+        }
+        if self.friction_compensation > 1.0 {
+            return Err(HydraulicError::Inconsistent(
+                "friction_compensation must be in [0, 1]",
+            ));
+        }
+        if self.compensation_smoothing < self.friction_smoothing {
+            return Err(HydraulicError::Inconsistent(
+                "compensation_smoothing must be at least friction_smoothing",
             ));
         }
         if self.static_friction < self.coulomb_friction {
@@ -400,12 +438,56 @@ impl LegHydraulics {
         self.pa * a1 - self.pb * a2
     }
 
-    /// The drive's force loop at one update: PI on `f_cmd - F_h`.
-    fn drive_update(&mut self, p: &HydraulicParams, f_cmd: f64, v: f64, period: f64) {
-        let e = f_cmd - self.hydraulic_force(p);
-        let (a1, _) = p.areas();
-        let kq = p.flow_coefficient() * libm::sqrt(0.5 * (p.supply_pressure - p.tank_pressure));
-        let ff = p.flow_feedforward * a1 * v / kq;
+    /// The force the drive's loop is closed on at piston velocity `v`:
+    /// `F_h - c F_c(v)` ([`HydraulicParams::friction_compensation`]).
+    pub fn loop_force(&self, p: &HydraulicParams, v: f64) -> f64 {
+        let f = self.hydraulic_force(p);
+        if p.friction_compensation > 0.0 {
+            let r = v / p.stribeck_velocity;
+            let level =
+                p.coulomb_friction + (p.static_friction - p.coulomb_friction) * libm::exp(-(r * r));
+            f - p.friction_compensation * level * libm::tanh(v / p.compensation_smoothing)
+        } else {
+            f
+        }
+    }
+
+    /// The flow feed-forward opening `x_ff` at piston position `x` and
+    /// velocity `v` (module docs), limited to `[-1, 1]`.
+    pub fn flow_feedforward_opening(&self, p: &HydraulicParams, x: f64, v: f64) -> f64 {
+        if v == 0.0 {
+            return 0.0;
+        }
+        let (a1, a2) = p.areas();
+        let (va, vb) = p.volumes(x);
+        let (ps, pt, pl) = (p.supply_pressure, p.tank_pressure, p.laminar_pressure);
+        let (dpa, dpb) = if v > 0.0 {
+            (ps - self.pa, self.pb - pt)
+        } else {
+            (self.pa - pt, ps - self.pb)
+        };
+        // The land drops, at least the laminar pressure (no flow across a
+        // closed drop: then the loop, not the feed-forward, acts).
+        let fa = orifice(dpa.max(pl), pl).0;
+        let fb = orifice(dpb.max(pl), pl).0;
+        let num = libm::fabs(v) * (a1 * a1 / va + a2 * a2 / vb);
+        let den = p.flow_coefficient() * (a1 * fa / va + a2 * fb / vb);
+        let x_ff = (num / den).min(1.0);
+        if v > 0.0 {
+            x_ff
+        } else {
+            -x_ff
+        }
+    }
+
+    /// The drive's force loop at one update: PI on `f_cmd - F_loop`.
+    fn drive_update(&mut self, p: &HydraulicParams, f_cmd: f64, x: f64, v: f64, period: f64) {
+        let e = f_cmd - self.loop_force(p, v);
+        let ff = if p.flow_feedforward > 0.0 {
+            p.flow_feedforward * self.flow_feedforward_opening(p, x, v)
+        } else {
+            0.0
+        };
         let raw = p.force_kp * e + self.integral + ff;
         let saturated_same_way = (raw >= 1.0 && e > 0.0) || (raw <= -1.0 && e < 0.0);
         if !saturated_same_way {
@@ -429,7 +511,7 @@ impl LegHydraulics {
         let x = if x.is_finite() { x } else { 0.5 * p.stroke };
         let v = if v.is_finite() { v } else { 0.0 };
         if self.countdown == 0 {
-            self.drive_update(p, f_cmd, v, h * every as f64);
+            self.drive_update(p, f_cmd, x, v, h * every as f64);
             self.countdown = every.max(1);
         }
         self.countdown -= 1;

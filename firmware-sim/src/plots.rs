@@ -22,7 +22,8 @@ const AXIS_COLOURS: [RGBColor; 4] = [
 /// `(title, samples)`.
 pub fn write(dir: &Path, stem: &str, runs: &[(String, &[Sample])]) -> Result<(), SimError> {
     let cols = runs.len().max(1) as u32;
-    let size = (700 * cols, 1400);
+    let rows = runs.iter().map(|(_, s)| panels(s).len()).max().unwrap_or(4) as u32;
+    let size = (700 * cols, 350 * rows);
     let png = dir.join(format!("{stem}.png"));
     let svg = dir.join(format!("{stem}.svg"));
     let fail = |path: &Path, e: String| SimError::Io {
@@ -91,12 +92,28 @@ fn panels(samples: &[Sample]) -> Vec<(&'static str, &'static str, Vec<Series>)> 
             1,
         ));
     }
-    vec![
+    let mut panels = vec![
         ("angles", "rad", angles),
         ("tracking error", "mrad", errors),
         ("leg lengths", "mm", lengths),
         ("actuator forces (measured)", "N", forces),
-    ]
+    ];
+    // The hydraulic plant's chamber pressures (A solid, B thin and light).
+    if samples.iter().any(|s| s.pressures.is_some()) {
+        let mut pressures = Vec::new();
+        for (i, &c) in AXIS_COLOURS.iter().enumerate() {
+            for (j, side) in ["A", "B"].iter().enumerate() {
+                let colour = if j == 0 { c } else { light(c) };
+                let mut pts = decimate(samples, |s| {
+                    s.pressures.map_or(f64::NAN, |p| p[i][j] * 1e-6)
+                });
+                pts.retain(|&(_, y)| y.is_finite());
+                pressures.push((format!("p{side}{}", i + 1), pts, colour, 1));
+            }
+        }
+        panels.push(("chamber pressures", "MPa", pressures));
+    }
+    panels
 }
 
 fn draw<DB: DrawingBackend>(
@@ -106,9 +123,10 @@ fn draw<DB: DrawingBackend>(
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let columns = root.split_evenly((1, runs.len().max(1)));
     for (col, (title, samples)) in columns.iter().zip(runs) {
-        let rows = col.split_evenly((4, 1));
+        let panels = panels(samples);
+        let rows = col.split_evenly((panels.len(), 1));
         let t_end = samples.last().map(|s| s.t).unwrap_or(1.0).max(1e-3);
-        for (area, (name, unit, series)) in rows.iter().zip(panels(samples)) {
+        for (area, (name, unit, series)) in rows.iter().zip(panels) {
             let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
             for (_, pts, _, _) in &series {
                 for &(_, y) in pts {

@@ -118,6 +118,11 @@ pub struct HydraulicSection {
     pub force_ki: f64,
     /// Flow feed-forward of the drive (0 = none, 1 = full).
     pub flow_feedforward: f64,
+    /// Friction feed-forward of the force loop, fraction of the seals'
+    /// Coulomb and Stribeck level (0 = none).
+    pub friction_compensation: f64,
+    /// Velocity of the `tanh` of the friction feed-forward (m/s).
+    pub compensation_smoothing: f64,
     /// Sub-steps of the hydraulics per plant step.
     pub substeps: u32,
 }
@@ -157,6 +162,8 @@ impl HydraulicSection {
             force_kp: p.force_kp,
             force_ki: p.force_ki,
             flow_feedforward: p.flow_feedforward,
+            friction_compensation: p.friction_compensation,
+            compensation_smoothing: p.compensation_smoothing,
             substeps: p.substeps,
         }
     }
@@ -189,6 +196,8 @@ impl HydraulicSection {
             force_kp: self.force_kp,
             force_ki: self.force_ki,
             flow_feedforward: self.flow_feedforward,
+            friction_compensation: self.friction_compensation,
+            compensation_smoothing: self.compensation_smoothing,
             substeps: self.substeps,
         }
     }
@@ -228,6 +237,24 @@ mod tests {
     }
 
     #[test]
+    fn the_sections_defaults_are_the_cores() {
+        use super::HydraulicSection;
+        use shoulder_core::hydraulic::HydraulicParams;
+        // The section restates no literal: its default is the core's.
+        assert_eq!(
+            HydraulicSection::default().to_core(),
+            HydraulicParams::default()
+        );
+        // A changed value goes through both ways.
+        let p = HydraulicParams {
+            friction_compensation: 0.7,
+            compensation_smoothing: 0.03,
+            ..HydraulicParams::default()
+        };
+        assert_eq!(HydraulicSection::from_core(&p).to_core(), p);
+    }
+
+    #[test]
     fn bad_hydraulic_and_payload_values_are_one_line_errors() {
         for (text, want) in [
             ("[plant]\nmodel = \"valve\"\n", "model"),
@@ -245,6 +272,14 @@ mod tests {
                 "triangle",
             ),
             ("[hydraulic]\nvalve = 1.0\n", "valve"),
+            (
+                "[plant]\nmodel = \"hydraulic\"\n[hydraulic]\nfriction_compensation = 1.5\n",
+                "friction_compensation",
+            ),
+            (
+                "[plant]\nmodel = \"hydraulic\"\n[hydraulic]\ncompensation_smoothing = 0.001\n",
+                "compensation_smoothing",
+            ),
         ] {
             let e = parse(text).unwrap_err().to_string();
             assert!(e.contains(want), "{text}: {e}");

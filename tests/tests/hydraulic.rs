@@ -272,3 +272,68 @@ fn hydraulic_parameters_are_checked() {
         ..d
     }));
 }
+
+#[test]
+fn flow_feedforward_opening_leaves_the_hydraulic_force_unchanged() {
+    // Independent truth: the chamber equations written out here. At the
+    // feed-forward opening, the valve's flows (this file's data-sheet law,
+    // no underlap, no leakage) against the piston's displacement flows
+    // give dF_h/dt = A1 beta/V_A (Q_A - A1 v) - A2 beta/V_B (Q_B + A2 v) = 0,
+    // for random pressures, positions and velocities (seed 178) within
+    // the valve's reach.
+    let p = HydraulicParams {
+        underlap: 0.0,
+        internal_leakage: 0.0,
+        ..HydraulicParams::default()
+    };
+    let (a1, a2) = areas(&p);
+    let mut r = rng(178);
+    let mut checked = 0;
+    for _ in 0..500 {
+        let pa = r.random_range(0.3e6..3.7e6);
+        let pb = r.random_range(0.3e6..3.7e6);
+        let x = r.random_range(0.01..0.24);
+        let v = r.random_range(-0.15..0.15);
+        let mut leg = LegHydraulics::new(&p, 0.0);
+        leg.pa = pa;
+        leg.pb = pb;
+        let xv = leg.flow_feedforward_opening(&p, x, v);
+        if xv.abs() >= 1.0 {
+            continue; // beyond the valve: clipped, not exact
+        }
+        assert_eq!(xv.signum(), v.signum(), "opens the way the piston moves");
+        let (qa, qb) = flows(&p, xv, pa, pb);
+        let va = p.dead_volume + a1 * x;
+        let vb = p.dead_volume + a2 * (p.stroke - x);
+        let rate =
+            a1 * p.bulk_modulus / va * (qa - a1 * v) - a2 * p.bulk_modulus / vb * (qb + a2 * v);
+        // Against the rate the motion alone would cause.
+        let scale = p.bulk_modulus * v.abs() * (a1 * a1 / va + a2 * a2 / vb);
+        assert!(rate.abs() <= 1e-9 * scale, "rate {rate} of {scale}");
+        checked += 1;
+    }
+    assert!(checked > 400, "{checked}");
+    // At rest no feed-forward.
+    let leg = LegHydraulics::new(&p, 0.0);
+    assert_eq!(leg.flow_feedforward_opening(&p, 0.1, 0.0), 0.0);
+}
+
+#[test]
+fn friction_feedforward_is_in_the_loop_force() {
+    // The loop regulates F_h - c (F_c + (F_s - F_c) exp(-(v/v_s)^2))
+    // tanh(v / v_c), written out here.
+    let p = HydraulicParams {
+        friction_compensation: 0.6,
+        compensation_smoothing: 0.01,
+        ..HydraulicParams::default()
+    };
+    let leg = LegHydraulics::new(&p, 300.0);
+    let (a1, a2) = areas(&p);
+    let fh = leg.pa * a1 - leg.pb * a2;
+    for v in [-0.1, -0.01, -1e-3, 0.0, 2e-3, 0.05] {
+        let level = 15.0 + 10.0 * (-(v / 0.01f64).powi(2)).exp();
+        let want = fh - 0.6 * level * (v / 0.01f64).tanh();
+        let got = leg.loop_force(&p, v);
+        assert!((got - want).abs() < 1e-9 * fh.abs(), "{v}: {got} vs {want}");
+    }
+}
