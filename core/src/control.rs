@@ -29,7 +29,7 @@ use crate::learned::LearnedEstimate;
 use crate::plant::ForceSetpoints;
 use crate::real::Real;
 use crate::trajectory::DesiredState;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Vector3, Vector4};
 
 /// The spellings of a choice (control law, FK engine), all from its `ALL`
 /// and its name table `names()`, `[name, .., help]`: `as_str`, `help`,
@@ -148,11 +148,26 @@ pub struct ControllerParams<T> {
     pub distribution: DistributionOptions<T>,
     /// Consecutive FK failures tolerated before [`ControlStatus::fault`].
     pub max_fk_failures: u16,
+    /// Lead of the computed-torque feed-forward (s; 0 = off): the torque
+    /// of the desired motion is commanded as `tau_ff + lead d(tau_ff)/dt`,
+    /// which cancels a first-order drive lag of `lead` to first order
+    /// (`(1 + lead s) / (1 + tau_d s) = 1` for `lead = tau_d`). It is what
+    /// the controller assumes of the drives and the hold: the drive lag
+    /// plus half a period of the zero-order hold, plus any whole periods
+    /// of transport delay (docs/control.md, "Delay compensation").
+    pub feedforward_lead: T,
+    /// Computed torque only: correct the rate estimate for the lag of the
+    /// filtered backward difference, `theta_dot += delta theta_d_dd`,
+    /// `delta = T (1/2 + a / (1 - a))`, `a = exp(-T / velocity_filter)`
+    /// (the exact lag of the filtered difference on a ramp of the rate).
+    pub rate_lag_compensation: bool,
 }
 
 impl<T: Real> Default for ControllerParams<T> {
     /// `Kp = 2500 /s^2`, `Kv = 100 /s` (critically damped, 50 rad/s), 1 kHz,
-    /// 1 ms rate filter, minimum 2-norm distribution, 1200 N.
+    /// 1 ms rate filter, minimum 2-norm distribution, 1200 N, feed-forward
+    /// lead 3.5 ms (the 3 ms drive lag and half the 1 ms hold), rate-lag
+    /// compensation on.
     fn default() -> Self {
         ControllerParams {
             law: ControlLaw::ComputedTorque,
@@ -167,6 +182,8 @@ impl<T: Real> Default for ControllerParams<T> {
             velocity_filter: T::c(1e-3),
             distribution: DistributionOptions::default(),
             max_fk_failures: 5,
+            feedforward_lead: T::c(3.5e-3),
+            rate_lag_compensation: true,
         }
     }
 }
@@ -182,6 +199,8 @@ pub enum ControllerError {
     BadFilter,
     /// The force limit is not positive, or the preload not finite.
     BadDistribution,
+    /// The feed-forward lead is negative, not finite, or over 1 s.
+    BadLead,
 }
 
 impl core::fmt::Display for ControllerError {
@@ -193,6 +212,7 @@ impl core::fmt::Display for ControllerError {
             ControllerError::BadDistribution => {
                 "the force limit must be positive and the preload finite"
             }
+            ControllerError::BadLead => "the feed-forward lead must be in [0, 1] s",
         })
     }
 }
@@ -237,6 +257,17 @@ pub struct ControlOutput<T: Real> {
     pub status: ControlStatus,
 }
 
+/// What a [`Controller`] carries from one cycle to the next: for
+/// checkpoints, and for linearising the loop by finite differences.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerMemory<T: Real> {
+    /// The last estimate (angles, filtered rates); `None` before the first cycle.
+    pub estimate: Option<JointState<T>>,
+    /// The last cycle's feed-forward leg forces `J^+ tau_ff` (computed
+    /// torque only).
+    pub feedforward: Option<Vector4<T>>,
+}
+
 /// The controller. See the module documentation.
 #[derive(Debug, Clone)]
 pub struct Controller<T: Real> {
@@ -247,6 +278,8 @@ pub struct Controller<T: Real> {
     estimate: Option<JointState<T>>,
     fk_failures: u16,
     filter_a: T,
+    rate_lag: T,
+    prev_ff: Option<Vector4<T>>,
     missed: u16,
 }
 
@@ -267,6 +300,10 @@ impl<T: Real> Controller<T> {
         if !(params.velocity_filter.finite() && params.velocity_filter >= T::zero()) {
             return Err(ControllerError::BadFilter);
         }
+        let lead = params.feedforward_lead;
+        if !(lead.finite() && lead >= T::zero() && lead <= T::one()) {
+            return Err(ControllerError::BadLead);
+        }
         let d = &params.distribution;
         if !(d.limit.finite() && d.limit > T::zero() && d.preload.finite()) {
             return Err(ControllerError::BadDistribution);
@@ -279,6 +316,11 @@ impl<T: Real> Controller<T> {
         } else {
             T::zero()
         };
+        let rate_lag = if params.rate_lag_compensation {
+            params.period * (T::c(0.5) + filter_a / (T::one() - filter_a))
+        } else {
+            T::zero()
+        };
         Ok(Controller {
             model,
             params,
@@ -287,6 +329,8 @@ impl<T: Real> Controller<T> {
             estimate: None,
             fk_failures: 0,
             filter_a,
+            rate_lag,
+            prev_ff: None,
             missed: 0,
         })
     }
@@ -309,8 +353,30 @@ impl<T: Real> Controller<T> {
     /// Forgets the state estimate (next cycle starts from its FK, at rest).
     pub fn reset(&mut self) {
         self.estimate = None;
+        self.prev_ff = None;
         self.fk_failures = 0;
         self.missed = 0;
+    }
+
+    /// The state carried between cycles.
+    pub fn memory(&self) -> ControllerMemory<T> {
+        ControllerMemory {
+            estimate: self.estimate,
+            feedforward: self.prev_ff,
+        }
+    }
+
+    /// Replaces the state carried between cycles (see [`Controller::memory`]).
+    pub fn set_memory(&mut self, m: ControllerMemory<T>) {
+        self.estimate = m.estimate;
+        self.prev_ff = m.feedforward;
+    }
+
+    /// The lag `delta` (s) of the filtered rate estimate that the
+    /// computed-torque law corrects for (0 when
+    /// [`ControllerParams::rate_lag_compensation`] is off).
+    pub fn rate_lag(&self) -> T {
+        self.rate_lag
     }
 
     /// A cycle passed without an update (its feedback was incomplete): the
@@ -466,22 +532,47 @@ impl<T: Real> Controller<T> {
             }
         };
         self.estimate = Some(estimate);
+        let elapsed = self.params.period * self.periods();
         self.missed = 0;
-        let e = desired.theta - estimate.theta;
-        let e_dot = desired.theta_dot - estimate.theta_dot;
-        let (tau, j_theta) = match self.params.law {
+        let (tau, j_theta, estimate) = match self.params.law {
             ControlLaw::ComputedTorque => {
+                // The filtered difference lags the rate by `rate_lag`; the
+                // motion's acceleration is the desired one (to the
+                // tracking error), so the rate now is ahead by that much.
+                let estimate = JointState {
+                    theta: estimate.theta,
+                    theta_dot: estimate.theta_dot + desired.theta_dd * self.rate_lag,
+                };
                 let t = self.model.terms(&estimate);
-                let acc = desired.theta_dd
-                    + self.params.kp.component_mul(&e)
-                    + self.params.kv.component_mul(&e_dot);
-                (t.m * acc + t.v + t.g, t.j_theta)
+                let e = desired.theta - estimate.theta;
+                let e_dot = desired.theta_dot - estimate.theta_dot;
+                // The drives lag the leg forces, not the torque: lead the
+                // feed-forward's forces `F_ff = J^+ tau_ff` and map the lead
+                // back, `J^T lead (F_ff - F_ff,prev) / dt`, which is
+                // `lead (tau_ff - J^T F_ff,prev) / dt` (`J^T J^+ = I`).
+                let ff = t.m * desired.theta_dd + t.v + t.g;
+                let f_ff = distribution::min_two_norm(&t.j_theta, &ff);
+                let lead = match (self.prev_ff, f_ff) {
+                    (Some(p), Some(_)) => {
+                        (ff - t.j_theta.transpose() * p) * (self.params.feedforward_lead / elapsed)
+                    }
+                    _ => Vector3::zeros(),
+                };
+                self.prev_ff = f_ff;
+                let fb = self.params.kp.component_mul(&e) + self.params.kv.component_mul(&e_dot);
+                (ff + lead + t.m * fb, t.j_theta, estimate)
             }
-            ControlLaw::Pd => (
-                self.pd_kp * e + self.pd_kv * e_dot,
-                kinematics::jacobian_theta(self.model.geometry(), &estimate.pose()),
-            ),
+            ControlLaw::Pd => {
+                let e = desired.theta - estimate.theta;
+                let e_dot = desired.theta_dot - estimate.theta_dot;
+                (
+                    self.pd_kp * e + self.pd_kv * e_dot,
+                    kinematics::jacobian_theta(self.model.geometry(), &estimate.pose()),
+                    estimate,
+                )
+            }
         };
+        let e = desired.theta - estimate.theta;
         let d = distribution::distribute(&j_theta, &tau, &self.params.distribution);
         if d.invalid {
             return self.faulted(status);

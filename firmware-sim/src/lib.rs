@@ -439,6 +439,8 @@ fn convert_params<T: Real>(p: &ControllerParams<f64>) -> ControllerParams<T> {
             limit: T::c(p.distribution.limit),
         },
         max_fk_failures: p.max_fk_failures,
+        feedforward_lead: T::c(p.feedforward_lead),
+        rate_lag_compensation: p.rate_lag_compensation,
     }
 }
 

@@ -18,6 +18,7 @@ pub mod bus;
 pub mod error;
 pub mod files;
 pub mod fkm;
+pub mod margins;
 pub mod hydraulic;
 pub mod motion;
 pub mod motion_check;
@@ -241,6 +242,13 @@ pub struct ControlSection {
     /// Relative error of the controller's model masses and inertias
     /// (0.2 = the nominal model is 20 % heavier than the machine).
     pub model_error: f64,
+    /// Lead of the computed-torque feed-forward (s): the drive lag the
+    /// controller assumes plus half a period of the hold (0 = off;
+    /// docs/control.md, "Delay compensation"). A controller parameter,
+    /// not read from `[plant]`.
+    pub feedforward_lead: f64,
+    /// Correct the computed-torque law's rate estimate for its filter's lag.
+    pub rate_lag_compensation: bool,
 }
 
 /// The force distribution mode as it appears in the parameter file.
@@ -266,6 +274,8 @@ impl Default for ControlSection {
             preload: c.distribution.preload,
             max_fk_failures: c.max_fk_failures,
             model_error: 0.0,
+            feedforward_lead: c.feedforward_lead,
+            rate_lag_compensation: c.rate_lag_compensation,
         }
     }
 }
@@ -548,6 +558,8 @@ impl Params {
                 limit: T::c(self.plant.force_limit),
             },
             max_fk_failures: c.max_fk_failures,
+            feedforward_lead: T::c(c.feedforward_lead),
+            rate_lag_compensation: c.rate_lag_compensation,
         }
     }
 
