@@ -164,8 +164,10 @@ pub struct ControllerParams<T> {
 }
 
 impl<T: Real> Default for ControllerParams<T> {
-    /// `Kp = 2500 /s^2`, `Kv = 100 /s` (critically damped, 50 rad/s), 1 kHz,
-    /// 1 ms rate filter, minimum 2-norm distribution, 1200 N, feed-forward
+    /// `Kp = 4000 /s^2`, `Kv = 110 /s` (63 rad/s, damping 0.87: the
+    /// largest `Kp` whose loop keeps 35 degrees of phase margin and a gain
+    /// margin of 3 with a period of bus delay and a rate bound under
+    /// 250 Hz, docs/control.md "Gains and margins"), 1 kHz, 1 ms rate filter, minimum 2-norm distribution, 1200 N, feed-forward
     /// lead 3.5 ms (the 3 ms drive lag and half the 1 ms hold), rate-lag
     /// compensation on.
     fn default() -> Self {
@@ -176,8 +178,8 @@ impl<T: Real> Default for ControllerParams<T> {
                 check_singularity: false,
                 ..FkOptions::default()
             },
-            kp: Vector3::repeat(T::c(2500.0)),
-            kv: Vector3::repeat(T::c(100.0)),
+            kp: Vector3::repeat(T::c(4000.0)),
+            kv: Vector3::repeat(T::c(110.0)),
             period: T::c(1e-3),
             velocity_filter: T::c(1e-3),
             distribution: DistributionOptions::default(),

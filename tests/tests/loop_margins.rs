@@ -123,7 +123,11 @@ impl Loop {
         let x0 = pack(&self.plant, &self.ctl);
         let mut j = DMatrix::<f64>::zeros(N, N);
         for k in 0..N {
-            let h = if (6..10).contains(&k) || k >= 16 { 1e-4 } else { 1e-7 };
+            let h = if (6..10).contains(&k) || k >= 16 {
+                1e-4
+            } else {
+                1e-7
+            };
             let (mut xp, mut xm) = (x0, x0);
             xp[k] += h;
             xm[k] -= h;
@@ -165,13 +169,18 @@ fn poses() -> [Vector3<f64>; 3] {
 fn computed_torque_margins_agree_with_the_linearised_loop() {
     let t = 1e-3;
     let m = margins(&model(1.0, 0), t).unwrap();
+    let m1 = margins(&model(1.0, 1), t).unwrap();
     println!("margins, delay 0: {m:?}");
-    println!("margins, delay 1: {:?}", margins(&model(1.0, 1), t).unwrap());
-    // The design's margins (docs/control.md): 6 dB and 45 degrees at least,
-    // a delay margin of more than a period.
-    assert!(m.gain_margin > 2.0, "{m:?}");
-    assert!(m.phase_margin_deg > 45.0, "{m:?}");
-    assert!(m.delay_margin > t, "{m:?}");
+    println!("margins, delay 1: {m1:?}");
+    // The design rule (docs/control.md): with a period of bus delay at
+    // least 35 degrees and a gain margin of 3; the delay margin exceeds a
+    // period.
+    assert!(m1.gain_margin >= 3.0, "{m1:?}");
+    assert!(m1.phase_margin_deg >= 35.0, "{m1:?}");
+    assert!(m.delay_margin > t && m1.delay_margin > t, "{m:?}");
+    // One period of delay costs w_c T of phase (the crossover is the same).
+    let dpm = m.phase_margin_deg - m1.phase_margin_deg;
+    assert!((dpm - (m.crossover * t).to_degrees()).abs() < 1e-6, "{dpm}");
     // The per-angle model's own state-space: stable with one more period of
     // delay (the delay margin exceeds a period), at the edge at the gain
     // margin.
@@ -185,7 +194,10 @@ fn computed_torque_margins_agree_with_the_linearised_loop() {
     for payload in [PayloadParams::NONE, PayloadParams::light_arm()] {
         for th in poses() {
             let rho = Loop::new(ControlLaw::ComputedTorque, 1.0, payload, th).spectral_radius();
-            println!("CT {th:?} arm {}: rho {rho:.5} (model {rho_model:.5})", payload.mass);
+            println!(
+                "CT {th:?} arm {}: rho {rho:.5} (model {rho_model:.5})",
+                payload.mass
+            );
             assert!((rho - rho_model).abs() < 0.01, "{rho} vs {rho_model}");
             let lo = Loop::new(ControlLaw::ComputedTorque, 0.9 * gm, payload, th);
             let hi = Loop::new(ControlLaw::ComputedTorque, 1.1 * gm, payload, th);

@@ -41,13 +41,14 @@ use shoulder_tests::candump::LogRecord;
 use shoulder_tests::vcan::{workspace_bin, Candump, Vcan};
 
 /// The control rate: the lowest rate above the bound the gains allow
-/// (194.3 Hz, `host run` refuses less; docs/control.md, "Sampling-rate
+/// (240.5 Hz since issue 17's gains, 194.3 Hz before; `host run` refuses less; docs/control.md, "Sampling-rate
 /// bound"), for the most wall time per cycle. `SHOULDER_PYDRIVES_RATE`
 /// overrides it (for measuring).
-const RATE_HZ: f64 = 200.0;
+const RATE_HZ: f64 = 250.0;
 /// Simulated time per wall time, given to `host run` and the Python drives:
-/// a 5 ms cycle takes 200 ms of wall time, the run 340 s, and the master's
-/// 5 cycles of patience for fresh feedback are 1 s of wall time. 0.05
+/// a 4 ms cycle takes 160 ms of wall time, the run 272 s, and the master's
+/// 5 cycles of patience for fresh feedback are 0.8 s of wall time (at
+/// 200 Hz before issue 17's gains raised the rate bound: 200 ms, 340 s, 1 s). 0.05
 /// passed once and failed once (a stall of more than 0.5 s) under TCG on
 /// the loaded build machine, faster scales failed (docs/vcan-vm.md,
 /// "python-canopen as the drives"). `SHOULDER_PYDRIVES_TIME_SCALE`
