@@ -30,6 +30,44 @@ pub struct DataConfig {
     pub val_fraction: f64,
     /// Fraction of the samples held out for testing.
     pub test_fraction: f64,
+    /// The angles are drawn from `[-box_scale limit, box_scale limit]^3`,
+    /// `box_scale` in `[1, 1.5]`: above 1, the workspace's faces and corners
+    /// are interior to the training domain (issue 16: a model trained on the
+    /// workspace cube alone extrapolates at its corners).
+    pub box_scale: f64,
+    /// How the angles are drawn in the box.
+    pub sampling: Sampling,
+}
+
+/// The distribution of each angle of a training pose in its box `[-b, b]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Sampling {
+    /// Uniform (the paper's).
+    #[default]
+    Uniform,
+    /// The arcsine (Chebyshev) distribution `b sin(pi u / 2)`, `u` uniform in
+    /// `[-1, 1]`: denser towards the faces, densest at the edges and
+    /// corners, where a fit is worst (the weight under which least squares
+    /// approaches a uniform, minimax-like error).
+    Arcsine,
+}
+
+impl Sampling {
+    /// `uniform` or `arcsine`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Sampling::Uniform => "uniform",
+            Sampling::Arcsine => "arcsine",
+        }
+    }
+    /// The inverse of [`Sampling::as_str`].
+    pub fn parse(s: &str) -> Option<Sampling> {
+        match s {
+            "uniform" => Some(Sampling::Uniform),
+            "arcsine" => Some(Sampling::Arcsine),
+            _ => None,
+        }
+    }
 }
 
 impl Default for DataConfig {
@@ -40,6 +78,8 @@ impl Default for DataConfig {
             noise_std: 0.0,
             val_fraction: 0.15,
             test_fraction: 0.15,
+            box_scale: 1.0,
+            sampling: Sampling::Uniform,
         }
     }
 }
@@ -60,7 +100,11 @@ pub struct Dataset {
 /// 15,000; 2,000,000 is some 200 MB).
 pub const MAX_SAMPLES: usize = 2_000_000;
 
-/// Generates a data set: angles uniform in `[-limit, limit]^3`, lengths by
+/// The largest [`DataConfig::box_scale`].
+pub const MAX_BOX_SCALE: f64 = 1.5;
+
+/// Generates a data set: angles uniform in `[-b limit, b limit]^3` (`b` the
+/// box scale), lengths by
 /// the IK, then noise; the first `train` samples train, the next validate,
 /// the rest test.
 ///
@@ -82,6 +126,12 @@ pub fn generate(g: &Geometry<f64>, cfg: &DataConfig) -> Result<Dataset> {
             "length noise must be a standard deviation in [0, 0.01) m",
         ));
     }
+    if !(cfg.box_scale.is_finite() && (1.0..=MAX_BOX_SCALE).contains(&cfg.box_scale)) {
+        return Err(TrainError::arg(
+            "--box",
+            "the training box must be 1 to 1.5 times the workspace cube",
+        ));
+    }
     if cfg.samples > MAX_SAMPLES {
         return Err(TrainError::arg(
             "--samples",
@@ -100,14 +150,16 @@ pub fn generate(g: &Geometry<f64>, cfg: &DataConfig) -> Result<Dataset> {
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let noise = Normal::new(0.0, cfg.noise_std.max(f64::MIN_POSITIVE))
         .map_err(|e| TrainError::arg("--noise", e.to_string()))?;
-    let lim = g.workspace_limit();
+    let lim = g.workspace_limit() * cfg.box_scale;
     let mut all = Vec::with_capacity(cfg.samples);
     for _ in 0..cfg.samples {
-        let theta = [
-            uniform_closed(&mut rng, -lim, lim),
-            uniform_closed(&mut rng, -lim, lim),
-            uniform_closed(&mut rng, -lim, lim),
-        ];
+        let mut draw = || match cfg.sampling {
+            Sampling::Uniform => uniform_closed(&mut rng, -lim, lim),
+            Sampling::Arcsine => {
+                lim * (core::f64::consts::FRAC_PI_2 * uniform_closed(&mut rng, -1.0, 1.0)).sin()
+            }
+        };
+        let theta = [draw(), draw(), draw()];
         let mut lengths =
             kinematics::inverse_kinematics(g, &Pose::new(theta[0], theta[1], theta[2])).0;
         if cfg.noise_std > 0.0 {
@@ -212,5 +264,52 @@ mod tests {
         )
         .is_err());
         assert!(generate(&g, &DataConfig { samples: 5, ..cfg }).is_err());
+    }
+
+    /// The box and the arcsine draw against closed forms: every angle in
+    /// `[-b lim, b lim]`, the variance of the arcsine law on `[-c, c]` is
+    /// `c^2 / 2` (uniform: `c^2 / 3`), and `P(|x| > c sin(pi v / 2)) = 1 -
+    /// v` (v = 0.8: 20 % beyond 0.95 c, against 5 % for a uniform draw);
+    /// out-of-range scales are refused.
+    #[test]
+    fn box_and_arcsine_sampling_follow_their_laws() {
+        let g = Geometry::<f64>::default();
+        let cfg = DataConfig {
+            samples: 30_000,
+            seed: 8,
+            box_scale: 1.2,
+            sampling: Sampling::Arcsine,
+            ..DataConfig::default()
+        };
+        let d = generate(&g, &cfg).unwrap();
+        let c = 1.2 * g.workspace_limit();
+        let (mut n, mut sq, mut outer) = (0.0, 0.0, 0.0);
+        for s in d.train.iter().chain(&d.val).chain(&d.test) {
+            for t in s.theta {
+                assert!(t.abs() <= c, "{t} outside the box {c}");
+                n += 1.0;
+                sq += t * t;
+                if t.abs() > c * (core::f64::consts::FRAC_PI_2 * 0.8).sin() {
+                    outer += 1.0;
+                }
+            }
+        }
+        // 90,000 draws: the variance within 1 %, the tail fraction (0.2)
+        // within 4 standard errors (sqrt(0.16 / 9e4) = 1.3e-3).
+        assert!((sq / n / (c * c / 2.0) - 1.0).abs() < 0.01, "{}", sq / n);
+        assert!((outer / n - 0.2).abs() < 5.3e-3, "{}", outer / n);
+        for b in [0.99, 1.51, f64::NAN] {
+            let bad = DataConfig {
+                box_scale: b,
+                ..cfg
+            };
+            assert!(generate(&g, &bad).is_err(), "box {b}");
+        }
+        assert_eq!(Sampling::parse("arcsine"), Some(Sampling::Arcsine));
+        assert_eq!(
+            Sampling::parse(Sampling::Uniform.as_str()),
+            Some(Sampling::Uniform)
+        );
+        assert_eq!(Sampling::parse("gauss"), None);
     }
 }

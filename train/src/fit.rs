@@ -93,6 +93,12 @@ pub fn data_config_of(model: &Model) -> DataConfig {
         noise_std: t.noise_std,
         val_fraction: t.split[0],
         test_fraction: t.split[1],
+        box_scale: t.box_scale.unwrap_or(1.0),
+        sampling: t
+            .sampling
+            .as_deref()
+            .and_then(data::Sampling::parse)
+            .unwrap_or_default(),
     }
 }
 
@@ -150,6 +156,9 @@ pub fn fit(
             samples: [data.train.len(), data.val.len(), data.test.len()],
             noise_std: data_cfg.noise_std,
             split: [data_cfg.val_fraction, data_cfg.test_fraction],
+            box_scale: (data_cfg.box_scale != 1.0).then_some(data_cfg.box_scale),
+            sampling: (data_cfg.sampling != data::Sampling::Uniform)
+                .then(|| data_cfg.sampling.as_str().to_string()),
             ..TrainingInfo::default()
         },
     };

@@ -11,8 +11,9 @@
 use crate::engine::{LearnedEngine, Precision};
 use crate::error::Result;
 use crate::model::Model;
-use shoulder_core::fk::vouch::{vouches, VOUCH_RMS};
-use shoulder_core::{kinematics, Geometry, LegLengths, Pose};
+use shoulder_core::fk::vouch::VOUCH_RMS;
+use shoulder_core::learned::LearnedStatus;
+use shoulder_core::{kinematics, Geometry, Pose};
 
 /// Largest grid (points per axis) `--workspace` takes: 201^3 = 8.1 million
 /// poses.
@@ -54,6 +55,8 @@ pub fn evaluate(model: &Model, g: &Geometry<f64>, n: usize) -> Result<Vec<Worksp
         let Ok(engine) = LearnedEngine::new(model, p) else {
             continue;
         };
+        // The residual check is the engine's: its status says `unvouched`.
+        let engine = engine.checked(model, VOUCH_RMS)?;
         let mut errs = Vec::with_capacity(n * n * n);
         let (mut flagged, mut refused, mut worst_ok) = (0, 0, 0.0f64);
         for pose in grid(g, n) {
@@ -63,11 +66,10 @@ pub fn evaluate(model: &Model, g: &Geometry<f64>, n: usize) -> Result<Vec<Worksp
             let e = (0..3).map(|k| (th[k] - t[k]).abs()).fold(0.0, f64::max);
             let e = if e.is_finite() { e } else { f64::INFINITY };
             errs.push(e);
-            let est = Pose::new(th[0], th[1], th[2]);
-            if !status.is_ok() {
-                flagged += 1;
-            } else if !vouches(g, &LegLengths(l.0), &est, VOUCH_RMS) {
+            if status == LearnedStatus::Unvouched {
                 refused += 1;
+            } else if !status.is_ok() {
+                flagged += 1;
             } else {
                 worst_ok = worst_ok.max(e);
             }

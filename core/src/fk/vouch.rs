@@ -69,6 +69,23 @@ pub fn vouches<T: Real>(
     rms.finite() && rms <= max_rms
 }
 
+/// The estimate `est` of `lengths` with the residual check folded into its
+/// status: an `Ok` estimate whose RMS leg residual exceeds `max_rms` (or is
+/// not finite) becomes [`LearnedStatus::Unvouched`]; any other status is
+/// kept (it is already flagged). The pose is unchanged.
+pub fn vouch_estimate<T: Real>(
+    g: &Geometry<T>,
+    lengths: &LegLengths<T>,
+    est: &LearnedEstimate<T>,
+    max_rms: T,
+) -> LearnedEstimate<T> {
+    let mut out = *est;
+    if est.status == LearnedStatus::Ok && !vouches(g, lengths, &est.pose, max_rms) {
+        out.status = LearnedStatus::Unvouched;
+    }
+    out
+}
+
 /// The learned estimate `est` of `lengths`, checked: if the engine flagged
 /// it (status not `Ok`) or its RMS leg residual exceeds `max_rms`, it is
 /// refined by `steps` Gauss-Newton steps from the learned pose; otherwise
@@ -215,5 +232,70 @@ mod tests {
         let c = check_learned(&g, &bad, &est, VOUCH_RMS, 3, &opts);
         assert!(c.refined);
         assert_eq!(c.solution.status, FkStatus::Inconsistent);
+    }
+
+    /// The status carries the check: perturbed true poses (seed 12), the
+    /// error against the pose whose IK made the lengths: every `Ok` answer
+    /// within VOUCH_ANGLE, every answer off by 3 VOUCH_ANGLE `Unvouched`,
+    /// every answer off by at most 1e-4 rad `Ok`, a flagged status kept, the
+    /// pose never changed.
+    #[test]
+    fn vouch_estimate_folds_the_check_into_the_status() {
+        let g = geometry();
+        let lim = g.workspace_limit();
+        let mut u = lcg_uniform(12);
+        let (mut ok, mut unvouched) = (0, 0);
+        for n in 0..1000 {
+            let truth = Pose::new(lim * u(), lim * u(), lim * u());
+            let l = kinematics::inverse_kinematics(&g, &truth);
+            let mag = if n % 2 == 0 {
+                3.0 * VOUCH_ANGLE
+            } else {
+                VOUCH_ANGLE * 0.01 * (u() + 1.0)
+            };
+            let t = truth.to_array();
+            let guess = Pose::new(t[0] + mag, t[1] - mag * u(), t[2] + mag * u());
+            let err = (0..3)
+                .map(|k| (guess.to_array()[k] - t[k]).abs())
+                .fold(0.0, f64::max);
+            let est = LearnedEstimate {
+                pose: guess,
+                status: LearnedStatus::Ok,
+            };
+            let v = vouch_estimate(&g, &l, &est, VOUCH_RMS);
+            assert_eq!(v.pose, guess);
+            match v.status {
+                LearnedStatus::Ok => {
+                    ok += 1;
+                    assert!(err <= VOUCH_ANGLE, "Ok with an error of {err:e}");
+                }
+                LearnedStatus::Unvouched => unvouched += 1,
+                s => panic!("unexpected status {s:?}"),
+            }
+            if n % 2 == 0 {
+                assert_eq!(v.status, LearnedStatus::Unvouched, "off by {err:e}");
+            } else {
+                // At most 1e-4 rad: at most sigma_max 1e-4, about 25 um.
+                assert_eq!(v.status, LearnedStatus::Ok, "off by {err:e}");
+            }
+            let flagged = LearnedEstimate {
+                pose: guess,
+                status: LearnedStatus::OutOfDomain,
+            };
+            assert_eq!(
+                vouch_estimate(&g, &l, &flagged, VOUCH_RMS).status,
+                LearnedStatus::OutOfDomain
+            );
+        }
+        assert!(ok == 500 && unvouched == 500, "{ok} {unvouched}");
+        let nan = LearnedEstimate {
+            pose: Pose::new(f64::NAN, 0.0, 0.0),
+            status: LearnedStatus::Ok,
+        };
+        let l = kinematics::inverse_kinematics(&g, &Pose::home());
+        assert_eq!(
+            vouch_estimate(&g, &l, &nan, VOUCH_RMS).status,
+            LearnedStatus::Unvouched
+        );
     }
 }

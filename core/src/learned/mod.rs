@@ -78,6 +78,12 @@ pub enum LearnedStatus {
     /// computed from lengths clamped into the box (and clamped to the output
     /// limit): finite, but an extrapolation.
     OutOfDomain,
+    /// The answer fails the IK residual check
+    /// ([`crate::fk::vouch::vouch_estimate`]): the legs of the estimated pose
+    /// differ from the measured legs by more than the threshold (RMS), so
+    /// the estimate may be off by more than the check's bound. Set only by a
+    /// caller that runs the check ([`LearnedFk::infer`] does not).
+    Unvouched,
     /// A length is NaN or infinite (or the network produced a non-finite
     /// value from corrupt weights). The pose is the home pose and means
     /// nothing.
@@ -89,11 +95,13 @@ impl LearnedStatus {
     pub fn is_ok(self) -> bool {
         self == LearnedStatus::Ok
     }
-    /// A short machine-readable name: `ok`, `out_of_domain`, `invalid_input`.
+    /// A short machine-readable name: `ok`, `out_of_domain`, `unvouched`,
+    /// `invalid_input`.
     pub fn as_str(self) -> &'static str {
         match self {
             LearnedStatus::Ok => "ok",
             LearnedStatus::OutOfDomain => "out_of_domain",
+            LearnedStatus::Unvouched => "unvouched",
             LearnedStatus::InvalidInput => "invalid_input",
         }
     }

@@ -192,6 +192,15 @@ pub struct TrainArgs {
     /// Gaussian noise on the leg lengths, standard deviation (m).
     #[arg(long, default_value_t = 0.0)]
     pub noise: f64,
+    /// The training box as a multiple of the workspace cube (1 to 1.5):
+    /// above 1 the workspace's faces and corners are interior to the
+    /// training data (docs/learned-fk-iii.md, "The whole workspace").
+    #[arg(long = "box", default_value_t = 1.0, value_name = "SCALE")]
+    pub box_scale: f64,
+    /// How the training angles are drawn in the box: `uniform` (the
+    /// paper's) or `arcsine` (denser towards the faces and corners).
+    #[arg(long, default_value = "uniform", value_name = "uniform|arcsine")]
+    pub sampling: String,
     /// Seed of the data and of the initial weights.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -369,6 +378,9 @@ impl TrainArgs {
             noise_std: self.noise,
             val_fraction: split[0],
             test_fraction: split[1],
+            box_scale: self.box_scale,
+            sampling: shoulder_train::data::Sampling::parse(&self.sampling)
+                .ok_or_else(|| HostError::arg("--sampling", "must be uniform or arcsine"))?,
         })
     }
 

@@ -110,6 +110,39 @@ impl LearnedEngine {
         }
     }
 
+    /// This engine with the IK residual check folded into its status
+    /// ([`shoulder_core::fk::vouch::vouch_estimate`], in f64, the model's
+    /// geometry): an `ok` answer whose RMS leg residual exceeds `max_rms`
+    /// (m; the default threshold is
+    /// [`shoulder_core::fk::vouch::VOUCH_RMS`]) comes back
+    /// [`LearnedStatus::Unvouched`], so a caller sees the answers the check
+    /// cannot vouch for without running it. An error if the model's
+    /// geometry is invalid or `max_rms` is not positive.
+    pub fn checked(self, model: &Model, max_rms: f64) -> Result<Self> {
+        if !(max_rms.is_finite() && max_rms > 0.0) {
+            return Err(ModelError::arg(
+                "--vouch-rms",
+                "the residual threshold must be a positive length (m)",
+            ));
+        }
+        let g = shoulder_core::Geometry::<f64>::new(&model.geometry.to_core())
+            .map_err(|e| ModelError::Unsupported(format!("the model's geometry: {e}")))?;
+        let inner = self.run;
+        let run: Run = Box::new(move |l| {
+            let (th, status) = inner(l);
+            let est = LearnedEstimate {
+                pose: Pose::new(th[0], th[1], th[2]),
+                status,
+            };
+            let v = shoulder_core::fk::vouch::vouch_estimate(&g, &LegLengths(*l), &est, max_rms);
+            (th, v.status)
+        });
+        Ok(LearnedEngine {
+            precision: self.precision,
+            run,
+        })
+    }
+
     /// The angles (rad) of four leg lengths (m), and their status. In f32
     /// the lengths are rounded to f32 first; in fixed point to the
     /// micrometre (a length beyond the i32 range of micrometres, 2147 m, is

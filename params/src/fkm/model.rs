@@ -297,6 +297,14 @@ pub struct TrainingInfo {
     /// Validation and test fractions of the data set (with `seed`, the
     /// samples and `noise_std`, enough to regenerate the test set).
     pub split: [f64; 2],
+    /// The training box as a multiple of the workspace cube (angles drawn
+    /// from `[-b limit, b limit]^3`); absent: 1, the cube itself (files
+    /// written before issue 16's wider boxes).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub box_scale: Option<f64>,
+    /// How the angles were drawn (`uniform` or `arcsine`); absent: uniform.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sampling: Option<String>,
     /// Epochs run (MLP) or centres selected (RBF).
     pub steps: usize,
     /// Wall-clock training time (s).
