@@ -1,3 +1,4 @@
+use super::bringup::steps;
 use super::*;
 
 /// Every bring-up step names an entry of the dictionary that allows
