@@ -650,3 +650,111 @@ fn a_drive_with_an_error_in_its_register_is_refused_at_bring_up() {
         assert!(bus.log.contains(&stop), "NMT stop to {i}");
     }
 }
+
+/// The fast feedback path ([`Master::on_frame`] for a power-on TPDO1)
+/// against the general path (the same master with it off) and an
+/// independent decoding of each frame: 20,000 random frames (seed
+/// 0x5eed_f00d), most of them TPDO1 of the four drives with random
+/// lengths, remote flags, counters (current, recent or any) and fields
+/// (forces also out of range), the rest random identifiers; after each,
+/// the event, the feedback, the stats and the phase must agree, and a
+/// frame that the reference decodes as the drive's first valid feedback
+/// of the cycle must be stored exactly as decoded.
+#[test]
+fn fast_feedback_is_the_general_path() {
+    use embedded_can::{Frame, StandardId};
+    let mut bus = Bus::new();
+    bus.bring_up();
+    for _ in 0..3 {
+        bus.cycle([10.0, 20.0, 30.0, 40.0]);
+    }
+    let mut fast = bus.master.clone();
+    let mut slow = bus.master.clone().without_fast_path();
+    let mut state = 0x5eed_f00du64;
+    let mut next = move || {
+        // xorshift64*
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 32
+    };
+    let mut now = bus.now;
+    let mut stored = 0;
+    for k in 0..20_000u32 {
+        if k % 8 == 0 {
+            now += 1000;
+            let a: Option<CanFrame> = fast.sync(now);
+            let b: Option<CanFrame> = slow.sync(now);
+            assert_eq!(a, b, "frame {k}");
+        }
+        let r = next();
+        let id = if r % 10 < 8 {
+            0x180 + (r >> 8) as u16 % 6
+        } else {
+            (r >> 8) as u16 & 0x7FF
+        };
+        let len = if next() % 4 == 0 {
+            next() as usize % 9
+        } else {
+            6
+        };
+        let mut data = [0u8; 8];
+        for b in data.iter_mut() {
+            *b = next() as u8;
+        }
+        let cur = fast.current_counter().unwrap_or(0);
+        data[0] = match next() % 4 {
+            0 | 1 => cur,
+            2 => cur.wrapping_sub(1 + next() as u8 % 3),
+            _ => data[0],
+        };
+        if next() % 2 == 0 {
+            // Mostly forces in range.
+            let f = ((next() % 40_001) as i32 - 20_000) as i16;
+            data[4..6].copy_from_slice(&f.to_le_bytes());
+        }
+        let sid = StandardId::new(id).unwrap();
+        let frame = if next() % 20 == 0 {
+            CanFrame::new_remote(sid, len).unwrap()
+        } else {
+            CanFrame::new(sid, &data[..len]).unwrap()
+        };
+        let first = fast.feedback();
+        let before = (0..4).map(|i| first[i].is_some()).collect::<Vec<_>>();
+        let ea = fast.on_frame(&frame, now);
+        let eb = slow.on_frame(&frame, now);
+        assert_eq!(ea, eb, "frame {k}: {frame:?}");
+        assert_eq!(fast.feedback(), slow.feedback(), "frame {k}");
+        assert_eq!(fast.stats(), slow.stats(), "frame {k}");
+        assert_eq!(fast.phase(), slow.phase(), "frame {k}");
+        // The reference decoding: bytes to fields by hand.
+        let node = id.wrapping_sub(0x180);
+        let force = i16::from_le_bytes([data[4], data[5]]);
+        let valid = (1..=4).contains(&node)
+            && !frame.is_remote_frame()
+            && len == 6
+            && data[0] == cur
+            && cur != 0
+            && force.unsigned_abs() <= 20_000
+            && fast.phase() == Phase::Operational;
+        let i = node.wrapping_sub(1) as usize;
+        if valid && !before[i] {
+            let fb = fast.feedback()[i].expect("stored");
+            assert_eq!(fb.node, n(node as u8));
+            assert_eq!(fb.counter, data[0]);
+            let pos = u32::from(data[1]) | u32::from(data[2]) << 8 | u32::from(data[3] & 0xF) << 16;
+            assert_eq!(fb.position_raw, pos, "frame {k}");
+            assert_eq!(fb.status, data[3] >> 4, "frame {k}");
+            assert_eq!(fb.force_raw, force, "frame {k}");
+            stored += 1;
+        }
+        if fast.phase() != Phase::Operational {
+            // A fault (e.g. two different frames of one drive): start again
+            // from the operational master.
+            fast = bus.master.clone();
+            slow = bus.master.clone().without_fast_path();
+            now = bus.now;
+        }
+    }
+    assert!(stored > 500, "only {stored} frames stored");
+}

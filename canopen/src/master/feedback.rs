@@ -2,8 +2,71 @@
 //! and force checked against what the master commands.
 
 use super::*;
+use crate::cob_id::TPDO1_BASE;
+use crate::pdo::PdoScales;
+use crate::sync::MAX_OVERFLOW;
+
+/// No fast path for this drive (not an 11-bit identifier).
+pub(super) const NO_FAST: u16 = 0xFFFF;
+
+/// Per drive, the COB-ID of its feedback TPDO when a frame with it can
+/// take the fast path of [`Master::fast_feedback`]: the power-on TPDO1
+/// layout (no [`DriveSetup::tpdo`]), the default scales, and an identifier
+/// that is none of the setpoint RPDOs'; else [`NO_FAST`]. Worked out once,
+/// from the configuration.
+pub(super) fn fast_ids(config: &MasterConfig) -> [u16; DRIVES] {
+    let plan = config.setpoint_plan();
+    let mut ids = [NO_FAST; DRIVES];
+    for (i, id) in ids.iter_mut().enumerate() {
+        let setup = &config.setup[i];
+        let cob = TPDO1_BASE + u16::from(config.drives[i].get());
+        let first = config.drives.iter().position(|&n| n == config.drives[i]) == Some(i);
+        if setup.tpdo.is_none() && setup.scales == PdoScales::DEFAULT && first && !plan.has_id(cob)
+        {
+            *id = cob;
+        }
+    }
+    ids
+}
 
 impl Master {
+    /// The cycle's common frame, Operational: a drive's 6-byte power-on
+    /// TPDO1 whose fields are in range, decoded in place and passed to
+    /// [`Master::on_feedback`]. `None` (nothing done) for every other
+    /// frame: the general path of [`Master::on_frame`], which decodes a
+    /// frame taken here to the same [`Feedback`] (the test
+    /// `fast_feedback_is_the_general_path` compares both on random frames).
+    #[inline(always)]
+    pub(super) fn fast_feedback<F: embedded_can::Frame>(
+        &mut self,
+        frame: &F,
+        now_us: u64,
+    ) -> Option<MasterEvent> {
+        let embedded_can::Id::Standard(id) = frame.id() else {
+            return None;
+        };
+        let id = id.as_raw();
+        let i = self.fast_ids.iter().position(|&f| f == id)?;
+        let d = frame.data();
+        if frame.is_remote_frame() || d.len() != usize::from(pdo::FEEDBACK_LEN) {
+            return None;
+        }
+        let d: [u8; 6] = d.try_into().ok()?;
+        let force_raw = i16::from_le_bytes([d[4], d[5]]);
+        if d[0] > MAX_OVERFLOW || force_raw.unsigned_abs() > pdo::FORCE_RAW_MAX as u16 {
+            return None;
+        }
+        let word = u32::from_le_bytes([d[1], d[2], d[3], 0]);
+        let fb = Feedback {
+            node: self.config.drives[i],
+            counter: d[0],
+            position_raw: word & pdo::POSITION_RAW_MAX,
+            status: (word >> 20) as u8,
+            force_raw,
+        };
+        Some(self.on_feedback(i, fb, now_us))
+    }
+
     pub(super) fn on_feedback(&mut self, i: usize, fb: Feedback, now_us: u64) -> MasterEvent {
         if self.phase != Phase::Operational {
             return MasterEvent::None;
@@ -119,5 +182,15 @@ impl Master {
     /// `true` when all four feedback frames of the current SYNC arrived.
     pub fn cycle_complete(&self) -> bool {
         self.feedback.iter().all(Option::is_some)
+    }
+}
+
+#[cfg(test)]
+impl Master {
+    /// This master with the fast path off: every frame takes the general
+    /// path (the reference of the fast path's test).
+    pub(crate) fn without_fast_path(mut self) -> Self {
+        self.fast_ids = [NO_FAST; DRIVES];
+        self
     }
 }

@@ -131,6 +131,9 @@ pub struct Master {
     readback_out: Option<(usize, &'static OdEntry, u64)>,
     /// The setpoint frames' layout from the drives' RPDOs ([`DriveSetup::rpdo`] or power-on).
     plan: setpoints::SetpointPlan,
+    /// Per drive, the COB-ID of its feedback when it takes the fast path
+    /// ([`feedback::fast_ids`]), else [`feedback::NO_FAST`].
+    fast_ids: [u16; DRIVES],
     /// The status word `0x6041` each drive reported first at bring-up.
     first_status: [u16; DRIVES],
     /// Since when the enabling waits for ACTIVE, and when to read again.
@@ -195,6 +198,7 @@ impl Master {
             readback_due: false,
             readback_out: None,
             plan: config.setpoint_plan(),
+            fast_ids: feedback::fast_ids(&config),
             first_status: [0; DRIVES],
             await_since_us: None,
             retry_at_us: None,

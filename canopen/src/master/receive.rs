@@ -13,6 +13,9 @@ impl Master {
     pub fn on_frame<F: embedded_can::Frame>(&mut self, frame: &F, now_us: u64) -> MasterEvent {
         if self.phase == Phase::Operational {
             self.cycle_frames = self.cycle_frames.saturating_add(1);
+            if let Some(ev) = self.fast_feedback(frame, now_us) {
+                return ev;
+            }
         }
         let cob = match standard_id(frame) {
             Ok(id) if id != crate::cob_id::RPDO_SETPOINTS && self.is_setpoint_id(id) => {
