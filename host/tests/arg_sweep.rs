@@ -89,6 +89,7 @@ fn every_numeric_argument_of_host_is_range_checked() {
         ("params", s(&[])),
         ("monitor", s(&["--iface", "vcan9"])),
         ("dump", s(&["--iface", "vcan9", "-o", "d.log"])),
+        ("sync-timing", s(&["--iface", "vcan9", "--seconds", "0.1"])),
         ("replay", s(&["--iface", "virtual", &l])),
         ("send", s(&["--iface", "vcan9", "123#00"])),
         ("scan", s(&["--iface", "virtual", "--nodes", "1-4"])),

@@ -267,3 +267,47 @@ fn busload_with_the_status_word_in_the_feedback() {
     }
     assert!(run(0).is_err() && run(9).is_err());
 }
+
+/// `host --iface virtual --json sync-timing`: the stand-in node sends SYNC
+/// every 1 ms on absolute deadlines and its setpoint 300 µs after each; the
+/// command, from the receive timestamps, must find that schedule: the mean
+/// period within 10 % of 1 ms (the deadlines do not drift; a late thread
+/// only spreads the gaps), the median latency near 300 µs (each of the two
+/// sends can wake late) and below a period, nearly every cycle with its
+/// setpoint. Loose bounds: this machine is shared and loaded.
+#[test]
+fn sync_timing_measures_the_stand_in_nodes_schedule() {
+    let exe = env!("CARGO_BIN_EXE_host");
+    let out = Command::new(exe)
+        .args([
+            "--iface",
+            "virtual",
+            "--json",
+            "sync-timing",
+            "--seconds",
+            "1.5",
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let syncs = v["syncs"].as_u64().unwrap();
+    assert!((500..=1600).contains(&syncs), "{v}");
+    let mean = v["period_us"]["mean"].as_f64().unwrap();
+    assert!((900.0..=1100.0).contains(&mean), "{v}");
+    let p = &v["period_us"];
+    assert!(p["min"].as_f64().unwrap() <= mean && mean <= p["max"].as_f64().unwrap());
+    let p50 = v["latency_us"]["p50"].as_f64().unwrap();
+    assert!((200.0..1000.0).contains(&p50), "{v}");
+    let without = v["cycles_without_setpoint"].as_u64().unwrap();
+    assert!(without * 20 <= syncs, "{v}");
+    assert_eq!(v["setpoint_ids"], serde_json::json!(["200"]));
+    // Too short, and a run with no SYNC on the bus: clear errors.
+    let out = Command::new(exe)
+        .args(["--iface", "virtual", "sync-timing", "--seconds", "0"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--seconds"));
+}

@@ -12,6 +12,7 @@ pub mod fk_table;
 pub mod kin;
 pub mod kin_batch;
 pub mod robust;
+pub mod sync_timing;
 pub mod tools;
 pub mod traj;
 
@@ -54,6 +55,9 @@ pub enum Command {
     Monitor(can::MonitorArgs),
     /// CAN: record traffic as a candump -L log.
     Dump(can::DumpArgs),
+    /// CAN: the controller node's SYNC period, jitter and SYNC-to-setpoint
+    /// latency from the receive timestamps (docs/hil.md).
+    SyncTiming(sync_timing::SyncTimingArgs),
     /// CAN: send a candump -L log with its original timing.
     Replay(can::ReplayArgs),
     /// CAN: send one frame (cansend syntax, 123#DEADBEEF).
@@ -100,6 +104,7 @@ pub fn run(cli: &Cli, out: &mut dyn std::io::Write) -> Result<()> {
             a.check()?;
             can::dump(shoulder_bus::open(&cli.iface)?.as_mut(), a, out)
         }
+        Command::SyncTiming(a) => sync_timing::run(&cli.iface, a, cli.json, out),
         Command::Replay(a) => {
             // The whole log is checked before the interface is opened.
             let log = can::load_replay(a)?;
