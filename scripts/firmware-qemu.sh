@@ -37,7 +37,9 @@ llvm-size "$elf"
 # hold the least-squares solver's symbol; node-image built around the least
 # squares must (so the check can fail).
 ls_symbol='shoulder_core::fk::least_squares::least_squares'
-has_ls() { llvm-nm -C "$1" | grep -q "$ls_symbol"; }
+# grep reads all of llvm-nm's output (not -q): under pipefail an early exit of
+# grep -q can fail the pipeline with SIGPIPE on llvm-nm, a false "not linked".
+has_ls() { llvm-nm -C "$1" | grep "$ls_symbol" >/dev/null; }
 ni=target/thumbv7em-none-eabihf/release/node-image
 if has_ls "$ni"; then
     echo "FAIL: the closed-form node-image links the least-squares FK" >&2
@@ -59,7 +61,7 @@ cargo build -q --release --target thumbv7em-none-eabihf --features stm32 --bin s
 app=target/thumbv7em-none-eabihf/release/stm32f405
 echo "STM32F405 application (llvm-size):"
 llvm-size "$app"
-if llvm-nm -C "$app" | grep -q 'core::fmt'; then
+if llvm-nm -C "$app" | grep 'core::fmt' >/dev/null; then
     echo "FAIL: the application links core::fmt:" >&2
     llvm-nm -C "$app" | grep 'core::fmt' | head >&2
     exit 1

@@ -6,8 +6,15 @@
 //! (`cargo build --release --target thumbv7em-none-eabihf --features stm32
 //! --bin stm32f405`); not yet run on a board (docs/firmware.md).
 //!
+//! Received frames: the CAN1 RX FIFO 0 interrupt (the highest priority)
+//! copies each into a fixed-capacity single-producer single-consumer queue
+//! (`heapless::spsc`, [`RX_QUEUE`] frames; a full queue counts the frame in
+//! `RX_DROPPED`); the main loop drains it into the master. Priorities as
+//! docs/integration.md says: CAN RX above TIM2 (which only sets the tick),
+//! the cycle in thread mode.
+//!
 //! One cycle (main loop, after the TIM2 interrupt set the tick): the master's
-//! poll (heartbeat, timeouts) and SYNC are sent; the received frames are fed
+//! poll (heartbeat, timeouts) and SYNC are sent; the queued frames are fed
 //! to the master as they come; once the four feedback TPDOs of the cycle
 //! are in, the controller runs and the setpoint RPDO is sent. Before
 //! Operational only the master's poll runs (boot-up, SDO configuration,
@@ -39,6 +46,23 @@ mod app {
     static MILLIS: AtomicU32 = AtomicU32::new(0);
     /// The timer, handed to its interrupt.
     static mut TIMER: Option<CounterHz<TIM2>> = None;
+
+    /// Frames the receive queue holds (less one: heapless' ring keeps a slot
+    /// free): four drives' feedback, heartbeats and SDO answers of several
+    /// cycles.
+    const RX_QUEUE: usize = 32;
+    /// CAN1's receive FIFO 0, handed to its interrupt.
+    type Rx = bxcan::Rx0<stm32f4xx_hal::can::Can<pac::CAN1>>;
+    /// The receive queue: written by CAN1_RX0, read by the main loop.
+    static mut RX_FRAMES: heapless::spsc::Queue<CanFrame, RX_QUEUE> = heapless::spsc::Queue::new();
+    /// The interrupt's half: the FIFO and the queue's producer.
+    static mut RX: Option<(Rx, heapless::spsc::Producer<'static, CanFrame>)> = None;
+    /// Frames lost: the queue full, or the FIFO overrun.
+    static RX_DROPPED: AtomicU32 = AtomicU32::new(0);
+    /// NVIC priorities (the STM32F4 implements the top 4 bits; lower is
+    /// more urgent): CAN RX above the 1 kHz timer.
+    const PRIO_CAN_RX: u8 = 0x10;
+    const PRIO_TIM2: u8 = 0x20;
 
     /// CAN_BTR for 1 Mbit/s from PCLK1 = 42 MHz: prescaler 3 (14 MHz, tq =
     /// 71.4 ns), 1 + 11 + 2 = 14 tq per bit, SJW 1, sample point 85.7 %
@@ -106,6 +130,33 @@ mod app {
     static LOGGER: RingLog = RingLog;
 
     #[interrupt]
+    fn CAN1_RX0() {
+        // SAFETY: RX is written once before this interrupt is unmasked and
+        // only this handler touches it afterwards.
+        #[allow(static_mut_refs)]
+        let Some((rx, queue)) = (unsafe { RX.as_mut() }) else {
+            return;
+        };
+        // Empty the FIFO (that clears the interrupt condition).
+        loop {
+            match rx.receive() {
+                Ok(f) => {
+                    if let Some(f) = from_bx(&f) {
+                        if queue.enqueue(f).is_err() {
+                            RX_DROPPED.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                }
+                Err(nb::Error::Other(_)) => {
+                    // Overrun: a frame was lost in the FIFO.
+                    RX_DROPPED.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(nb::Error::WouldBlock) => break,
+            }
+        }
+    }
+
+    #[interrupt]
     fn TIM2() {
         // SAFETY: TIMER is written once before this interrupt is unmasked
         // and only this handler touches it afterwards.
@@ -125,7 +176,8 @@ mod app {
 
     #[entry]
     fn main() -> ! {
-        let Some(dp) = pac::Peripherals::take() else {
+        let (Some(dp), Some(mut cp)) = (pac::Peripherals::take(), cortex_m::Peripherals::take())
+        else {
             halt()
         };
         if log::set_logger(&LOGGER).is_ok() {
@@ -152,6 +204,16 @@ mod app {
             bxcan::Fifo::Fifo0,
             bxcan::filter::Mask32::accept_all(),
         );
+        can.enable_interrupt(bxcan::Interrupt::Fifo0MessagePending);
+        let (mut tx, rx, _) = can.split();
+        // SAFETY: before the interrupts are unmasked; the queue is split
+        // once, its halves go to one context each.
+        #[allow(static_mut_refs)]
+        let mut rx_queue = unsafe {
+            let (producer, consumer) = RX_FRAMES.split();
+            RX = Some((rx, producer));
+            consumer
+        };
 
         let g = Geometry::<f32>::new(&GeometryParams::default()).ok();
         let d = g.and_then(|g| Dynamics::new(g, &DynamicsParams::default()).ok());
@@ -176,9 +238,13 @@ mod app {
             halt()
         }
         timer.listen(Event::Update);
-        // SAFETY: the interrupt is still masked; nothing else holds TIMER.
+        // SAFETY: the interrupts are still masked; nothing else holds
+        // TIMER; the priorities are set before they are unmasked.
         unsafe {
             TIMER = Some(timer);
+            cp.NVIC.set_priority(Interrupt::CAN1_RX0, PRIO_CAN_RX);
+            cp.NVIC.set_priority(Interrupt::TIM2, PRIO_TIM2);
+            cortex_m::peripheral::NVIC::unmask(Interrupt::CAN1_RX0);
             cortex_m::peripheral::NVIC::unmask(Interrupt::TIM2);
         }
 
@@ -189,10 +255,8 @@ mod app {
             let now_ms = MILLIS.load(Ordering::Relaxed);
             let now = u64::from(now_ms) * 1000;
             // Everything received goes to the master.
-            while let Ok(f) = can.receive() {
-                if let Some(f) = from_bx(&f) {
-                    master.on_frame(&f, now);
-                }
+            while let Some(f) = rx_queue.dequeue() {
+                master.on_frame(&f, now);
             }
             if waiting && master.cycle_complete() {
                 waiting = false;
@@ -218,18 +282,25 @@ mod app {
                 }
                 if let Ok((frames, _)) = master.setpoints::<CanFrame, f32>(&out.setpoints.0, now) {
                     for b in frames.iter().filter_map(to_bx) {
-                        let _ = can.transmit(&b);
+                        let _ = tx.transmit(&b);
                     }
                 }
             }
             if !TICK.swap(false, Ordering::Acquire) {
-                cortex_m::asm::wfi();
+                // Sleep until the next interrupt unless a frame or a tick
+                // came in since the checks: with interrupts masked, WFI
+                // still wakes on a pending one, which runs after `free`.
+                cortex_m::interrupt::free(|_| {
+                    if !rx_queue.ready() && !TICK.load(Ordering::Acquire) {
+                        cortex_m::asm::wfi();
+                    }
+                });
                 continue;
             }
             // A new millisecond: the master's own frames, then the SYNC.
             let (out, _) = master.poll::<CanFrame>(now);
             for f in out.iter().filter_map(to_bx) {
-                let _ = nb::block!(can.transmit(&f));
+                let _ = nb::block!(tx.transmit(&f));
             }
             if master.phase() == Phase::Operational {
                 if waiting {
@@ -241,7 +312,7 @@ mod app {
                 }
                 start_ms.get_or_insert(now_ms);
                 if let Some(s) = master.sync::<CanFrame>(now).as_ref().and_then(to_bx) {
-                    let _ = nb::block!(can.transmit(&s));
+                    let _ = nb::block!(tx.transmit(&s));
                     waiting = true;
                 }
             }
