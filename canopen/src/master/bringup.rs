@@ -1,5 +1,4 @@
-//! The bring-up's steps: the configuration plan of each drive, its SDO
-//! exchanges, the boot-up and start heartbeats, NMT to all.
+//! The bring-up: each drive's configuration plan, its SDOs, heartbeats, NMT.
 
 use super::*;
 

@@ -1,19 +1,13 @@
-//! The cyclic feedback: each drive's TPDO of the current SYNC, its status
-//! and force checked against what the master commands.
+//! The cyclic feedback: each drive's TPDO of the SYNC, status and force checked.
 
 use super::*;
-use crate::cob_id::TPDO1_BASE;
-use crate::pdo::PdoScales;
-use crate::sync::MAX_OVERFLOW;
+use crate::{cob_id::TPDO1_BASE, pdo::PdoScales, sync::MAX_OVERFLOW};
 
 /// No fast path for this drive (not an 11-bit identifier).
 pub(super) const NO_FAST: u16 = 0xFFFF;
 
-/// Per drive, the COB-ID of its feedback TPDO when a frame with it can
-/// take the fast path of [`Master::fast_feedback`]: the power-on TPDO1
-/// layout (no [`DriveSetup::tpdo`]), the default scales, and an identifier
-/// that is none of the setpoint RPDOs'; else [`NO_FAST`]. Worked out once,
-/// from the configuration.
+/// Per drive, its TPDO1 COB-ID if [`Master::fast_feedback`] may take it (no
+/// [`DriveSetup::tpdo`], default scales, no setpoint RPDO's id), else [`NO_FAST`].
 pub(super) fn fast_ids(config: &MasterConfig) -> [u16; DRIVES] {
     let plan = config.setpoint_plan();
     let mut ids = [NO_FAST; DRIVES];
@@ -30,28 +24,21 @@ pub(super) fn fast_ids(config: &MasterConfig) -> [u16; DRIVES] {
 }
 
 impl Master {
-    /// The cycle's common frame, Operational: a drive's 6-byte power-on
-    /// TPDO1 whose fields are in range, decoded in place and passed to
-    /// [`Master::on_feedback`]. `None` (nothing done) for every other
-    /// frame: the general path of [`Master::on_frame`], which decodes a
-    /// frame taken here to the same [`Feedback`] (the test
-    /// `fast_feedback_is_the_general_path` compares both on random frames).
+    /// A drive's in-range 6-byte power-on TPDO1, decoded in place for
+    /// [`Master::on_feedback`]; `None` (nothing done): the general path, which
+    /// decodes it alike (test `fast_feedback_is_the_general_path`).
     #[inline(always)]
     pub(super) fn fast_feedback<F: embedded_can::Frame>(
         &mut self,
         frame: &F,
         now_us: u64,
     ) -> Option<MasterEvent> {
-        let embedded_can::Id::Standard(id) = frame.id() else {
-            return None;
-        };
-        let id = id.as_raw();
+        let id = standard_id(frame).ok()?;
         let i = self.fast_ids.iter().position(|&f| f == id)?;
-        let d = frame.data();
-        if frame.is_remote_frame() || d.len() != usize::from(pdo::FEEDBACK_LEN) {
+        if frame.is_remote_frame() {
             return None;
         }
-        let d: [u8; 6] = d.try_into().ok()?;
+        let d: [u8; 6] = frame.data().try_into().ok()?;
         let force_raw = i16::from_le_bytes([d[4], d[5]]);
         if d[0] > MAX_OVERFLOW || force_raw.unsigned_abs() > pdo::FORCE_RAW_MAX as u16 {
             return None;
@@ -186,11 +173,13 @@ impl Master {
 }
 
 #[cfg(test)]
-impl Master {
-    /// This master with the fast path off: every frame takes the general
-    /// path (the reference of the fast path's test).
-    pub(crate) fn without_fast_path(mut self) -> Self {
-        self.fast_ids = [NO_FAST; DRIVES];
-        self
+mod hooks {
+    impl super::Master {
+        /// This master with the fast path off: every frame takes the
+        /// general path (the reference of the fast path's test).
+        pub(crate) fn without_fast_path(mut self) -> Self {
+            self.fast_ids = [super::NO_FAST; super::DRIVES];
+            self
+        }
     }
 }

@@ -131,8 +131,7 @@ pub struct Master {
     readback_out: Option<(usize, &'static OdEntry, u64)>,
     /// The setpoint frames' layout from the drives' RPDOs ([`DriveSetup::rpdo`] or power-on).
     plan: setpoints::SetpointPlan,
-    /// Per drive, the COB-ID of its feedback when it takes the fast path
-    /// ([`feedback::fast_ids`]), else [`feedback::NO_FAST`].
+    /// Per drive, its feedback COB-ID for the fast path ([`feedback::fast_ids`]).
     fast_ids: [u16; DRIVES],
     /// The status word `0x6041` each drive reported first at bring-up.
     first_status: [u16; DRIVES],

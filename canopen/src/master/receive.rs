@@ -1,5 +1,4 @@
-//! Received frames: classification by COB-ID and the dispatch to the
-//! heartbeat, feedback, SDO and EMCY handlers.
+//! Received frames: classified by COB-ID, dispatched to their handlers.
 
 use super::*;
 
