@@ -68,12 +68,16 @@ use super::{standard_id, DecodeError, EncodeError, NodeId};
 use crate::supervision::{classify_emcy, ControlFault, EmcyClass, ErrorBudget};
 use shoulder_core::Real;
 
+mod bringup;
 mod enable;
+mod feedback;
 mod readback;
+mod receive;
 mod remap;
 mod setpoints;
 mod traffic;
 mod types;
+use bringup::Step;
 use remap::{pdo_request, PdoStep, Which};
 pub use setpoints::SetpointFrames;
 pub use types::{
@@ -81,76 +85,6 @@ pub use types::{
     MasterStats, PdoSetup, PdoSetupError, Phase, SetpointConflict, FORCE_ERROR_MS, FORCE_ERROR_RAW,
     MAX_INIT_SDOS,
 };
-
-/// The configuration steps of drive `d`, in order: entries of the
-/// dictionary ([`od`]) and the drive's init SDOs. Identity reads first
-/// (vendor, product, revision only when it is checked, serial), then for
-/// a [`DriveProfile::Shoulder`] drive the PDO scales (`0x2001`); the
-/// heartbeat period, the master-heartbeat consumer time, the force limit
-/// (`0x2000`, shoulder only), the communication cycle period; the init
-/// SDOs.
-fn steps(setup: &DriveSetup) -> heapless::Vec<Step, MAX_STEPS> {
-    let shoulder = setup.profile == DriveProfile::Shoulder;
-    let mut v = heapless::Vec::new();
-    let mut add = |s: Step| {
-        // MAX_STEPS holds every step of the longest plan.
-        let _ = v.push(s);
-    };
-    add(Step::Read(&od::VENDOR_ID));
-    add(Step::Read(&od::PRODUCT_CODE));
-    if setup.identity.revision != 0 {
-        add(Step::Read(&od::REVISION));
-    }
-    add(Step::Read(&od::SERIAL));
-    add(Step::ErrorRegister);
-    if shoulder {
-        add(Step::Check(&od::FORCE_SCALE));
-        add(Step::Check(&od::POSITION_SCALE));
-    }
-    add(Step::Write(&od::HEARTBEAT_PERIOD));
-    add(Step::Write(&od::CONSUMER_HEARTBEAT));
-    if shoulder {
-        add(Step::Write(&od::FORCE_LIMIT));
-    }
-    add(Step::Write(&od::CYCLE_PERIOD));
-    for k in 0..setup.init.as_slice().len() {
-        add(Step::Init(k));
-    }
-    if let Some(t) = &setup.tpdo {
-        remap::steps(t).for_each(|p| add(Step::Pdo(Which::Tpdo, p)));
-    }
-    if let Some(t) = &setup.rpdo {
-        remap::steps(t).for_each(|p| add(Step::Pdo(Which::Rpdo, p)));
-    }
-    if shoulder {
-        enable::STEPS.iter().for_each(|&e| add(Step::Enable(e)));
-    }
-    v
-}
-
-/// Most steps of one drive's plan ([`steps`]).
-const MAX_STEPS: usize = 11 + MAX_INIT_SDOS + 2 * (6 + 2 * pdo_map::MAX_ENTRIES) + 6;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Step {
-    /// Read the entry and keep it (the identity), checked against the
-    /// configured identity where that is not 0.
-    Read(&'static OdEntry),
-    /// Read a `const` entry and require the dictionary's value (the PDO
-    /// scales: the drive's codec must be the master's).
-    Check(&'static OdEntry),
-    /// Write the configured value ([`Master::configured`]).
-    Write(&'static OdEntry),
-    /// Write init SDO `k` of the drive's [`DriveSetup::init`].
-    Init(usize),
-    /// Read the error register `0x1001`: it must be 0.
-    ErrorRegister,
-    /// A step of the CiA 408 enabling (a shoulder drive).
-    Enable(enable::Enable),
-    /// A step of the TPDO or RPDO re-mapping ([`DriveSetup::tpdo`],
-    /// [`DriveSetup::rpdo`]).
-    Pdo(Which, PdoStep),
-}
 
 /// The master state machine.
 #[derive(Debug, Clone)]
@@ -197,6 +131,8 @@ pub struct Master {
     readback_out: Option<(usize, &'static OdEntry, u64)>,
     /// The setpoint frames' layout from the drives' RPDOs ([`DriveSetup::rpdo`] or power-on).
     plan: setpoints::SetpointPlan,
+    /// Per drive, its feedback COB-ID for the fast path ([`feedback::fast_ids`]).
+    fast_ids: [u16; DRIVES],
     /// The status word `0x6041` each drive reported first at bring-up.
     first_status: [u16; DRIVES],
     /// Since when the enabling waits for ACTIVE, and when to read again.
@@ -261,6 +197,7 @@ impl Master {
             readback_due: false,
             readback_out: None,
             plan: config.setpoint_plan(),
+            fast_ids: feedback::fast_ids(&config),
             first_status: [0; DRIVES],
             await_since_us: None,
             retry_at_us: None,
@@ -426,46 +363,6 @@ impl Master {
         self.set_phase(Phase::Stopping, now_us);
     }
 
-    fn current_step(&self) -> Option<Step> {
-        let (d, s) = self.step;
-        steps(self.config.setup.get(d)?).get(s).copied()
-    }
-
-    fn sdo_request(&self) -> Option<(NodeId, SdoRequest)> {
-        let (d, _) = self.step;
-        let node = *self.config.drives.get(d)?;
-        let req = match self.current_step()? {
-            Step::Read(e) | Step::Check(e) => SdoRequest::Upload(e.address()),
-            Step::Write(e) => {
-                // Within the entry's range: the drive would refuse more.
-                let v = e.saturate(self.configured(e)?);
-                SdoRequest::Download(e.address(), e.encode(v)?)
-            }
-            Step::Init(k) => {
-                let sdo = self.config.setup.get(d)?.init.as_slice().get(k)?;
-                SdoRequest::Download(sdo.address, sdo.data)
-            }
-            Step::Pdo(w, p) => pdo_request(self.config.setup.get(d)?.pdo(w)?, w, p).0,
-            Step::ErrorRegister => SdoRequest::Upload(od::ERROR_REGISTER.address()),
-            Step::Enable(e) => self.enable_request(d, e),
-        };
-        Some((node, req))
-    }
-
-    /// The value this master writes to an entry at bring-up.
-    fn configured(&self, e: &OdEntry) -> Option<i64> {
-        let c = &self.config;
-        Some(match e.address() {
-            object::HEARTBEAT_PERIOD => c.drive_heartbeat_ms.into(),
-            object::CONSUMER_HEARTBEAT => {
-                od::consumer_heartbeat(c.node, c.drive_master_timeout_ms).into()
-            }
-            object::FORCE_LIMIT => c.force_limit_raw.into(),
-            object::CYCLE_PERIOD => c.cycle_period_us.into(),
-            _ => return None,
-        })
-    }
-
     /// Sends what is due: NMT commands, SDO requests, the master heartbeat;
     /// checks the timeouts. Returns the frames and a phase change, if any.
     pub fn poll<F: embedded_can::Frame>(&mut self, now_us: u64) -> (Outbox<F>, Option<Phase>) {
@@ -553,451 +450,6 @@ impl Master {
         (out, changed)
     }
 
-    /// Handles one received frame.
-    ///
-    /// While Operational every frame counts towards the flood detector, and
-    /// a frame that does not decode or that no drive of this layout sends
-    /// (an extended or unknown id, another node, SYNC/NMT/setpoints/SDO
-    /// requests of another master) is a protocol error.
-    pub fn on_frame<F: embedded_can::Frame>(&mut self, frame: &F, now_us: u64) -> MasterEvent {
-        if self.phase == Phase::Operational {
-            self.cycle_frames = self.cycle_frames.saturating_add(1);
-        }
-        let cob = match standard_id(frame) {
-            Ok(id) if id != super::cob_id::RPDO_SETPOINTS && self.is_setpoint_id(id) => {
-                // A re-mapped setpoint RPDO of a drive ([`DriveSetup::rpdo`]).
-                self.stats.foreign += 1;
-                self.conflict(id, now_us);
-                return MasterEvent::None;
-            }
-            Ok(id) => match CobId::classify(id) {
-                Ok(c) => c,
-                Err(e) => {
-                    if self.other_traffic(id) {
-                        self.stats.other_nodes += 1;
-                        return MasterEvent::None;
-                    }
-                    self.stats.malformed += 1;
-                    self.protocol_error(now_us);
-                    return MasterEvent::Error(e);
-                }
-            },
-            Err(e) => {
-                self.stats.malformed += 1;
-                self.protocol_error(now_us);
-                return MasterEvent::Error(e);
-            }
-        };
-        // The master's own frames are not received (no loopback): every
-        // frame here comes from somebody else.
-        let conflict = |m: &mut Self| {
-            m.stats.foreign += 1;
-            m.conflict(cob.raw(), now_us);
-            MasterEvent::None
-        };
-        let (i, n) = match cob {
-            CobId::Sync | CobId::Setpoints => return conflict(self),
-            CobId::Nmt => {
-                return match Nmt::decode(frame) {
-                    Ok(c) if c.target.is_none_or(|t| self.index_of(t).is_some()) => conflict(self),
-                    Ok(_) => {
-                        self.stats.other_nodes += 1;
-                        MasterEvent::None
-                    }
-                    Err(e) => {
-                        self.stats.malformed += 1;
-                        self.protocol_error(now_us);
-                        MasterEvent::Error(e)
-                    }
-                };
-            }
-            CobId::Heartbeat(n) if n == self.config.node => return conflict(self),
-            CobId::SdoRequest(n) => {
-                return match self.index_of(n) {
-                    Some(_) => self.on_tool_sdo(n, frame, now_us),
-                    None => {
-                        self.stats.other_nodes += 1;
-                        MasterEvent::None
-                    }
-                };
-            }
-            CobId::Heartbeat(n) | CobId::Feedback(n) | CobId::SdoResponse(n) | CobId::Emcy(n) => {
-                match self.index_of(n) {
-                    Some(i) => (i, n),
-                    None => {
-                        // Another node's heartbeat, TPDO1, SDO answer or
-                        // EMCY: a normal bus.
-                        self.stats.other_nodes += 1;
-                        return MasterEvent::None;
-                    }
-                }
-            }
-        };
-        let r = match cob {
-            CobId::Heartbeat(_) => {
-                Heartbeat::decode(n, frame).map(|hb| self.on_heartbeat(i, hb, now_us))
-            }
-            CobId::Feedback(_) => match &self.config.setup[i].tpdo {
-                Some(t) => t.decode_feedback(n, frame),
-                None => Feedback::decode(n, frame),
-            }
-            .map(|fb| fb.to_canonical(self.config.setup[i].scales))
-            .map(|fb| self.on_feedback(i, fb, now_us)),
-            CobId::SdoResponse(_) => SdoResponse::decode(frame).map(|r| self.on_sdo(i, r, now_us)),
-            CobId::Emcy(_) => Emcy::decode(n, frame).map(|e| self.on_emcy(e, now_us)),
-            _ => Ok(MasterEvent::None),
-        };
-        r.unwrap_or_else(|e| {
-            self.stats.malformed += 1;
-            if e.is_malformed() {
-                self.protocol_error(now_us);
-            }
-            MasterEvent::Error(e)
-        })
-    }
-
-    fn on_heartbeat(&mut self, i: usize, hb: Heartbeat, now_us: u64) -> MasterEvent {
-        self.consumers[i].on_heartbeat(&hb, now_us);
-        let bit = 1u8 << i;
-        match (self.phase, hb.state) {
-            (Phase::Booting, NmtState::BootUp) => {
-                self.present |= bit;
-                if self.present == ALL {
-                    self.step = (0, 0);
-                    self.sdo_sent_us = None;
-                    return self.set_phase(Phase::Configuring, now_us);
-                }
-            }
-            (Phase::Starting, NmtState::Operational) | (Phase::Stopping, NmtState::Stopped) => {
-                self.present |= bit;
-                if self.present == ALL {
-                    let next = if self.phase == Phase::Starting {
-                        Phase::Operational
-                    } else {
-                        Phase::Stopped
-                    };
-                    return self.set_phase(next, now_us);
-                }
-            }
-            (Phase::Operational, s) if s != NmtState::Operational => {
-                let fault = MasterFault::DriveLeftOperational {
-                    node: hb.node,
-                    state: s,
-                };
-                return self.raise(fault, now_us);
-            }
-            _ => {}
-        }
-        MasterEvent::None
-    }
-
-    fn on_sdo(&mut self, i: usize, resp: SdoResponse, now_us: u64) -> MasterEvent {
-        if self.phase == Phase::Operational {
-            if let Some(ev) = self.on_readback(i, &resp, now_us) {
-                return ev;
-            }
-        }
-        if self.phase != Phase::Configuring || self.step.0 != i || self.sdo_sent_us.is_none() {
-            self.stats.tool_sdo_responses += 1;
-            return MasterEvent::None;
-        }
-        let Some((node, req)) = self.sdo_request() else {
-            return MasterEvent::None;
-        };
-        let expected = req.address();
-        if resp.address() != expected {
-            self.stats.tool_sdo_responses += 1;
-            return MasterEvent::None;
-        }
-        match resp {
-            SdoResponse::Abort(address, code) => {
-                let f = MasterFault::SdoAbort {
-                    node,
-                    address,
-                    code,
-                };
-                return self.bring_up_fault(f, now_us);
-            }
-            SdoResponse::Upload(address, data) => {
-                let v = data.as_u32();
-                let want = self.config.setup[i].identity;
-                let step = self.current_step();
-                let id = &mut self.identities[i];
-                let bad = match step {
-                    Some(Step::Read(e)) => {
-                        let expected = match e.address() {
-                            object::VENDOR_ID => {
-                                id.vendor = v;
-                                want.vendor
-                            }
-                            object::PRODUCT_CODE => {
-                                id.product = v;
-                                want.product
-                            }
-                            object::REVISION => {
-                                id.revision = v;
-                                want.revision
-                            }
-                            object::SERIAL => {
-                                id.serial = v;
-                                want.serial
-                            }
-                            _ => 0,
-                        };
-                        (expected != 0 && v != expected).then_some(MasterFault::IdentityMismatch {
-                            node,
-                            address,
-                            expected,
-                            read: v,
-                        })
-                    }
-                    Some(Step::Check(e)) => {
-                        let sc = self.config.setup[i].scales;
-                        let w = match e.address() {
-                            object::FORCE_SCALE => Some(sc.force_mn),
-                            object::POSITION_SCALE => Some(sc.position_nm),
-                            _ => e.default_for(node).map(|w| w as u32),
-                        };
-                        w.and_then(|w| {
-                            (v != w).then_some(MasterFault::ScaleMismatch {
-                                node,
-                                address,
-                                value: v,
-                            })
-                        })
-                    }
-                    Some(Step::Pdo(w, p)) => {
-                        (self.config.setup[i].pdo(w)).and_then(|t| remap::check(t, w, p, node, v))
-                    }
-                    Some(st @ (Step::ErrorRegister | Step::Enable(_))) => {
-                        match self.on_enable_read(i, node, st, v, now_us) {
-                            enable::Outcome::Next => None,
-                            enable::Outcome::Fault(f) => Some(f),
-                            enable::Outcome::Retry => {
-                                self.sdo_sent_us = None;
-                                self.retry_at_us = Some(now_us + enable::RETRY_US);
-                                return MasterEvent::None;
-                            }
-                        }
-                    }
-                    _ => None,
-                };
-                if let Some(f) = bad {
-                    return self.bring_up_fault(f, now_us);
-                }
-            }
-            SdoResponse::Download(_) => {}
-            // Bring-up reads and writes expedited values only: a segmented
-            // answer is no answer (the SDO timeout follows).
-            SdoResponse::UploadInit(..)
-            | SdoResponse::UploadSegment { .. }
-            | SdoResponse::DownloadSegment { .. } => return MasterEvent::None,
-        }
-        self.sdo_sent_us = None;
-        self.advance(now_us).unwrap_or(MasterEvent::None)
-    }
-
-    /// The next configuration step; after the last drive's last, NMT
-    /// start to all (the phase event).
-    fn advance(&mut self, now_us: u64) -> Option<MasterEvent> {
-        let (d, s) = self.step;
-        let n = self.config.setup.get(d).map_or(0, |c| steps(c).len());
-        self.step = if s + 1 < n { (d, s + 1) } else { (d + 1, 0) };
-        if self.step.0 >= DRIVES {
-            self.nmt_all(NmtCommand::Start);
-            self.present = 0;
-            return Some(self.set_phase(Phase::Starting, now_us));
-        }
-        None
-    }
-
-    /// Passes over the steps that are not needed now (the fault reset of
-    /// a drive in no FAULT state); the phase event when that ended the
-    /// configuration.
-    fn skip_steps(&mut self, now_us: u64) -> Option<MasterEvent> {
-        while let Some(Step::Enable(e)) = self.current_step() {
-            if !self.enable_skipped(self.step.0, e) {
-                break;
-            }
-            if let Some(ev) = self.advance(now_us) {
-                return Some(ev);
-            }
-        }
-        None
-    }
-
-    /// Queues `command` for every drive: one broadcast frame, or one frame
-    /// per drive ([`MasterConfig::nmt_addressed`]).
-    fn nmt_all(&mut self, command: NmtCommand) {
-        if self.config.nmt_addressed {
-            self.nmt_each(command);
-        } else {
-            let _ = self.pending.push(Nmt {
-                command,
-                target: None,
-            });
-        }
-    }
-
-    /// Queues `command` addressed to each drive.
-    fn nmt_each(&mut self, command: NmtCommand) {
-        for n in self.config.drives {
-            // The outbox holds 8 frames: 4 of these fit beside anything
-            // else queued (at most one other NMT command).
-            let _ = self.pending.push(Nmt {
-                command,
-                target: Some(n),
-            });
-        }
-    }
-
-    /// A bring-up that fails: [`Phase::Fault`] and NMT stop addressed to
-    /// every drive (all of them were reset by [`Master::begin`]: each was
-    /// touched), sent with the next [`Master::poll`]. A drive that was
-    /// started or configured part-way stops and holds; the others ignore
-    /// it (CiA 301 NMT stop is allowed from every state).
-    fn bring_up_fault(&mut self, fault: MasterFault, now_us: u64) -> MasterEvent {
-        if matches!(self.phase, Phase::Fault(_)) {
-            return MasterEvent::None;
-        }
-        self.nmt_each(NmtCommand::Stop);
-        self.sdo_sent_us = None;
-        self.set_phase(Phase::Fault(fault), now_us)
-    }
-
-    /// `true` while bringing the drives up.
-    fn bringing_up(&self) -> bool {
-        matches!(
-            self.phase,
-            Phase::Booting | Phase::Configuring | Phase::Starting
-        )
-    }
-
-    fn on_emcy(&mut self, e: Emcy, now_us: u64) -> MasterEvent {
-        if self.bringing_up() && classify_emcy(e.code) != EmcyClass::Reset {
-            let f = MasterFault::BringUpEmcy {
-                node: e.node,
-                code: e.code,
-            };
-            self.bring_up_fault(f, now_us);
-            return MasterEvent::Emcy(e);
-        }
-        if self.phase == Phase::Operational {
-            match classify_emcy(e.code) {
-                EmcyClass::Reset => {}
-                EmcyClass::Warning => {
-                    self.stats.emcy_warnings += 1;
-                    if let Some(i) = self.index_of(e.node) {
-                        self.warned_cycle[i] = Some(self.stats.syncs);
-                    }
-                    self.protocol_error(now_us);
-                }
-                EmcyClass::Fault => {
-                    self.raise(
-                        MasterFault::Emcy {
-                            node: e.node,
-                            code: e.code,
-                        },
-                        now_us,
-                    );
-                }
-            }
-        }
-        MasterEvent::Emcy(e)
-    }
-
-    fn on_feedback(&mut self, i: usize, fb: Feedback, now_us: u64) -> MasterEvent {
-        if self.phase != Phase::Operational {
-            return MasterEvent::None;
-        }
-        if Some(fb.counter) != self.current {
-            if self.is_recent(fb.counter) {
-                // Answered one of the last SYNCs but missed its deadline (a
-                // stalled node or master): a timing matter, covered by the
-                // stale and missed-cycle rules.
-                self.stats.late_feedback += 1;
-            } else {
-                self.stats.out_of_order += 1;
-                self.protocol_error(now_us);
-            }
-            return MasterEvent::LateFeedback(fb.node);
-        }
-        if let Some(prev) = self.feedback[i] {
-            if prev == fb {
-                self.stats.duplicate_feedback += 1;
-                self.protocol_error(now_us);
-                return MasterEvent::None;
-            }
-            self.raise(MasterFault::FeedbackConflict { node: fb.node }, now_us);
-            return MasterEvent::Phase(self.phase);
-        }
-        let was_complete = self.cycle_complete();
-        self.feedback[i] = Some(fb);
-        if !was_complete && self.cycle_complete() {
-            self.stats.complete_cycles += 1;
-        }
-        if let Some(fault) = self.check_status(i, &fb, now_us) {
-            return self.raise(fault, now_us);
-        }
-        MasterEvent::Feedback(fb.node)
-    }
-
-    /// The status and force of drive `i`'s fresh feedback against what the
-    /// master commands (docs/reliability.md, "Trust nothing").
-    fn check_status(&mut self, i: usize, fb: &Feedback, now_us: u64) -> Option<MasterFault> {
-        let c = self.config;
-        let node = fb.node;
-        let fault = MasterFault::DriveStatus {
-            node,
-            status: fb.status,
-        };
-        if fb.status & status::LIMITED != 0 {
-            self.stats.limited += 1;
-        }
-        if fb.status & status::FAULT == 0 {
-            self.fault_clear_seen[i] = true;
-        } else {
-            // An error the drive kept from before this run, or one it
-            // raised with an EMCY warning of this or the last cycle (a
-            // malformed setpoint it ignored): reported. Any other rise of
-            // FAULT while Operational: a fault at once.
-            let warned = self.warned_cycle[i].is_some_and(|w| w + 1 >= self.stats.syncs);
-            if self.fault_clear_seen[i] && !warned {
-                return Some(fault);
-            }
-            self.stats.fault_reports += 1;
-        }
-        let sp = self.in_effect?;
-        if fb.status & status::HOLD != 0 {
-            self.stats.hold_reports += 1;
-            self.hold_run[i] = self.hold_run[i].saturating_add(1);
-            if c.status_hold_cycles > 0 && self.hold_run[i] >= c.status_hold_cycles {
-                return Some(fault);
-            }
-        } else {
-            self.hold_run[i] = 0;
-        }
-        if fb.status & status::ENABLED != 0 && c.force_error_raw > 0 {
-            let commanded_raw = sp.raw()[i];
-            let err = (i32::from(fb.force_raw) - i32::from(commanded_raw)).unsigned_abs();
-            let err = err.min(u32::from(u16::MAX)) as u16;
-            self.stats.max_force_error_raw = self.stats.max_force_error_raw.max(err);
-            if err > c.force_error_raw {
-                let since = *self.force_since[i].get_or_insert(now_us);
-                if now_us.saturating_sub(since) >= u64::from(c.force_error_ms) * 1000 {
-                    return Some(MasterFault::ForceTracking {
-                        node,
-                        commanded_raw,
-                        measured_raw: fb.force_raw,
-                    });
-                }
-            } else {
-                self.force_since[i] = None;
-            }
-        }
-        None
-    }
-
     /// Starts a control cycle: the SYNC frame to send now. Only in
     /// [`Phase::Operational`] (`None` otherwise, also when closing the
     /// previous cycle found a fault). Closing the previous cycle: feedback
@@ -1038,16 +490,6 @@ impl Master {
         self.feedback = [None; DRIVES];
         self.stats.syncs += 1;
         s.encode().ok()
-    }
-
-    /// `true` when `counter` belongs to one of the [`LATE_WINDOW`] SYNCs
-    /// before the current one (counters run 1..=240 and wrap to 1).
-    fn is_recent(&self, counter: u8) -> bool {
-        let (Some(cur), true) = (self.current, (1..=240).contains(&counter)) else {
-            return false;
-        };
-        let d = (cur as i32 - counter as i32).rem_euclid(240) as u64;
-        (1..=LATE_WINDOW).contains(&d) && d < self.stats.syncs.max(1)
     }
 
     fn close_cycle(&mut self, now_us: u64) {
@@ -1093,16 +535,6 @@ impl Master {
     /// The counter of the current cycle's SYNC.
     pub fn current_counter(&self) -> Option<u8> {
         self.current
-    }
-
-    /// The feedback received for the current cycle.
-    pub fn feedback(&self) -> &[Option<Feedback>; DRIVES] {
-        &self.feedback
-    }
-
-    /// `true` when all four feedback frames of the current SYNC arrived.
-    pub fn cycle_complete(&self) -> bool {
-        self.feedback.iter().all(Option::is_some)
     }
 
     /// The one place where setpoint frames are made: `forces` (N) each
