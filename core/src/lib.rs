@@ -54,7 +54,6 @@ pub mod mcu_cycle;
 pub mod noise;
 pub mod plant;
 pub mod real;
-pub mod robust;
 pub mod sampling;
 pub mod supervision;
 pub mod trajectory;

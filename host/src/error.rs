@@ -61,7 +61,7 @@ pub enum HostError {
     Encode(shoulder_canopen::EncodeError),
     /// The robust-stability check could not be evaluated.
     #[error("robust check: {0}")]
-    Robust(shoulder_core::robust::RobustError),
+    Robust(shoulder_params::robust::RobustError),
     /// A trajectory file that cannot be read, parsed, built, or run on
     /// this machine.
     #[error(transparent)]

@@ -23,6 +23,7 @@ pub mod margins;
 pub mod motion;
 pub mod motion_check;
 pub mod multisine;
+pub mod robust;
 pub mod trajectory_csv;
 
 pub use error::{FileError, ParamsError};

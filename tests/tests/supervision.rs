@@ -35,8 +35,22 @@ fn run(setup: &Setup, trajectory: &Trajectory<f64>) -> (Summary, Vec<Sample>) {
     (s, samples)
 }
 
-fn gains_zero() -> Params {
+/// The controller the issue-14 reproductions were recorded with: gains
+/// 2500 /s^2, 100 /s and no delay compensation (issue 17 added it, and with
+/// it the feed-forward alone tracks the sample trajectory to 1.3e-3 rad and
+/// the too-fast motion overshoots only to 0.528 rad: the unsupervised runs
+/// below would no longer show what the supervision prevents).
+fn issue14_controller() -> Params {
     let mut p = Params::default();
+    p.control.kp = [2500.0; 3];
+    p.control.kv = [100.0; 3];
+    p.control.feedforward_lead = 0.0;
+    p.control.rate_lag_compensation = false;
+    p
+}
+
+fn gains_zero() -> Params {
+    let mut p = issue14_controller();
     p.control.kp = [0.0; 3];
     p.control.kv = [0.0; 3];
     p
@@ -77,13 +91,17 @@ fn a_trajectory_too_fast_to_follow_is_stopped_before_it_is_followed() {
         &g,
     )
     .unwrap();
-    let p = Params::default();
+    let p = issue14_controller();
     let (free, _) = run(&setup(&p, 0.62, false), &traj);
     assert!(free.max_angle_rad > STOP_LIMIT, "{}", free.max_angle_rad);
-    let (s, _) = run(&setup(&p, 0.62, true), &traj);
-    assert_eq!(s.motion_fault_kind, Some("motion-desired-acceleration"));
-    assert!(s.motion_fault_cycle.unwrap() <= 2);
-    assert!(s.max_angle_rad <= STOP_LIMIT, "{}", s.max_angle_rad);
+    // Supervised, with that controller and with today's defaults: the check
+    // is on the desired motion, before the controller follows it.
+    for p in [p, Params::default()] {
+        let (s, _) = run(&setup(&p, 0.62, true), &traj);
+        assert_eq!(s.motion_fault_kind, Some("motion-desired-acceleration"));
+        assert!(s.motion_fault_cycle.unwrap() <= 2);
+        assert!(s.max_angle_rad <= STOP_LIMIT, "{}", s.max_angle_rad);
+    }
 }
 
 /// Random slow trajectories inside the workspace (seed 14): three via

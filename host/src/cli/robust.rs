@@ -25,8 +25,8 @@ use clap::Args;
 use nalgebra::Vector3;
 use serde_json::json;
 use shoulder_core::dynamics::{Dynamics, JointState};
-use shoulder_core::robust::{self, RobustBounds, RobustGains, RobustReport};
 use shoulder_core::trajectory;
+use shoulder_params::robust::{self, RobustBounds, RobustGains, RobustReport};
 use shoulder_params::Params;
 use std::fmt::Write as _;
 

@@ -107,7 +107,7 @@ pub enum RobustError {
 }
 
 impl core::fmt::Display for RobustError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             RobustError::Invalid(n) => write!(f, "`{n}` must be a finite non-negative number"),
             RobustError::InertiaBounds => f.write_str("m_l must not exceed m_u"),
@@ -115,7 +115,6 @@ impl core::fmt::Display for RobustError {
     }
 }
 
-#[cfg(feature = "std")]
 impl std::error::Error for RobustError {}
 
 /// Checks conditions (44) and computes the ultimate bound (43) for an
@@ -155,7 +154,7 @@ pub fn check(b: &RobustBounds, g: &RobustGains, x0: f64) -> Result<RobustReport,
         return Err(RobustError::InertiaBounds);
     }
     let a2 = g.alpha * g.alpha;
-    let sq = libm::sqrt(1.0 + a2);
+    let sq = (1.0 + a2).sqrt();
     let k = g.kp + g.alpha * g.kv;
     let lambda_q = (g.alpha * g.kp).min(g.kv);
     let lambda_l = b.m_l * k / (2.0 * (k + b.m_l * (1.0 + a2)));
@@ -163,11 +162,11 @@ pub fn check(b: &RobustBounds, g: &RobustGains, x0: f64) -> Result<RobustReport,
     let gamma0 = sq * (b.a0 + b.delta_m * b.acc_max);
     let gamma1 = lambda_q - sq * b.a1 - (1.0 + a2) * b.a3 - 0.5 * g.alpha * (1.0 + sq) * b.m_u;
     let gamma2 = sq * b.a2 + (1.0 + a2) * b.a4;
-    let ratio = libm::sqrt(lambda_u / lambda_l);
+    let ratio = (lambda_u / lambda_l).sqrt();
     let disc = gamma1 * gamma1 - 4.0 * gamma0 * gamma2;
     let c1 = gamma1 > 0.0 && disc > 0.0;
     let (c2, c3, d, outer) = if c1 {
-        let root = libm::sqrt(disc);
+        let root = disc.sqrt();
         let d = 2.0 * gamma0 / (gamma1 + root) * ratio;
         let c2 = gamma1 * gamma1 + gamma1 * root > 2.0 * gamma0 * gamma2 * (1.0 + ratio);
         let c3 = gamma1 + root > 2.0 * gamma2 * x0 * ratio;
