@@ -79,8 +79,14 @@ impl LoopFk {
                         "the learned FK's residual threshold must be positive".into(),
                     ));
                 }
-                let e = LearnedEngine::new(&l.model, l.precision)
-                    .map_err(|e| SimError::Config(format!("--fk: {e}")))?;
+                let e = LearnedEngine::new(&l.model, l.precision).map_err(|e| {
+                    let arg = if l.precision == Precision::Fixed {
+                        "--fixed-point"
+                    } else {
+                        "--fk"
+                    };
+                    SimError::Config(format!("{arg}: {e}"))
+                })?;
                 Some((e, l.max_rms, l.refine_steps))
             }
         };

@@ -137,3 +137,17 @@ fn a_closed_stdout_ends_the_output_not_the_run() {
     assert!(out_dir.join("summary_ct.json").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `--fixed-point` with a model that has no integer path (a PNN) is refused
+/// naming that option, before anything runs.
+#[test]
+fn fixed_point_without_an_integer_path_names_the_option() {
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/tiny_pnn.fkm");
+    let out = sim(&["run", "--fk", model, "--fixed-point", "--duration", "0.1"]);
+    clean_error(&out, "--fixed-point");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("MLP and ANFIS") && !err.contains("--precision"),
+        "{err}"
+    );
+}

@@ -328,7 +328,10 @@ pub fn run(
             } else {
                 Precision::F64
             };
-            Some(LearnedEngine::new(&m, p)?)
+            Some(
+                LearnedEngine::new(&m, p)
+                    .map_err(|e| HostError::arg("--fixed-point", e.to_string()))?,
+            )
         }
         FkChoice::Method(_) if args.fixed_point => {
             return Err(HostError::arg("--fixed-point", "needs --fk FILE.fkm"))

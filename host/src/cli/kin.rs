@@ -151,7 +151,10 @@ pub fn run(
         if lengths_file.is_some() || precision != Precision::F64 {
             let ev = match engine {
                 Some(path) => {
-                    Evaluator::Learned(LearnedEngine::new(&load_for(path, params)?, precision)?)
+                    let model = load_for(path, params)?;
+                    Evaluator::Learned(LearnedEngine::new(&model, precision).map_err(|e| {
+                        HostError::arg("--precision", format!("{}: {e}", precision.as_str()))
+                    })?)
                 }
                 None => Evaluator::analytic(*method, precision, params)?,
             };

@@ -79,14 +79,15 @@ impl LearnedEngine {
                     )?;
                     fixed_run(Box::new(f))
                 }
+                // Not named after one option: `host kin fk --precision fixed`,
+                // `host run --fixed-point` and `firmware-sim --fixed-point` all
+                // end here.
                 _ => {
-                    return Err(ModelError::arg(
-                        "--precision",
-                        format!(
-                            "fixed: the integer path exists for MLP and ANFIS models, not `{}`",
-                            model.describe()
-                        ),
-                    ))
+                    return Err(ModelError::Unsupported(format!(
+                        "integer (fixed-point) arithmetic: the integer path exists for MLP and \
+                         ANFIS models, not `{}`",
+                        model.describe()
+                    )))
                 }
             },
         };
