@@ -143,7 +143,18 @@ fn a_closed_stdout_ends_the_output_not_the_run() {
 #[test]
 fn fixed_point_without_an_integer_path_names_the_option() {
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/tiny_pnn.fkm");
-    let out = sim(&["run", "--fk", model, "--fixed-point", "--duration", "0.1"]);
+    let dir = std::env::temp_dir().join(format!("fsim-fixed-{}", std::process::id()));
+    let out = sim(&[
+        "run",
+        "--fk",
+        model,
+        "--fixed-point",
+        "--duration",
+        "0.1",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(!dir.join("summary_ct.json").exists());
     clean_error(&out, "--fixed-point");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
