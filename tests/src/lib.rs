@@ -2,6 +2,7 @@
 
 pub mod candump;
 pub mod dbc;
+pub mod lagrange;
 pub mod python;
 #[cfg(feature = "vcan_tests")]
 pub mod vcan;

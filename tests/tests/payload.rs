@@ -11,6 +11,7 @@ use shoulder_core::dynamics::{Dynamics, DynamicsParams, JointState, PayloadParam
 use shoulder_core::kinematics;
 use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams, SensorParams};
 use shoulder_core::{Geometry, Pose};
+use shoulder_tests::lagrange::{random_state, torque_by_energy};
 use shoulder_tests::{random_pose, rng};
 
 /// An off-axis payload: every term of its inertia tensor about C is non-zero.
@@ -31,13 +32,6 @@ fn with_payload(payload: PayloadParams) -> DynamicsParams {
 
 fn model(p: &DynamicsParams) -> Dynamics<f64> {
     Dynamics::new(Geometry::default(), p).unwrap()
-}
-
-fn random_state(r: &mut impl Rng, g: &Geometry<f64>) -> JointState<f64> {
-    JointState {
-        theta: random_pose(r, g, 1.0).to_vector(),
-        theta_dot: Vector3::from_fn(|_, _| r.random_range(-2.0..2.0)),
-    }
 }
 
 /// Kinetic energy of platform and payload as two rigid bodies
@@ -130,39 +124,10 @@ fn payload_terms_satisfy_lagrange_equations_by_finite_differences() {
     let d = model(&with_payload(offset_payload()));
     let g = Geometry::default();
     let mut r = rng(172);
-    let h = 1e-5;
     for _ in 0..100 {
         let s = random_state(&mut r, &g);
         let acc = Vector3::from_fn(|_, _| r.random_range(-5.0..5.0));
-        let t = |th: Vector3<f64>, om: Vector3<f64>| {
-            d.kinetic_energy(&JointState {
-                theta: th,
-                theta_dot: om,
-            })
-        };
-        let p = |th: Vector3<f64>, om: Vector3<f64>| -> Vector3<f64> {
-            Vector3::from_fn(|i, _| {
-                let mut e = Vector3::zeros();
-                e[i] = h;
-                (t(th, om + e) - t(th, om - e)) / (2.0 * h)
-            })
-        };
-        let dt = 1e-5;
-        let p_dot = (p(
-            s.theta + s.theta_dot * dt + acc * (dt * dt / 2.0),
-            s.theta_dot + acc * dt,
-        ) - p(
-            s.theta - s.theta_dot * dt + acc * (dt * dt / 2.0),
-            s.theta_dot - acc * dt,
-        )) / (2.0 * dt);
-        let grad = |f: &dyn Fn(Vector3<f64>) -> f64| -> Vector3<f64> {
-            Vector3::from_fn(|i, _| {
-                let mut e = Vector3::zeros();
-                e[i] = h;
-                (f(s.theta + e) - f(s.theta - e)) / (2.0 * h)
-            })
-        };
-        let want = p_dot - grad(&|th| t(th, s.theta_dot)) + grad(&|th| d.potential_energy(&th));
+        let want = torque_by_energy(&d, &s, &acc);
         let got = d.inverse_dynamics(&s, &acc);
         assert!(
             (got - want).norm() < 1e-5 * (1.0 + want.norm()),
