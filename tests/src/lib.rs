@@ -1,4 +1,5 @@
-//! Shared helpers of the integration tests: seeded pose sampling and noise.
+//! Shared helpers of the integration tests: seeded pose sampling and noise;
+//! the dynamics' energy-based truth (`lagrange`).
 
 pub mod candump;
 pub mod dbc;

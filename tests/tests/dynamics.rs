@@ -10,7 +10,7 @@ use shoulder_core::dynamics::{Dynamics, DynamicsParams, JointState};
 use shoulder_core::kinematics;
 use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams, SensorParams};
 use shoulder_core::{Geometry, Pose};
-use shoulder_tests::lagrange::{random_state, torque_by_energy};
+use shoulder_tests::lagrange::{random_state, rigid_body_kinetic_energy, torque_by_energy};
 use shoulder_tests::{random_pose, rng};
 
 fn model(p: &DynamicsParams) -> Dynamics<f64> {
@@ -128,49 +128,6 @@ fn inverse_dynamics_satisfies_lagrange_equations_by_finite_differences() {
         let back = d.forward_dynamics(&s, &got);
         assert!((back - acc).norm() < 1e-9 * (1.0 + acc.norm()));
     }
-}
-
-/// Kinetic energy computed from rigid-body velocities: the platform as one
-/// rigid body (`1/2 m |v_c1|^2 + 1/2 w_b^T I w_b`, angular velocity from
-/// `R_dot R^T`), the legs as point masses whose velocities are central
-/// differences of their positions. Uses nothing of the dynamics module.
-fn rigid_body_kinetic_energy(p: &DynamicsParams, s: &JointState<f64>) -> f64 {
-    let g = Geometry::<f64>::default();
-    let h = 1e-6;
-    let at = |k: f64| Pose::from_vector(&(s.theta + s.theta_dot * k));
-    let r = kinematics::rotation(&s.pose());
-    let r_dot = (kinematics::rotation(&at(h)) - kinematics::rotation(&at(-h))) / (2.0 * h);
-    let w_hat: Matrix3<f64> = r_dot * r.transpose();
-    let w = Vector3::new(w_hat[(2, 1)], w_hat[(0, 2)], w_hat[(1, 0)]);
-    let c1 = r * Vector3::new(0.0, 0.0, g.lp());
-    let v_c1 = w.cross(&c1);
-    let w_b = r.transpose() * w;
-    let inertia = Matrix3::from_diagonal(&Vector3::from(p.platform_inertia));
-    let mut t = 0.5 * p.platform_mass * v_c1.norm_squared() + 0.5 * w_b.dot(&(inertia * w_b));
-    let leg_points = |pose: &Pose<f64>| -> Vec<Vector3<f64>> {
-        let r = kinematics::rotation(pose);
-        let ends = kinematics::platform_points(&g, &r);
-        let mut out = Vec::new();
-        for (i, end) in ends.iter().enumerate() {
-            let a = g.base_point(i);
-            let s = (end - a).normalize();
-            out.push(a + s * p.cylinder_com);
-            out.push(end - s * p.rod_com);
-        }
-        out
-    };
-    let plus = leg_points(&at(h));
-    let minus = leg_points(&at(-h));
-    for k in 0..8 {
-        let m = if k % 2 == 0 {
-            p.cylinder_mass
-        } else {
-            p.rod_mass
-        };
-        let v = (plus[k] - minus[k]) / (2.0 * h);
-        t += 0.5 * m * v.norm_squared();
-    }
-    t
 }
 
 #[test]

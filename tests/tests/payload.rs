@@ -8,10 +8,9 @@
 use nalgebra::{Matrix3, Vector3};
 use rand::Rng;
 use shoulder_core::dynamics::{Dynamics, DynamicsParams, JointState, PayloadParams};
-use shoulder_core::kinematics;
 use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams, SensorParams};
-use shoulder_core::{Geometry, Pose};
-use shoulder_tests::lagrange::{random_state, torque_by_energy};
+use shoulder_core::Geometry;
+use shoulder_tests::lagrange::{random_state, rigid_body_kinetic_energy, torque_by_energy};
 use shoulder_tests::{random_pose, rng};
 
 /// An off-axis payload: every term of its inertia tensor about C is non-zero.
@@ -32,52 +31,6 @@ fn with_payload(payload: PayloadParams) -> DynamicsParams {
 
 fn model(p: &DynamicsParams) -> Dynamics<f64> {
     Dynamics::new(Geometry::default(), p).unwrap()
-}
-
-/// Kinetic energy of platform and payload as two rigid bodies
-/// (`1/2 m |v_c|^2 + 1/2 w_b^T I w_b` each, angular velocity from
-/// `R_dot R^T` by central differences) plus the legs as point masses moved
-/// by central differences. Uses nothing of the dynamics module.
-fn rigid_body_kinetic_energy(p: &DynamicsParams, s: &JointState<f64>) -> f64 {
-    let g = Geometry::<f64>::default();
-    let h = 1e-6;
-    let at = |k: f64| Pose::from_vector(&(s.theta + s.theta_dot * k));
-    let r = kinematics::rotation(&s.pose());
-    let r_dot = (kinematics::rotation(&at(h)) - kinematics::rotation(&at(-h))) / (2.0 * h);
-    let w_hat: Matrix3<f64> = r_dot * r.transpose();
-    let w = Vector3::new(w_hat[(2, 1)], w_hat[(0, 2)], w_hat[(1, 0)]);
-    let w_b = r.transpose() * w;
-    let body = |mass: f64, centre: Vector3<f64>, inertia: [f64; 3]| {
-        let v = w.cross(&(r * centre));
-        let i = Matrix3::from_diagonal(&Vector3::from(inertia));
-        0.5 * mass * v.norm_squared() + 0.5 * w_b.dot(&(i * w_b))
-    };
-    let c1 = Vector3::new(0.0, 0.0, g.lp());
-    let l = &p.payload;
-    let mut t = body(p.platform_mass, c1, p.platform_inertia)
-        + body(l.mass, c1 + Vector3::from(l.com), l.inertia);
-    let leg_points = |pose: &Pose<f64>| -> Vec<Vector3<f64>> {
-        let r = kinematics::rotation(pose);
-        let ends = kinematics::platform_points(&g, &r);
-        let mut out = Vec::new();
-        for (i, end) in ends.iter().enumerate() {
-            let a = g.base_point(i);
-            let s = (end - a).normalize();
-            out.push(a + s * p.cylinder_com);
-            out.push(end - s * p.rod_com);
-        }
-        out
-    };
-    let (plus, minus) = (leg_points(&at(h)), leg_points(&at(-h)));
-    for k in 0..8 {
-        let m = if k % 2 == 0 {
-            p.cylinder_mass
-        } else {
-            p.rod_mass
-        };
-        t += 0.5 * m * ((plus[k] - minus[k]) / (2.0 * h)).norm_squared();
-    }
-    t
 }
 
 #[test]
