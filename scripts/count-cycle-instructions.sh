@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v valgrind >/dev/null || { apt-get update -qq && apt-get install -y -qq valgrind >/dev/null; }
-cargo build -q --release -p shoulder-core --example cycle_count
+cargo build -q --release -p shoulder-plant --example cycle_count
 bin=target/release/examples/cycle_count
 routines=("$@")
 [ ${#routines[@]} -gt 0 ] || routines=(ct_closed_form_f32 ct_least_squares_f32 pd_closed_form_f32 ct_closed_form plant_step plant_held)

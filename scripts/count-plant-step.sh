@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v valgrind >/dev/null || { apt-get update -qq && apt-get install -y -qq valgrind >/dev/null; }
-cargo build -q --release -p shoulder-core --example plant_step_count
+cargo build -q --release -p shoulder-plant --example plant_step_count
 bin=target/release/examples/plant_step_count
 count() {
   local out; out=$(mktemp)

@@ -1,12 +1,12 @@
-//! One control cycle (FK + model + control law + force distribution) and
-//! one plant step. `cargo bench -p shoulder-core --bench control`.
+//! One control cycle (FK + model + control law + force distribution) and the
+//! dynamics terms (the plant step: `-p shoulder-plant --bench plant`).
+//! `cargo bench -p shoulder-core --bench control`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector3;
 use shoulder_core::control::{ControlLaw, Controller, ControllerParams, FkMethod};
 use shoulder_core::dynamics::{Dynamics, DynamicsParams, JointState};
 use shoulder_core::kinematics;
-use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams};
 use shoulder_core::trajectory::DesiredState;
 use shoulder_core::{Geometry, LegLengths, Pose, Real};
 use std::hint::black_box;
@@ -82,11 +82,6 @@ fn benches(c: &mut Criterion) {
     };
     c.bench_function("dynamics_terms_f64", |b| {
         b.iter(|| black_box(d.terms(black_box(&s))))
-    });
-    let mut plant = Plant::new(d, PlantParams::default(), s.theta).unwrap();
-    let f = ForceSetpoints([1.0, -2.0, 3.0, 0.5]);
-    c.bench_function("plant_step_rk4_f64", |b| {
-        b.iter(|| black_box(plant.step(black_box(&f))))
     });
 }
 

@@ -26,8 +26,8 @@ use crate::dynamics::{Dynamics, JointState};
 use crate::fk::{self, FkOptions, FkSolution, FkStatus};
 use crate::kinematics::{self, LegLengths, Pose};
 use crate::learned::LearnedEstimate;
-use crate::plant::ForceSetpoints;
 use crate::real::Real;
+use crate::signals::ForceSetpoints;
 use crate::trajectory::DesiredState;
 use nalgebra::{Matrix3, Vector3, Vector4};
 

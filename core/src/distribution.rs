@@ -23,8 +23,8 @@
 //! [`Distribution::invalid`]. The output is never NaN and never beyond the
 //! limit.
 
-use crate::plant::ForceSetpoints;
 use crate::real::Real;
+use crate::signals::ForceSetpoints;
 use nalgebra::{Matrix3, Matrix4x3, Vector3, Vector4};
 
 /// How the redundancy is resolved.

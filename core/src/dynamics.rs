@@ -953,7 +953,7 @@ impl<T: Real> Dynamics<T> {
 /// Solves `m x = b` for a symmetric positive definite `m` (3x3 Cholesky,
 /// written out); falls back to LU, then to zero, so it never returns NaN
 /// for finite input.
-pub(crate) fn solve_spd<T: Real>(m: &Matrix3<T>, b: &Vector3<T>) -> Vector3<T> {
+pub fn solve_spd<T: Real>(m: &Matrix3<T>, b: &Vector3<T>) -> Vector3<T> {
     let l11 = m[(0, 0)];
     if l11 > T::zero() {
         let l11 = l11.core_sqrt();

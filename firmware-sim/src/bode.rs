@@ -1,6 +1,6 @@
 //! Frequency response of one drive's force loop with the piston held
 //! (`firmware-sim bode`): a sine sweep of the force command on one
-//! hydraulic leg ([`shoulder_core::hydraulic::LegHydraulics`]), the
+//! hydraulic leg ([`shoulder_plant::hydraulic::LegHydraulics`]), the
 //! fundamental of the force by correlation over whole periods, the -3 dB
 //! bandwidth and the equivalent delay, beside the first-order lag of the
 //! force-source model. docs/control.md, "Force-loop bandwidth".
@@ -8,7 +8,7 @@
 use crate::SimError;
 use plotters::prelude::*;
 use serde::Serialize;
-use shoulder_core::hydraulic::{HydraulicParams, LegHydraulics};
+use shoulder_plant::hydraulic::{HydraulicParams, LegHydraulics};
 use std::f64::consts::PI;
 use std::path::Path;
 

@@ -1,5 +1,5 @@
 //! firmware-sim: runs the core controller as the firmware would, against the
-//! simulated machine ([`shoulder_core::plant::Plant`]).
+//! simulated machine ([`shoulder_plant::Plant`]).
 //!
 //! One control cycle reads only the simulated sensors (leg lengths and
 //! forces), runs FK, the control law and the force distribution
@@ -29,11 +29,11 @@ use shoulder_core::distribution::{self, DistributionOptions};
 use shoulder_core::dynamics::{Dynamics, DynamicsParams, JointState};
 use shoulder_core::fk::FkOptions;
 use shoulder_core::geometry::GeometryParams;
-use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams};
 use shoulder_core::supervision::{MotionFault, MotionSupervisor, SupervisionParams};
 use shoulder_core::trajectory::{DesiredState, Reference};
 use shoulder_core::{Controller, Geometry, Real};
 use shoulder_params::motion::Motion;
+use shoulder_plant::{ForceSetpoints, Plant, PlantParams};
 use std::time::{Duration, Instant};
 
 /// Errors of a closed-loop run.
@@ -829,7 +829,7 @@ impl SafeStopRun<'_> {
     fn note(
         &self,
         t: f64,
-        truth: &shoulder_core::plant::PlantState<f64>,
+        truth: &shoulder_plant::PlantState<f64>,
         readings: &shoulder_core::SensorReadings<f64>,
         applied: [f64; 4],
         acc: &mut Accumulator,

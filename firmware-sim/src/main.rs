@@ -242,7 +242,7 @@ fn run_bode(params: &Params, args: &BodeArgs) -> Result<(), SimError> {
     let pp = params.plant_params();
     let hp = pp.hydraulic;
     hp.validate(pp.force_limit, pp.dt).map_err(|e| {
-        let e = shoulder_core::plant::PlantError::from(e);
+        let e = shoulder_plant::PlantError::from(e);
         SimError::Config(format!("[hydraulic] {e}"))
     })?;
     if !(args.amplitude.is_finite() && args.amplitude > 0.0 && args.amplitude <= pp.force_limit) {

@@ -33,9 +33,10 @@ use shoulder_core::dynamics::{DynamicsParams, JointState};
 use shoulder_core::geometry::GeometryParams;
 use shoulder_core::trajectory::samples;
 use shoulder_core::{
-    Controller, ControllerParams, Dynamics, ForceSetpoints, Geometry, LegLengths, Plant,
-    PlantParams, SensorReadings, Trajectory,
+    Controller, ControllerParams, Dynamics, ForceSetpoints, Geometry, LegLengths, SensorReadings,
+    Trajectory,
 };
+use shoulder_plant::{Plant, PlantParams};
 
 /// Control period (µs): 1 kHz.
 pub const PERIOD_US: u64 = 1000;

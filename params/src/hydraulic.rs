@@ -4,8 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 use shoulder_core::dynamics::PayloadParams;
-use shoulder_core::hydraulic::HydraulicParams;
-use shoulder_core::plant::PlantModel;
+use shoulder_plant::hydraulic::HydraulicParams;
+use shoulder_plant::PlantModel;
 
 /// `[plant] model` as it appears in the parameter file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -220,7 +220,7 @@ mod tests {
         )
         .unwrap();
         let pp = p.plant_params();
-        assert_eq!(pp.model, shoulder_core::plant::PlantModel::Hydraulic);
+        assert_eq!(pp.model, shoulder_plant::PlantModel::Hydraulic);
         assert_eq!(pp.hydraulic.supply_pressure, 5.0e6);
         assert_eq!(p.dynamics_params().payload.mass, 3.5);
         // The drive lag the supervision and the rate bound use is the
@@ -230,7 +230,7 @@ mod tests {
         let d = Params::default();
         assert_eq!(
             d.plant_params().model,
-            shoulder_core::plant::PlantModel::ForceSource
+            shoulder_plant::PlantModel::ForceSource
         );
         assert!(d.dynamics_params().payload.is_none());
         assert_eq!(parse(&d.to_toml()).unwrap(), d);
@@ -239,7 +239,7 @@ mod tests {
     #[test]
     fn the_sections_defaults_are_the_cores() {
         use super::HydraulicSection;
-        use shoulder_core::hydraulic::HydraulicParams;
+        use shoulder_plant::hydraulic::HydraulicParams;
         // The section restates no literal: its default is the core's.
         assert_eq!(
             HydraulicSection::default().to_core(),

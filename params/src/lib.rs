@@ -38,9 +38,9 @@ use shoulder_core::distribution::{DistributionMode, DistributionOptions};
 use shoulder_core::dynamics::{Dynamics, DynamicsParams};
 use shoulder_core::fk::FkOptions;
 use shoulder_core::geometry::GeometryParams;
-use shoulder_core::plant::{PlantParams, SensorParams};
 use shoulder_core::supervision::{MotionSupervisor, SupervisionError, SupervisionParams};
 use shoulder_core::Geometry;
+use shoulder_plant::{PlantParams, SensorParams};
 use std::path::{Path, PathBuf};
 
 /// `[geometry]`: docs/design.md §1, metres and radians.

@@ -5,9 +5,9 @@ use shoulder_bus::master_loop::LoopError;
 use shoulder_bus::BusError;
 use shoulder_core::control::ControllerError;
 use shoulder_core::dynamics::DynamicsError;
-use shoulder_core::plant::PlantError;
 use shoulder_core::trajectory::TrajectoryError;
 use shoulder_params::ParamsError;
+use shoulder_plant::PlantError;
 
 /// What can stop the simulated shoulder from starting or running.
 #[derive(Debug, thiserror::Error)]

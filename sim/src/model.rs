@@ -14,10 +14,10 @@ use shoulder_params::Params;
 
 use shoulder_core::distribution::min_two_norm;
 use shoulder_core::dynamics::Dynamics;
-use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams};
 use shoulder_core::trajectory::{Reference, Trajectory};
 use shoulder_core::{kinematics, Geometry, LegLengths, Pose};
 use shoulder_params::motion::Motion;
+use shoulder_plant::{ForceSetpoints, Plant, PlantParams};
 
 /// The fastest a leg of this machine can move (m/s): a reading that
 /// changes faster is a sensor fault ([`LegRateCheck`]). The sample

@@ -2,8 +2,9 @@
 //! source tree itself so that a change that breaks them fails here:
 //!
 //! * no library crate depends on an application crate (`shoulder-host`,
-//!   `firmware-sim`), and `firmware-sim` depends on neither the CLI nor the
-//!   trainers;
+//!   `firmware-sim`), `firmware-sim` depends on neither the CLI nor the
+//!   trainers, and neither the core nor the protocol crate depends on the
+//!   simulated machine (`plant`);
 //! * no library source names the CLI (`shoulder_host::`, `crate::cli`);
 //! * no import cycle between sibling files of one crate;
 //! * no crate over 8,000 lines of non-test code, no file over 1,200 lines.
@@ -13,6 +14,7 @@ use std::path::{Path, PathBuf};
 
 const LIBRARIES: &[(&str, &str)] = &[
     ("core", "shoulder-core"),
+    ("plant", "shoulder-plant"),
     ("canopen", "shoulder-canopen"),
     ("params", "shoulder-params"),
     ("bus", "shoulder-bus"),
@@ -22,6 +24,7 @@ const LIBRARIES: &[(&str, &str)] = &[
 const APPS: &[&str] = &["shoulder-host", "firmware-sim"];
 const ALL: &[&str] = &[
     "core",
+    "plant",
     "canopen",
     "params",
     "bus",
@@ -98,6 +101,14 @@ fn no_library_depends_on_an_application() {
     for (_, name) in LIBRARIES {
         assert!(!core.contains(*name), "the core depends on {name}");
     }
+    // The simulated machine is no part of a controller: the node's
+    // protocol crate must not need it either (firmware/ links it into the
+    // emulated image only, beside the node).
+    let canopen = dependencies(&root().join("canopen/Cargo.toml"));
+    assert!(
+        !canopen.contains("shoulder-plant"),
+        "canopen depends on the plant"
+    );
 }
 
 #[test]
@@ -311,15 +322,12 @@ fn crates_and_files_stay_readable() {
         // (PDO mapping, EDS, CiA 408 profile, abort table, PDO re-mapping):
         // 9,000 for it, and the next step is a crate of its own for the
         // master (docs/architecture.md, "Sizes").
-        // core grew past 8,000 with the hydraulic legs and the payload of
-        // issue 17 (8,3k), and to 9,033 when the learned-FK residual check
-        // (issue 16), the trajectory spline (issue 17) and the firmware's
-        // solver-generic update (issue 15) were merged together: 9,200 for it
-        // until the plant models move to a crate of their own
-        // (docs/architecture.md, "Sizes"); that split is due next.
+        // core went past 8,000 with the hydraulic legs and the payload of
+        // issue 17 (to 9,236 at its peak); the plant models moved to a
+        // crate of their own (`plant`, session 6) and core is under the
+        // general limit again.
         let limit = match *dir {
             "canopen" => 9000,
-            "core" => 9200,
             _ => 8000,
         };
         assert!(

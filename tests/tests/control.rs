@@ -11,9 +11,9 @@ use shoulder_core::distribution::{
 };
 use shoulder_core::dynamics::{Dynamics, DynamicsParams};
 use shoulder_core::kinematics;
-use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams, SensorParams};
 use shoulder_core::trajectory::{self, Trajectory, TrajectoryError, ViaPoint};
 use shoulder_core::Geometry;
+use shoulder_plant::{ForceSetpoints, Plant, PlantParams, SensorParams};
 use shoulder_tests::{random_pose, rng};
 
 fn random_tau(r: &mut impl Rng, scale: f64) -> Vector3<f64> {

@@ -12,10 +12,10 @@
 use firmware_sim::{Precision, Setup};
 use shoulder_core::control::{ControlLaw, ControllerParams};
 use shoulder_core::dynamics::{DynamicsParams, PayloadParams};
-use shoulder_core::plant::PlantParams;
 use shoulder_core::Geometry;
 use shoulder_params::motion::{multisine, parse_motion, samples_csv};
 use shoulder_params::Params;
+use shoulder_plant::PlantParams;
 
 fn setup(model_error: f64, compensated: bool) -> Setup {
     let c = ControllerParams::default();

@@ -6,9 +6,9 @@
 
 use rand::Rng;
 use shoulder_core::dynamics::{Dynamics, DynamicsParams};
-use shoulder_core::hydraulic::{HydraulicParams, LegHydraulics};
-use shoulder_core::plant::{ForceSetpoints, Plant, PlantModel, PlantParams, SensorParams};
 use shoulder_core::Geometry;
+use shoulder_plant::hydraulic::{HydraulicParams, LegHydraulics};
+use shoulder_plant::{ForceSetpoints, Plant, PlantModel, PlantParams, SensorParams};
 use shoulder_tests::rng;
 use std::f64::consts::PI;
 

@@ -10,9 +10,9 @@
 use firmware_sim::{Precision, Setup};
 use shoulder_core::control::{ControlLaw, ControllerParams};
 use shoulder_core::dynamics::PayloadParams;
-use shoulder_core::plant::PlantModel;
 use shoulder_params::motion::multisine;
 use shoulder_params::Params;
+use shoulder_plant::PlantModel;
 
 fn params() -> Params {
     let mut p = Params::default();

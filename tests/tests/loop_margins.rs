@@ -11,11 +11,12 @@
 use nalgebra::{DMatrix, Vector3};
 use shoulder_core::control::{ControlLaw, ControllerMemory, ControllerParams};
 use shoulder_core::dynamics::{Dynamics, DynamicsParams, JointState, PayloadParams};
-use shoulder_core::plant::{ForceSetpoints, PlantParams, SensorParams};
 use shoulder_core::sampling::SampledLoop;
 use shoulder_core::trajectory::DesiredState;
-use shoulder_core::{Controller, Geometry, Plant};
+use shoulder_core::{Controller, Geometry};
 use shoulder_params::margins::margins;
+use shoulder_plant::Plant;
+use shoulder_plant::{ForceSetpoints, PlantParams, SensorParams};
 
 const N: usize = 20;
 

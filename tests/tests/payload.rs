@@ -8,8 +8,8 @@
 use nalgebra::{Matrix3, Vector3};
 use rand::Rng;
 use shoulder_core::dynamics::{Dynamics, DynamicsParams, JointState, PayloadParams};
-use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams, SensorParams};
 use shoulder_core::Geometry;
+use shoulder_plant::{ForceSetpoints, Plant, PlantParams, SensorParams};
 use shoulder_tests::lagrange::{random_state, rigid_body_kinetic_energy, torque_by_energy};
 use shoulder_tests::{random_pose, rng};
 

@@ -8,12 +8,12 @@ use firmware_sim::{Precision, Setup};
 use nalgebra::Vector3;
 use shoulder_core::control::{ControlLaw, ControllerParams};
 use shoulder_core::dynamics::DynamicsParams;
-use shoulder_core::plant::PlantParams;
 use shoulder_core::trajectory::{samples, Reference};
 use shoulder_core::Geometry;
 use shoulder_params::motion::{check_motion, multisine, parse_motion, samples_csv, Motion};
 use shoulder_params::multisine::{MultiSine, MultiSineSpec};
 use shoulder_params::Params;
+use shoulder_plant::PlantParams;
 
 fn setup() -> Setup {
     Setup {

@@ -1,4 +1,6 @@
-//! The simulated machine: rigid-body dynamics, the four force-controlled
+//! # shoulder-plant
+//!
+//! The simulated machine of the Hydraulic Shoulder: rigid-body dynamics, the four force-controlled
 //! hydraulic drives, and the sensors (sans-I/O).
 //!
 //! * Mechanics: `M theta_dd = J_theta^T F - V - G - tau_e - tau_f`
@@ -10,7 +12,7 @@
 //!     command saturated at `+-force_limit` (docs/design.md §2: 3 ms,
 //!     1200 N);
 //!   - `Hydraulic`: servo valve, cylinder, oil, friction and the drive's
-//!     own force loop per leg ([`crate::hydraulic`]).
+//!     own force loop per leg ([`hydraulic`]).
 //! * Integration: force source: fixed-step classical RK4 on `(theta,
 //!   theta_dot, F)` with the command held over the step (zero-order hold),
 //!   10 kHz by default. Hydraulic: `substeps` sub-steps per step, each the
@@ -21,48 +23,29 @@
 //!
 //! [`Plant::step`] advances one integration step and returns the sensor
 //! readings at its end; the controller never sees [`Plant::state`].
+//!
+//! The controller never needs this crate: it is the machine's stand-in for
+//! the simulators (`sim`, `firmware-sim`) and the emulated node image of
+//! `firmware/`, which compiles it for the Cortex-M4F beside the controller.
+//! `no_std` and allocation-free like `shoulder-core`, on whose dynamics,
+//! kinematics and signal types it builds.
+#![cfg_attr(not(any(test, feature = "std")), no_std)]
+#![deny(missing_docs)]
+#![deny(unsafe_code)]
+// Index loops over the four legs read like the equations they implement.
+#![allow(clippy::needless_range_loop)]
+// `!(x > y)` is deliberate throughout: it is true for NaN, which is the point.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use crate::dynamics::{solve_spd, Dynamics, JointState};
+pub mod hydraulic;
+
 use crate::hydraulic::{HydraulicError, HydraulicParams, LegHydraulics};
-use crate::kinematics::{self, LegLengths, Pose};
-use crate::noise::NoiseRng;
-use crate::real::Real;
 use nalgebra::{Vector3, Vector4};
-
-/// Force setpoints of the four drives, legs 1..4 (N). Positive pushes the
-/// leg longer.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct ForceSetpoints<T>(pub [T; 4]);
-
-impl<T: Real> ForceSetpoints<T> {
-    /// All four setpoints zero.
-    pub fn zero() -> Self {
-        ForceSetpoints([T::zero(); 4])
-    }
-    /// The setpoints as a vector.
-    pub fn to_vector(&self) -> Vector4<T> {
-        Vector4::from(self.0)
-    }
-    /// Largest absolute setpoint (N).
-    pub fn max_abs(&self) -> T {
-        self.0.iter().fold(T::zero(), |m, f| m.max(f.abs()))
-    }
-    /// `true` when all four are finite.
-    pub fn is_finite(&self) -> bool {
-        self.0.iter().all(|f| f.finite())
-    }
-}
-
-/// One sample of every sensor of the machine: what the controller sees.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SensorReadings<T> {
-    /// Simulated time of the sample (s).
-    pub time: f64,
-    /// LVDT leg lengths (m), noisy and quantised.
-    pub lengths: LegLengths<T>,
-    /// Measured actuator forces (N), noisy and quantised.
-    pub forces: [T; 4],
-}
+use shoulder_core::dynamics::{solve_spd, Dynamics, JointState};
+use shoulder_core::kinematics::{self, LegLengths, Pose};
+use shoulder_core::noise::NoiseRng;
+use shoulder_core::real::Real;
+pub use shoulder_core::signals::{ForceSetpoints, SensorReadings};
 
 /// Sensor models (docs/design.md §2).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -5,8 +5,8 @@
 
 use nalgebra::Vector3;
 use shoulder_core::dynamics::{Dynamics, DynamicsParams, JointState, PayloadParams};
-use shoulder_core::plant::{ForceSetpoints, Plant, PlantModel, PlantParams};
 use shoulder_core::Geometry;
+use shoulder_plant::{ForceSetpoints, Plant, PlantModel, PlantParams};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

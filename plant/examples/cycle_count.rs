@@ -2,7 +2,7 @@
 //! N times, for instruction counting with `valgrind --tool=callgrind`
 //! (see `scripts/count-cycle-instructions.sh`).
 //!
-//! `cargo run --release -p shoulder-core --example cycle_count -- ROUTINE N`
+//! `cargo run --release -p shoulder-plant --example cycle_count -- ROUTINE N`
 //! with ROUTINE one of `ct_closed_form`, `ct_least_squares`, `pd_closed_form`,
 //! `plant_step`, `plant_held`, each control cycle with suffix `_f32` for f32.
 //! `plant_step` drives the plant open loop with fixed forces (it leaves the
@@ -14,9 +14,9 @@
 use nalgebra::Vector3;
 use shoulder_core::control::{ControlLaw, Controller, ControllerParams, FkMethod};
 use shoulder_core::dynamics::{Dynamics, DynamicsParams};
-use shoulder_core::plant::{ForceSetpoints, Plant, PlantParams};
 use shoulder_core::trajectory::DesiredState;
 use shoulder_core::{kinematics, Geometry, Pose, Real};
+use shoulder_plant::{ForceSetpoints, Plant, PlantParams};
 use std::hint::black_box;
 
 fn cycle<T: Real>(law: ControlLaw, fk: FkMethod, n: u64) -> T {
