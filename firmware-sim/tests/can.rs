@@ -241,6 +241,24 @@ fn the_can_command_writes_summary_csv_and_plots_and_rejects_bad_input() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A bus file for the real-time runs below, in `dir`: the drives run in
+/// threads of this process, and on a loaded machine (parallel tests, 2
+/// cores) a drive thread is descheduled for longer than the default
+/// stale-feedback rule allows (5 cycles, 10 ms at 500 Hz), which ends the
+/// run with a fault before the signal arrives. These tests are about the
+/// signal, so the rule's threshold is the one the VM tier uses for the same
+/// reason (25 cycles); the rule itself is unchanged.
+fn loaded_machine_bus_file(dir: &std::path::Path) -> std::path::PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let bus_file = dir.join("bus.toml");
+    std::fs::write(
+        &bus_file,
+        shoulder_params::bus::default_bus_toml_with_stale_cycles(25),
+    )
+    .unwrap();
+    bus_file
+}
+
 #[test]
 fn sigint_stops_the_can_run_safely_and_keeps_its_outputs() {
     // Real time on the in-process bus, 30 s asked; SIGINT after 1.5 s. The
@@ -249,6 +267,7 @@ fn sigint_stops_the_can_run_safely_and_keeps_its_outputs() {
     // complete rows up to the stop.
     let dir = std::env::temp_dir().join(format!("fsim-sigint-{}", std::process::id()));
     let out = dir.join("out");
+    let bus_file = loaded_machine_bus_file(&dir);
     let child = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
         .args([
             "can",
@@ -260,6 +279,7 @@ fn sigint_stops_the_can_run_safely_and_keeps_its_outputs() {
             "30",
         ])
         .args(["--no-plots", "--out", out.to_str().unwrap()])
+        .args(["--bus", bus_file.to_str().unwrap()])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -301,6 +321,7 @@ fn can_with_signals(
 ) -> (Option<i32>, String, serde_json::Value, usize) {
     let dir = std::env::temp_dir().join(format!("fsim-sig-{tag}-{}", std::process::id()));
     let out = dir.join("out");
+    let bus_file = loaded_machine_bus_file(&dir);
     let child = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
         .args([
             "can",
@@ -312,6 +333,7 @@ fn can_with_signals(
             "30",
         ])
         .args(["--no-plots", "--out", out.to_str().unwrap()])
+        .args(["--bus", bus_file.to_str().unwrap()])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
