@@ -8,7 +8,8 @@
 # trajectory figures on the sample trajectory and four random ones
 # (scripts/random-trajectory.py, seeds 16 to 19). ANFIS and MLP are trained
 # on corner-dense (arcsine) samples, the improved PNN on 45,000 uniform ones
-# (docs/learned-fk-iii.md, "The whole workspace").
+# with a ridge of 1e-8 in every partial description (docs/learned-fk-iii.md,
+# "The whole workspace" and "Ridge in the PNN").
 # Usage: scripts/fk-table.sh [DIR] (default target/fk-models); NO_CALLGRIND=1
 # skips the counts, NO_WORKSPACE=1 the workspace grid.
 set -euo pipefail
@@ -24,7 +25,7 @@ train() { # FILE ARGS...
 train mlp2.fkm --model mlp --hidden 12,15 --epochs 300 --sampling arcsine
 train rbf.fkm --model rbf --centres 400 --samples 4000 --candidates 2000 --spread 0.3,0.5,0.8
 train pnn.fkm --model pnn --samples 15000 --pd biquadratic-to-bicubic --layers 10 --keep 14
-train pnn_improved.fkm --model pnn --samples 45000 --pd tricubic --pnn-inputs rotation --pnn-screen 2000 --layers 15 --keep 14
+train pnn_improved.fkm --model pnn --samples 45000 --pd tricubic --pnn-inputs rotation --pnn-screen 2000 --layers 15 --keep 14 --pnn-ridge 1e-8
 train anfis.fkm --model anfis --samples 4000 --sampling arcsine
 counts="$dir/instructions.txt"
 if [ -z "${NO_CALLGRIND:-}" ]; then

@@ -11,6 +11,10 @@ use shoulder_core::control::ControlLaw;
 use shoulder_core::trajectory::Reference;
 use shoulder_core::{trajectory, Geometry};
 use shoulder_params::fkm::FkChoice;
+
+/// Gauss-Newton steps after a learned FK estimate unless `--fk-refine`
+/// says otherwise: one step (the documented recipe, docs/control.md).
+const DEFAULT_FK_REFINE: u8 = 1;
 use shoulder_params::motion::{Motion, START_TOLERANCE};
 use shoulder_params::Params;
 use shoulder_sim::miswire::Miswiring;
@@ -178,10 +182,12 @@ struct CommonArgs {
     #[arg(long)]
     fixed_point: bool,
     /// With `--fk FILE.fkm`: refine every estimate by this many
-    /// Gauss-Newton steps (learned-plus-refined FK; 0: only the estimates
-    /// that cannot be vouched for, to convergence).
-    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=20))]
-    fk_refine: u8,
+    /// Gauss-Newton steps (learned-plus-refined FK; 0: the bare model, only
+    /// the estimates that cannot be vouched for refined, to convergence).
+    /// Default 1, the documented recipe for a learned FK in the loop
+    /// (docs/control.md, "Learned FK in the loop").
+    #[arg(long, value_parser = clap::value_parser!(u8).range(0..=20))]
+    fk_refine: Option<u8>,
     /// `sample` (the project's sample trajectory) or a trajectory CSV: via
     /// points, or samples of any length (`# trajectory: samples`, or the
     /// rate columns), through a C2 spline; checked against the machine
@@ -332,10 +338,10 @@ fn common(params: &Params, args: &CommonArgs) -> Result<Common, SimError> {
                 args.precision == PrecisionArg::F32,
                 args.fixed_point,
             );
-            l.refine_steps = args.fk_refine;
+            l.refine_steps = args.fk_refine.unwrap_or(DEFAULT_FK_REFINE);
             Some(l)
         }
-        FkChoice::Method(_) if args.fixed_point || args.fk_refine > 0 => {
+        FkChoice::Method(_) if args.fixed_point || args.fk_refine.is_some() => {
             return Err(SimError::Config(
                 "--fixed-point and --fk-refine need a model: --fk FILE.fkm".into(),
             ))

@@ -162,3 +162,42 @@ fn fixed_point_without_an_integer_path_names_the_option() {
         "{err}"
     );
 }
+
+/// A learned FK in the loop gets one Gauss-Newton step unless told
+/// otherwise (the documented recipe, docs/control.md): the summary names the
+/// steps; `--fk-refine 0` is the bare model; `--fk-refine` without a model is
+/// refused naming the option.
+#[test]
+fn a_learned_fk_is_refined_by_one_step_by_default() {
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/tiny_mlp2.fkm");
+    let dir = std::env::temp_dir().join(format!("fsim-refine-{}", std::process::id()));
+    let run = |extra: &[&str]| {
+        let mut args = vec!["run", "--fk", model, "--duration", "0.05", "--no-plots"];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--out", dir.to_str().unwrap()]);
+        let out = sim(&args);
+        assert!(out.status.success(), "{out:?}");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let default = run(&[]);
+    assert!(default.contains("+ 1 Gauss-Newton steps"), "{default}");
+    let bare = run(&["--fk-refine", "0"]);
+    assert!(!bare.contains("Gauss-Newton"), "{bare}");
+    let two = run(&["--fk-refine", "2"]);
+    assert!(two.contains("+ 2 Gauss-Newton steps"), "{two}");
+    for fk in ["closed-form", "least-squares"] {
+        let out = sim(&[
+            "run",
+            "--fk",
+            fk,
+            "--fk-refine",
+            "0",
+            "--duration",
+            "0.05",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        clean_error(&out, "--fk-refine");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -7,6 +7,7 @@
 
 use clap::Parser;
 use serde_json::Value;
+use shoulder_core::fk::VOUCH_RMS;
 use shoulder_core::{kinematics, Geometry, Pose};
 use shoulder_host::cli::{run, Cli};
 use shoulder_params::GeometrySection;
@@ -78,14 +79,29 @@ fn theta(v: &Value) -> [f64; 3] {
 }
 
 /// Worst |answer - pose| over the JSON lines, which must be one per pose,
-/// in order, with status `ok`.
+/// in order, with status `ok`; except that a learned engine's status
+/// carries the IK residual check: `unvouched` exactly when the RMS of (the
+/// f64 IK of the printed answer) minus the lengths, computed here, is above
+/// `VOUCH_RMS` (1 % margin either side for the printed rounding).
 fn worst_error(lines: &[Value], poses: &[[f64; 3]], first_line: u64) -> f64 {
     assert_eq!(lines.len(), poses.len());
+    let g = Geometry::<f64>::default();
     let mut worst = 0.0f64;
     for (i, (v, p)) in lines.iter().zip(poses).enumerate() {
         assert_eq!(v["line"].as_u64(), Some(first_line + i as u64));
-        assert_eq!(v["status"], "ok", "{v}");
         let t = theta(v);
+        if v["method"] == "learned" {
+            let want = kinematics::inverse_kinematics(&g, &Pose::new(p[0], p[1], p[2])).0;
+            let back = kinematics::inverse_kinematics(&g, &Pose::new(t[0], t[1], t[2])).0;
+            let rms = ((0..4).map(|k| (back[k] - want[k]).powi(2)).sum::<f64>() / 4.0).sqrt();
+            if rms < 0.99 * VOUCH_RMS {
+                assert_eq!(v["status"], "ok", "{v} rms {rms:e}");
+            } else if rms > 1.01 * VOUCH_RMS {
+                assert_eq!(v["status"], "unvouched", "{v} rms {rms:e}");
+            }
+        } else {
+            assert_eq!(v["status"], "ok", "{v}");
+        }
         for k in 0..3 {
             worst = worst.max((t[k] - p[k]).abs());
         }

@@ -366,11 +366,22 @@ fn cli_train_eval_export_and_engine() {
     let ls = format!("{},{},{},{}", l[0], l[1], l[2], l[3]);
     let v = json(&cli(&["kin", "fk", "--lengths", &ls, "--engine", m, "--json"]).unwrap());
     assert_eq!(v["method"], "learned");
-    assert_eq!(v["status"], "ok");
     let (want, _) = loaded.predict(&l);
     for k in 0..3 {
         assert_eq!(v["theta"][k].as_f64().unwrap(), want[k]);
     }
+    // Its status carries the IK residual check, computed here from the
+    // answer: `unvouched` exactly when the RMS residual is above VOUCH_RMS.
+    let back = kinematics::inverse_kinematics(&g, &Pose::new(want[0], want[1], want[2])).0;
+    let rms = ((0..4).map(|k| (back[k] - l[k]).powi(2)).sum::<f64>() / 4.0).sqrt();
+    let vouched = rms <= shoulder_core::fk::VOUCH_RMS;
+    assert_eq!(v["status"], if vouched { "ok" } else { "unvouched" }, "{v}");
+    // A sensor fault (leg 1 3 mm long): no pose has these lengths, the
+    // answer cannot be vouched for, and the status says so.
+    let ls_bad = format!("{},{},{},{}", l[0] + 3e-3, l[1], l[2], l[3]);
+    let v = json(&cli(&["kin", "fk", "--lengths", &ls_bad, "--engine", m, "--json"]).unwrap());
+    assert_eq!(v["status"], "unvouched", "{v}");
+    assert!(v["rms_residual"].as_f64().unwrap() > shoulder_core::fk::VOUCH_RMS);
     // errors: missing file, corrupt file, other geometry, bad arguments
     assert!(cli(&["fk", "eval", "--model", "/nonexistent.fkm"]).is_err());
     let mut corrupt = bytes.clone();

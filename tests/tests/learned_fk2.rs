@@ -113,6 +113,7 @@ fn pnn_trains_round_trips_and_runs_in_f32() {
             keep: 6,
             inputs: PnnInputs::Lengths,
             screen: None,
+            ridge: shoulder_train::pnn_train::PNN_RIDGE_WHISPER,
         }),
         2000,
         23,
@@ -137,6 +138,7 @@ fn damaged_pnn_and_anfis_models_are_rejected() {
             keep: 4,
             inputs: PnnInputs::Lengths,
             screen: None,
+            ridge: shoulder_train::pnn_train::PNN_RIDGE_WHISPER,
         }),
         600,
         24,
@@ -275,6 +277,7 @@ fn pnn_planar_inputs_are_the_end_point_coordinates() {
             keep: 4,
             inputs: PnnInputs::Planar,
             screen: None,
+            ridge: shoulder_train::pnn_train::PNN_RIDGE_WHISPER,
         }),
         900,
         27,
@@ -564,6 +567,7 @@ fn pnn_rotation_inputs_and_tricubic_pds_beat_the_paper_structure() {
             keep: 8,
             inputs,
             screen,
+            ridge: shoulder_train::pnn_train::PNN_RIDGE_WHISPER,
         })
     };
     let improved = fit_with(

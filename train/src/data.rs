@@ -50,6 +50,12 @@ pub enum Sampling {
     /// corners, where a fit is worst (the weight under which least squares
     /// approaches a uniform, minimax-like error).
     Arcsine,
+    /// Half and half: the even-numbered samples uniform, the odd ones
+    /// arcsine (so every split holds both), the density `(u + a) / 2`: the
+    /// interior as dense as half a uniform draw, the faces and corners
+    /// denser than a uniform one (for structures, such as the PNN's
+    /// composed polynomials, that the arcsine law alone starves inside).
+    Mixed,
 }
 
 impl Sampling {
@@ -58,6 +64,7 @@ impl Sampling {
         match self {
             Sampling::Uniform => "uniform",
             Sampling::Arcsine => "arcsine",
+            Sampling::Mixed => "mixed",
         }
     }
     /// The inverse of [`Sampling::as_str`].
@@ -65,6 +72,7 @@ impl Sampling {
         match s {
             "uniform" => Some(Sampling::Uniform),
             "arcsine" => Some(Sampling::Arcsine),
+            "mixed" => Some(Sampling::Mixed),
             _ => None,
         }
     }
@@ -152,11 +160,17 @@ pub fn generate(g: &Geometry<f64>, cfg: &DataConfig) -> Result<Dataset> {
         .map_err(|e| TrainError::arg("--noise", e.to_string()))?;
     let lim = g.workspace_limit() * cfg.box_scale;
     let mut all = Vec::with_capacity(cfg.samples);
-    for _ in 0..cfg.samples {
-        let mut draw = || match cfg.sampling {
-            Sampling::Uniform => uniform_closed(&mut rng, -lim, lim),
-            Sampling::Arcsine => {
+    for n in 0..cfg.samples {
+        let arcsine = match cfg.sampling {
+            Sampling::Uniform => false,
+            Sampling::Arcsine => true,
+            Sampling::Mixed => n % 2 == 1,
+        };
+        let mut draw = || {
+            if arcsine {
                 lim * (core::f64::consts::FRAC_PI_2 * uniform_closed(&mut rng, -1.0, 1.0)).sin()
+            } else {
+                uniform_closed(&mut rng, -lim, lim)
             }
         };
         let theta = [draw(), draw(), draw()];
@@ -311,5 +325,47 @@ mod tests {
             Some(Sampling::Uniform)
         );
         assert_eq!(Sampling::parse("gauss"), None);
+    }
+
+    /// The mixed law: variance `(1/3 + 1/2) c^2 / 2 = 5 c^2 / 12` and the
+    /// fraction beyond `c sin(0.4 pi)` the mean of the two laws' (uniform
+    /// `1 - sin(0.4 pi)` = 0.0489, arcsine 0.2), 90,000 draws, seed 9.
+    #[test]
+    fn mixed_sampling_is_half_uniform_half_arcsine() {
+        let g = Geometry::<f64>::default();
+        let cfg = DataConfig {
+            samples: 30_000,
+            seed: 9,
+            sampling: Sampling::Mixed,
+            ..DataConfig::default()
+        };
+        let d = generate(&g, &cfg).unwrap();
+        let c = g.workspace_limit();
+        let edge = c * (core::f64::consts::FRAC_PI_2 * 0.8).sin();
+        let (mut n, mut sq, mut outer) = (0.0, 0.0, 0.0);
+        for s in d.train.iter().chain(&d.val).chain(&d.test) {
+            for t in s.theta {
+                assert!(t.abs() <= c);
+                n += 1.0;
+                sq += t * t;
+                outer += f64::from(u8::from(t.abs() > edge));
+            }
+        }
+        let want_tail = 0.5 * (1.0 - (core::f64::consts::FRAC_PI_2 * 0.8).sin() + 0.2);
+        assert!(
+            (sq / n / (5.0 * c * c / 12.0) - 1.0).abs() < 0.01,
+            "{}",
+            sq / n
+        );
+        // standard error sqrt(0.125 * 0.875 / 9e4) = 1.1e-3
+        assert!(
+            (outer / n - want_tail).abs() < 4.5e-3,
+            "{} vs {want_tail}",
+            outer / n
+        );
+        assert_eq!(
+            Sampling::parse(Sampling::Mixed.as_str()),
+            Some(Sampling::Mixed)
+        );
     }
 }

@@ -266,6 +266,9 @@ pub fn fit(
                 cfg.keep,
                 cfg.inputs.as_str()
             );
+            if cfg.ridge != super::pnn_train::PNN_RIDGE_WHISPER {
+                model.training.notes += &format!(", ridge {:e}", cfg.ridge);
+            }
         }
         Learner::Anfis(cfg) => {
             let nets = anfis_train::train(&train, &val, cfg).ok_or_else(|| {

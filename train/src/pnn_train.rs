@@ -107,7 +107,19 @@ pub struct PnnConfig {
     /// whole training set and ranked again. `None`: every candidate on the
     /// whole set (the paper's procedure).
     pub screen: Option<usize>,
+    /// Ridge of every PD's least squares, relative to the mean diagonal of
+    /// its normal equations (`PNN_RIDGE_WHISPER`, 1e-12, keeps collinear
+    /// pairs solvable and changes nothing else). Larger values bound the
+    /// coefficients: every node approximates the same angle, so a deeper
+    /// node's inputs are nearly collinear, and unbounded coefficients on
+    /// their differences amplify the small disagreements that grow at the
+    /// corners of the workspace into a runaway (docs/learned-fk-iii.md).
+    pub ridge: f64,
 }
+
+/// The default [`PnnConfig::ridge`]: a whisper that only keeps collinear
+/// pairs solvable (the paper's plain least squares otherwise).
+pub const PNN_RIDGE_WHISPER: f64 = 1e-12;
 
 impl Default for PnnConfig {
     fn default() -> Self {
@@ -117,6 +129,7 @@ impl Default for PnnConfig {
             keep: 14,
             inputs: PnnInputs::Lengths,
             screen: None,
+            ridge: PNN_RIDGE_WHISPER,
         }
     }
 }
@@ -252,7 +265,7 @@ fn clamp(y: f64) -> f64 {
 
 /// Least-squares coefficients of one PD on the input columns `cols`
 /// (`kind.arity()` of them); `None` when singular.
-fn fit_pd(kind: PdKind, cols: [&[f64]; 3], y: &[f64]) -> Option<[f64; PD_TERMS]> {
+fn fit_pd(kind: PdKind, cols: [&[f64]; 3], y: &[f64], ridge: f64) -> Option<[f64; PD_TERMS]> {
     let t = kind.terms();
     // Design matrix (samples x terms), then the normal equations by a
     // blocked matrix product (nalgebra's gemm; a scalar loop over the
@@ -266,8 +279,9 @@ fn fit_pd(kind: PdKind, cols: [&[f64]; 3], y: &[f64]) -> Option<[f64; PD_TERMS]>
     let m = mt.transpose();
     let mut g = &mt * &m;
     let h = &mt * DVector::<f64>::from_column_slice(y);
-    // A whisper of ridge keeps collinear pairs (x with itself) solvable.
-    let ridge = 1e-12 * (0..t).map(|i| g[(i, i)]).sum::<f64>() / t as f64;
+    // A whisper of ridge keeps collinear pairs (x with itself) solvable;
+    // more bounds the coefficients (`PnnConfig::ridge`).
+    let ridge = ridge * (0..t).map(|i| g[(i, i)]).sum::<f64>() / t as f64;
     for i in 0..t {
         g[(i, i)] += ridge;
     }
@@ -353,7 +367,7 @@ pub fn train_one(
         let fit_on = |ix: [usize; 3], sample_t: &[Vec<f64>], y: &[f64]| -> Option<Candidate> {
             let ct = [&sample_t[ix[0]][..], &sample_t[ix[1]], &sample_t[ix[2]]];
             let cv = [&inputs_v[ix[0]][..], &inputs_v[ix[1]], &inputs_v[ix[2]]];
-            let c = fit_pd(kind, ct, y)?;
+            let c = fit_pd(kind, ct, y, cfg.ridge)?;
             let val_mse = mse(&eval_pd(kind, &c, cv), &yv);
             val_mse.is_finite().then_some(Candidate {
                 inputs: ix,
@@ -540,6 +554,7 @@ mod tests {
             keep: 6,
             inputs: PnnInputs::Lengths,
             screen: None,
+            ridge: PNN_RIDGE_WHISPER,
         };
         let net = train_one(&train, &val, 0, &cfg, &[]);
         assert!(
@@ -559,6 +574,55 @@ mod tests {
             net.val_mse
         );
         assert!(net.layers_grown >= 2);
+    }
+
+    /// Why `PnnConfig::ridge`: three inputs that are the same target plus
+    /// small independent errors (1e-3, as the nodes of a deep GMDH layer,
+    /// which all approximate the same angle) make a tricubic's normal
+    /// equations nearly singular in the directions of their differences.
+    /// Plain least squares (the whisper) spends coefficients on those
+    /// differences and the fit runs away off the diagonal (at the corners of
+    /// the input cube), while a ridge of 1e-8 keeps it within 2x the
+    /// target's range; on the data both fit to within 1e-3 RMS (seed 41).
+    #[test]
+    fn ridge_bounds_a_tricubic_of_nearly_collinear_inputs() {
+        let mut next = shoulder_core::noise::lcg_uniform(41);
+        let n = 5000;
+        let (mut a, mut b, mut c, mut y) = (vec![], vec![], vec![], vec![]);
+        for _ in 0..n {
+            let x = next();
+            a.push(x + 1e-3 * next());
+            b.push(x + 1e-3 * next());
+            c.push(x + 1e-3 * next());
+            y.push((1.2 * x).sin() / 1.2f64.sin());
+        }
+        let off_diagonal = |coef: &[f64; PD_TERMS]| -> f64 {
+            let mut worst = 0.0f64;
+            for corner in 0..8 {
+                let s = |k: usize| if corner >> k & 1 == 1 { 1.0 } else { -1.0 };
+                let v = PdKind::Tricubic.evaluate(coef, [s(0), s(1), s(2)]);
+                worst = worst.max(v.abs());
+            }
+            worst
+        };
+        let rms = |coef: &[f64; PD_TERMS]| -> f64 {
+            let e: f64 = (0..n)
+                .map(|i| (PdKind::Tricubic.evaluate(coef, [a[i], b[i], c[i]]) - y[i]).powi(2))
+                .sum();
+            (e / n as f64).sqrt()
+        };
+        let cols = [&a[..], &b[..], &c[..]];
+        let plain = fit_pd(PdKind::Tricubic, cols, &y, PNN_RIDGE_WHISPER).expect("fits");
+        let ridged = fit_pd(PdKind::Tricubic, cols, &y, 1e-8).expect("fits");
+        let (wp, wr) = (off_diagonal(&plain), off_diagonal(&ridged));
+        eprintln!(
+            "corners: plain {wp:.3e}, ridge {wr:.3e}; rms {:.2e} / {:.2e}",
+            rms(&plain),
+            rms(&ridged)
+        );
+        assert!(rms(&plain) < 1e-3 && rms(&ridged) < 1e-3);
+        assert!(wr < 2.0, "ridge: {wr}");
+        assert!(wp > 10.0 * wr, "plain {wp} vs ridge {wr}");
     }
 
     /// A cubic of three of the four inputs: one tricubic layer fits it to
@@ -583,6 +647,7 @@ mod tests {
             keep: 4,
             inputs: PnnInputs::Lengths,
             screen,
+            ridge: PNN_RIDGE_WHISPER,
         };
         for screen in [None, Some(200)] {
             let net = train_one(&train, &val, 0, &cfg(PdSchedule::Tricubic, screen), &[]);

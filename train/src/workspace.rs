@@ -15,6 +15,10 @@ use shoulder_core::fk::vouch::VOUCH_RMS;
 use shoulder_core::learned::LearnedStatus;
 use shoulder_core::{kinematics, Geometry, Pose};
 
+/// Issue 16's bound: no answer that the engine neither flags nor refuses
+/// may be off by more than this (rad) anywhere in the workspace.
+pub const UNFLAGGED_BOUND: f64 = 1e-2;
+
 /// Largest grid (points per axis) `--workspace` takes: 201^3 = 8.1 million
 /// poses.
 pub const MAX_GRID: usize = 201;
@@ -37,6 +41,9 @@ pub struct WorkspaceRow {
     pub refused: usize,
     /// Worst error (rad) among the answers neither flagged nor refused.
     pub emax_unflagged: f64,
+    /// Whether `emax_unflagged <= UNFLAGGED_BOUND` (1e-2 rad): no unflagged
+    /// answer on the grid is worse than issue 16's bound.
+    pub unflagged_within_bound: bool,
 }
 
 /// The `n^3` grid over `[-limit, limit]^3` (`n >= 2`).
@@ -84,6 +91,7 @@ pub fn evaluate(model: &Model, g: &Geometry<f64>, n: usize) -> Result<Vec<Worksp
             flagged,
             refused,
             emax_unflagged: worst_ok,
+            unflagged_within_bound: worst_ok <= UNFLAGGED_BOUND,
         });
     }
     Ok(rows)
@@ -148,6 +156,7 @@ mod tests {
         assert!(r.emax >= 0.8 * worst, "{r:?} vs random {worst:e}");
         for r in &rows {
             assert!(r.emax_unflagged <= 1e-2, "{r:?}");
+            assert!(r.unflagged_within_bound, "{r:?}");
         }
     }
 }

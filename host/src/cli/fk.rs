@@ -177,6 +177,12 @@ pub struct TrainArgs {
     /// the training samples or more means no screening.
     #[arg(long, value_name = "SAMPLES")]
     pub pnn_screen: Option<usize>,
+    /// PNN: ridge of every partial description's least squares, relative
+    /// to the mean diagonal of its normal equations (0 to 1e-2; default
+    /// 1e-12, a whisper). Larger bounds the coefficients of the deep
+    /// layers, whose inputs are nearly collinear (docs/learned-fk-iii.md).
+    #[arg(long, default_value_t = shoulder_train::pnn_train::PNN_RIDGE_WHISPER, value_name = "R")]
+    pub pnn_ridge: f64,
     /// ANFIS: hybrid-learning epochs (the paper: 2).
     #[arg(long, default_value_t = AnfisConfig::default().epochs)]
     pub anfis_epochs: usize,
@@ -198,8 +204,9 @@ pub struct TrainArgs {
     #[arg(long = "box", default_value_t = 1.0, value_name = "SCALE")]
     pub box_scale: f64,
     /// How the training angles are drawn in the box: `uniform` (the
-    /// paper's) or `arcsine` (denser towards the faces and corners).
-    #[arg(long, default_value = "uniform", value_name = "uniform|arcsine")]
+    /// paper's), `arcsine` (denser towards the faces and corners) or
+    /// `mixed` (half of each).
+    #[arg(long, default_value = "uniform", value_name = "uniform|arcsine|mixed")]
     pub sampling: String,
     /// Seed of the data and of the initial weights.
     #[arg(long, default_value_t = 1)]
@@ -360,6 +367,12 @@ impl TrainArgs {
             }
             check_count("--pnn-screen", n, PNN_SCREEN_MIN, max)?;
         }
+        if !(self.pnn_ridge.is_finite() && (0.0..=1e-2).contains(&self.pnn_ridge)) {
+            return Err(HostError::arg(
+                "--pnn-ridge",
+                "must be in [0, 1e-2] (relative to the mean diagonal of the normal equations)",
+            ));
+        }
         check_count("--anfis-epochs", self.anfis_epochs, 1, 1000)?;
         if !(self.noise.is_finite() && (0.0..=MAX_NOISE_M).contains(&self.noise)) {
             return Err(HostError::arg(
@@ -380,7 +393,7 @@ impl TrainArgs {
             test_fraction: split[1],
             box_scale: self.box_scale,
             sampling: shoulder_train::data::Sampling::parse(&self.sampling)
-                .ok_or_else(|| HostError::arg("--sampling", "must be uniform or arcsine"))?,
+                .ok_or_else(|| HostError::arg("--sampling", "must be uniform, arcsine or mixed"))?,
         })
     }
 
@@ -400,6 +413,7 @@ impl TrainArgs {
                 keep: self.keep,
                 inputs: self.pnn_inputs.to_inputs(),
                 screen: self.pnn_screen,
+                ridge: self.pnn_ridge,
             }),
             ModelKind::Anfis => Learner::Anfis(AnfisConfig {
                 epochs: self.anfis_epochs,
@@ -757,6 +771,24 @@ pub fn run(
                             r.precision, r.emax, r.p999, r.flagged, r.refused, r.emax_unflagged
                         );
                     }
+                    let bad: Vec<&str> = rows
+                        .iter()
+                        .filter(|r| !r.unflagged_within_bound)
+                        .map(|r| r.precision)
+                        .collect();
+                    let bound = shoulder_train::workspace::UNFLAGGED_BOUND;
+                    let _ = if bad.is_empty() {
+                        writeln!(
+                            text,
+                            "  no unflagged answer worse than {bound:.0e} rad on the grid: yes (every precision)"
+                        )
+                    } else {
+                        writeln!(
+                            text,
+                            "  no unflagged answer worse than {bound:.0e} rad on the grid: NO ({})",
+                            bad.join(", ")
+                        )
+                    };
                 }
             }
             if let (Some(r), false) = (&fixed, json) {
@@ -918,6 +950,7 @@ fn sweep(
                         keep,
                         inputs: PnnInputs::Lengths,
                         screen: None,
+                        ridge: shoulder_train::pnn_train::PNN_RIDGE_WHISPER,
                     }),
                     Some(row),
                 )?;

@@ -9,7 +9,9 @@
 //!   with `--engine FILE` (a trained model, see `cli::fk`):
 //!   `{"lengths", "method": "learned", "engine": "mlp 4-12-15-3 tanh",
 //!   "theta", "residuals", "rms_residual", "status": "ok"|"out_of_domain"|
-//!   "invalid_input"}`
+//!   "unvouched"|"invalid_input"}` (`unvouched`: the RMS of the residuals
+//!   is above `fk::VOUCH_RMS`, 57.5 um, so the answer may be off by more
+//!   than 5e-3 rad; docs/learned-fk-iii.md)
 //!   with `--lengths-file` (or `--precision f32|fixed`): JSON lines, one
 //!   object per sample (schema in [`super::kin_batch`]).
 //! * `jacobian`: `{"theta": [..3], "j": [[..3] x4], "j_theta": [[..3] x4],
@@ -152,9 +154,11 @@ pub fn run(
             let ev = match engine {
                 Some(path) => {
                     let model = load_for(path, params)?;
-                    Evaluator::Learned(LearnedEngine::new(&model, precision).map_err(|e| {
+                    let engine = LearnedEngine::new(&model, precision).map_err(|e| {
                         HostError::arg("--precision", format!("{}: {e}", precision.as_str()))
-                    })?)
+                    })?;
+                    // The status carries the IK residual check (`unvouched`).
+                    Evaluator::Learned(engine.checked(&model, fk::VOUCH_RMS)?)
                 }
                 None => Evaluator::analytic(*method, precision, params)?,
             };
@@ -290,7 +294,10 @@ pub fn engine_fk(
     json: bool,
 ) -> Result<String> {
     let model = load_for(path, params)?;
-    let (theta, status) = model.predict(&lengths.0);
+    // The engine's status carries the IK residual check: an answer it
+    // cannot vouch for is `unvouched` (docs/learned-fk-iii.md).
+    let engine = LearnedEngine::new(&model, Precision::F64)?.checked(&model, fk::VOUCH_RMS)?;
+    let (theta, status) = engine.eval(&lengths.0);
     let g = params.geometry::<f64>()?;
     let back = kinematics::inverse_kinematics(&g, &Pose::new(theta[0], theta[1], theta[2]));
     let residuals: Vec<f64> = back.0.iter().zip(&lengths.0).map(|(a, b)| a - b).collect();

@@ -17,8 +17,9 @@
 //! to the same value of that type; fixed: whole microradians).
 //! `rms_residual` is the RMS of (IK of the answer, in f64) minus the input
 //! lengths, for every engine. `status` is the engine's own (`fk::FkStatus`
-//! names for the analytic solvers, `ok`/`out_of_domain`/`invalid_input` for
-//! a learned one).
+//! names for the analytic solvers, `ok`/`out_of_domain`/`unvouched`/
+//! `invalid_input` for a learned one, whose status carries the IK residual
+//! check: `unvouched` when `rms_residual` is above `fk::VOUCH_RMS`).
 //!
 //! A bad line (not four numbers, a length outside `(0, 10]` m, not UTF-8,
 //! longer than [`MAX_LINE_BYTES`]) is reported on stderr as one line
