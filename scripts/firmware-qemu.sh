@@ -72,6 +72,18 @@ if has_ls "$app"; then
     exit 1
 fi
 echo "STM32F405 application: no least-squares FK linked"
+# Its clocks are set with integer constants and its start-up (geometry,
+# dynamics, trajectory check) computes in f32: the release image links no
+# software double routine (the profile-app image still does, in the
+# parameter checks that opt-level z does not fold; docs/firmware.md).
+# (The pattern of scripts/check-soft-float.sh.)
+dpattern='(__aeabi_d[a-z0-9]*|__aeabi_[a-z0-9]+2d|__[a-z]+df[0-9a-z]*)$'
+if llvm-nm "$app" | awk '{print $NF}' | grep -E "$dpattern" >/dev/null; then
+    echo "FAIL: the application links software double routines:" >&2
+    llvm-nm "$app" | awk '{print $NF}' | grep -E "$dpattern" | head >&2
+    exit 1
+fi
+echo "STM32F405 application: no software double routine"
 # The application built for size (profile app: opt-level z, the node's
 # counts above are from the release profile).
 cargo build -q --profile app --target thumbv7em-none-eabihf --features stm32 --bin stm32f405

@@ -9,6 +9,7 @@
 //! | [`sqrt`] | all | correctly rounded (IEEE 754 §5.4.1): the same bits as `libm::sqrtf` |
 //! | [`sin_cos`] | `\|x\| <= 8192` | 2 ulp of the result, or 6e-8 absolute |
 //! | [`asin`] | `[-1, 1]` | 2.5 ulp of the result |
+//! | [`acos`] | `[-1, 1]` | 4 ulp of the result, or 2.4e-7 absolute (near π) |
 //! | [`atan2`] | finite `y`, `x` | 3 ulp of the result, or 1.2e-7 absolute (near ±π) |
 //!
 //! The tests below measure the errors over each domain (dense sampling
@@ -174,6 +175,16 @@ fn atan(x: f32) -> f32 {
     }
 }
 
+/// `acos x` for `x` in `[-1, 1]` (NaN outside): `atan2(sqrt((1 - x)(1 + x)), x)`,
+/// without the cancellation of `π/2 - asin x` near `x = 1`; see the module table.
+#[inline]
+pub fn acos(x: f32) -> f32 {
+    if !(x.abs() <= 1.0) {
+        return f32::NAN;
+    }
+    atan2(sqrt((1.0 - x) * (1.0 + x)), x)
+}
+
 /// `atan2(y, x)`, the angle of `(x, y)` in `[-π, π]`; see the module table.
 #[inline]
 pub fn atan2(y: f32, x: f32) -> f32 {
@@ -308,6 +319,28 @@ mod tests {
         assert!(asin(1.0000001).is_nan() && asin(f32::NAN).is_nan());
         assert_eq!(asin(1.0), FRAC_PI_2);
         assert_eq!(asin(-0.0).to_bits(), (-0.0f32).to_bits());
+    }
+
+    #[test]
+    fn acos_within_4_ulp_or_2_4e_7() {
+        let mut xs = grid(-1.0, 1.0, 400_000);
+        // Dense next to both ends, where sqrt((1 - x)(1 + x)) is small.
+        xs.extend((0..20_000).map(|k| 1.0 - k as f32 * f32::EPSILON / 2.0));
+        xs.extend((0..20_000).map(|k| -1.0 + k as f32 * f32::EPSILON));
+        let mut worst = (0.0f64, 0.0f64);
+        for &x in &xs {
+            let (g, w) = (acos(x), libm::acos(x as f64));
+            let e = (g as f64 - w).abs();
+            worst = (worst.0.max(e / ulp(w)), worst.1.max(e));
+            assert!(
+                e <= 4.0 * ulp(w) || e <= 2.4e-7,
+                "acos {x:e}: {g:e} against {w:e}"
+            );
+        }
+        std::eprintln!("acos: {:.2} ulp, {:.2e} absolute", worst.0, worst.1);
+        assert!(acos(1.0000001).is_nan() && acos(f32::NAN).is_nan());
+        assert_eq!(acos(1.0), 0.0);
+        assert_eq!(acos(-1.0), PI);
     }
 
     #[test]

@@ -209,10 +209,10 @@ pub fn symmetric_eigenvalues_3x3<T: Real>(a: &Matrix3<T>) -> [T; 3] {
     let p = (p2 / T::c(6.0)).core_sqrt();
     let b = (a - Matrix3::identity() * q) / p;
     let r = (b.determinant() * T::c(0.5)).max(-T::one()).min(T::one());
-    let phi = r.acos() / three;
+    let phi = r.core_acos() / three;
     let two_p = p * T::c(2.0);
-    let l1 = q + two_p * phi.cos();
-    let l3 = q + two_p * (phi + T::two_pi() / three).cos();
+    let l1 = q + two_p * phi.core_cos();
+    let l3 = q + two_p * (phi + T::two_pi() / three).core_cos();
     let l2 = q * three - l1 - l3;
     [l1, l2, l3]
 }
@@ -237,6 +237,62 @@ pub fn in_workspace<T: Real>(geometry: &Geometry<T>, pose: &Pose<T>) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn f32_eigenvalues_without_f64_kernels_match_f64() {
+        // The f32 path (fmath's acos and cos, no libm f64 kernel) against
+        // the f64 one on random symmetric matrices J^T J (seed 11) and the
+        // machine's Jacobians: within 2e-5 of the largest eigenvalue, and
+        // no worse than the same solution with libm's f32 functions (the
+        // cubic's trigonometric solution in f32 loses bits to clustered
+        // eigenvalues whatever the acos and cos).
+        let mut next = crate::noise::lcg_uniform(11);
+        let g64 = Geometry::<f64>::default();
+        let mut mats: Vec<Matrix3<f64>> = (0..20_000)
+            .map(|_| {
+                let j = Matrix4x3::from_fn(|_, _| next() * 2.0 - 1.0);
+                j.transpose() * j
+            })
+            .collect();
+        for k in 0..2_000 {
+            let a = |i: f64| 0.5 * libm::sin(0.37 * k as f64 + i);
+            let p = Pose::from_vector(&Vector3::new(a(0.0), a(1.0), a(2.0)));
+            let j = jacobian_theta(&g64, &p);
+            mats.push(j.transpose() * j);
+        }
+        // The same solution with libm's f32 acos and cos (their f64
+        // kernels): what the f32 path computed before.
+        let libm_f32 = |a: &Matrix3<f32>| {
+            let q = a.trace() / 3.0;
+            let b0 = a - Matrix3::identity() * q;
+            let p = (b0.norm_squared() / 6.0).sqrt();
+            let r = ((b0 / p).determinant() * 0.5).clamp(-1.0, 1.0);
+            let phi = libm::acosf(r) / 3.0;
+            let l1 = q + 2.0 * p * libm::cosf(phi);
+            let l3 = q + 2.0 * p * libm::cosf(phi + 2.0 * core::f32::consts::PI / 3.0);
+            [l1, 3.0 * q - l1 - l3, l3]
+        };
+        let (mut worst, mut worst_libm) = (0.0f64, 0.0f64);
+        for m in &mats {
+            let want = symmetric_eigenvalues_3x3(m);
+            let m32 = m.map(|x| x as f32);
+            let got = symmetric_eigenvalues_3x3(&m32);
+            let before = libm_f32(&m32);
+            for k in 0..3 {
+                let scale = want[0].abs().max(1e-30);
+                worst = worst.max((got[k] as f64 - want[k]).abs() / scale);
+                worst_libm = worst_libm.max((before[k] as f64 - want[k]).abs() / scale);
+            }
+        }
+        std::eprintln!(
+            "eigenvalues, relative to the largest: {worst:.2e} (libm f32 {worst_libm:.2e})"
+        );
+        assert!(worst <= 2e-5, "{worst:e}");
+        assert!(
+            worst <= 1.5 * worst_libm,
+            "{worst:e} against {worst_libm:e}"
+        );
+    }
 
     #[test]
     fn home_lengths_match_design() {

@@ -38,6 +38,10 @@ pub trait Real: RealField + Copy {
     fn core_asin(self) -> Self;
     /// `atan2(self, x)`: `f64` `libm`, `f32` [`crate::fmath::atan2`].
     fn core_atan2(self, x: Self) -> Self;
+    /// `acos x`: `f64` `libm`, `f32` [`crate::fmath::acos`].
+    fn core_acos(self) -> Self;
+    /// `cos x`: `f64` `libm`, `f32` [`crate::fmath::sin_cos`]'s cosine.
+    fn core_cos(self) -> Self;
     /// The Euclidean norm of a vector, `sqrt` of nalgebra's
     /// `norm_squared` through [`Real::core_sqrt`] (for `f64` the same
     /// bits as nalgebra's `norm`, which is `norm_squared().sqrt()`).
@@ -95,6 +99,14 @@ impl Real for f64 {
         <f64 as nalgebra::RealField>::atan2(self, x)
     }
     #[inline]
+    fn core_acos(self) -> Self {
+        <f64 as nalgebra::ComplexField>::acos(self)
+    }
+    #[inline]
+    fn core_cos(self) -> Self {
+        <f64 as nalgebra::ComplexField>::cos(self)
+    }
+    #[inline]
     fn of_u32(n: u32) -> Self {
         n as f64
     }
@@ -148,6 +160,14 @@ impl Real for f32 {
     #[inline]
     fn core_atan2(self, x: Self) -> Self {
         crate::fmath::atan2(self, x)
+    }
+    #[inline]
+    fn core_acos(self) -> Self {
+        crate::fmath::acos(self)
+    }
+    #[inline]
+    fn core_cos(self) -> Self {
+        crate::fmath::sin_cos(self).1
     }
     #[inline]
     fn of_u32(n: u32) -> Self {

@@ -251,10 +251,11 @@ impl<T: Real> Trajectory<T> {
         for w in 0..self.points.len() - 1 {
             let t0 = self.points[w].time;
             let t1 = self.points[w + 1].time;
-            let span = (t1 - t0).to_f64();
-            let n = ((span * 1000.0) as usize).clamp(200, 1_000_000);
+            // In `T` (no `f64` on an MCU with an f32 FPU): for `f64` the same
+            // values as `(span * 1000.0) as usize` and `i as f64 / n as f64`.
+            let n = ((t1 - t0) * T::c(1000.0)).trunc_i32().clamp(200, 1_000_000);
             for i in 0..=n {
-                let t = t0 + (t1 - t0) * T::c(i as f64 / n as f64);
+                let t = t0 + (t1 - t0) * (T::of_i32(i) / T::of_i32(n));
                 let d = self.sample(t);
                 for k in 0..3 {
                     if !(d.theta[k].abs() <= lim) {

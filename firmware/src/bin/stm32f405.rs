@@ -1,5 +1,6 @@
 //! The controller node as an STM32F405 application (issue 15, first
-//! version): stm32f4xx-hal for the clocks, TIM2 and bxCAN (CAN1 on PB8 RX /
+//! version): the clocks and TIM2 set through their registers with integer
+//! constants (RM0090), stm32f4xx-hal for the GPIO and bxCAN (CAN1 on PB8 RX /
 //! PB9 TX at 1 Mbit/s), the core's `f32` controller and the CANopen master
 //! exactly as the QEMU harness runs them (`shoulder_firmware::node`), paced by
 //! a 1 kHz TIM2 update interrupt. Built in CI
@@ -36,16 +37,13 @@ mod app {
     use shoulder_core::geometry::GeometryParams;
     use shoulder_core::trajectory::{DesiredState, Trajectory};
     use shoulder_core::{Controller, ControllerParams, Dynamics, Geometry, LegLengths};
-    use stm32f4xx_hal::pac::{self, interrupt, Interrupt, TIM2};
+    use stm32f4xx_hal::pac::{self, interrupt, Interrupt};
     use stm32f4xx_hal::prelude::*;
-    use stm32f4xx_hal::timer::{CounterHz, Event};
 
     /// Set by the TIM2 update interrupt every millisecond.
     static TICK: AtomicBool = AtomicBool::new(false);
     /// Milliseconds since start (the master's clock is this x 1000 µs).
     static MILLIS: AtomicU32 = AtomicU32::new(0);
-    /// The timer, handed to its interrupt.
-    static mut TIMER: Option<CounterHz<TIM2>> = None;
 
     /// Frames the receive queue holds (less one: heapless' ring keeps a slot
     /// free): four drives' feedback, heartbeats and SDO answers of several
@@ -70,6 +68,60 @@ mod app {
     /// this prescaler). Fields per RM0090 §32.9.2 (CAN_BTR: BRP[9:0] =
     /// prescaler - 1, TS1[19:16] = 11 - 1, TS2[22:20] = 2 - 1, SJW[25:24] = 0).
     const BTR_1MBIT_42MHZ: u32 = (1 << 20) | (10 << 16) | 2;
+
+    /// The clocks as integer constants (RM0090 §6.3; the HAL's `freeze`
+    /// searches PLL settings in software floating point: 2.5 KB of flash
+    /// and soft double). PLLCFGR: PLLM = 8 (1 MHz from the 8 MHz crystal),
+    /// PLLN = 336, PLLP = 2 (168 MHz), PLLQ = 7 (48 MHz), PLLSRC = HSE,
+    /// bit 29 reserved (kept at its reset value, 1).
+    const PLLCFGR_168MHZ: u32 = 8 | (336 << 6) | (1 << 22) | (7 << 24) | (1 << 29);
+    /// CFGR: AHB /1, APB1 /4 (42 MHz), APB2 /2 (84 MHz); SW = PLL is set
+    /// after.
+    const CFGR_PRESCALERS: u32 = (0b101 << 10) | (0b100 << 13);
+    /// FLASH_ACR: 5 wait states (150 < 168 MHz <= 180 MHz at 2.7-3.6 V,
+    /// RM0090 table 10), prefetch, instruction and data caches.
+    const FLASH_ACR_5WS: u32 = 5 | (1 << 8) | (1 << 9) | (1 << 10);
+    /// TIM2 (APB1 timer clock 2 x 42 = 84 MHz): prescaler 84 (1 MHz),
+    /// auto-reload 1000: an update every 1 ms.
+    const TIM2_PSC: u32 = 84 - 1;
+    const TIM2_ARR: u32 = 1000 - 1;
+
+    /// 168 MHz from the 8 MHz crystal through the main PLL (the reset
+    /// state: HSI, voltage scale 1).
+    fn clocks_168mhz(rcc: &pac::RCC, flash: &pac::FLASH) {
+        const HSEON: u32 = 1 << 16;
+        const HSERDY: u32 = 1 << 17;
+        const PLLON: u32 = 1 << 24;
+        const PLLRDY: u32 = 1 << 25;
+        // SAFETY (every `bits` below): whole-register values of RM0090 §6.3
+        // and §3.9, reserved bits at their reset values.
+        rcc.cr().modify(|r, w| unsafe { w.bits(r.bits() | HSEON) });
+        while rcc.cr().read().bits() & HSERDY == 0 {}
+        rcc.pllcfgr().write(|w| unsafe { w.bits(PLLCFGR_168MHZ) });
+        rcc.cr().modify(|r, w| unsafe { w.bits(r.bits() | PLLON) });
+        while rcc.cr().read().bits() & PLLRDY == 0 {}
+        flash.acr().write(|w| unsafe { w.bits(FLASH_ACR_5WS) });
+        while flash.acr().read().bits() & 0b111 != 5 {}
+        rcc.cfgr().write(|w| unsafe { w.bits(CFGR_PRESCALERS) });
+        rcc.cfgr()
+            .write(|w| unsafe { w.bits(CFGR_PRESCALERS | 0b10) });
+        while (rcc.cfgr().read().bits() >> 2) & 0b11 != 0b10 {}
+    }
+
+    /// TIM2's update interrupt every millisecond (not yet unmasked).
+    fn tim2_1khz(rcc: &pac::RCC, tim: &pac::TIM2) {
+        rcc.apb1enr().modify(|r, w| unsafe { w.bits(r.bits() | 1) });
+        // SAFETY: register values of RM0090 §18.4 (PSC, ARR; EGR.UG loads
+        // the prescaler; DIER.UIE; CR1.CEN).
+        unsafe {
+            tim.psc().write(|w| w.bits(TIM2_PSC));
+            tim.arr().write(|w| w.bits(TIM2_ARR));
+            tim.egr().write(|w| w.bits(1));
+            tim.sr().write(|w| w.bits(0));
+            tim.dier().write(|w| w.bits(1));
+            tim.cr1().write(|w| w.bits(1));
+        }
+    }
 
     fn to_bx(f: &CanFrame) -> Option<bxcan::Frame> {
         let id = match f.id() {
@@ -158,12 +210,9 @@ mod app {
 
     #[interrupt]
     fn TIM2() {
-        // SAFETY: TIMER is written once before this interrupt is unmasked
-        // and only this handler touches it afterwards.
-        #[allow(static_mut_refs)]
-        if let Some(t) = unsafe { TIMER.as_mut() } {
-            let _ = t.wait();
-        }
+        // SAFETY: only this handler touches TIM2 once it is unmasked;
+        // writing 0 to SR clears UIF.
+        unsafe { (*pac::TIM2::ptr()).sr().write(|w| w.bits(0)) };
         MILLIS.fetch_add(1, Ordering::Relaxed);
         TICK.store(true, Ordering::Release);
     }
@@ -185,13 +234,7 @@ mod app {
         }
         log::info!("shoulder node: start");
         // 8 MHz crystal, 168 MHz system clock, APB1 42 MHz (RM0090 §6).
-        let rcc = dp.RCC.constrain();
-        let clocks = rcc
-            .cfgr
-            .use_hse(8.MHz())
-            .sysclk(168.MHz())
-            .pclk1(42.MHz())
-            .freeze();
+        clocks_168mhz(&dp.RCC, &dp.FLASH);
         let gpiob = dp.GPIOB.split();
         let mut can = {
             let can = dp.CAN1.can((gpiob.pb9, gpiob.pb8));
@@ -233,15 +276,10 @@ mod app {
             ..MasterConfig::default()
         });
 
-        let mut timer = dp.TIM2.counter_hz(&clocks);
-        if timer.start(1.kHz()).is_err() {
-            halt()
-        }
-        timer.listen(Event::Update);
-        // SAFETY: the interrupts are still masked; nothing else holds
-        // TIMER; the priorities are set before they are unmasked.
+        tim2_1khz(&dp.RCC, &dp.TIM2);
+        // SAFETY: the interrupts are still masked; the priorities are set
+        // before they are unmasked.
         unsafe {
-            TIMER = Some(timer);
             cp.NVIC.set_priority(Interrupt::CAN1_RX0, PRIO_CAN_RX);
             cp.NVIC.set_priority(Interrupt::TIM2, PRIO_TIM2);
             cortex_m::peripheral::NVIC::unmask(Interrupt::CAN1_RX0);
@@ -302,7 +340,7 @@ mod app {
             for f in out.iter().filter_map(to_bx) {
                 let _ = nb::block!(tx.transmit(&f));
             }
-            if master.phase() == Phase::Operational {
+            if matches!(master.phase(), Phase::Operational) {
                 if waiting {
                     log::warn!("cycle missed: feedback incomplete at the tick");
                     controller.cycle_missed();
