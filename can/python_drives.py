@@ -98,15 +98,21 @@ DEFAULTS = {
     "plant": {"force_lag": 0.003, "force_limit": 1200.0},
     # [payload]: a rigid body fixed to the platform (an arm), centre of mass
     # from C1 in the platform frame, principal inertia about it along the
-    # platform axes (docs/control.md, "Payload"). Zero: none.
-    "payload": {"mass": 0.0, "com": [0.0, 0.0, 0.0], "inertia": [0.0, 0.0, 0.0]},
+    # platform axes (docs/control.md, "Payload"). Default: the light arm of
+    # docs/design.md §2.2 (Winter's tables), as PayloadParams::light_arm();
+    # a file's [payload] with mass = 0: none.
+    "payload": {"mass": 3.5, "com": [0.0, 0.0, 0.31], "inertia": [0.160, 0.160, 0.0044]},
     "sensors": {"length_noise": 1e-6, "force_noise": 0.2, "seed": 1},
 }
 
 # Hold law gains (this script's choice, see the module text): stiffness
-# per leg and damping. With the default platform the held tilt mode is at
-# about 160 rad/s with damping ratio ~0.7, well above gravity's negative
-# stiffness m g lp = 2.45 N m/rad.
+# per leg and damping. About theta_x at home the legs give K sum(dl/dtheta)^2
+# = 1670 N m/rad and D sum(dl/dtheta)^2 = 14.2 N m s/rad (this model's
+# Jacobian, by differences). Bare platform (inertia 0.085 kg m^2, gravity's
+# negative stiffness m g lp = 2.45 N m/rad): 140 rad/s, damping ratio 0.6.
+# With the default light arm (1.34 kg m^2; gravity 2.45 + 3.5 g 0.56 =
+# 21.7 N m/rad): 35 rad/s, damping ratio 0.15, decaying in ~0.2 s; the
+# self-test's push checks it holds.
 HOLD_K = 2.0e4  # N/m
 HOLD_D = 170.0  # N s/m
 
@@ -118,6 +124,10 @@ def load_params(path):
 
         with open(path, "rb") as f:
             doc = tomllib.load(f)
+        # A [payload] section describes the whole body: a key it leaves
+        # out is zero (mass = 0: none), as in the Rust parameter file.
+        if "payload" in doc:
+            p["payload"] = {"mass": 0.0, "com": [0.0, 0.0, 0.0], "inertia": [0.0, 0.0, 0.0]}
         for section, values in p.items():
             for key in values:
                 if key in doc.get(section, {}):

@@ -29,30 +29,50 @@ impl PlantModelSetting {
 }
 
 /// `[payload]`: a rigid body fixed to the platform (docs/design.md §2.2).
-/// Leaving the section out gives no payload.
+///
+/// Leaving the section out gives the documented default, the light arm
+/// ([`PayloadParams::light_arm`]). A `[payload]` section describes the
+/// whole body: a key it leaves out is zero, so `[payload]` with `mass = 0.0`
+/// (or an empty `[payload]`) is no payload, and `mass = 5.0` with a `com` and
+/// no `inertia` is a point mass.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct PayloadSection {
     /// Mass (kg); 0 = no payload.
+    #[serde(default)]
     pub mass: f64,
     /// Centre of mass from C1 in the platform frame (m).
+    #[serde(default)]
     pub com: [f64; 3],
     /// Principal inertia about the centre of mass, platform axes (kg m^2).
+    #[serde(default)]
     pub inertia: [f64; 3],
 }
 
 impl Default for PayloadSection {
+    /// The light arm (issue 17's documented default payload).
     fn default() -> Self {
-        let p = PayloadParams::NONE;
+        PayloadSection::from_core(&PayloadParams::light_arm())
+    }
+}
+
+impl PayloadSection {
+    /// No payload (`[payload] mass = 0.0`).
+    pub const NONE: PayloadSection = PayloadSection {
+        mass: 0.0,
+        com: [0.0; 3],
+        inertia: [0.0; 3],
+    };
+
+    /// The section holding the core's payload.
+    pub fn from_core(p: &PayloadParams) -> Self {
         PayloadSection {
             mass: p.mass,
             com: p.com,
             inertia: p.inertia,
         }
     }
-}
 
-impl PayloadSection {
     /// The core's parameter struct.
     pub fn to_core(&self) -> PayloadParams {
         PayloadParams {
@@ -226,14 +246,64 @@ mod tests {
         // The drive lag the supervision and the rate bound use is the
         // hydraulic loop's, not [plant] force_lag.
         assert_ne!(pp.effective_force_lag(), pp.force_lag);
-        // Defaults: force source, no payload; the printed file parses back.
+        // Defaults: force source, the light arm; the printed file parses back.
         let d = Params::default();
         assert_eq!(
             d.plant_params().model,
             shoulder_core::plant::PlantModel::ForceSource
         );
-        assert!(d.dynamics_params().payload.is_none());
+        assert!(!d.dynamics_params().payload.is_none());
         assert_eq!(parse(&d.to_toml()).unwrap(), d);
+    }
+
+    #[test]
+    fn the_default_payload_is_winters_light_arm() {
+        // docs/design.md §2.2: the whole arm of a 70 kg, 1.75 m adult after
+        // Dempster's data in Winter (2009), Table 4.1: mass 0.050 of body
+        // mass; shoulder-to-wrist 0.332 of the height; centre of mass 0.530
+        // of that length from the shoulder (taken at C1); radius of gyration
+        // 0.368 of it about the centre of mass. Axial: a solid cylinder of
+        // 0.05 m radius. Rounded as the docs quote them (0.01 m, 1e-3 and
+        // 1e-4 kg m^2).
+        let (body, height) = (70.0, 1.75);
+        let mass = 0.050 * body;
+        let length = 0.332 * height;
+        let com = 0.530 * length;
+        let transverse = mass * (0.368 * length) * (0.368 * length);
+        let axial = 0.5 * mass * 0.05 * 0.05;
+        let p = Params::default().dynamics_params().payload;
+        assert!((p.mass - mass).abs() < 1e-12, "{}", p.mass);
+        assert_eq!(p.com[0], 0.0);
+        assert_eq!(p.com[1], 0.0);
+        assert!((p.com[2] - com).abs() <= 0.005, "{} vs {com}", p.com[2]);
+        for i in [0, 1] {
+            assert!(
+                (p.inertia[i] - transverse).abs() <= 5e-4,
+                "{i}: {transverse}"
+            );
+        }
+        assert!((p.inertia[2] - axial).abs() <= 5e-5, "{axial}");
+        // The file without [payload] carries it; a section describes the
+        // whole body: mass 0 (or an empty section) is none, a left-out key
+        // is zero.
+        let none = parse("[payload]\nmass = 0.0\n").unwrap();
+        assert!(none.dynamics_params().payload.is_none());
+        assert!(parse("[payload]\n")
+            .unwrap()
+            .dynamics_params()
+            .payload
+            .is_none());
+        let point = parse("[payload]\nmass = 10.0\ncom = [0.0, 0.0, 0.3]\n").unwrap();
+        let q = point.dynamics_params().payload;
+        assert_eq!(
+            (q.mass, q.com, q.inertia),
+            (10.0, [0.0, 0.0, 0.3], [0.0; 3])
+        );
+        assert_eq!(
+            parse("[geometry]\nlp = 0.25\n").unwrap().payload,
+            Params::default().payload
+        );
+        assert!(none.dynamics::<f64>().is_ok() && point.dynamics::<f64>().is_ok());
     }
 
     #[test]

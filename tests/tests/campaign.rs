@@ -49,7 +49,8 @@ const DOC_BOUNDS_500HZ: &[(&str, Option<u64>)] = &[
     ("trajectory-outside", None),
     ("gains-zero", None),
     ("trajectory-too-fast", Some(2)),
-    ("second-sender", Some(3)),
+    // 8.7 ms + 1 cycle (with the default light arm; 4 ms + 1 bare).
+    ("second-sender", Some(6)),
 ];
 
 fn args() -> CampaignSettings {
@@ -124,4 +125,53 @@ fn every_scenario_is_detected_in_time_and_nothing_unsafe_reaches_the_bus() {
         }
     }
     assert!(failed.is_empty(), "{failed:#?}");
+}
+
+#[test]
+fn the_second_senders_bound_follows_from_the_default_machine() {
+    // The scenario's derivation (sim/src/campaign/scenarios.rs,
+    // "second-sender") redone from the model of the default parameter file
+    // (the light arm included): the +-40 N pattern's angular acceleration
+    // at home from rest, M^-1 J_theta^T F (gravity is zero there), then the
+    // time at which omega(t) = a (t - tau (1 - e^(-t/tau))) reaches each
+    // rate's allowance, by bisection.
+    use nalgebra::{Vector3, Vector4};
+    use shoulder_core::dynamics::JointState;
+    use shoulder_core::kinematics::jacobian_theta;
+    use shoulder_core::Pose;
+    let params = Params::default();
+    let d = params.dynamics::<f64>().unwrap();
+    let rest = JointState::at_rest(Vector3::zeros());
+    let f = Vector4::new(40.0, -40.0, 40.0, -40.0);
+    let j = jacobian_theta(d.geometry(), &Pose::from_vector(&Vector3::zeros()));
+    let acc = d.forward_dynamics(&rest, &(j.transpose() * f));
+    // The pattern spins the platform about z1 only.
+    assert!(acc[0].abs() < 1e-6 * acc[2].abs() && acc[1].abs() < 1e-6 * acc[2].abs());
+    let a = acc[2].abs();
+    let tau = params.plant.force_lag;
+    let s = shoulder_core::supervision::SupervisionParams::<f64>::default();
+    let crossing = |rate_hz: f64| {
+        let allowance = s.max_angular_rate + 2.0 * s.angle_resolution * rate_hz;
+        let omega = |t: f64| a * (t - tau * (1.0 - (-t / tau).exp()));
+        let (mut lo, mut hi) = (0.0, 0.1);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if omega(mid) < allowance {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        hi * 1e3
+    };
+    let (t500, t1000) = (crossing(500.0), crossing(1000.0));
+    eprintln!(
+        "second sender: a = {a:.1} rad/s^2, crossing {t500:.2} ms (500 Hz), {t1000:.2} ms (1 kHz)"
+    );
+    // The bound is the later crossing, to the 0.1 ms it is written with.
+    let bound = shoulder_sim::campaign::SECOND_SENDER_MS;
+    assert!(
+        t1000 > t500 && bound >= t1000 && bound - t1000 < 0.1,
+        "{t1000} ms vs {bound}"
+    );
 }

@@ -263,7 +263,8 @@ fn sensors_are_quantised_and_noisy_with_a_seed() {
 fn golden_setup(law: ControlLaw, model_error: f64) -> Setup {
     Setup {
         geometry: Geometry::<f64>::default().params(),
-        dynamics: DynamicsParams::default(),
+        // The default parameter file's machine: the light arm carried.
+        dynamics: shoulder_params::Params::default().dynamics_params(),
         model_error,
         plant: PlantParams::default(),
         controller: ControllerParams {
@@ -280,10 +281,12 @@ fn golden_setup(law: ControlLaw, model_error: f64) -> Setup {
 }
 
 /// Golden closed-loop run: the first 2.5 s of the sample trajectory (the
-/// first swing and its turn), f32 controller, default noise. The bounds sit
-/// about 2x above the figures measured when the test was written
-/// (docs/control.md), so a regression of the model, the controller, the FK
-/// in the loop or the plant shows.
+/// first swing and its turn), f32 controller, default noise, the default
+/// light arm. The bounds sit about 2x above the figures measured
+/// (docs/control.md, "Golden test": CT 2.95e-5 rad, 37.5 N; +20 % 2.62e-4
+/// rad), so a regression of the model, the controller, the FK in the loop
+/// or the plant shows; the lower force bound fails if the arm is not
+/// carried (the bare platform needs 7 N).
 #[test]
 fn golden_closed_loop_run() {
     let g = Geometry::default();
@@ -295,14 +298,14 @@ fn golden_closed_loop_run() {
     )
     .unwrap();
     assert_eq!(ct.cycles, 2500);
-    assert!(ct.max_error() < 1.5e-4, "CT max error {:e}", ct.max_error());
+    assert!(ct.max_error() < 6e-5, "CT max error {:e}", ct.max_error());
     assert!(
         ct.max_error() > 1e-6,
         "CT error implausibly small: is the noise on?"
     );
     assert_eq!((ct.saturation_count, ct.fk_fallbacks, ct.faults), (0, 0, 0));
     assert!(
-        ct.max_force_n < 15.0 && ct.max_force_n > 1.0,
+        ct.max_force_n < 75.0 && ct.max_force_n > 20.0,
         "{}",
         ct.max_force_n
     );
@@ -313,7 +316,7 @@ fn golden_closed_loop_run() {
     )
     .unwrap();
     assert!(
-        heavy.max_error() < 5e-3,
+        heavy.max_error() < 6e-4,
         "CT +20 % max error {:e}",
         heavy.max_error()
     );

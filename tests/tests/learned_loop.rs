@@ -36,7 +36,7 @@ fn run(learned: Option<LearnedLoop>) -> Summary {
 fn run_with(learned: Option<LearnedLoop>, params: Params) -> Summary {
     let setup = Setup {
         geometry: params.geometry.to_core(),
-        dynamics: params.dynamics.to_core(),
+        dynamics: params.dynamics_params(),
         model_error: params.control.model_error,
         plant: params.plant_params(),
         controller: params.controller_params::<f64>(),

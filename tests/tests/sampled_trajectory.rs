@@ -120,7 +120,8 @@ fn the_check_catches_a_too_fast_motion_at_the_right_time() {
         assert_eq!(s.desired(10.0).theta, Vector3::zeros());
     }
     // Leg force: the same motion with 3 N drives needs more (peaks of the
-    // seeds are 4-6 N, `host traj check`).
+    // seeds are 45-71 N with the default light arm, 4-6 N bare, `host traj
+    // check`).
     let mut weak = params.clone();
     weak.plant.force_limit = 3.0;
     let m = multisine(&params, 1000.0, 3, 10.0, 10.0, [0.0; 3]).unwrap();

@@ -24,7 +24,7 @@ mod run;
 mod scenarios;
 
 pub use run::{loop_config, run_one};
-pub use scenarios::scenarios;
+pub use scenarios::{scenarios, SECOND_SENDER_MS};
 
 use crate::fault_inject::{Direction, FaultAction, FaultSpec, SensorFault};
 

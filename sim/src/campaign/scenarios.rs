@@ -36,6 +36,12 @@ const FORCE_OR_MOTION: &[&str] = &[
 /// [`FORCE_OR_MOTION`] without the force-tracking rule.
 const MOTION_MEASURED: &[&str] = FORCE_OR_MOTION.split_at(1).1;
 
+/// When the second sender's +-40 N pattern has spun the platform carrying
+/// the default payload past the angle-rate allowance (ms from its first
+/// frame, at 1 kHz's allowance, rounded up; the derivation at the scenario
+/// "second-sender").
+pub const SECOND_SENDER_MS: f64 = 8.7;
+
 /// A setpoint frame with these forces (N).
 fn setpoints(f: [f64; 4]) -> CanFrame {
     shoulder_canopen::pdo::RawSetpoints::saturating(&f, 1200.0)
@@ -485,12 +491,24 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
         {
             let mut s = Scenario::new(
                 "gains-zero",
-                "[control] kp = kv = 0 in the parameter file (open loop, 3 s)",
+                "[control] kp = kv = 0 in the parameter file (open loop, 3 s, bare platform)",
                 Expect::FaultUnbounded(&["motion-tracking-error", "motion-workspace"]),
             );
+            // On the bare platform (`[payload] mass = 0.0`). Without gains
+            // computed torque still cancels gravity at the measured pose
+            // (`G(theta_hat)`), so the open loop is a double integrator
+            // driven by the noise and the drive lag, not the top-heavy
+            // platform falling: its drift is the noise torque over the
+            // inertia. The light arm (16x the inertia about the tilt axes)
+            // slows it so much that on the sample trajectory it stays
+            // inside the 0.05 rad tracking limit (measured: 4.3e-2 rad at most over 8.5 s,
+            // `host --params g0.toml --iface virtual run --lockstep`), so
+            // there is nothing unsafe to catch; the bare platform drifts
+            // out within 3 s, which is what the row checks.
             s.params = Some(|p| {
                 p.control.kp = [0.0; 3];
                 p.control.kv = [0.0; 3];
+                p.payload = shoulder_params::PayloadSection::NONE;
             });
             s.duration = Some(3.0);
             s
@@ -514,10 +532,23 @@ pub fn scenarios(m: &MasterConfig, max_fk_failures: u16, at: u64) -> Vec<Scenari
             "another sender's setpoints (+-40 N) after each of ours, unheard by the master",
             // The first foreign frame follows our setpoints of cycle
             // `at` + 1; its force builds up through the drives' 3 ms lag
-            // (`[plant] force_lag`), the motion crosses the rate allowance
-            // about 4 ms after it, the next sample shows it: 4 ms + 1 cycle
-            // (3 cycles at 500 Hz, 5 at 1 kHz).
-            Expect::Fault(MOTION_MEASURED, Bound::Millis(4.0, 1)),
+            // (`[plant] force_lag`, tau): F(t) = 40 N (1 - e^(-t/tau)). The
+            // pattern (+, -, +, -) turns the platform about z1, its light
+            // direction: torque T = 2.79 N m at home, spin inertia 6.7e-3
+            // kg m^2 with the default light arm (its axial 0.0044 on the
+            // bare machine's 2.3e-3), a = T/I = 413 rad/s^2 (bare: 1190;
+            // the Python model of can/python_drives.py gives 414 and 1193),
+            // so omega(t) = a (t - tau (1 - e^(-t/tau))) reaches the rate
+            // allowance (`max_angular_rate` 2 rad/s + 2 `angle_resolution`
+            // 2e-4 rad per sample: 2.2 rad/s at 500 Hz, 2.4 at 1 kHz) at
+            // t = 8.13 ms and 8.65 ms (bare: 4.0 and 4.3 ms); the bound takes
+            // the later (rounded up to 0.1 ms), and one cycle for the sample
+            // that shows it (a rate measured over a period lags the
+            // instant by half of one): 8.7 ms + 1 cycle (6 cycles at
+            // 500 Hz, 10 at 1 kHz; measured 5 and 10).
+            // `tests/tests/campaign.rs` recomputes the 8.65 ms from the
+            // model.
+            Expect::Fault(MOTION_MEASURED, Bound::Millis(SECOND_SENDER_MS, 1)),
         )
         .bus(
             Master,
