@@ -123,6 +123,10 @@ pub struct HydraulicSection {
     pub friction_compensation: f64,
     /// Velocity of the `tanh` of the friction feed-forward (m/s).
     pub compensation_smoothing: f64,
+    /// Fraction of the seals' viscous friction in the force loop (0 = none).
+    pub viscous_compensation: f64,
+    /// Lead of the flow feed-forward on the piston acceleration (s).
+    pub feedforward_lead: f64,
     /// Sub-steps of the hydraulics per plant step.
     pub substeps: u32,
 }
@@ -164,6 +168,8 @@ impl HydraulicSection {
             flow_feedforward: p.flow_feedforward,
             friction_compensation: p.friction_compensation,
             compensation_smoothing: p.compensation_smoothing,
+            viscous_compensation: p.viscous_compensation,
+            feedforward_lead: p.feedforward_lead,
             substeps: p.substeps,
         }
     }
@@ -198,6 +204,8 @@ impl HydraulicSection {
             flow_feedforward: self.flow_feedforward,
             friction_compensation: self.friction_compensation,
             compensation_smoothing: self.compensation_smoothing,
+            viscous_compensation: self.viscous_compensation,
+            feedforward_lead: self.feedforward_lead,
             substeps: self.substeps,
         }
     }

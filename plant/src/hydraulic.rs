@@ -33,7 +33,10 @@
 //!   `x_ff = x' (A_1^2/V_A + A_2^2/V_B) / (K_v (A_1 f(dp_A)/V_A + A_2
 //!   f(dp_B)/V_B))` with the land drops of the opening's sign (`x' > 0`:
 //!   `dp_A = p_s - p_A`, `dp_B = p_B - p_t`; `x' < 0`: `p_A - p_t`, `p_s -
-//!   p_B`), underlap neglected.
+//!   p_B`), made exact with the underlap: the change of opening from the
+//!   one that holds the force at rest, through the piecewise-linear valve
+//!   gain (both lands open within `|x_v| < x_u`; see
+//!   [`LegHydraulics::flow_feedforward_opening`]).
 //!   The force the loop is closed on is `F_h - c F_c(x')`, a friction
 //!   feed-forward from the drive's LVDT rate: `F_c(v) = (F_c + (F_s - F_c)
 //!   exp(-(v / v_s)^2)) tanh(v / v_c)`, the seal model's Coulomb and
@@ -70,7 +73,9 @@ pub struct HydraulicParams {
     pub supply_pressure: f64,
     /// Tank (return) pressure (Pa, gauge). Default 0.
     pub tank_pressure: f64,
-    /// Rated flow of the valve (m^3/s) at `rated_drop`. Default 15 l/min.
+    /// Rated flow of the valve (m^3/s) at `rated_drop`. Default 38 l/min
+    /// (sized for the legs' 0.19 m/s: docs/control.md, "Drive: the modes
+    /// of the loop").
     pub rated_flow: f64,
     /// Valve drop at which `rated_flow` is rated, both lands (Pa). Default
     /// 7 MPa (70 bar, the usual servo-valve rating).
@@ -114,10 +119,10 @@ pub struct HydraulicParams {
     /// Rate of the drive's force loop (Hz). Default 10 kHz.
     pub drive_rate: f64,
     /// Proportional gain of the force loop (valve opening per N). Default
-    /// 2e-4 /N.
+    /// 7.9e-5 /N (2e-4 x 15/38: the loop of the 15 l/min valve, 2.5 ms).
     pub force_kp: f64,
     /// Integral gain of the force loop (valve opening per N s). Default
-    /// 0.016 /(N s).
+    /// 0.0063 /(N s) (0.016 x 15/38).
     pub force_ki: f64,
     /// Flow feed-forward of the drive (0 = none, 1 = full): the fraction
     /// of the valve opening that passes the flow the piston's motion takes
@@ -136,6 +141,16 @@ pub struct HydraulicParams {
     /// feed-forward's slope at rest stays below the friction's. Default
     /// 10 mm/s.
     pub compensation_smoothing: f64,
+    /// Viscous compensation of the drive's force loop, `d` in `[0, 1]`:
+    /// the loop also subtracts `d b x'` (the seals' viscous part at the
+    /// LVDT rate). With `c = d = 1` and `v_c` equal to the seals' own
+    /// smoothing the loop is closed on the leg's load cell (the force the
+    /// leg applies, friction included). Default 0 (docs/control.md, "Drive").
+    pub viscous_compensation: f64,
+    /// Lead `T` (s) of the flow feed-forward: it is evaluated at the
+    /// piston velocity `x' + T x''`, `x''` the difference of the LVDT rate
+    /// over one drive period (makes up the spool's lag). Default 0.
+    pub feedforward_lead: f64,
     /// Sub-steps of the hydraulics per plant step. Default 1 (100 us at the
     /// 10 kHz plant step; 2 and 4 move the sample run's tracking error by
     /// under 1 %, docs/control.md).
@@ -147,7 +162,7 @@ impl Default for HydraulicParams {
         HydraulicParams {
             supply_pressure: 4.0e6,
             tank_pressure: 0.0,
-            rated_flow: 15.0 / 60_000.0,
+            rated_flow: 38.0 / 60_000.0,
             rated_drop: 7.0e6,
             valve_frequency: 200.0,
             valve_damping: 0.7,
@@ -167,11 +182,13 @@ impl Default for HydraulicParams {
             viscous_friction: 150.0,
             friction_smoothing: 2.0e-3,
             drive_rate: 10_000.0,
-            force_kp: 2.0e-4,
-            force_ki: 0.016,
+            force_kp: 7.9e-5,
+            force_ki: 0.0063,
             flow_feedforward: 1.0,
             friction_compensation: 0.0,
             compensation_smoothing: 0.01,
+            viscous_compensation: 0.0,
+            feedforward_lead: 0.0,
             substeps: 1,
         }
     }
@@ -248,6 +265,8 @@ impl HydraulicParams {
             ("flow_feedforward", self.flow_feedforward),
             ("friction_compensation", self.friction_compensation),
             ("compensation_smoothing", self.compensation_smoothing),
+            ("viscous_compensation", self.viscous_compensation),
+            ("feedforward_lead", self.feedforward_lead),
         ];
         for (n, v) in all {
             if !v.is_finite() {
@@ -267,6 +286,8 @@ impl HydraulicParams {
                     | "force_ki"
                     | "flow_feedforward"
                     | "friction_compensation"
+                    | "viscous_compensation"
+                    | "feedforward_lead"
             );
             if may_be_zero && v < 0.0 {
                 return Err(HydraulicError::Negative(n));
@@ -291,6 +312,16 @@ impl HydraulicParams {
         if self.friction_compensation > 1.0 {
             return Err(HydraulicError::Inconsistent(
                 "friction_compensation must be in [0, 1]",
+            ));
+        }
+        if self.viscous_compensation > 1.0 {
+            return Err(HydraulicError::Inconsistent(
+                "viscous_compensation must be in [0, 1]",
+            ));
+        }
+        if self.feedforward_lead * self.drive_rate > 100.0 {
+            return Err(HydraulicError::Inconsistent(
+                "feedforward_lead must be at most 100 drive periods",
             ));
         }
         if self.compensation_smoothing < self.friction_smoothing {
@@ -407,6 +438,8 @@ pub struct LegHydraulics {
     pub integral: f64,
     /// Sub-steps until the next drive update.
     countdown: u32,
+    /// The LVDT rate at the previous drive update (m/s).
+    v_prev: f64,
 }
 
 impl LegHydraulics {
@@ -429,6 +462,7 @@ impl LegHydraulics {
             u: 0.0,
             integral: 0.0,
             countdown: 0,
+            v_prev: 0.0,
         }
     }
 
@@ -439,9 +473,10 @@ impl LegHydraulics {
     }
 
     /// The force the drive's loop is closed on at piston velocity `v`:
-    /// `F_h - c F_c(v)` ([`HydraulicParams::friction_compensation`]).
+    /// `F_h - d b v - c F_c(v)` ([`HydraulicParams::friction_compensation`],
+    /// [`HydraulicParams::viscous_compensation`]).
     pub fn loop_force(&self, p: &HydraulicParams, v: f64) -> f64 {
-        let f = self.hydraulic_force(p);
+        let f = self.hydraulic_force(p) - p.viscous_compensation * p.viscous_friction * v;
         if p.friction_compensation > 0.0 {
             let r = v / p.stribeck_velocity;
             let level =
@@ -453,7 +488,13 @@ impl LegHydraulics {
     }
 
     /// The flow feed-forward opening `x_ff` at piston position `x` and
-    /// velocity `v` (module docs), limited to `[-1, 1]`.
+    /// velocity `v` (module docs), limited to `[-1, 1]`: the change of the
+    /// opening, from the one that holds the hydraulic force at rest, that
+    /// passes the flow the motion takes, with the valve's underlap: within
+    /// `|x_v| < x_u` both lands of a chamber are open and the flow gain is
+    /// the sum of both (about twice the gain beyond the underlap), so an
+    /// inverse that ignored the underlap would feed twice the flow forward
+    /// at low speed (docs/control.md, "Drive: the modes of the loop").
     pub fn flow_feedforward_opening(&self, p: &HydraulicParams, x: f64, v: f64) -> f64 {
         if v == 0.0 {
             return 0.0;
@@ -461,30 +502,43 @@ impl LegHydraulics {
         let (a1, a2) = p.areas();
         let (va, vb) = p.volumes(x);
         let (ps, pt, pl) = (p.supply_pressure, p.tank_pressure, p.laminar_pressure);
-        let (dpa, dpb) = if v > 0.0 {
-            (ps - self.pa, self.pb - pt)
-        } else {
-            (self.pa - pt, ps - self.pb)
-        };
         // The land drops, at least the laminar pressure (no flow across a
         // closed drop: then the loop, not the feed-forward, acts).
-        let fa = orifice(dpa.max(pl), pl).0;
-        let fb = orifice(dpb.max(pl), pl).0;
-        let num = libm::fabs(v) * (a1 * a1 / va + a2 * a2 / vb);
-        let den = p.flow_coefficient() * (a1 * fa / va + a2 * fb / vb);
-        let x_ff = (num / den).min(1.0);
-        if v > 0.0 {
-            x_ff
+        let f = |dp: f64| orifice(dp.max(pl), pl).0;
+        // Force-rate gains of the lands that open with x_v > 0 (P->A,
+        // B->T) and with x_v < 0 (A->T, P->B), per unit opening and K_v.
+        let c_pos = a1 * f(ps - self.pa) / va + a2 * f(self.pb - pt) / vb;
+        let c_neg = a1 * f(self.pa - pt) / va + a2 * f(ps - self.pb) / vb;
+        let kv = p.flow_coefficient();
+        let xu = p.underlap;
+        // g(x_v) = A_1 Q_A / V_A - A_2 Q_B / V_B (over K_v) is piecewise
+        // linear: slope c_pos + c_neg within the underlap, c_pos above it,
+        // c_neg below it. x_0: g = 0 (the opening at rest); x_t: g equals
+        // the motion's share `v (A_1^2/V_A + A_2^2/V_B) / K_v`.
+        let target = v * (a1 * a1 / va + a2 * a2 / vb) / kv;
+        let x0 = -xu * (c_pos - c_neg) / (c_pos + c_neg);
+        let xt = if target > 2.0 * xu * c_pos {
+            target / c_pos - xu
+        } else if target < -2.0 * xu * c_neg {
+            target / c_neg + xu
         } else {
-            -x_ff
+            (target - xu * (c_pos - c_neg)) / (c_pos + c_neg)
+        };
+        let x_ff = xt - x0;
+        if x_ff.is_finite() {
+            x_ff.clamp(-1.0, 1.0)
+        } else {
+            0.0
         }
     }
 
     /// The drive's force loop at one update: PI on `f_cmd - F_loop`.
     fn drive_update(&mut self, p: &HydraulicParams, f_cmd: f64, x: f64, v: f64, period: f64) {
         let e = f_cmd - self.loop_force(p, v);
+        let v_lead = v + p.feedforward_lead * (v - self.v_prev) / period;
+        self.v_prev = v;
         let ff = if p.flow_feedforward > 0.0 {
-            p.flow_feedforward * self.flow_feedforward_opening(p, x, v)
+            p.flow_feedforward * self.flow_feedforward_opening(p, x, v_lead)
         } else {
             0.0
         };

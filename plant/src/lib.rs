@@ -315,6 +315,24 @@ impl<T: Real> Plant<T> {
         self.legs.as_ref()
     }
 
+    /// Replaces the hydraulic legs' states (e.g. to linearise the loop by
+    /// finite differences); ignored (and `false` returned) for the
+    /// force-source model or when a pressure or spool value is not finite.
+    pub fn set_hydraulics(&mut self, legs: [LegHydraulics; 4]) -> bool {
+        let finite = legs.iter().all(|l| {
+            [l.pa, l.pb, l.xv, l.xv_dot, l.u, l.integral]
+                .iter()
+                .all(|x| x.is_finite())
+        });
+        match &mut self.legs {
+            Some(own) if finite => {
+                *own = legs;
+                true
+            }
+            _ => false,
+        }
+    }
+
     /// Places the machine at `joint` (angles and rates); ignored (and
     /// `false` returned) when not finite.
     pub fn set_joint_state(&mut self, joint: JointState<T>) -> bool {

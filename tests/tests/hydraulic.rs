@@ -177,10 +177,12 @@ fn no_nan_and_no_negative_pressure_for_any_input() {
         }
     }
     // Cavitation: the piston pulled out fast with the valve closed empties
-    // chamber A's pressure to 0, not below.
+    // chamber A's pressure to 0, not below (no flow feed-forward: the
+    // 38 l/min valve would otherwise follow the piston).
     let p = HydraulicParams {
         force_kp: 1e-12,
         force_ki: 0.0,
+        flow_feedforward: 0.0,
         ..HydraulicParams::default()
     };
     let mut leg = LegHydraulics::new(&p, 0.0);
@@ -348,4 +350,65 @@ fn friction_feedforward_is_in_the_loop_force() {
         let got = leg.loop_force(&p, v);
         assert!((got - want).abs() < 1e-9 * fh.abs(), "{v}: {got} vs {want}");
     }
+}
+
+#[test]
+fn flow_feedforward_accounts_for_the_underlap() {
+    // Independent truth: this file's valve law with the underlap (both
+    // lands of a chamber open within |x_v| < x_u). The opening at rest x_0
+    // (the valve's flows leave dF_h/dt = 0 at v = 0) is found by bisection;
+    // the feed-forward added to it must leave dF_h/dt = 0 at the piston's
+    // velocity, for random pressures, positions and velocities from 10 um/s
+    // (inside the underlap, where the flow gain is the sum of both lands')
+    // to 0.15 m/s (seed 179). An inverse without the underlap feeds about
+    // twice the flow forward at low speed: the negative damping that made
+    // the linearised loop unstable (docs/control.md, "Drive: the modes of
+    // the loop").
+    let p = HydraulicParams {
+        internal_leakage: 0.0,
+        ..HydraulicParams::default()
+    };
+    assert!(p.underlap > 0.0);
+    let (a1, a2) = areas(&p);
+    let mut r = rng(179);
+    let (mut checked, mut inside) = (0, 0);
+    for _ in 0..500 {
+        let pa = r.random_range(0.5e6..3.5e6);
+        let pb = r.random_range(0.5e6..3.5e6);
+        let x = r.random_range(0.01..0.24);
+        let v =
+            10f64.powf(r.random_range(-5.0..-0.82)) * if r.random_bool(0.5) { 1.0 } else { -1.0 };
+        let va = p.dead_volume + a1 * x;
+        let vb = p.dead_volume + a2 * (p.stroke - x);
+        let rate = |xv: f64, v: f64| {
+            let (qa, qb) = flows(&p, xv, pa, pb);
+            a1 * p.bulk_modulus / va * (qa - a1 * v) - a2 * p.bulk_modulus / vb * (qb + a2 * v)
+        };
+        let (mut lo, mut hi) = (-p.underlap, p.underlap);
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if rate(mid, 0.0) > 0.0 {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        let x0 = 0.5 * (lo + hi);
+        let mut leg = LegHydraulics::new(&p, 0.0);
+        leg.pa = pa;
+        leg.pb = pb;
+        let ff = leg.flow_feedforward_opening(&p, x, v);
+        if (x0 + ff).abs() >= 1.0 {
+            continue;
+        }
+        assert_eq!(ff.signum(), v.signum(), "opens the way the piston moves");
+        let scale = p.bulk_modulus * v.abs() * (a1 * a1 / va + a2 * a2 / vb);
+        let e = rate(x0 + ff, v);
+        assert!(e.abs() <= 1e-6 * scale, "v {v}: rate {e} of {scale}");
+        if (x0 + ff).abs() < p.underlap {
+            inside += 1;
+        }
+        checked += 1;
+    }
+    assert!(checked > 400 && inside > 50, "{checked} {inside}");
 }

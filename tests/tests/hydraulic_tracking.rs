@@ -29,8 +29,11 @@ fn computed_torque_tracks_random_multisines_on_the_hydraulic_plant_with_the_arm(
     let params = params();
     let plant = params.plant_params();
     assert_eq!(plant.model, PlantModel::Hydraulic);
-    for seed in [11, 14] {
-        let m = multisine(&params, 1000.0, seed, 4.0, 10.0, [0.0; 3]).unwrap();
+    // Seed 23 (10 s) takes the legs to 0.185 m/s: the 15 l/min valve ran
+    // out of flow and the run stopped at 6.5 s (docs/control.md, "Drive:
+    // the modes of the loop"); the 38 l/min valve completes it.
+    for (seed, duration) in [(11, 4.0), (14, 4.0), (23, 10.0)] {
+        let m = multisine(&params, 1000.0, seed, duration, 10.0, [0.0; 3]).unwrap();
         let setup = Setup {
             geometry: params.geometry.to_core(),
             dynamics: params.dynamics_params(),
@@ -42,7 +45,7 @@ fn computed_torque_tracks_random_multisines_on_the_hydraulic_plant_with_the_arm(
             },
             precision: Precision::F32,
             realtime: false,
-            duration: 4.5,
+            duration: duration + 0.5,
             supervision: Some(params.supervision.to_core()),
             learned: None,
         };
