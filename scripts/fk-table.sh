@@ -9,7 +9,9 @@
 # (scripts/random-trajectory.py, seeds 16 to 19). ANFIS and MLP are trained
 # on corner-dense (arcsine) samples, the improved PNN on 45,000 uniform ones
 # with a ridge of 1e-8 in every partial description (docs/learned-fk-iii.md,
-# "The whole workspace" and "Ridge in the PNN").
+# "The whole workspace" and "Ridge in the PNN"; a ridge per layer, fewer layers,
+# rempd 8 or 90,000 samples do not do better over the workspace and the
+# trajectories together: "Ridge per layer, depth, survivors, data").
 # Usage: scripts/fk-table.sh [DIR] (default target/fk-models); NO_CALLGRIND=1
 # skips the counts, NO_WORKSPACE=1 the workspace grid.
 set -euo pipefail

@@ -114,6 +114,7 @@ fn pnn_trains_round_trips_and_runs_in_f32() {
             inputs: PnnInputs::Lengths,
             screen: None,
             ridge: shoulder_train::pnn_train::PNN_RIDGE_WHISPER,
+            ridge_growth: 1.0,
         }),
         2000,
         23,
@@ -139,6 +140,7 @@ fn damaged_pnn_and_anfis_models_are_rejected() {
             inputs: PnnInputs::Lengths,
             screen: None,
             ridge: shoulder_train::pnn_train::PNN_RIDGE_WHISPER,
+            ridge_growth: 1.0,
         }),
         600,
         24,
@@ -278,6 +280,7 @@ fn pnn_planar_inputs_are_the_end_point_coordinates() {
             inputs: PnnInputs::Planar,
             screen: None,
             ridge: shoulder_train::pnn_train::PNN_RIDGE_WHISPER,
+            ridge_growth: 1.0,
         }),
         900,
         27,
@@ -568,6 +571,7 @@ fn pnn_rotation_inputs_and_tricubic_pds_beat_the_paper_structure() {
             inputs,
             screen,
             ridge: shoulder_train::pnn_train::PNN_RIDGE_WHISPER,
+            ridge_growth: 1.0,
         })
     };
     let improved = fit_with(

@@ -115,6 +115,11 @@ pub struct PnnConfig {
     /// their differences amplify the small disagreements that grow at the
     /// corners of the workspace into a runaway (docs/learned-fk-iii.md).
     pub ridge: f64,
+    /// Growth of the ridge with depth: layer `l` (0 = the first) fits with
+    /// `ridge x ridge_growth^l`, capped at 1e-2 (1.0: the same ridge in
+    /// every layer). The first layer's inputs (lengths, features) are not
+    /// collinear; the deeper ones are more and more so.
+    pub ridge_growth: f64,
 }
 
 /// The default [`PnnConfig::ridge`]: a whisper that only keeps collinear
@@ -130,6 +135,7 @@ impl Default for PnnConfig {
             inputs: PnnInputs::Lengths,
             screen: None,
             ridge: PNN_RIDGE_WHISPER,
+            ridge_growth: 1.0,
         }
     }
 }
@@ -319,6 +325,17 @@ fn combinations(n_in: usize, arity: usize) -> Vec<[usize; 3]> {
     v
 }
 
+/// The ridge of layer `layer`: `ridge x ridge_growth^layer`, at most 1e-2
+/// (a non-finite product, from bad settings, falls back to the base ridge).
+fn layer_ridge(cfg: &PnnConfig, layer: usize) -> f64 {
+    let r = cfg.ridge * cfg.ridge_growth.powi(layer.min(64) as i32);
+    if r.is_finite() {
+        r.clamp(0.0, 1e-2)
+    } else {
+        cfg.ridge
+    }
+}
+
 fn mse(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len().max(1) as f64
 }
@@ -350,6 +367,7 @@ pub fn train_one(
     let mut best_layer = 0;
     for layer in 0..cfg.layers.max(1) {
         let kind = cfg.schedule.kind(layer);
+        let ridge = layer_ridge(cfg, layer);
         let n_in = inputs_t.len();
         // Screening subset (evenly spaced rows of the training set).
         let screen_rows: Option<Vec<usize>> = cfg
@@ -367,7 +385,7 @@ pub fn train_one(
         let fit_on = |ix: [usize; 3], sample_t: &[Vec<f64>], y: &[f64]| -> Option<Candidate> {
             let ct = [&sample_t[ix[0]][..], &sample_t[ix[1]], &sample_t[ix[2]]];
             let cv = [&inputs_v[ix[0]][..], &inputs_v[ix[1]], &inputs_v[ix[2]]];
-            let c = fit_pd(kind, ct, y, cfg.ridge)?;
+            let c = fit_pd(kind, ct, y, ridge)?;
             let val_mse = mse(&eval_pd(kind, &c, cv), &yv);
             val_mse.is_finite().then_some(Candidate {
                 inputs: ix,
@@ -555,6 +573,7 @@ mod tests {
             inputs: PnnInputs::Lengths,
             screen: None,
             ridge: PNN_RIDGE_WHISPER,
+            ridge_growth: 1.0,
         };
         let net = train_one(&train, &val, 0, &cfg, &[]);
         assert!(
@@ -574,6 +593,24 @@ mod tests {
             net.val_mse
         );
         assert!(net.layers_grown >= 2);
+    }
+
+    /// `PnnConfig::ridge_growth`: layer `l` fits with `ridge x growth^l`
+    /// (values by hand: 1e-9 x 2^3 = 8e-9), capped at 1e-2; growth 1 is the
+    /// same ridge everywhere.
+    #[test]
+    fn layer_ridge_grows_geometrically_and_is_capped() {
+        let cfg = |ridge, ridge_growth| PnnConfig {
+            ridge,
+            ridge_growth,
+            ..PnnConfig::default()
+        };
+        let c = cfg(1e-9, 2.0);
+        assert_eq!(layer_ridge(&c, 0), 1e-9);
+        assert!((layer_ridge(&c, 3) - 8e-9).abs() < 1e-22);
+        assert_eq!(layer_ridge(&cfg(1e-3, 10.0), 5), 1e-2);
+        assert_eq!(layer_ridge(&cfg(1e-8, 1.0), 14), 1e-8);
+        assert!((layer_ridge(&cfg(1e-8, 0.5), 2) - 2.5e-9).abs() < 1e-22);
     }
 
     /// Why `PnnConfig::ridge`: three inputs that are the same target plus
@@ -648,6 +685,7 @@ mod tests {
             inputs: PnnInputs::Lengths,
             screen,
             ridge: PNN_RIDGE_WHISPER,
+            ridge_growth: 1.0,
         };
         for screen in [None, Some(200)] {
             let net = train_one(&train, &val, 0, &cfg(PdSchedule::Tricubic, screen), &[]);

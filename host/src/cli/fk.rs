@@ -183,6 +183,11 @@ pub struct TrainArgs {
     /// layers, whose inputs are nearly collinear (docs/learned-fk-iii.md).
     #[arg(long, default_value_t = shoulder_train::pnn_train::PNN_RIDGE_WHISPER, value_name = "R")]
     pub pnn_ridge: f64,
+    /// PNN: growth of the ridge with depth: layer l fits with
+    /// `--pnn-ridge x G^l` (capped at 1e-2; 0.1 to 10, default 1: the same
+    /// ridge in every layer).
+    #[arg(long, default_value_t = 1.0, value_name = "G")]
+    pub pnn_ridge_growth: f64,
     /// ANFIS: hybrid-learning epochs (the paper: 2).
     #[arg(long, default_value_t = AnfisConfig::default().epochs)]
     pub anfis_epochs: usize,
@@ -373,6 +378,9 @@ impl TrainArgs {
                 "must be in [0, 1e-2] (relative to the mean diagonal of the normal equations)",
             ));
         }
+        if !(self.pnn_ridge_growth.is_finite() && (0.1..=10.0).contains(&self.pnn_ridge_growth)) {
+            return Err(HostError::arg("--pnn-ridge-growth", "must be in [0.1, 10]"));
+        }
         check_count("--anfis-epochs", self.anfis_epochs, 1, 1000)?;
         if !(self.noise.is_finite() && (0.0..=MAX_NOISE_M).contains(&self.noise)) {
             return Err(HostError::arg(
@@ -414,6 +422,7 @@ impl TrainArgs {
                 inputs: self.pnn_inputs.to_inputs(),
                 screen: self.pnn_screen,
                 ridge: self.pnn_ridge,
+                ridge_growth: self.pnn_ridge_growth,
             }),
             ModelKind::Anfis => Learner::Anfis(AnfisConfig {
                 epochs: self.anfis_epochs,
@@ -951,6 +960,7 @@ fn sweep(
                         inputs: PnnInputs::Lengths,
                         screen: None,
                         ridge: shoulder_train::pnn_train::PNN_RIDGE_WHISPER,
+                        ridge_growth: 1.0,
                     }),
                     Some(row),
                 )?;
