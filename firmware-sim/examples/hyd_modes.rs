@@ -83,7 +83,21 @@ impl Loop {
     }
 }
 
-fn main() {
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            eprintln!(
+                "usage: hyd_modes [coulomb=N] [viscous=N_s/m] [izz=kg_m2] [kp=X] [ki=X] \
+                 [flow=l/min] [ff=X] [lc=X] [home=1]"
+            );
+            std::process::ExitCode::from(2)
+        }
+    }
+}
+
+fn run() -> Result<(), String> {
     let mut hp = HydraulicParams {
         // The sliding regime: the Coulomb level is constant while a seal
         // slides (its slope is zero), so it is left out of the linear
@@ -95,8 +109,14 @@ fn main() {
     let mut izz = PayloadParams::light_arm().inertia[2];
     let mut poses = vec![Vector3::zeros(), Vector3::new(0.3, -0.2, 0.3)];
     for a in std::env::args().skip(1) {
-        let (k, v) = a.split_once('=').expect("KEY=VALUE");
-        let v: f64 = v.parse().expect("a number");
+        let (k, v) = a
+            .split_once('=')
+            .ok_or_else(|| format!("`{a}`: expected KEY=VALUE"))?;
+        let v: f64 = v
+            .parse()
+            .ok()
+            .filter(|v: &f64| v.is_finite())
+            .ok_or_else(|| format!("`{a}`: the value must be a finite number"))?;
         match k {
             "coulomb" => {
                 hp.coulomb_friction = v;
@@ -110,7 +130,7 @@ fn main() {
             "ff" => hp.flow_feedforward = v,
             "lc" => hp.viscous_compensation = v,
             "home" => poses.truncate(1),
-            _ => panic!("unknown key {k}"),
+            _ => return Err(format!("unknown key `{k}`")),
         }
     }
     let g = Geometry::default();
@@ -120,7 +140,7 @@ fn main() {
         payload,
         ..DynamicsParams::default()
     };
-    let dynamics = Dynamics::new(g, &dp).unwrap();
+    let dynamics = Dynamics::new(g, &dp).map_err(|e| format!("dynamics: {e}"))?;
     let plant_params = PlantParams {
         sensors: SensorParams::ideal(),
         model: PlantModel::Hydraulic,
@@ -128,12 +148,13 @@ fn main() {
         ..PlantParams::default()
     };
     for th in poses {
-        let mut plant = Plant::new(dynamics, plant_params, th).unwrap();
+        let mut plant =
+            Plant::new(dynamics, plant_params, th).map_err(|e| format!("plant: {e}"))?;
         let params = ControllerParams::<f64> {
             law: ControlLaw::ComputedTorque,
             ..ControllerParams::default()
         };
-        let ctl = Controller::new(dynamics, params).unwrap();
+        let ctl = Controller::new(dynamics, params).map_err(|e| format!("controller: {e}"))?;
         let desired = DesiredState {
             theta: th,
             theta_dot: Vector3::zeros(),
@@ -185,11 +206,11 @@ fn main() {
             w /= n;
         }
         let mut comp: Vec<(usize, f64)> = (0..N).map(|i| (i, w[i])).collect();
-        comp.sort_by(|a, b| b.1.abs().partial_cmp(&a.1.abs()).unwrap());
+        comp.sort_by(|a, b| b.1.abs().total_cmp(&a.1.abs()));
         println!("  dominant mode: {:?}", &comp[..8]);
         let ev = j.clone().complex_eigenvalues();
         let mut e: Vec<_> = ev.iter().copied().collect();
-        e.sort_by(|a, b| b.norm().partial_cmp(&a.norm()).unwrap());
+        e.sort_by(|a, b| b.norm().total_cmp(&a.norm()));
         println!(
             "pose {:?} hp coulomb {} viscous {} kp {:e} ki {} flow {:.1} l/min izz {}",
             th.as_slice(),
@@ -216,4 +237,5 @@ fn main() {
             );
         }
     }
+    Ok(())
 }
